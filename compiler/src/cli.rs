@@ -1,0 +1,255 @@
+//! The `cellc` command line. `run` takes its arguments and output streams as
+//! parameters so that the tests drive it in-process exactly as a user would.
+//!
+//! Exit codes: 0 success (warnings allowed), 1 when the input has errors, 2 on a usage
+//! or I/O problem.
+
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, Subcommand};
+use codespan_reporting::term::termcolor::WriteColor;
+use serde::Serialize;
+
+use crate::check;
+use crate::diagnostics::{self, Code, Diagnostic, Severity};
+use crate::generate::{self, GenOptions};
+use crate::source::{Origin, Sources};
+
+#[derive(Parser, Debug)]
+#[command(name = "cellc", version, about = "Compiler and runtime for multi-robot production cells", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Type-check .cell files and report every problem found
+    Check {
+        /// The files to check
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Print the diagnostics as JSON on stdout instead of text on stderr
+        #[arg(long)]
+        json: bool,
+    },
+    /// Explain a diagnostic code, e.g. `cellc explain E0303`
+    Explain {
+        /// The code (E0001 … or W0302 …); `all` lists every code
+        code: String,
+    },
+    /// Print a generated, valid cell with geometry (for benchmarks and experiments)
+    Gen {
+        /// Number of robots (1 to 64)
+        #[arg(long, default_value_t = 4)]
+        robots: usize,
+        /// Number of tasks (1 to 2000)
+        #[arg(long, default_value_t = 12)]
+        tasks: usize,
+        /// Seed of the generator: the same seed gives the same cell
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Interruption probability of every robot, in [0, 1]
+        #[arg(long, default_value_t = 0.0)]
+        interrupt: f64,
+    },
+}
+
+/// Run the command line on `args` (including the program name).
+pub fn run<I, T>(args: I, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let text = e.render().to_string();
+            if e.use_stderr() {
+                let _ = write!(stderr, "{text}");
+            } else {
+                let _ = write!(stdout, "{text}");
+            }
+            return code;
+        }
+    };
+    let result = match cli.command {
+        Command::Check { files, json } => cmd_check(&files, json, stdout, stderr),
+        Command::Explain { code } => cmd_explain(&code, stdout, stderr),
+        Command::Gen {
+            robots,
+            tasks,
+            seed,
+            interrupt,
+        } => cmd_gen(
+            GenOptions {
+                robots,
+                tasks,
+                seed,
+                interrupt,
+            },
+            stdout,
+            stderr,
+        ),
+    };
+    let _ = stdout.flush();
+    let _ = stderr.flush();
+    result
+}
+
+fn usage_error(stderr: &mut dyn WriteColor, msg: &str) -> i32 {
+    let _ = writeln!(stderr, "error: {msg}");
+    2
+}
+
+#[derive(Serialize)]
+struct CheckJson {
+    diagnostics: Vec<diagnostics::JsonDiagnostic>,
+}
+
+/// Read and check one file; I/O problems are returned as a message.
+pub fn load_and_check(sources: &mut Sources, path: &Path) -> Result<check::Checked, String> {
+    let text = std::fs::read(path).map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
+    let text =
+        String::from_utf8(text).map_err(|_| format!("`{}` is not UTF-8 text", path.display()))?;
+    let canonical = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    let id = sources.add(path.display().to_string(), text, Origin::Disk(canonical));
+    Ok(check::check(sources, id))
+}
+
+fn cmd_check(
+    files: &[PathBuf],
+    json: bool,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let mut any_error = false;
+    let mut all_json = Vec::new();
+    for path in files {
+        let mut sources = Sources::new();
+        let checked = match load_and_check(&mut sources, path) {
+            Ok(c) => c,
+            Err(msg) => return usage_error(stderr, &msg),
+        };
+        let errors = checked.diagnostics.iter().filter(|d| d.is_error()).count();
+        let warnings = checked.diagnostics.len() - errors;
+        any_error |= errors > 0;
+        if json {
+            all_json.extend(
+                checked
+                    .diagnostics
+                    .iter()
+                    .map(|d| diagnostics::to_json(&sources, d)),
+            );
+            continue;
+        }
+        let _ = diagnostics::emit(stderr, &sources, &checked.diagnostics);
+        let summary = match (&checked.cell, errors) {
+            (Some(c), 0) => format!(
+                "ok: {} (cell `{}`: {} robots, {} tasks, {} properties{})",
+                path.display(),
+                c.name,
+                c.robots.len(),
+                c.tasks.len(),
+                c.properties.len(),
+                plural_warnings(warnings)
+            ),
+            (None, 0) => format!(
+                "ok: {} (a library{})",
+                path.display(),
+                plural_warnings(warnings)
+            ),
+            _ => format!(
+                "{}: {} error{}{}",
+                path.display(),
+                errors,
+                if errors == 1 { "" } else { "s" },
+                plural_warnings(warnings)
+            ),
+        };
+        let _ = writeln!(stderr, "{summary}");
+    }
+    if json {
+        let out = CheckJson {
+            diagnostics: all_json,
+        };
+        let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
+        let _ = writeln!(stdout);
+    }
+    i32::from(any_error)
+}
+
+fn plural_warnings(n: usize) -> String {
+    match n {
+        0 => String::new(),
+        1 => ", 1 warning".into(),
+        n => format!(", {n} warnings"),
+    }
+}
+
+fn cmd_explain(code: &str, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    if code.eq_ignore_ascii_case("all") {
+        for c in Code::ALL {
+            let (title, _) = c.explain();
+            let sev = match c.severity() {
+                Severity::Error => "error",
+                Severity::Warning => "warning",
+            };
+            let reserved = if c.is_reserved() { " (reserved)" } else { "" };
+            let _ = writeln!(stdout, "{}  {sev:7}  {title}{reserved}", c.as_str());
+        }
+        return 0;
+    }
+    let Some(c) = Code::parse(code) else {
+        let all: Vec<String> = Code::ALL.iter().map(|c| c.as_str()).collect();
+        let mut msg = format!("no diagnostic code `{code}`");
+        if let Some(s) =
+            diagnostics::did_you_mean(&code.to_ascii_uppercase(), all.iter().map(String::as_str))
+        {
+            msg.push_str(&format!("; did you mean `{s}`?"));
+        }
+        msg.push_str(" (`cellc explain all` lists them)");
+        return usage_error(stderr, &msg);
+    };
+    let (title, text) = c.explain();
+    let _ = writeln!(stdout, "{}: {title}\n", c.as_str());
+    let _ = writeln!(stdout, "{}", wrap(text, 80));
+    0
+}
+
+fn wrap(text: &str, width: usize) -> String {
+    let mut out = String::new();
+    let mut line = String::new();
+    for word in text.split_whitespace() {
+        if !line.is_empty() && line.len() + 1 + word.len() > width {
+            out.push_str(&line);
+            out.push('\n');
+            line.clear();
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    out.push_str(&line);
+    out
+}
+
+fn cmd_gen(opts: GenOptions, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    match generate::generate(&opts) {
+        Ok(text) => {
+            let _ = write!(stdout, "{text}");
+            0
+        }
+        Err(msg) => usage_error(stderr, &msg),
+    }
+}
+
+/// Render a list of diagnostics of a check that is expected to be clean (used by the
+/// later subcommands before they go on).
+pub fn report(stderr: &mut dyn WriteColor, sources: &Sources, diags: &[Diagnostic]) {
+    let _ = diagnostics::emit(stderr, sources, diags);
+}

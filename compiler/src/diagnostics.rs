@@ -1,0 +1,506 @@
+//! Diagnostics: one type for every problem any stage reports, with a stable code, a
+//! primary span, secondary labels, notes and a help line. This is the one place where
+//! they turn into codespan-reporting diagnostics (for the terminal) and into JSON.
+
+use std::io;
+
+use codespan_reporting::diagnostic as cs;
+use codespan_reporting::term;
+use serde::Serialize;
+
+use crate::source::{FileId, Sources, Span};
+
+/// The stable diagnostic codes. `E…` are errors, `W…` warnings. A code, once given a
+/// meaning, keeps it: new problems get new codes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Code {
+    // Lexical and syntax errors.
+    E0001,
+    E0002,
+    E0003,
+    E0004,
+    E0005,
+    // Names.
+    E0101,
+    E0102,
+    E0103,
+    E0104,
+    E0105,
+    E0106,
+    E0107,
+    E0108,
+    E0109,
+    E0110,
+    E0111,
+    // Values.
+    E0201,
+    E0202,
+    E0203,
+    E0204,
+    // Robots, tasks, dependencies, moves.
+    E0301,
+    W0302,
+    E0303,
+    E0304,
+    E0305,
+    E0306,
+    E0307,
+    E0308,
+    E0309,
+    E0310,
+    // Imports.
+    E0401,
+    E0402,
+    E0403,
+    // Geometry (reserved for the geometry stage).
+    E0501,
+    E0502,
+    E0503,
+    W0504,
+    W0505,
+    // Other warnings.
+    W0601,
+    W0602,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Severity {
+    Error,
+    Warning,
+}
+
+impl Code {
+    pub const ALL: &'static [Code] = &[
+        Code::E0001,
+        Code::E0002,
+        Code::E0003,
+        Code::E0004,
+        Code::E0005,
+        Code::E0101,
+        Code::E0102,
+        Code::E0103,
+        Code::E0104,
+        Code::E0105,
+        Code::E0106,
+        Code::E0107,
+        Code::E0108,
+        Code::E0109,
+        Code::E0110,
+        Code::E0111,
+        Code::E0201,
+        Code::E0202,
+        Code::E0203,
+        Code::E0204,
+        Code::E0301,
+        Code::W0302,
+        Code::E0303,
+        Code::E0304,
+        Code::E0305,
+        Code::E0306,
+        Code::E0307,
+        Code::E0308,
+        Code::E0309,
+        Code::E0310,
+        Code::E0401,
+        Code::E0402,
+        Code::E0403,
+        Code::E0501,
+        Code::E0502,
+        Code::E0503,
+        Code::W0504,
+        Code::W0505,
+        Code::W0601,
+        Code::W0602,
+    ];
+
+    pub fn as_str(self) -> String {
+        format!("{self:?}")
+    }
+
+    pub fn parse(s: &str) -> Option<Code> {
+        let s = s.trim().to_ascii_uppercase();
+        Code::ALL.iter().copied().find(|c| c.as_str() == s)
+    }
+
+    pub fn severity(self) -> Severity {
+        if format!("{self:?}").starts_with('W') {
+            Severity::Warning
+        } else {
+            Severity::Error
+        }
+    }
+
+    /// Codes kept for checks of a later stage that does not report them yet.
+    pub fn is_reserved(self) -> bool {
+        matches!(self, Code::E0104)
+    }
+
+    /// A one-line title, then a paragraph on what the problem means and how to fix it.
+    pub fn explain(self) -> (&'static str, &'static str) {
+        match self {
+            Code::E0001 => (
+                "unexpected character",
+                "The lexer found a character that cannot start any token of the cell language, or a malformed escape in a string. Names are letters, digits and `_` (not starting with a digit); numbers are digits with an optional fraction and exponent; the only punctuation is `{ } ( ) [ ] , ; : . = - -> <-> ! & | < <= > >= =? / %`. Remove the character, or replace it with what you meant (a common one is a typographic quote or minus sign pasted from a document).",
+            ),
+            Code::E0002 => (
+                "unterminated comment or string",
+                "A block comment `/* …` has no closing `*/`, or a string `\"…` has no closing quote on the same line. Block comments do not nest: the first `*/` ends the comment. Close the comment or the string where you meant it to end.",
+            ),
+            Code::E0003 => (
+                "syntax error",
+                "The parser found a token where the grammar does not allow it. The message says what it expected instead. The usual causes are a missing `;` after a field, a missing `}` or `)`, a reserved word (`at`, `move`, `task`, `P`, `R`, `F`, `G`, `U`, `X`, …) used as a name, or an item in the wrong place. After the error the parser skips to the next field or declaration and goes on, so several errors can be reported in one run; fix the first one first.",
+            ),
+            Code::E0004 => (
+                "unexpected end of file",
+                "The file ended in the middle of a declaration, usually because a `{` or `(` was never closed. Add the closing bracket where the declaration ends.",
+            ),
+            Code::E0005 => (
+                "number out of range",
+                "A number is too large to be represented (it overflows a 64-bit float). Write it with a smaller exponent or a larger unit.",
+            ),
+            Code::E0101 => (
+                "unknown robot",
+                "A conflict, move or property names a robot that the cell does not declare. Check the spelling (the message suggests the closest declared name) or declare the robot with `robot NAME { … }`.",
+            ),
+            Code::E0102 => (
+                "unknown task",
+                "A reach set, dependency (`after`), conflict, move or property names a task that the cell does not declare. Check the spelling (the message suggests the closest declared name) or declare it with `task NAME at (x, y, z) m;`.",
+            ),
+            Code::E0103 => (
+                "unknown kind",
+                "A robot names a kind (`robot R00 : spot_welder`) that is neither declared in the cell nor imported. The standard kinds `spot_welder`, `gluer` and `handler` need `import std.robots;` at the top of the file.",
+            ),
+            Code::E0104 => (
+                "unknown obstacle",
+                "A declaration names an obstacle that the cell does not declare. (Reserved: the current language has no place that refers to an obstacle by name.)",
+            ),
+            Code::E0105 => (
+                "unknown field",
+                "A cell, kind, robot, task or obstacle sets a field that it does not have. Each declaration has its own fields: the cell has `tick` and `clearance`; kinds and robots have `base`, `home`, `reach`, `reach_radius`, `speed`, `arm_radius`, `shoulder`, `move_time`, `duration`, `interrupt` and `repair`; tasks have `pos`, `duration` and `after`; obstacles have `center` and `size`. The message suggests the closest field name.",
+            ),
+            Code::E0106 => (
+                "unknown unit",
+                "A value carries a unit the language does not know. Durations take `ms`, `s`, `min`, `h`; lengths `mm`, `cm`, `m`; speeds `mm/s`, `cm/s`, `m/s`; probabilities a bare number in [0, 1] or `%`.",
+            ),
+            Code::E0107 => (
+                "unknown predicate",
+                "A property uses an atom the property language does not have. The atoms are `cycle_completed`, `collision`, `done(TASK)`, `interrupted(ROBOT)`, `idle(ROBOT)`, `busy(ROBOT)` and `at(ROBOT, LOCATION)`, with `true`, `false`, `!`, `&`, `|` and parentheses.",
+            ),
+            Code::E0108 => (
+                "duplicate name",
+                "Two declarations of the same sort give the same name: two robots, two tasks, two kinds, two obstacles or two properties. Names must be unique within their sort. Rename one of them; the message points at both.",
+            ),
+            Code::E0109 => (
+                "duplicate field",
+                "A declaration sets the same field twice (for a task, `at …` and `pos = …` both set the position). Keep one.",
+            ),
+            Code::E0110 => (
+                "a task named `home`",
+                "`home` always means a robot's home position where a location is expected (in `move` and `at(R, home)`), so no task may be called `home`. Rename the task.",
+            ),
+            Code::E0111 => (
+                "missing field",
+                "A declaration lacks a field it cannot do without, such as an obstacle's `center` or `size`. Add the field.",
+            ),
+            Code::E0201 => (
+                "wrong type or dimension",
+                "A value has the wrong shape or physical dimension for its field: a duration where a speed is needed (`speed = 2 s`), a plain number where a unit is required, a single position where a set of tasks is expected, and so on. The message says what the field takes; write the value with a unit of that dimension.",
+            ),
+            Code::E0202 => (
+                "probability out of range",
+                "A probability (an interruption probability or the bound of a `P` query) must lie in [0, 1]: write it as a bare number such as `0.0125`, or as a percentage such as `1.25 %`.",
+            ),
+            Code::E0203 => (
+                "value must be positive",
+                "A value that only makes sense when positive (or non-negative) is zero or negative: a speed, a move time, a length such as `arm_radius`, or a duration. Durations of tasks and repairs may be zero; speeds and move times may not.",
+            ),
+            Code::E0204 => (
+                "tick must be positive",
+                "The cell's `tick`, the time resolution of every back end, must be a positive duration such as `100 ms`.",
+            ),
+            Code::E0301 => (
+                "task no robot can reach",
+                "No robot's reach set contains this task, so the cycle could never complete. Add the task to a robot's `reach` set, raise a robot's `reach_radius`, or move the task.",
+            ),
+            Code::W0302 => (
+                "robot with an empty reach set",
+                "This robot can reach no task: either its `reach` set is empty, or it has no `reach` and none can be derived (deriving needs `reach_radius`, `base`, and task positions). It will stay at home. This is a warning: the cell still compiles.",
+            ),
+            Code::E0303 => (
+                "dependency cycle",
+                "The `after` dependencies form a cycle, so none of the tasks on it can ever start. The message names every task on the cycle; remove one of the dependencies.",
+            ),
+            Code::E0304 => (
+                "task depends on itself",
+                "A task lists itself in its own `after` set, so it could never start. Remove it from the set.",
+            ),
+            Code::E0305 => (
+                "move time unknown",
+                "A robot must be able to move between any two of its locations (its home and the tasks it can reach), and for this pair no move time is known: the robot has no geometry (`base`, `home`, `speed`, and a position for every task it reaches), no `move` declaration covers the pair, and it has no `move_time`. Add `move_time` to the robot or its kind, a `move` declaration, or the missing geometry.",
+            ),
+            Code::E0306 => (
+                "duration unknown",
+                "A task has no `duration` of its own and a robot that can reach it has no default `duration` (from the robot or its kind). Give the task a duration or the robot a default one.",
+            ),
+            Code::E0307 => (
+                "task outside the robot's reach",
+                "A conflict, a move or an `at(R, t)` atom names a task that the robot cannot reach, so it could never apply. Name a task in the robot's reach set, or add the task to it.",
+            ),
+            Code::E0308 => (
+                "conflict within one robot",
+                "A conflict relates motions of two different robots; one robot's own motions never conflict with each other. Name two different robots.",
+            ),
+            Code::E0309 => (
+                "move to the same location",
+                "A move declaration gives the time between a location and itself; staying put takes no time. Name two different locations.",
+            ),
+            Code::E0310 => (
+                "move declared twice",
+                "Two move declarations give a time for the same robot and the same pair of locations (a `<->` declaration covers both directions). Keep one.",
+            ),
+            Code::E0401 => (
+                "import not found",
+                "An import names a file that does not exist. `import std.NAME;` loads the standard library file `NAME.cell` embedded in cellc (`std.robots` is the one that ships); `import \"path.cell\";` and `import a.b;` (for `a/b.cell`) are resolved relative to the importing file's folder.",
+            ),
+            Code::E0402 => (
+                "import cycle",
+                "Files import each other in a cycle. Libraries may import other libraries, but never, through any chain, themselves. Break the cycle by moving the shared kinds into a file both can import.",
+            ),
+            Code::E0403 => (
+                "imported file holds a cell",
+                "Only libraries, files that hold nothing but `kind` declarations, can be imported. Move the kinds you need out of the cell file into a library and import that.",
+            ),
+            Code::E0501 => (
+                "position inside an obstacle",
+                "A task position or a robot's home lies inside an obstacle box inflated by the robot's `arm_radius` plus the cell's `clearance`, so the tool cannot get there without touching the obstacle. Move the position, shrink the obstacle, or reduce `arm_radius`/`clearance`.",
+            ),
+            Code::E0502 => (
+                "no path around the obstacles",
+                "No tool path from one of the robot's locations reaches this task without passing through an inflated obstacle. Move the task or the obstacle, or declare a `move` if the robot really can get there another way.",
+            ),
+            Code::E0503 => (
+                "home is not a safe place to park",
+                "A robot standing at its home conflicts with a motion of another robot. Home must be a place where a robot can always wait without blocking anyone, otherwise the cell can deadlock. Move the home, or remove the task that brings the other robot there from its reach.",
+            ),
+            Code::W0504 => (
+                "possible deadlock on the way home",
+                "A robot's motion home conflicts with another robot standing at a task. If both robots need each other's way cleared, neither can move and the cell deadlocks. The runtime and Storm report whether such a deadlock is reachable; move a home or a task to remove the warning.",
+            ),
+            Code::W0505 => (
+                "reach set beyond reach_radius",
+                "An explicit `reach` set names a task farther from the robot's base than its `reach_radius`. The explicit set is used as written; check the task position or the radius.",
+            ),
+            Code::W0601 => (
+                "duration rounded up to whole ticks",
+                "Both back ends count time in whole ticks (the cell's `tick`, 100 ms by default). A duration that is not a whole number of ticks is rounded up. Use a finer tick, or a duration that is a multiple of it, to silence the warning.",
+            ),
+            Code::W0602 => (
+                "cell without robots or tasks",
+                "The cell declares no robots or no tasks, so there is nothing to schedule.",
+            ),
+        }
+    }
+}
+
+/// One message, pointing at the source.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Label {
+    pub span: Span,
+    pub message: String,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Diagnostic {
+    pub code: Code,
+    pub message: String,
+    pub primary: Option<Label>,
+    pub secondary: Vec<Label>,
+    pub notes: Vec<String>,
+    pub help: Option<String>,
+}
+
+impl Diagnostic {
+    pub fn new(code: Code, message: impl Into<String>) -> Diagnostic {
+        Diagnostic {
+            code,
+            message: message.into(),
+            primary: None,
+            secondary: Vec::new(),
+            notes: Vec::new(),
+            help: None,
+        }
+    }
+
+    pub fn primary(mut self, span: Span, message: impl Into<String>) -> Diagnostic {
+        self.primary = Some(Label {
+            span,
+            message: message.into(),
+        });
+        self
+    }
+
+    pub fn secondary(mut self, span: Span, message: impl Into<String>) -> Diagnostic {
+        self.secondary.push(Label {
+            span,
+            message: message.into(),
+        });
+        self
+    }
+
+    pub fn note(mut self, note: impl Into<String>) -> Diagnostic {
+        self.notes.push(note.into());
+        self
+    }
+
+    pub fn help(mut self, help: impl Into<String>) -> Diagnostic {
+        self.help = Some(help.into());
+        self
+    }
+
+    pub fn severity(&self) -> Severity {
+        self.code.severity()
+    }
+
+    pub fn is_error(&self) -> bool {
+        self.severity() == Severity::Error
+    }
+
+    fn to_codespan(&self) -> cs::Diagnostic<FileId> {
+        let d = match self.severity() {
+            Severity::Error => cs::Diagnostic::error(),
+            Severity::Warning => cs::Diagnostic::warning(),
+        };
+        let mut labels = Vec::new();
+        if let Some(p) = &self.primary {
+            labels.push(cs::Label::primary(p.span.file, p.span.range()).with_message(&p.message));
+        }
+        for s in &self.secondary {
+            labels.push(cs::Label::secondary(s.span.file, s.span.range()).with_message(&s.message));
+        }
+        let mut notes = self.notes.clone();
+        if let Some(h) = &self.help {
+            notes.push(format!("help: {h}"));
+        }
+        d.with_code(self.code.as_str())
+            .with_message(&self.message)
+            .with_labels(labels)
+            .with_notes(notes)
+    }
+}
+
+/// Whether any diagnostic is an error.
+pub fn has_errors(diags: &[Diagnostic]) -> bool {
+    diags.iter().any(Diagnostic::is_error)
+}
+
+/// Sort diagnostics by file and position, errors before warnings at the same place.
+pub fn sort(diags: &mut [Diagnostic]) {
+    diags.sort_by_key(|d| {
+        let (f, s) = d
+            .primary
+            .as_ref()
+            .map_or((u32::MAX, 0), |p| (p.span.file.0, p.span.start));
+        (f, s, d.severity() == Severity::Warning)
+    });
+}
+
+fn config() -> term::Config {
+    term::Config::default()
+}
+
+/// Render diagnostics as plain text (no colour), the form the snapshot tests keep.
+pub fn render_plain(sources: &Sources, diags: &[Diagnostic]) -> String {
+    let cfg = config();
+    let mut out = String::new();
+    for d in diags {
+        match term::emit_into_string(&cfg, sources, &d.to_codespan()) {
+            Ok(s) => out.push_str(&s),
+            Err(e) => out.push_str(&format!("{}: {} ({e})\n", d.code.as_str(), d.message)),
+        }
+    }
+    out
+}
+
+/// Render diagnostics to a terminal stream (coloured when the stream supports it).
+pub fn emit(
+    writer: &mut dyn term::termcolor::WriteColor,
+    sources: &Sources,
+    diags: &[Diagnostic],
+) -> io::Result<()> {
+    let cfg = config();
+    for d in diags {
+        term::emit_to_write_style(writer, &cfg, sources, &d.to_codespan())
+            .map_err(io::Error::other)?;
+    }
+    Ok(())
+}
+
+#[derive(Serialize)]
+pub struct JsonLabel {
+    pub message: String,
+    pub line: usize,
+    pub column: usize,
+}
+
+#[derive(Serialize)]
+pub struct JsonDiagnostic {
+    pub code: String,
+    pub severity: Severity,
+    pub message: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub help: Option<String>,
+    pub file: String,
+    pub line: usize,
+    pub column: usize,
+    pub labels: Vec<JsonLabel>,
+}
+
+/// The machine-readable form of one diagnostic (`cellc check --json`).
+pub fn to_json(sources: &Sources, d: &Diagnostic) -> JsonDiagnostic {
+    let (file, line, column) = match &d.primary {
+        Some(p) => {
+            let (l, c) = sources.line_col(p.span.file, p.span.start);
+            (sources.name(p.span.file).to_string(), l, c)
+        }
+        None => (String::new(), 0, 0),
+    };
+    let labels = d
+        .primary
+        .iter()
+        .chain(&d.secondary)
+        .map(|l| {
+            let (line, column) = sources.line_col(l.span.file, l.span.start);
+            JsonLabel {
+                message: l.message.clone(),
+                line,
+                column,
+            }
+        })
+        .collect();
+    JsonDiagnostic {
+        code: d.code.as_str(),
+        severity: d.severity(),
+        message: d.message.clone(),
+        help: d.help.clone(),
+        file,
+        line,
+        column,
+        labels,
+    }
+}
+
+/// The closest candidate by edit distance, if close enough to be a plausible typo.
+pub fn did_you_mean<'a>(
+    name: &str,
+    candidates: impl IntoIterator<Item = &'a str>,
+) -> Option<&'a str> {
+    let limit = (name.chars().count() / 3).max(1);
+    candidates
+        .into_iter()
+        .filter(|c| *c != name)
+        .map(|c| (strsim::damerau_levenshtein(name, c), c))
+        .filter(|(d, c)| *d <= limit || c.eq_ignore_ascii_case(name))
+        .min_by_key(|(d, c)| (*d, *c))
+        .map(|(_, c)| c)
+}
