@@ -1,5 +1,7 @@
 //! cell-runtime: the runtime automaton of a production cell.
 //!
-//! It knows nothing of the cell language: the compiler builds the automaton from its
-//! checked model. This crate will hold the shield, the simulator, statistical model
-//! checking, exact analysis and the schedulers.
+//! It knows nothing of the cell language: the compiler lowers its checked model into a
+//! [`spec::CellSpec`] and builds the automaton from it. This crate holds the shield, the
+//! simulator, statistical model checking, exact analysis and the schedulers.
+
+pub mod spec;

@@ -1,0 +1,157 @@
+//! The cell as the runtime sees it: plain numbers, no syntax.
+//!
+//! The compiler lowers its checked model (with geometry) into a [`CellSpec`]; both back
+//! ends, the PRISM source and the runtime automaton, are generated from this one form,
+//! so they cannot disagree on what the cell is.
+//!
+//! Locations are *local* to a robot: 0 is its home, `k >= 1` is the task `reach[k-1]`.
+//! A motion is a robot and an ordered pair of its local locations; `(l, l)` is standing
+//! still at `l`.
+
+use std::fmt;
+
+/// A location index local to one robot: 0 = home, k = `reach[k - 1]`.
+pub type LocalLoc = u16;
+
+pub const HOME: LocalLoc = 0;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellSpec {
+    pub name: String,
+    /// Seconds per tick.
+    pub tick_s: f64,
+    pub robots: Vec<RobotSpec>,
+    pub tasks: Vec<TaskSpec>,
+    /// Conflicting pairs of motions of different robots, each pair listed once.
+    pub conflicts: Vec<(Motion, Motion)>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotSpec {
+    pub name: String,
+    /// The tasks this robot can do, sorted ascending.
+    pub reach: Vec<usize>,
+    /// Move time in ticks between local locations, row-major `L × L` with
+    /// `L = reach.len() + 1`; zero exactly on the diagonal.
+    pub move_ticks: Vec<u32>,
+    /// Working time in ticks of each task of `reach`, in the same order.
+    pub work_ticks: Vec<u32>,
+    /// Probability of an interruption on arriving at a task.
+    pub interrupt: f64,
+    /// Ticks of repair at home after an interruption.
+    pub repair_ticks: u32,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct TaskSpec {
+    pub name: String,
+    /// Tasks that must be done before this one may start.
+    pub after: Vec<usize>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Motion {
+    pub robot: usize,
+    pub from: LocalLoc,
+    pub to: LocalLoc,
+}
+
+impl RobotSpec {
+    /// Number of local locations (home and the reach set).
+    pub fn locations(&self) -> usize {
+        self.reach.len() + 1
+    }
+
+    pub fn move_time(&self, from: LocalLoc, to: LocalLoc) -> u32 {
+        self.move_ticks[from as usize * self.locations() + to as usize]
+    }
+
+    /// The local location of a task, if the robot reaches it.
+    pub fn local(&self, task: usize) -> Option<LocalLoc> {
+        self.reach.binary_search(&task).ok().map(|i| (i + 1) as LocalLoc)
+    }
+
+    /// The task at a local location (`None` for home).
+    pub fn task_at(&self, l: LocalLoc) -> Option<usize> {
+        (l != HOME).then(|| self.reach[l as usize - 1])
+    }
+}
+
+/// What is wrong with a spec that does not describe a valid cell.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpecError(pub String);
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "invalid cell spec: {}", self.0)
+    }
+}
+
+impl std::error::Error for SpecError {}
+
+impl CellSpec {
+    /// Override every robot's interruption probability (`--interrupt P`).
+    pub fn set_interrupt(&mut self, p: f64) {
+        for r in &mut self.robots {
+            r.interrupt = p;
+        }
+    }
+
+    /// Check the structural invariants every consumer relies on.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        let err = |m: String| Err(SpecError(m));
+        if !(self.tick_s > 0.0 && self.tick_s.is_finite()) {
+            return err(format!("tick {} s is not positive", self.tick_s));
+        }
+        let n = self.tasks.len();
+        for (t, task) in self.tasks.iter().enumerate() {
+            if let Some(&d) = task.after.iter().find(|&&d| d >= n || d == t) {
+                return err(format!("task {} has a bad dependency {d}", task.name));
+            }
+        }
+        let mut reached = vec![false; n];
+        for r in &self.robots {
+            let l = r.locations();
+            if r.reach.windows(2).any(|w| w[0] >= w[1]) || r.reach.iter().any(|&t| t >= n) {
+                return err(format!("robot {}: reach set not sorted or out of range", r.name));
+            }
+            if l > LocalLoc::MAX as usize {
+                return err(format!("robot {}: too many locations", r.name));
+            }
+            if r.move_ticks.len() != l * l || r.work_ticks.len() != r.reach.len() {
+                return err(format!("robot {}: table sizes do not match its reach set", r.name));
+            }
+            for a in 0..l {
+                for b in 0..l {
+                    let m = r.move_ticks[a * l + b];
+                    if (a == b) != (m == 0) {
+                        return err(format!("robot {}: move time {a} -> {b} is {m}", r.name));
+                    }
+                }
+            }
+            if !(0.0..=1.0).contains(&r.interrupt) {
+                return err(format!("robot {}: interrupt {} outside [0, 1]", r.name, r.interrupt));
+            }
+            for &t in &r.reach {
+                reached[t] = true;
+            }
+        }
+        if let Some(t) = reached.iter().position(|x| !x) {
+            return err(format!("task {} is reached by no robot", self.tasks[t].name));
+        }
+        for (a, b) in &self.conflicts {
+            for m in [a, b] {
+                let Some(r) = self.robots.get(m.robot) else {
+                    return err(format!("conflict names robot {}", m.robot));
+                };
+                if m.from as usize >= r.locations() || m.to as usize >= r.locations() {
+                    return err(format!("conflict names a location outside robot {}", r.name));
+                }
+            }
+            if a.robot == b.robot {
+                return err(format!("conflict within robot {}", self.robots[a.robot].name));
+            }
+        }
+        Ok(())
+    }
+}
