@@ -55,6 +55,23 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         interrupt: f64,
     },
+    /// Show the checked and derived model: reach sets, move times, durations, conflicts
+    Show {
+        /// The cell file
+        file: PathBuf,
+        /// Print the model as JSON on stdout
+        #[arg(long)]
+        json: bool,
+    },
+    /// Draw the cell from above and from the side as SVG: robots, tasks, obstacles,
+    /// tool paths and conflicting motions
+    Plot {
+        /// The cell file
+        file: PathBuf,
+        /// Where to write the SVG
+        #[arg(short, long, default_value = "cell.svg")]
+        output: PathBuf,
+    },
 }
 
 /// Run the command line on `args` (including the program name).
@@ -94,6 +111,8 @@ where
             stdout,
             stderr,
         ),
+        Command::Show { file, json } => cmd_show(&file, json, stdout, stderr),
+        Command::Plot { file, output } => cmd_plot(&file, &output, stdout, stderr),
     };
     let _ = stdout.flush();
     let _ = stderr.flush();
@@ -246,6 +265,104 @@ fn cmd_gen(opts: GenOptions, stdout: &mut dyn Write, stderr: &mut dyn WriteColor
         }
         Err(msg) => usage_error(stderr, &msg),
     }
+}
+
+/// Read a file into `sources`; I/O problems are returned as a message.
+fn load(sources: &mut Sources, path: &Path) -> Result<crate::source::FileId, String> {
+    let text = std::fs::read(path).map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
+    let text =
+        String::from_utf8(text).map_err(|_| format!("`{}` is not UTF-8 text", path.display()))?;
+    let canonical = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    Ok(sources.add(path.display().to_string(), text, Origin::Disk(canonical)))
+}
+
+/// Report the diagnostics of a compile like `check` does; the number of errors.
+fn report_compiled(
+    stderr: &mut dyn WriteColor,
+    sources: &Sources,
+    path: &Path,
+    compiled: &crate::pipeline::Compiled,
+) -> usize {
+    let errors = compiled.diagnostics.iter().filter(|d| d.is_error()).count();
+    let warnings = compiled.diagnostics.len() - errors;
+    let _ = diagnostics::emit(stderr, sources, &compiled.diagnostics);
+    if errors > 0 {
+        let _ = writeln!(
+            stderr,
+            "{}: {} error{}{}",
+            path.display(),
+            errors,
+            if errors == 1 { "" } else { "s" },
+            plural_warnings(warnings)
+        );
+    } else if warnings > 0 {
+        let _ = writeln!(
+            stderr,
+            "{}: ok{}",
+            path.display(),
+            plural_warnings(warnings)
+        );
+    }
+    errors
+}
+
+fn cmd_show(path: &Path, json: bool, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    let mut sources = Sources::new();
+    let id = match load(&mut sources, path) {
+        Ok(id) => id,
+        Err(msg) => return usage_error(stderr, &msg),
+    };
+    let compiled = crate::pipeline::compile(&mut sources, id);
+    if report_compiled(stderr, &sources, path, &compiled) > 0 {
+        return 1;
+    }
+    let (Some(cell), Some(layout)) = (&compiled.cell, &compiled.layout) else {
+        return usage_error(
+            stderr,
+            &format!("`{}` holds no cell (a library?)", path.display()),
+        );
+    };
+    if json {
+        let _ = serde_json::to_writer_pretty(
+            &mut *stdout,
+            &crate::geometry::show::to_json(cell, layout),
+        );
+        let _ = writeln!(stdout);
+    } else {
+        let _ = write!(stdout, "{}", crate::geometry::show::report(cell, layout));
+    }
+    0
+}
+
+fn cmd_plot(
+    path: &Path,
+    output: &Path,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let mut sources = Sources::new();
+    let id = match load(&mut sources, path) {
+        Ok(id) => id,
+        Err(msg) => return usage_error(stderr, &msg),
+    };
+    let compiled = crate::pipeline::compile_for_plot(&mut sources, id);
+    let errors = report_compiled(stderr, &sources, path, &compiled);
+    let (Some(cell), Some(layout)) = (&compiled.cell, &compiled.layout) else {
+        return if errors > 0 {
+            1
+        } else {
+            usage_error(
+                stderr,
+                &format!("`{}` holds no cell (a library?)", path.display()),
+            )
+        };
+    };
+    let svg = crate::geometry::plot::svg(cell, layout);
+    if let Err(e) = std::fs::write(output, svg) {
+        return usage_error(stderr, &format!("cannot write `{}`: {e}", output.display()));
+    }
+    let _ = writeln!(stdout, "wrote {}", output.display());
+    i32::from(errors > 0)
 }
 
 /// Render a list of diagnostics of a check that is expected to be clean (used by the

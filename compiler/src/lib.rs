@@ -1,13 +1,16 @@
 //! cellc: the compiler for multi-robot production cells.
 //!
 //! The pipeline: [`syntax`] (lexer and parser) → [`check`] (names, units, kinds,
-//! dependencies) → [`model::Cell`] → geometry and lowering (later stages).
+//! dependencies) → [`model::Cell`] → [`geometry`] (tool paths, move times, conflicts)
+//! → lowering (later stages). [`pipeline::compile`] runs check and geometry in one call.
 
 pub mod check;
 pub mod cli;
 pub mod diagnostics;
 pub mod generate;
+pub mod geometry;
 pub mod model;
+pub mod pipeline;
 pub mod source;
 pub mod stdlib;
 pub mod syntax;

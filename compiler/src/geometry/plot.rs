@@ -1,0 +1,389 @@
+//! `cellc plot`: the cell seen from above (x, y) and from the side (x, z), as SVG.
+//!
+//! Drawn: obstacles (filled) with their inflated outline (dashed, for the robot with
+//! the largest arm), each robot's base (square), shoulder-to-home arm, home (circle)
+//! and reach circle (top view), the tasks (labelled dots), the planned tool paths
+//! (thin; detours bold), and the conflicts an engineer most needs to see: for every
+//! pair of robots standing at two locations whose arms come too close, a red segment
+//! joins the closest points of the two arms, so the eye goes straight to where and
+//! why. Declared conflicts of standing arms are drawn in violet.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::{Layout, plan};
+use crate::model::{Cell, Loc, Vec3};
+
+const W: u32 = 1200;
+const TOP_H: u32 = 800;
+const SIDE_H: u32 = 480;
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(188, 189, 34),
+    RGBColor(127, 127, 127),
+    RGBColor(227, 119, 194),
+];
+const CONFLICT: RGBColor = RGBColor(214, 39, 40);
+const DECLARED: RGBColor = RGBColor(148, 103, 189);
+
+fn color(r: usize) -> RGBColor {
+    PALETTE[r % PALETTE.len()]
+}
+
+/// The SVG text of the plot.
+pub fn svg(cell: &Cell, layout: &Layout) -> String {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (W, TOP_H + SIDE_H)).into_drawing_area();
+        let _ = root.fill(&WHITE);
+        let (top, side) = root.split_vertically(TOP_H);
+        let _ = draw(cell, layout, &top, View::Top);
+        let _ = draw(cell, layout, &side, View::Side);
+        let _ = root.present();
+    }
+    out
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum View {
+    Top,
+    Side,
+}
+
+impl View {
+    fn project(self, p: Vec3) -> (f64, f64) {
+        match self {
+            View::Top => (p[0], p[1]),
+            View::Side => (p[0], p[2]),
+        }
+    }
+}
+
+/// Every point worth keeping in view.
+fn extent(cell: &Cell, view: View) -> ((f64, f64), (f64, f64)) {
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for r in &cell.robots {
+        if let Some(b) = r.base {
+            // Reach circles are left out: they are large and would shrink the cell.
+            pts.push(view.project(b));
+        }
+        if let Some(s) = r.shoulder_point() {
+            pts.push(view.project(s));
+        }
+        if let Some(h) = r.home {
+            pts.push(view.project(h));
+        }
+    }
+    for t in &cell.tasks {
+        if let Some(p) = t.pos {
+            pts.push(view.project(p));
+        }
+    }
+    for o in &cell.obstacles {
+        for s in [-1.0, 1.0] {
+            pts.push(view.project([
+                o.center[0] + s * o.size[0] / 2.0,
+                o.center[1] + s * o.size[1] / 2.0,
+                o.center[2] + s * o.size[2] / 2.0,
+            ]));
+        }
+    }
+    if pts.is_empty() {
+        pts.push((0.0, 0.0));
+    }
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for (x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if view == View::Side {
+        y0 = y0.min(0.0);
+    }
+    ((x0 - 0.4, x1 + 0.4), (y0 - 0.3, y1 + 0.3))
+}
+
+/// Widen one of the ranges so that one metre is as long on both axes.
+fn equal_aspect(
+    (mut x, mut y): ((f64, f64), (f64, f64)),
+    px_w: f64,
+    px_h: f64,
+) -> ((f64, f64), (f64, f64)) {
+    let (sx, sy) = ((x.1 - x.0) / px_w, (y.1 - y.0) / px_h);
+    if sx > sy {
+        let grow = (sx * px_h - (y.1 - y.0)) / 2.0;
+        y = (y.0 - grow, y.1 + grow);
+    } else {
+        let grow = (sy * px_w - (x.1 - x.0)) / 2.0;
+        x = (x.0 - grow, x.1 + grow);
+    }
+    (x, y)
+}
+
+type DrawResult<'a> =
+    Result<(), DrawingAreaErrorKind<<SVGBackend<'a> as DrawingBackend>::ErrorType>>;
+
+fn draw<'a>(
+    cell: &Cell,
+    layout: &Layout,
+    area: &DrawingArea<SVGBackend<'a>, Shift>,
+    view: View,
+) -> DrawResult<'a> {
+    let (w, h) = area.dim_in_pixel();
+    let (xs, ys) = equal_aspect(extent(cell, view), f64::from(w) - 90.0, f64::from(h) - 90.0);
+    let title = match view {
+        View::Top => format!("cell {} seen from above (x, y in m)", cell.name),
+        View::Side => "seen from the side (x, z in m; looking along +y)".to_string(),
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(30)
+        .y_label_area_size(45)
+        .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)?;
+    chart
+        .configure_mesh()
+        .light_line_style(RGBColor(238, 238, 238))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .x_labels(16)
+        .y_labels(12)
+        .label_style(("sans-serif", 12))
+        .draw()?;
+
+    // Obstacles: the box, and its outline grown by the largest inflation.
+    let inflation = cell
+        .robots
+        .iter()
+        .filter(|r| r.uses_geometry)
+        .map(|r| r.arm_radius_m + cell.clearance_m)
+        .fold(0.0, f64::max);
+    for (o, grown) in cell
+        .obstacles
+        .iter()
+        .zip(plan::inflate(&cell.obstacles, inflation))
+    {
+        let lo = view.project([
+            o.center[0] - o.size[0] / 2.0,
+            o.center[1] - o.size[1] / 2.0,
+            o.center[2] - o.size[2] / 2.0,
+        ]);
+        let hi = view.project([
+            o.center[0] + o.size[0] / 2.0,
+            o.center[1] + o.size[1] / 2.0,
+            o.center[2] + o.size[2] / 2.0,
+        ]);
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [lo, hi],
+            RGBColor(200, 200, 200).mix(0.6).filled(),
+        )))?;
+        let (glo, ghi) = (view.project(grown.min), view.project(grown.max));
+        chart.draw_series(DashedLineSeries::new(
+            [
+                (glo.0, glo.1),
+                (ghi.0, glo.1),
+                (ghi.0, ghi.1),
+                (glo.0, ghi.1),
+                (glo.0, glo.1),
+            ],
+            6,
+            4,
+            RGBColor(120, 120, 120).stroke_width(1),
+        ))?;
+        chart.draw_series(std::iter::once(Text::new(
+            o.name.clone(),
+            (lo.0 + 0.03, hi.1 - 0.03),
+            ("sans-serif", 13).into_font().color(&RGBColor(90, 90, 90)),
+        )))?;
+    }
+
+    // Tool paths (every unordered location pair once).
+    for (ri, rl) in layout.robots.iter().enumerate() {
+        let n = rl.len();
+        if rl.paths.is_empty() {
+            continue;
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                let p = &rl.paths[i * n + j];
+                let style = if p.detour {
+                    color(ri).mix(0.9).stroke_width(3)
+                } else {
+                    color(ri).mix(0.25).stroke_width(1)
+                };
+                chart.draw_series(LineSeries::new(
+                    p.points.iter().map(|&q| view.project(q)),
+                    style,
+                ))?;
+            }
+        }
+    }
+
+    // Conflicts of standing arms: the closest points of the two arms.
+    for blk in &layout.blocks {
+        let (ra, rb) = (&cell.robots[blk.a], &cell.robots[blk.b]);
+        let (la, lb) = (&layout.robots[blk.a], &layout.robots[blk.b]);
+        let (Some(sa), Some(sb)) = (ra.shoulder_point(), rb.shoulder_point()) else {
+            continue;
+        };
+        for i in 0..la.len() {
+            for j in 0..lb.len() {
+                let (ma, mb) = (i * la.len() + i, j * lb.len() + j);
+                let declared = blk.declared.get(ma, mb);
+                if !(blk.derived.get(ma, mb) || declared) {
+                    continue;
+                }
+                let (Some(pa), Some(pb)) = (
+                    pos_of(cell, blk.a, la.locations[i]),
+                    pos_of(cell, blk.b, lb.locations[j]),
+                ) else {
+                    continue;
+                };
+                let (ca, cb) = closest(sa, pa, sb, pb);
+                let c = if declared { DECLARED } else { CONFLICT };
+                chart.draw_series(LineSeries::new(
+                    [view.project(ca), view.project(cb)],
+                    c.mix(0.8).stroke_width(2),
+                ))?;
+                chart.draw_series(
+                    [ca, cb]
+                        .into_iter()
+                        .map(|q| Circle::new(view.project(q), 2, c.filled())),
+                )?;
+            }
+        }
+    }
+
+    // Robots: reach circle, base, the arm at home, home.
+    for (ri, r) in cell.robots.iter().enumerate() {
+        let c = color(ri);
+        let (Some(b), Some(s)) = (r.base, r.shoulder_point()) else {
+            continue;
+        };
+        if let (View::Top, Some(rad)) = (view, r.reach_radius_m) {
+            chart.draw_series(DashedLineSeries::new(
+                (0..=120).map(|k| {
+                    let a = k as f64 / 120.0 * std::f64::consts::TAU;
+                    (b[0] + rad * a.cos(), b[1] + rad * a.sin())
+                }),
+                3,
+                5,
+                c.mix(0.45).stroke_width(1),
+            ))?;
+        }
+        let bp = view.project(b);
+        let sp = view.project(s);
+        chart.draw_series(LineSeries::new([bp, sp], c.stroke_width(2)))?;
+        if let Some(hm) = r.home {
+            let hp = view.project(hm);
+            chart.draw_series(LineSeries::new(
+                [sp, hp],
+                c.mix(0.35).stroke_width(arm_px(r.arm_radius_m, xs, w)),
+            ))?;
+            chart.draw_series(std::iter::once(Circle::new(hp, 6, c.filled())))?;
+            chart.draw_series(std::iter::once(Text::new(
+                format!("{} home", r.name),
+                (hp.0, hp.1),
+                ("sans-serif", 12).into_font().color(&c),
+            )))?;
+        }
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(bp.0 - 0.06, bp.1 - 0.06), (bp.0 + 0.06, bp.1 + 0.06)],
+            c.filled(),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            r.name.clone(),
+            (bp.0 + 0.09, bp.1),
+            ("sans-serif", 15).into_font().color(&c),
+        )))?;
+    }
+
+    // Tasks.
+    for t in &cell.tasks {
+        let Some(p) = t.pos else { continue };
+        let q = view.project(p);
+        chart.draw_series(std::iter::once(Circle::new(q, 4, BLACK.filled())))?;
+        if view == View::Top || cell.tasks.len() <= 30 {
+            chart.draw_series(std::iter::once(Text::new(
+                t.name.clone(),
+                (q.0 + 0.03, q.1),
+                ("sans-serif", 12).into_font().color(&BLACK),
+            )))?;
+        }
+    }
+
+    // Legend (top view only).
+    if view == View::Top {
+        let items: [(&str, RGBColor); 5] = [
+            ("tool paths (bold: detour around an obstacle)", PALETTE[0]),
+            ("arm at home (width = arm diameter)", PALETTE[1]),
+            (
+                "obstacle; dashed: grown by arm_radius + clearance",
+                RGBColor(120, 120, 120),
+            ),
+            ("arms standing too close: closest points joined", CONFLICT),
+            ("declared conflict of standing arms", DECLARED),
+        ];
+        let x = xs.0 + (xs.1 - xs.0) * 0.01;
+        for (k, (label, c)) in items.iter().enumerate() {
+            let y = ys.1 - (ys.1 - ys.0) * (0.03 + 0.035 * k as f64);
+            chart.draw_series(std::iter::once(Text::new(
+                format!("■ {label}"),
+                (x, y),
+                ("sans-serif", 13).into_font().color(c),
+            )))?;
+        }
+    }
+    Ok(())
+}
+
+/// The arm's width in pixels at this scale.
+fn arm_px(radius: f64, xs: (f64, f64), w: u32) -> u32 {
+    let px_per_m = f64::from(w) / (xs.1 - xs.0);
+    ((2.0 * radius * px_per_m).round() as u32).clamp(1, 60)
+}
+
+fn pos_of(cell: &Cell, r: usize, l: Loc) -> Option<Vec3> {
+    match l {
+        Loc::Home => cell.robots[r].home,
+        Loc::Task(t) => cell.tasks[t].pos,
+    }
+}
+
+/// The closest points of the segments p0–p1 and q0–q1 (for drawing only).
+fn closest(p0: Vec3, p1: Vec3, q0: Vec3, q1: Vec3) -> (Vec3, Vec3) {
+    let sub = |a: Vec3, b: Vec3| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let dot = |a: Vec3, b: Vec3| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let at = |a: Vec3, d: Vec3, t: f64| [a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2]];
+    let (d1, d2, r) = (sub(p1, p0), sub(q1, q0), sub(p0, q0));
+    let (a, e, f) = (dot(d1, d1), dot(d2, d2), dot(d2, r));
+    let (c, b) = (dot(d1, r), dot(d1, d2));
+    let denom = a * e - b * b;
+    let mut s = if denom > 1e-12 {
+        ((b * f - c * e) / denom).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mut t = if e > 1e-12 { (b * s + f) / e } else { 0.0 };
+    if t < 0.0 {
+        t = 0.0;
+        s = if a > 1e-12 {
+            (-c / a).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+    } else if t > 1.0 {
+        t = 1.0;
+        s = if a > 1e-12 {
+            ((b - c) / a).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+    }
+    (at(p0, d1, s), at(q0, d2, t))
+}

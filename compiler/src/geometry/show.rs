@@ -1,0 +1,345 @@
+//! `cellc show`: the checked, derived model as a readable report or as JSON.
+
+use std::fmt::Write;
+
+use serde::Serialize;
+
+use super::{Layout, Motion, MoveSource, Source};
+use crate::check::fmt_num;
+use crate::model::{Cell, Loc, ReachSource};
+
+#[derive(Serialize)]
+pub struct ShowJson {
+    pub tick_s: f64,
+    pub robots: Vec<RobotJson>,
+    pub tasks: Vec<TaskJson>,
+    pub moves: Vec<MoveJson>,
+    pub conflicts: Vec<ConflictJson>,
+}
+
+#[derive(Serialize)]
+pub struct RobotJson {
+    pub name: String,
+    pub reach: Vec<String>,
+    pub interrupt: f64,
+    pub repair_ticks: u32,
+}
+
+#[derive(Serialize)]
+pub struct TaskJson {
+    pub name: String,
+    pub after: Vec<String>,
+    /// Robot name → ticks, in robot order.
+    pub duration_ticks: serde_json::Map<String, serde_json::Value>,
+}
+
+#[derive(Serialize)]
+pub struct MoveJson {
+    pub robot: String,
+    pub from: String,
+    pub to: String,
+    pub ticks: u32,
+}
+
+#[derive(Serialize)]
+pub struct MotionJson {
+    pub robot: String,
+    pub from: String,
+    pub to: String,
+}
+
+#[derive(Serialize)]
+pub struct ConflictJson {
+    pub a: MotionJson,
+    pub b: MotionJson,
+    pub source: &'static str,
+}
+
+fn motion_json(cell: &Cell, m: Motion) -> MotionJson {
+    MotionJson {
+        robot: cell.robots[m.robot].name.clone(),
+        from: cell.loc_name(m.from).to_string(),
+        to: cell.loc_name(m.to).to_string(),
+    }
+}
+
+/// The JSON form of `cellc show --json`.
+pub fn to_json(cell: &Cell, layout: &Layout) -> ShowJson {
+    let robots = cell
+        .robots
+        .iter()
+        .map(|r| RobotJson {
+            name: r.name.clone(),
+            reach: r
+                .reach
+                .iter()
+                .map(|&t| cell.tasks[t].name.clone())
+                .collect(),
+            interrupt: r.interrupt,
+            repair_ticks: r.repair_ticks,
+        })
+        .collect();
+    let tasks = cell
+        .tasks
+        .iter()
+        .map(|t| TaskJson {
+            name: t.name.clone(),
+            after: t
+                .after
+                .iter()
+                .map(|&u| cell.tasks[u].name.clone())
+                .collect(),
+            duration_ticks: t
+                .duration_ticks
+                .iter()
+                .enumerate()
+                .filter_map(|(r, d)| Some((cell.robots[r].name.clone(), (*d)?.into())))
+                .collect(),
+        })
+        .collect();
+    let mut moves = Vec::new();
+    for (ri, rl) in layout.robots.iter().enumerate() {
+        let n = rl.len();
+        for (i, &a) in rl.locations.iter().enumerate() {
+            for (j, &b) in rl.locations.iter().enumerate() {
+                if i != j {
+                    moves.push(MoveJson {
+                        robot: cell.robots[ri].name.clone(),
+                        from: cell.loc_name(a).to_string(),
+                        to: cell.loc_name(b).to_string(),
+                        ticks: rl.move_ticks[i * n + j],
+                    });
+                }
+            }
+        }
+    }
+    let conflicts = layout
+        .conflicts()
+        .map(|p| ConflictJson {
+            a: motion_json(cell, p.a),
+            b: motion_json(cell, p.b),
+            source: p.source().as_str(),
+        })
+        .collect();
+    ShowJson {
+        tick_s: cell.tick_s,
+        robots,
+        tasks,
+        moves,
+        conflicts,
+    }
+}
+
+fn ticks_s(cell: &Cell, t: u32) -> String {
+    fmt_num(cell.seconds(u64::from(t)))
+}
+
+fn motion_text(cell: &Cell, m: Motion) -> String {
+    if m.from == m.to {
+        format!("at {}", cell.loc_name(m.from))
+    } else {
+        format!("{}->{}", cell.loc_name(m.from), cell.loc_name(m.to))
+    }
+}
+
+/// The readable report of `cellc show`.
+pub fn report(cell: &Cell, layout: &Layout) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "cell {}: {} robots, {} tasks, {} obstacles; tick {} ms, clearance {} mm",
+        cell.name,
+        cell.robots.len(),
+        cell.tasks.len(),
+        cell.obstacles.len(),
+        fmt_num(cell.tick_s * 1000.0),
+        fmt_num(cell.clearance_m * 1000.0)
+    );
+    for (ri, (r, rl)) in cell.robots.iter().zip(&layout.robots).enumerate() {
+        let _ = writeln!(s);
+        let kind = r
+            .kind
+            .as_deref()
+            .map(|k| format!(" : {k}"))
+            .unwrap_or_default();
+        let _ = write!(s, "robot {}{kind}", r.name);
+        if r.uses_geometry {
+            let _ = write!(
+                s,
+                " (geometry: speed {} m/s, arm_radius {} mm, shoulder {} m)",
+                fmt_num(r.speed_mps.unwrap_or(0.0)),
+                fmt_num(r.arm_radius_m * 1000.0),
+                fmt_num(r.shoulder_m)
+            );
+        } else {
+            let _ = write!(s, " (no geometry)");
+        }
+        let _ = writeln!(
+            s,
+            "\n  interrupt {}, repair {} ticks",
+            fmt_num(r.interrupt),
+            r.repair_ticks
+        );
+        let how = match r.reach_source {
+            ReachSource::Explicit(_) => "explicit".to_string(),
+            ReachSource::Radius => format!(
+                "within reach_radius {} m",
+                fmt_num(r.reach_radius_m.unwrap_or(0.0))
+            ),
+            ReachSource::None => "none".to_string(),
+        };
+        let names: Vec<&str> = r
+            .reach
+            .iter()
+            .map(|&t| cell.tasks[t].name.as_str())
+            .collect();
+        let _ = writeln!(s, "  reach ({how}): {}", names.join(", "));
+        // The move-time table.
+        let labels: Vec<&str> = rl.locations.iter().map(|&l| cell.loc_name(l)).collect();
+        let w = labels.iter().map(|l| l.len()).max().unwrap_or(4).max(4) + 1;
+        let _ = writeln!(
+            s,
+            "  move ticks (row: from, column: to; d = declared move, * = detour, m = move_time):"
+        );
+        let _ = write!(s, "    {:w$}", "");
+        for l in &labels {
+            let _ = write!(s, "{l:>w$}");
+        }
+        let _ = writeln!(s);
+        let n = rl.len();
+        for (i, li) in labels.iter().enumerate() {
+            let _ = write!(s, "    {li:w$}");
+            for j in 0..n {
+                let m = i * n + j;
+                let cellv = if i == j {
+                    "-".to_string()
+                } else {
+                    let mark = match rl.move_source[m] {
+                        MoveSource::Declared => "d",
+                        MoveSource::MoveTime => "m",
+                        MoveSource::Geometry if rl.paths[m].detour => "*",
+                        MoveSource::Geometry => "",
+                    };
+                    format!("{}{mark}", rl.move_ticks[m])
+                };
+                let _ = write!(s, "{cellv:>w$}");
+            }
+            let _ = writeln!(s);
+        }
+        let detours: Vec<String> = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .filter(|&(i, j)| rl.paths.get(i * n + j).is_some_and(|p| p.detour))
+            .map(|(i, j)| {
+                let p = &rl.paths[i * n + j];
+                let a = p.points[0];
+                let b = p.points[p.points.len() - 1];
+                format!(
+                    "{} <-> {} {} m (straight {} m)",
+                    labels[i],
+                    labels[j],
+                    fmt_len(p.length_m),
+                    fmt_len(super::plan::dist(a, b))
+                )
+            })
+            .collect();
+        if !detours.is_empty() {
+            let _ = writeln!(s, "  detours around obstacles:");
+            for d in detours {
+                let _ = writeln!(s, "    {d}");
+            }
+        }
+        let _ = ri;
+    }
+    let _ = writeln!(s, "\ntasks (duration in ticks per robot):");
+    let tw = cell.tasks.iter().map(|t| t.name.len()).max().unwrap_or(1);
+    for t in &cell.tasks {
+        let durs: Vec<String> = t
+            .duration_ticks
+            .iter()
+            .enumerate()
+            .filter_map(|(r, d)| Some(format!("{} {}", cell.robots[r].name, (*d)?)))
+            .collect();
+        let _ = write!(s, "  {:tw$}  {}", t.name, durs.join(", "));
+        if !t.after.is_empty() {
+            let deps: Vec<&str> = t
+                .after
+                .iter()
+                .map(|&u| cell.tasks[u].name.as_str())
+                .collect();
+            let _ = write!(s, "; after {}", deps.join(", "));
+        }
+        let _ = writeln!(s);
+    }
+    // Conflicts: counts per robot pair, the standing pairs spelled out, declared ones.
+    let st = &layout.stats;
+    let _ = writeln!(
+        s,
+        "\nconflicts: {} motion pairs ({} derived, {} declared)",
+        st.conflicts, st.derived, st.declared
+    );
+    let _ = writeln!(
+        s,
+        "  search: {} motion pairs of robots with geometry, {} past the broad phase ({} exact volume tests)",
+        st.motion_pairs, st.broad_phase_pairs, st.exact_queries
+    );
+    for blk in &layout.blocks {
+        let (ra, rb) = (&cell.robots[blk.a], &cell.robots[blk.b]);
+        let pairs: Vec<_> = layout
+            .conflicts()
+            .filter(|p| p.a.robot == blk.a && p.b.robot == blk.b)
+            .collect();
+        let derived = pairs.iter().filter(|p| p.derived).count();
+        let declared = pairs.iter().filter(|p| p.declared).count();
+        let _ = writeln!(
+            s,
+            "  {} x {}: {} pairs ({} derived, {} declared)",
+            ra.name,
+            rb.name,
+            pairs.len(),
+            derived,
+            declared
+        );
+        let standing: Vec<String> = pairs
+            .iter()
+            .filter(|p| p.derived && p.a.from == p.a.to && p.b.from == p.b.to)
+            .map(|p| format!("{}/{}", cell.loc_name(p.a.from), cell.loc_name(p.b.from)))
+            .collect();
+        if !standing.is_empty() {
+            let _ = writeln!(
+                s,
+                "    both standing ({} at / {} at): {}",
+                ra.name,
+                rb.name,
+                standing.join(", ")
+            );
+        }
+        let decl_only: Vec<String> = pairs
+            .iter()
+            .filter(|p| p.source() == Source::Declared && p.a.from == p.a.to && p.b.from == p.b.to)
+            .map(|p| {
+                format!(
+                    "{} {} <-> {} {}{}",
+                    ra.name,
+                    motion_text(cell, p.a),
+                    rb.name,
+                    motion_text(cell, p.b),
+                    if p.derived { " (also derived)" } else { "" }
+                )
+            })
+            .collect();
+        for d in &decl_only {
+            let _ = writeln!(s, "    declared: {d} and every motion ending there");
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n(`cellc show --json` lists every conflicting pair; time per tick {} s)",
+        ticks_s(cell, 1)
+    );
+    let _ = Loc::Home;
+    s
+}
+
+fn fmt_len(x: f64) -> String {
+    format!("{x:.3}")
+}
