@@ -4,4 +4,9 @@
 //! [`spec::CellSpec`] and builds the automaton from it. This crate holds the shield, the
 //! simulator, statistical model checking, exact analysis and the schedulers.
 
+pub mod automaton;
+pub mod monitor;
+pub mod sim;
 pub mod spec;
+
+pub use automaton::{Action, Automaton, Outcomes, Phase, RobotState, State};
