@@ -147,11 +147,11 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "cell {}: {} robots, {} tasks, {} obstacles; tick {} ms, clearance {} mm",
+        "cell {}: {}, {}, {}; tick {} ms, clearance {} mm",
         cell.name,
-        cell.robots.len(),
-        cell.tasks.len(),
-        cell.obstacles.len(),
+        count(cell.robots.len(), "robot"),
+        count(cell.tasks.len(), "task"),
+        count(cell.obstacles.len(), "obstacle"),
         fmt_num(cell.tick_s * 1000.0),
         fmt_num(cell.clearance_m * 1000.0)
     );
@@ -342,4 +342,8 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
 
 fn fmt_len(x: f64) -> String {
     format!("{x:.3}")
+}
+
+fn count(n: usize, what: &str) -> String {
+    format!("{n} {what}{}", if n == 1 { "" } else { "s" })
 }

@@ -1,0 +1,754 @@
+//! Explicit state-space exploration and exact analysis.
+//!
+//! [`explore`] builds the reachable MDP breadth-first from the initial state. States are
+//! kept as packed keys in one byte arena, found again through a hash table of `u32`
+//! indices (hashbrown's `HashTable`, hashing the key bytes with foldhash), and the
+//! transitions in compressed rows: per state a range of choices, per choice an action id
+//! and a range of branches, per branch a target index and the id of its probability in a
+//! small table of distinct probabilities. `cycle_completed` states are the targets and
+//! get no choices here (the PRISM model's `reset` leaves them; it changes no
+//! reachability or `R=? [F ...]` value).
+//!
+//! # What is counted
+//! Counts follow Storm's for the PRISM model of the same cell:
+//! - `states`: reachable states;
+//! - `choices`: one per allowed action of each state, plus one for the `reset` of each
+//!   `cycle_completed` state and one self-loop Storm adds to each deadlock state;
+//! - `transitions` (MDP): one per (state, choice, successor), i.e. the non-zero entries
+//!   of Storm's MDP matrix, including the resets and deadlock self-loops;
+//! - `dtmc_transitions`: the same for the `dtmc` reading, where all the choices of a
+//!   state are merged into one row (distinct successors per state).
+//!
+//! # Values
+//! The analyses decompose the graph into strongly connected components (Tarjan) and
+//! solve them in reverse topological order, so every successor outside a component is
+//! final when the component is solved. Without interruptions every component is a
+//! single state and one pass gives the exact values. A component with cycles (an
+//! interrupted robot repaired and back where it was) is solved by Gauss-Seidel sweeps
+//! until the largest relative change is below 1e-12. States from which the target is
+//! not reached with probability 1 (under the best scheduler for `Rmin`, under the
+//! uniform one for the dtmc) get an infinite expected time, found by graph analysis
+//! first, as PRISM and Storm do.
+
+use crate::automaton::{Action, Automaton, Outcomes, State};
+use crate::sim::{PathRng, Scheduler};
+use hashbrown::HashTable;
+use std::hash::BuildHasher;
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug)]
+pub struct ExploreOptions {
+    /// Stop with [`ExploreError::TooManyStates`] beyond this many states.
+    pub max_states: usize,
+}
+
+impl Default for ExploreOptions {
+    fn default() -> Self {
+        ExploreOptions { max_states: 50_000_000 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum ExploreError {
+    /// More than `limit` reachable states.
+    TooManyStates { limit: usize },
+    /// Too many robots arrive at once in some state for exact branching.
+    TooManyBranches { arriving: usize },
+    /// More transitions than 32-bit indices can address.
+    TooLarge,
+}
+
+impl std::fmt::Display for ExploreError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExploreError::TooManyStates { limit } => {
+                write!(f, "more than {limit} reachable states")
+            }
+            ExploreError::TooManyBranches { arriving } => {
+                write!(f, "{arriving} robots may be interrupted in one step: too many branches")
+            }
+            ExploreError::TooLarge => write!(f, "more than 2^32 transitions"),
+        }
+    }
+}
+
+impl std::error::Error for ExploreError {}
+
+/// Sizes of the explored model (see the module documentation for what is counted).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ExploreStats {
+    pub states: u64,
+    pub choices: u64,
+    pub transitions: u64,
+    pub dtmc_transitions: u64,
+    pub deadlocks: u64,
+    pub collision_states: u64,
+    /// Wall time of the exploration.
+    pub seconds: f64,
+    /// Bytes held by the model's arrays and hash table.
+    pub bytes: u64,
+}
+
+/// The reachable state space of a cell as an MDP.
+pub struct StateSpace {
+    key_len: usize,
+    keys: Vec<u8>,
+    table: HashTable<u32>,
+    hasher: foldhash::fast::FixedState,
+    choice_start: Vec<u32>,
+    choice_action: Vec<u32>,
+    branch_start: Vec<u32>,
+    target: Vec<u32>,
+    prob_id: Vec<u32>,
+    probs: Vec<f64>,
+    /// Ticks of the `advance` of each state (0 if it has none).
+    advance_dt: Vec<u32>,
+    goal: Vec<u64>,
+    collision: Vec<u64>,
+    deadlocks: Vec<u32>,
+    tick_s: f64,
+    stats: ExploreStats,
+}
+
+fn bit(v: &[u64], i: usize) -> bool {
+    v[i / 64] >> (i % 64) & 1 == 1
+}
+
+fn set(v: &mut [u64], i: usize) {
+    v[i / 64] |= 1 << (i % 64);
+}
+
+/// Explore the reachable states of `aut` (index 0 is the initial state).
+pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, ExploreError> {
+    let start = Instant::now();
+    let key_len = aut.key_len();
+    let mut sp = StateSpace {
+        key_len,
+        keys: Vec::new(),
+        table: HashTable::new(),
+        hasher: foldhash::fast::FixedState::with_seed(0x243f_6a88_85a3_08d3),
+        choice_start: vec![0],
+        choice_action: Vec::new(),
+        branch_start: vec![0],
+        target: Vec::new(),
+        prob_id: Vec::new(),
+        probs: vec![1.0],
+        advance_dt: Vec::new(),
+        goal: Vec::new(),
+        collision: Vec::new(),
+        deadlocks: Vec::new(),
+        tick_s: aut.tick_s(),
+        stats: ExploreStats::default(),
+    };
+    let mut prob_index: hashbrown::HashMap<u64, u32, foldhash::fast::FixedState> =
+        hashbrown::HashMap::with_hasher(foldhash::fast::FixedState::with_seed(1));
+    prob_index.insert(1f64.to_bits(), 0);
+    let mut key = vec![0u8; key_len];
+    let mut state = aut.initial();
+    let mut succ = aut.initial();
+    let mut actions = Vec::new();
+    let mut outcomes = Outcomes::new();
+    let mut succ_ids: Vec<u32> = Vec::new();
+    let mut extra_choices = 0u64;
+    let mut dtmc_transitions = 0u64;
+    aut.pack(&state, &mut key);
+    sp.intern(&key, opts.max_states)?;
+    let mut i = 0usize;
+    while i < sp.n_states() {
+        aut.unpack(&sp.keys[i * key_len..(i + 1) * key_len], &mut state);
+        if sp.goal.len() * 64 <= i {
+            sp.goal.push(0);
+            sp.collision.push(0);
+        }
+        let mut dt = 0;
+        if aut.cycle_completed(&state) {
+            set(&mut sp.goal, i);
+            extra_choices += 1;
+            dtmc_transitions += 1;
+        } else {
+            if aut.collision(&state) {
+                set(&mut sp.collision, i);
+            }
+            aut.allowed(&state, &mut actions);
+            if actions.is_empty() {
+                sp.deadlocks.push(i as u32);
+                extra_choices += 1;
+                dtmc_transitions += 1;
+            }
+            succ_ids.clear();
+            for &a in &actions {
+                sp.choice_action.push(aut.action_id(a).unwrap_or(0));
+                if a == Action::Advance {
+                    dt = aut
+                        .advance_outcomes(&state, &mut outcomes)
+                        .map_err(|e| ExploreError::TooManyBranches { arriving: e.arriving })?;
+                    for (s, p) in outcomes.iter() {
+                        aut.pack(s, &mut key);
+                        let t = sp.intern(&key, opts.max_states)?;
+                        let next = prob_index.len() as u32;
+                        let pid = *prob_index.entry(p.to_bits()).or_insert(next);
+                        if pid == next {
+                            sp.probs.push(p);
+                        }
+                        sp.target.push(t);
+                        sp.prob_id.push(pid);
+                        succ_ids.push(t);
+                    }
+                } else {
+                    succ.clone_from(&state);
+                    aut.apply(&mut succ, a);
+                    aut.pack(&succ, &mut key);
+                    let t = sp.intern(&key, opts.max_states)?;
+                    sp.target.push(t);
+                    sp.prob_id.push(0);
+                    succ_ids.push(t);
+                }
+                let b = u32::try_from(sp.target.len()).map_err(|_| ExploreError::TooLarge)?;
+                sp.branch_start.push(b);
+            }
+            succ_ids.sort_unstable();
+            succ_ids.dedup();
+            dtmc_transitions += succ_ids.len() as u64;
+        }
+        sp.advance_dt.push(dt);
+        let c = u32::try_from(sp.choice_action.len()).map_err(|_| ExploreError::TooLarge)?;
+        sp.choice_start.push(c);
+        i += 1;
+    }
+    let n = sp.n_states();
+    sp.goal.resize(n.div_ceil(64), 0);
+    sp.collision.resize(n.div_ceil(64), 0);
+    for v in [
+        &mut sp.choice_start,
+        &mut sp.choice_action,
+        &mut sp.branch_start,
+        &mut sp.target,
+        &mut sp.prob_id,
+    ] {
+        v.shrink_to_fit();
+    }
+    sp.keys.shrink_to_fit();
+    sp.advance_dt.shrink_to_fit();
+    sp.stats = ExploreStats {
+        states: n as u64,
+        choices: sp.choice_action.len() as u64 + extra_choices,
+        transitions: sp.target.len() as u64 + extra_choices,
+        dtmc_transitions,
+        deadlocks: sp.deadlocks.len() as u64,
+        collision_states: sp.collision.iter().map(|w| w.count_ones() as u64).sum(),
+        seconds: start.elapsed().as_secs_f64(),
+        bytes: 0,
+    };
+    sp.stats.bytes = sp.bytes() as u64;
+    Ok(sp)
+}
+
+impl StateSpace {
+    fn hash(&self, key: &[u8]) -> u64 {
+        self.hasher.hash_one(key)
+    }
+
+    fn intern(&mut self, key: &[u8], max_states: usize) -> Result<u32, ExploreError> {
+        let len = self.key_len;
+        let h = self.hash(key);
+        let keys = &self.keys;
+        if let Some(&i) =
+            self.table.find(h, |&i| &keys[i as usize * len..(i as usize + 1) * len] == key)
+        {
+            return Ok(i);
+        }
+        let n = self.n_states();
+        if n >= max_states || n >= u32::MAX as usize {
+            return Err(ExploreError::TooManyStates { limit: max_states });
+        }
+        self.keys.extend_from_slice(key);
+        let (keys, hasher) = (&self.keys, &self.hasher);
+        self.table.insert_unique(h, n as u32, |&i| {
+            hasher.hash_one(&keys[i as usize * len..(i as usize + 1) * len])
+        });
+        Ok(n as u32)
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.keys.len() / self.key_len
+    }
+
+    pub fn stats(&self) -> &ExploreStats {
+        &self.stats
+    }
+
+    /// Bytes held by the arrays and the hash table.
+    pub fn bytes(&self) -> usize {
+        let v4 = self.choice_start.capacity()
+            + self.choice_action.capacity()
+            + self.branch_start.capacity()
+            + self.target.capacity()
+            + self.prob_id.capacity()
+            + self.advance_dt.capacity()
+            + self.deadlocks.capacity();
+        self.keys.capacity()
+            + 4 * v4
+            + 8 * (self.probs.capacity() + self.goal.capacity() + self.collision.capacity())
+            + self.table.allocation_size()
+    }
+
+    /// The state with index `i`.
+    pub fn state(&self, aut: &Automaton, i: usize) -> Option<State> {
+        let key = self.keys.get(i * self.key_len..(i + 1) * self.key_len)?;
+        let mut s = aut.initial();
+        aut.unpack(key, &mut s);
+        Some(s)
+    }
+
+    /// The index of a state, if it is reachable.
+    pub fn index_of(&self, aut: &Automaton, s: &State) -> Option<usize> {
+        let key = aut.key(s);
+        let len = self.key_len;
+        self.table
+            .find(self.hash(&key), |&i| {
+                self.keys[i as usize * len..(i as usize + 1) * len] == key[..]
+            })
+            .map(|&i| i as usize)
+    }
+
+    /// Indices of the deadlock states.
+    pub fn deadlocks(&self) -> &[u32] {
+        &self.deadlocks
+    }
+
+    pub fn is_goal(&self, i: usize) -> bool {
+        bit(&self.goal, i)
+    }
+
+    pub fn is_collision(&self, i: usize) -> bool {
+        bit(&self.collision, i)
+    }
+
+    fn choices(&self, s: usize) -> std::ops::Range<usize> {
+        self.choice_start[s] as usize..self.choice_start[s + 1] as usize
+    }
+
+    fn branches(&self, c: usize) -> std::ops::Range<usize> {
+        self.branch_start[c] as usize..self.branch_start[c + 1] as usize
+    }
+
+    /// All successors of state `s` (over all choices), as one slice.
+    fn successors(&self, s: usize) -> &[u32] {
+        let c = self.choices(s);
+        &self.target[self.branch_start[c.start] as usize..self.branch_start[c.end] as usize]
+    }
+
+    fn reward(&self, s: usize, c: usize) -> f64 {
+        if self.choice_action[c] == 0 { self.advance_dt[s] as f64 } else { 0.0 }
+    }
+
+    /// Strongly connected components in reverse topological order (a component comes
+    /// after every component it can reach), as the states of each component in
+    /// `order` with `bounds` delimiting them.
+    fn sccs(&self) -> Sccs {
+        let n = self.n_states();
+        const UNSEEN: u32 = u32::MAX;
+        let mut index = vec![UNSEEN; n];
+        let mut low = vec![0u32; n];
+        let mut on_stack = vec![0u64; n.div_ceil(64)];
+        let mut stack: Vec<u32> = Vec::new();
+        let mut call: Vec<(u32, u32)> = Vec::new();
+        let mut order = Vec::with_capacity(n);
+        let mut bounds = vec![0u32];
+        let mut counter = 0u32;
+        let edge_range = |v: usize| {
+            let c = self.choices(v);
+            (self.branch_start[c.start], self.branch_start[c.end])
+        };
+        for root in 0..n {
+            if index[root] != UNSEEN {
+                continue;
+            }
+            index[root] = counter;
+            low[root] = counter;
+            counter += 1;
+            stack.push(root as u32);
+            set(&mut on_stack, root);
+            call.push((root as u32, edge_range(root).0));
+            while let Some(&mut (v, ref mut pos)) = call.last_mut() {
+                let v = v as usize;
+                let end = edge_range(v).1;
+                if *pos < end {
+                    let w = self.target[*pos as usize] as usize;
+                    *pos += 1;
+                    if index[w] == UNSEEN {
+                        index[w] = counter;
+                        low[w] = counter;
+                        counter += 1;
+                        stack.push(w as u32);
+                        set(&mut on_stack, w);
+                        call.push((w as u32, edge_range(w).0));
+                    } else if bit(&on_stack, w) {
+                        low[v] = low[v].min(index[w]);
+                    }
+                } else {
+                    call.pop();
+                    if low[v] == index[v] {
+                        while let Some(w) = stack.pop() {
+                            on_stack[w as usize / 64] &= !(1 << (w % 64));
+                            order.push(w);
+                            if w as usize == v {
+                                break;
+                            }
+                        }
+                        bounds.push(order.len() as u32);
+                    }
+                    if let Some(&(p, _)) = call.last() {
+                        low[p as usize] = low[p as usize].min(low[v]);
+                    }
+                }
+            }
+        }
+        let cyclic = bounds.windows(2).any(|w| {
+            w[1] - w[0] > 1 || {
+                let s = order[w[0] as usize] as usize;
+                self.successors(s).contains(&(s as u32))
+            }
+        });
+        Sccs { order, bounds, cyclic }
+    }
+
+    /// For each state: can it reach a state of `target` at all?
+    fn can_reach(&self, sccs: &Sccs, target: &[u64]) -> Vec<u64> {
+        let n = self.n_states();
+        let mut reach = vec![0u64; n.div_ceil(64)];
+        for w in sccs.bounds.windows(2) {
+            let comp = &sccs.order[w[0] as usize..w[1] as usize];
+            let yes = comp.iter().any(|&s| {
+                bit(target, s as usize)
+                    || self.successors(s as usize).iter().any(|&t| bit(&reach, t as usize))
+            });
+            if yes {
+                for &s in comp {
+                    set(&mut reach, s as usize);
+                }
+            }
+        }
+        reach
+    }
+
+    /// DTMC (uniform choices): states that reach the goal with probability 1.
+    fn prob1_uniform(&self, sccs: &Sccs) -> Vec<u64> {
+        let n = self.n_states();
+        let mut good = vec![0u64; n.div_ceil(64)];
+        let reach = self.can_reach(sccs, &self.goal);
+        let mut comp_of = vec![0u32; n];
+        for (c, w) in sccs.bounds.windows(2).enumerate() {
+            for &s in &sccs.order[w[0] as usize..w[1] as usize] {
+                comp_of[s as usize] = c as u32;
+            }
+        }
+        for (ci, w) in sccs.bounds.windows(2).enumerate() {
+            let comp = &sccs.order[w[0] as usize..w[1] as usize];
+            let first = comp[0] as usize;
+            // Edges inside the component lead to states of the same verdict; edges out
+            // lead to states already decided.
+            let ok = bit(&reach, first)
+                && comp.iter().all(|&s| {
+                    bit(&self.goal, s as usize)
+                        || self.successors(s as usize).iter().all(|&t| {
+                            bit(&good, t as usize)
+                                || comp_of[t as usize] == ci as u32 && bit(&reach, t as usize)
+                        })
+                });
+            if ok {
+                for &s in comp {
+                    set(&mut good, s as usize);
+                }
+            }
+        }
+        good
+    }
+
+    /// MDP: states from which some scheduler reaches the goal with probability 1
+    /// (the standard greatest/least fixed point, over predecessor lists).
+    #[allow(clippy::needless_range_loop)] // indices into several parallel arrays
+    fn prob1_exists(&self) -> Vec<u64> {
+        let n = self.n_states();
+        let nc = self.choice_action.len();
+        // Predecessors: for each target, the choices with a branch to it.
+        let mut pred_start = vec![0u32; n + 1];
+        for &t in &self.target {
+            pred_start[t as usize + 1] += 1;
+        }
+        for i in 0..n {
+            pred_start[i + 1] += pred_start[i];
+        }
+        let mut fill = pred_start.clone();
+        let mut pred = vec![0u32; self.target.len()];
+        for c in 0..nc {
+            for b in self.branches(c) {
+                let t = self.target[b] as usize;
+                pred[fill[t] as usize] = c as u32;
+                fill[t] += 1;
+            }
+        }
+        drop(fill);
+        let mut choice_state = vec![0u32; nc];
+        for s in 0..n {
+            for c in self.choices(s) {
+                choice_state[c] = s as u32;
+            }
+        }
+        let words = n.div_ceil(64);
+        let mut u = vec![!0u64; words];
+        let mut valid = vec![0u64; nc.div_ceil(64)];
+        let mut work = Vec::new();
+        loop {
+            valid.iter_mut().for_each(|w| *w = 0);
+            for c in 0..nc {
+                if bit(&u, choice_state[c] as usize)
+                    && self.branches(c).all(|b| bit(&u, self.target[b] as usize))
+                {
+                    set(&mut valid, c);
+                }
+            }
+            let mut r = vec![0u64; words];
+            work.clear();
+            for s in 0..n {
+                if bit(&self.goal, s) {
+                    set(&mut r, s);
+                    work.push(s as u32);
+                }
+            }
+            while let Some(t) = work.pop() {
+                for &c in
+                    &pred[pred_start[t as usize] as usize..pred_start[t as usize + 1] as usize]
+                {
+                    let s = choice_state[c as usize] as usize;
+                    if !bit(&r, s) && bit(&valid, c as usize) {
+                        set(&mut r, s);
+                        work.push(s as u32);
+                    }
+                }
+            }
+            // Mask the padding bits of the last word before comparing.
+            if n % 64 != 0 {
+                u[words - 1] &= (1u64 << (n % 64)) - 1;
+            }
+            if r == u {
+                return u;
+            }
+            u = r;
+        }
+    }
+
+    #[allow(clippy::needless_range_loop)] // indices into several parallel arrays
+    fn solve(&self, kind: Kind) -> Solution {
+        let n = self.n_states();
+        let sccs = self.sccs();
+        let mut v = vec![0.0; n];
+        // Fixed states: not part of the iteration.
+        let mut fixed = vec![0u64; n.div_ceil(64)];
+        match kind {
+            Kind::MinTime | Kind::RandomTime => {
+                for s in 0..n {
+                    if bit(&self.goal, s) {
+                        set(&mut fixed, s);
+                    }
+                }
+                if sccs.cyclic {
+                    let good = if kind == Kind::MinTime {
+                        self.prob1_exists()
+                    } else {
+                        self.prob1_uniform(&sccs)
+                    };
+                    for s in 0..n {
+                        if !bit(&good, s) {
+                            v[s] = f64::INFINITY;
+                            set(&mut fixed, s);
+                        }
+                    }
+                }
+            }
+            Kind::MaxCollision => {
+                let reach = self.can_reach(&sccs, &self.collision);
+                for s in 0..n {
+                    if bit(&self.collision, s) {
+                        v[s] = 1.0;
+                        set(&mut fixed, s);
+                    } else if !bit(&reach, s) {
+                        set(&mut fixed, s);
+                    }
+                }
+            }
+        }
+        let mut converged = true;
+        let mut sweeps = 0u64;
+        for w in sccs.bounds.windows(2) {
+            let comp = &sccs.order[w[0] as usize..w[1] as usize];
+            let single = comp.len() == 1 && !self.successors(comp[0] as usize).contains(&comp[0]);
+            let mut rounds = 0u64;
+            loop {
+                let mut change = 0f64;
+                for &s in comp {
+                    let s = s as usize;
+                    if bit(&fixed, s) {
+                        continue;
+                    }
+                    let new = self.update(kind, s, &v);
+                    let old = v[s];
+                    if new != old {
+                        let d = (new - old).abs() / new.abs().max(old.abs());
+                        change = if d.is_nan() { f64::INFINITY } else { change.max(d) };
+                    }
+                    v[s] = new;
+                }
+                rounds += 1;
+                if single || change < 1e-12 {
+                    break;
+                }
+                if rounds >= MAX_SWEEPS {
+                    converged = false;
+                    break;
+                }
+            }
+            sweeps += rounds;
+        }
+        Solution { values: v, converged, sweeps, tick_s: self.tick_s }
+    }
+
+    #[inline]
+    fn update(&self, kind: Kind, s: usize, v: &[f64]) -> f64 {
+        let choices = self.choices(s);
+        if choices.is_empty() {
+            // A deadlock: the goal is never reached, a collision neither.
+            return if kind == Kind::MaxCollision { 0.0 } else { f64::INFINITY };
+        }
+        let k = choices.len() as f64;
+        let mut acc = match kind {
+            Kind::MinTime => f64::INFINITY,
+            Kind::RandomTime | Kind::MaxCollision => 0.0,
+        };
+        for c in choices {
+            let mut x = self.reward(s, c);
+            if kind == Kind::MaxCollision {
+                x = 0.0;
+            }
+            for b in self.branches(c) {
+                let p = self.probs[self.prob_id[b] as usize];
+                x += p * v[self.target[b] as usize];
+            }
+            acc = match kind {
+                Kind::MinTime => acc.min(x),
+                Kind::RandomTime => acc + x / k,
+                Kind::MaxCollision => acc.max(x),
+            };
+        }
+        acc
+    }
+
+    /// `Rmin=? [F cycle_completed]` with the time reward: the least expected cycle time
+    /// over all schedulers, per state, in ticks.
+    pub fn min_expected_time(&self) -> Solution {
+        self.solve(Kind::MinTime)
+    }
+
+    /// The expected cycle time under the uniform random scheduler (the `dtmc`).
+    pub fn random_expected_time(&self) -> Solution {
+        self.solve(Kind::RandomTime)
+    }
+
+    /// `Pmax=? [F "collision"]` within one cycle (`cycle_completed` absorbing). When it
+    /// is 0, as the shield guarantees, it equals the value on the PRISM model with its
+    /// `reset`; otherwise it is a lower bound of that value (a scheduler may retry in
+    /// later cycles).
+    pub fn max_collision_probability(&self) -> Solution {
+        self.solve(Kind::MaxCollision)
+    }
+
+    /// For each state, the id of an action attaining `values` for `Rmin` (the best
+    /// action), `None` for goal and deadlock states.
+    pub fn min_policy(&self, values: &Solution) -> Vec<Option<u32>> {
+        (0..self.n_states())
+            .map(|s| {
+                let mut best: Option<(f64, u32)> = None;
+                for c in self.choices(s) {
+                    let x = self.reward(s, c)
+                        + self
+                            .branches(c)
+                            .map(|b| {
+                                self.probs[self.prob_id[b] as usize]
+                                    * values.values[self.target[b] as usize]
+                            })
+                            .sum::<f64>();
+                    if best.is_none_or(|(y, _)| x < y) {
+                        best = Some((x, self.choice_action[c]));
+                    }
+                }
+                best.map(|(_, a)| a)
+            })
+            .collect()
+    }
+}
+
+const MAX_SWEEPS: u64 = 10_000_000;
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Kind {
+    MinTime,
+    RandomTime,
+    MaxCollision,
+}
+
+struct Sccs {
+    order: Vec<u32>,
+    bounds: Vec<u32>,
+    cyclic: bool,
+}
+
+/// Values per state of an analysis (expected ticks, or a probability).
+#[derive(Clone, Debug)]
+pub struct Solution {
+    pub values: Vec<f64>,
+    /// False if some component did not converge within the sweep limit.
+    pub converged: bool,
+    /// Gauss-Seidel sweeps over all components (one per acyclic state).
+    pub sweeps: u64,
+    tick_s: f64,
+}
+
+impl Solution {
+    /// The value in the initial state.
+    pub fn initial(&self) -> f64 {
+        self.values.first().copied().unwrap_or(0.0)
+    }
+
+    /// The value in the initial state, ticks converted to seconds.
+    pub fn initial_seconds(&self) -> f64 {
+        self.initial() * self.tick_s
+    }
+}
+
+/// The optimal (time-minimising) scheduler read off an explored state space.
+pub struct Optimal<'a> {
+    aut: &'a Automaton,
+    space: &'a StateSpace,
+    policy: Vec<Option<u32>>,
+}
+
+impl<'a> Optimal<'a> {
+    pub fn new(aut: &'a Automaton, space: &'a StateSpace) -> Optimal<'a> {
+        let v = space.min_expected_time();
+        Optimal { aut, space, policy: space.min_policy(&v) }
+    }
+}
+
+impl Scheduler for Optimal<'_> {
+    fn choose(&mut self, state: &State, allowed: &[Action], _: &mut PathRng) -> usize {
+        let best = self.space.index_of(self.aut, state).and_then(|i| self.policy[i]);
+        best.and_then(|id| allowed.iter().position(|&a| self.aut.action_id(a) == Some(id)))
+            .unwrap_or(0)
+    }
+}
+
+impl Clone for Optimal<'_> {
+    fn clone(&self) -> Self {
+        Optimal { aut: self.aut, space: self.space, policy: self.policy.clone() }
+    }
+}
