@@ -7,7 +7,9 @@
 pub mod automaton;
 pub mod explore;
 pub mod monitor;
+pub mod props;
 pub mod sim;
+pub mod smc;
 pub mod spec;
 
 pub use automaton::{Action, Automaton, Outcomes, Phase, RobotState, State};
