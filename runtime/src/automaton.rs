@@ -372,6 +372,10 @@ pub struct Automaton {
     /// `after` masks, `words` per task.
     after: Vec<u64>,
     has_after: Vec<bool>,
+    /// Tasks with dependencies.
+    with_after: Vec<u32>,
+    /// Per robot, its reach set as a mask of the first 64 tasks.
+    reach_word: Vec<u64>,
     /// All tasks, as a done mask.
     all_done: Vec<u64>,
     /// Local location of task t for robot r at `r * n_tasks + t` (`u16::MAX` if none).
@@ -465,6 +469,12 @@ impl Automaton {
             words,
             robots,
             after,
+            with_after: (0..n_tasks as u32).filter(|&t| has_after[t as usize]).collect(),
+            reach_word: spec
+                .robots
+                .iter()
+                .map(|r| r.reach.iter().filter(|&&t| t < 64).fold(0u64, |m, &t| m | 1 << t))
+                .collect(),
             has_after,
             all_done,
             local,
@@ -562,15 +572,61 @@ impl Automaton {
         })
     }
 
+    /// With one word of tasks: the tasks not done, not the target of a robot, and with
+    /// every dependency done.
+    #[inline]
+    fn open_tasks_word(&self, s: &State) -> u64 {
+        let done = s.done[0];
+        let mut targeted = 0u64;
+        for (o, os) in s.robots.iter().enumerate() {
+            if let (Phase::Moving | Phase::Working, Some(l)) = (os.phase, os.tgt) {
+                let t = self.robots[o].task_of[l as usize];
+                if t != NONE {
+                    targeted |= 1 << t;
+                }
+            }
+        }
+        let mut open = self.all_done[0] & !done & !targeted;
+        for &t in &self.with_after {
+            if open >> t & 1 == 1 && self.after[t as usize] & !done != 0 {
+                open &= !(1 << t);
+            }
+        }
+        open
+    }
+
     /// Call `f` on every action the shield allows in `s`, in a fixed order (per robot:
     /// assigns by local location, then home or recover; `Advance` last). Stops early
     /// when `f` returns false.
     #[inline]
     pub fn for_each_allowed(&self, s: &State, mut f: impl FnMut(Action) -> bool) {
         let mut any_busy = false;
+        // With at most 64 tasks the assignable tasks are one word, computed once.
+        let mut open: Option<u64> = None;
         for (r, rs) in s.robots.iter().enumerate() {
             let tab = &self.robots[r];
             match rs.phase {
+                Phase::Idle if self.words == 1 => {
+                    let open = *open.get_or_insert_with(|| self.open_tasks_word(s));
+                    let mut m = self.reach_word[r] & open;
+                    while m != 0 {
+                        let t = m.trailing_zeros();
+                        m &= m - 1;
+                        let k = self.local[r * self.n_tasks() + t as usize];
+                        if self.conflicts_with_others(s, r, self.mid(r, rs.loc, k)) {
+                            continue;
+                        }
+                        if !f(Action::Assign { robot: r as u32, task: t }) {
+                            return;
+                        }
+                    }
+                    if rs.loc != HOME
+                        && !self.conflicts_with_others(s, r, self.mid(r, rs.loc, HOME))
+                        && !f(Action::Home { robot: r as u32 })
+                    {
+                        return;
+                    }
+                }
                 Phase::Idle => {
                     for k in 1..tab.locs {
                         let t = tab.task_of[k];

@@ -108,6 +108,15 @@ pub struct StateSpace {
     deadlocks: Vec<u32>,
     tick_s: f64,
     stats: ExploreStats,
+    sccs: std::sync::OnceLock<Sccs>,
+}
+
+/// A key of at most 8 bytes as a word.
+#[inline]
+fn word(key: &[u8]) -> u64 {
+    let mut b = [0u8; 8];
+    b[..key.len()].copy_from_slice(key);
+    u64::from_le_bytes(b)
 }
 
 fn bit(v: &[u64], i: usize) -> bool {
@@ -139,6 +148,7 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
         deadlocks: Vec::new(),
         tick_s: aut.tick_s(),
         stats: ExploreStats::default(),
+        sccs: std::sync::OnceLock::new(),
     };
     let mut prob_index: hashbrown::HashMap<u64, u32, foldhash::fast::FixedState> =
         hashbrown::HashMap::with_hasher(foldhash::fast::FixedState::with_seed(1));
@@ -252,9 +262,14 @@ impl StateSpace {
         let len = self.key_len;
         let h = self.hash(key);
         let keys = &self.keys;
-        if let Some(&i) =
+        let found = if len <= 8 {
+            // Short keys (the common case) compare as one word, not through memcmp.
+            let k = word(key);
+            self.table.find(h, |&i| word(&keys[i as usize * len..(i as usize + 1) * len]) == k)
+        } else {
             self.table.find(h, |&i| &keys[i as usize * len..(i as usize + 1) * len] == key)
-        {
+        };
+        if let Some(&i) = found {
             return Ok(i);
         }
         let n = self.n_states();
@@ -541,7 +556,7 @@ impl StateSpace {
     #[allow(clippy::needless_range_loop)] // indices into several parallel arrays
     fn solve(&self, kind: Kind) -> Solution {
         let n = self.n_states();
-        let sccs = self.sccs();
+        let sccs = self.sccs.get_or_init(|| self.sccs());
         let mut v = vec![0.0; n];
         // Fixed states: not part of the iteration.
         let mut fixed = vec![0u64; n.div_ceil(64)];
@@ -556,7 +571,7 @@ impl StateSpace {
                     let good = if kind == Kind::MinTime {
                         self.prob1_exists()
                     } else {
-                        self.prob1_uniform(&sccs)
+                        self.prob1_uniform(sccs)
                     };
                     for s in 0..n {
                         if !bit(&good, s) {
@@ -567,7 +582,7 @@ impl StateSpace {
                 }
             }
             Kind::MaxCollision => {
-                let reach = self.can_reach(&sccs, &self.collision);
+                let reach = self.can_reach(sccs, &self.collision);
                 for s in 0..n {
                     if bit(&self.collision, s) {
                         v[s] = 1.0;

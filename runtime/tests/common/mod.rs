@@ -144,7 +144,7 @@ pub fn seed_like(p: f64) -> CellSpec {
 
 /// Two robots, eight tasks, with interruptions: the exploration benchmark.
 pub fn two_by_eight(p: f64) -> CellSpec {
-    let reach: [&[usize]; 2] = [&[0, 1, 2, 3, 4, 5], &[2, 3, 4, 5, 6, 7]];
+    let reach: [&[usize]; 2] = [&[0, 1, 2, 3, 4, 5, 6, 7], &[0, 1, 2, 3, 4, 5, 6, 7]];
     let pos = [3i64, 9, 14, 20, 25, 31, 36, 42];
     let homes = [0i64, 45];
     let robots = (0..2)
@@ -178,8 +178,8 @@ pub fn two_by_eight(p: f64) -> CellSpec {
     for (ta, tb) in [(2usize, 3usize), (4, 5), (3, 4)] {
         let la = reach[0].iter().position(|&x| x == ta).unwrap() + 1;
         let lb = reach[1].iter().position(|&x| x == tb).unwrap() + 1;
-        for f in 0..7 {
-            for g in 0..7 {
+        for f in 0..9 {
+            for g in 0..9 {
                 conflicts.push((
                     Motion { robot: 0, from: f, to: la as LocalLoc },
                     Motion { robot: 1, from: g, to: lb as LocalLoc },
