@@ -448,8 +448,6 @@ pub struct JsonDiagnostic {
     pub code: String,
     pub severity: Severity,
     pub message: String,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub help: Option<String>,
     pub file: String,
     pub line: usize,
     pub column: usize,
@@ -482,7 +480,6 @@ pub fn to_json(sources: &Sources, d: &Diagnostic) -> JsonDiagnostic {
         code: d.code.as_str(),
         severity: d.severity(),
         message: d.message.clone(),
-        help: d.help.clone(),
         file,
         line,
         column,
@@ -495,7 +492,7 @@ pub fn did_you_mean<'a>(
     name: &str,
     candidates: impl IntoIterator<Item = &'a str>,
 ) -> Option<&'a str> {
-    let limit = (name.chars().count() / 3).max(1);
+    let limit = name.chars().count().div_ceil(3).max(1);
     candidates
         .into_iter()
         .filter(|c| *c != name)

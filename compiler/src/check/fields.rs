@@ -159,7 +159,12 @@ pub fn eval_value<'a>(
     ty: Ty,
     diags: &mut Vec<Diagnostic>,
 ) -> Option<Val<'a>> {
-    let what = format!("`{name}`");
+    // A field name is quoted as code; a description ("the move time") is not.
+    let what = if name.contains(' ') {
+        name.to_string()
+    } else {
+        format!("`{name}`")
+    };
     match ty {
         Ty::Duration(positive) => {
             let x = units::quantity(v, Dim::Duration, diags)?;

@@ -174,12 +174,17 @@ impl Loader<'_> {
         if let Some(id) = self.sources.find(&origin) {
             return Some(id);
         }
+        // Shown as the importing file is shown, not as an absolute path, so that
+        // diagnostics read the same on every machine.
+        let shown = std::path::Path::new(self.sources.name(from))
+            .parent()
+            .map_or_else(|| rel.clone(), |p| p.join(&rel));
         match std::fs::read_to_string(&canonical) {
-            Ok(text) => Some(self.sources.add(path.display().to_string(), text, origin)),
+            Ok(text) => Some(self.sources.add(shown.display().to_string(), text, origin)),
             Err(e) => {
                 self.diags.push(
                     Diagnostic::new(Code::E0401, format!("cannot import `{}`", rel.display()))
-                        .primary(span, format!("{}: {}", path.display(), describe_io(&e)))
+                        .primary(span, format!("{}: {}", shown.display(), describe_io(&e)))
                         .help("imports are resolved relative to the folder of the importing file; `import std.robots;` needs no file"),
                 );
                 None

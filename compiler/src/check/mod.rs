@@ -66,6 +66,8 @@ pub fn check_text(sources: &mut Sources, name: &str, text: &str) -> Checked {
 struct KindInfo<'a> {
     decl: &'a ast::KindDecl,
     fields: FieldMap<'a>,
+    /// Declared again (reported): robots of this kind may have meant the other one.
+    ambiguous: bool,
 }
 
 /// The kinds of every library file loaded (each checked once, where it is declared).
@@ -90,11 +92,16 @@ fn push_kind<'a>(out: &mut Vec<KindInfo<'a>>, k: &'a ast::KindDecl, diags: &mut 
         fields::ROBOT,
         diags,
     );
-    if let Some(prev) = out.iter().find(|p| p.decl.name.name == k.name.name) {
+    if let Some(prev) = out.iter_mut().find(|p| p.decl.name.name == k.name.name) {
         diags.push(duplicate("kind", &k.name, prev.decl.name.span));
+        prev.ambiguous = true;
         return;
     }
-    out.push(KindInfo { decl: k, fields });
+    out.push(KindInfo {
+        decl: k,
+        fields,
+        ambiguous: false,
+    });
 }
 
 fn duplicate(sort: &str, name: &Ident, first: Span) -> Diagnostic {
@@ -213,7 +220,6 @@ impl<'a, 's> Checker<'a, 's> {
                         props.push(p);
                     }
                 }
-                Item::Error => {}
             }
         }
 
@@ -324,13 +330,23 @@ impl<'a, 's> Checker<'a, 's> {
         // Robots: merge kinds, evaluate, resolve reach.
         let mut model_robots: Vec<Robot> = Vec::new();
         let mut robot_default_duration: Vec<(Option<u32>, bool)> = Vec::new();
+        // Robots whose kind is unknown or that have an invalid field (both reported):
+        // what is missing may have come from there, so no follow-up diagnostic about
+        // their reach, move times or durations may blame them for it.
+        let mut kind_unknown: Vec<bool> = Vec::new();
         for r in &robots {
             let what = format!("robot `{}`", r.name.name);
             let own = fields::eval(&r.fields, &what, fields::ROBOT, self.diags);
             let mut merged: FieldMap<'a> = BTreeMap::new();
+            kind_unknown.push(false);
             if let Some(k) = &r.kind {
                 match self.kinds.iter().find(|x| x.decl.name.name == k.name) {
-                    Some(info) => merged = info.fields.clone(),
+                    Some(info) => {
+                        merged = info.fields.clone();
+                        if info.ambiguous {
+                            *kind_unknown.last_mut().expect("pushed above") = true;
+                        }
+                    }
                     None => {
                         let names: Vec<&str> = self
                             .kinds
@@ -348,11 +364,15 @@ impl<'a, 's> Checker<'a, 's> {
                             );
                         }
                         self.diags.push(d);
+                        *kind_unknown.last_mut().expect("pushed above") = true;
                     }
                 }
             }
             for (k, v) in own {
                 merged.insert(k, v);
+            }
+            if merged.values().any(|f| f.val.is_none()) {
+                *kind_unknown.last_mut().expect("pushed above") = true;
             }
             let num = |n: &str| merged.get(n).and_then(FieldVal::num);
             let vec3 = |n: &str| merged.get(n).and_then(FieldVal::vec3);
@@ -400,7 +420,7 @@ impl<'a, 's> Checker<'a, 's> {
                 .and_then(|f| f.num().map(|x| (x, f.span)))
                 .map(|(x, s)| self.ticks(x, s, "repair time"))
                 .unwrap_or(0);
-            if reach_list.is_empty() {
+            if reach_list.is_empty() && !kind_unknown[kind_unknown.len() - 1] {
                 let why = match reach_source {
                     ReachSource::Explicit(_) => "its `reach` set is empty".to_string(),
                     ReachSource::Radius => "no task lies within its `reach_radius` of its `base`".to_string(),
@@ -441,7 +461,7 @@ impl<'a, 's> Checker<'a, 's> {
             let reached_by: Vec<RobotId> = (0..model_robots.len())
                 .filter(|&r| model_robots[r].reaches(i))
                 .collect();
-            if reached_by.is_empty() && !model_robots.is_empty() {
+            if reached_by.is_empty() && !model_robots.is_empty() && !kind_unknown.contains(&true) {
                 self.diags.push(
                     Diagnostic::new(
                         Code::E0301,
@@ -461,7 +481,9 @@ impl<'a, 's> Checker<'a, 's> {
                     (None, (Some(d), _)) => Some(d),
                     (None, (None, true)) => Some(0),
                     (None, (None, false)) => {
-                        missing.push(model_robots[r].name.clone());
+                        if !kind_unknown[r] {
+                            missing.push(model_robots[r].name.clone());
+                        }
                         Some(0)
                     }
                 };
@@ -492,10 +514,10 @@ impl<'a, 's> Checker<'a, 's> {
             });
         }
         if model_robots.is_empty() || model_tasks.is_empty() {
-            let what = if model_robots.is_empty() {
-                "no robots"
-            } else {
-                "no tasks"
+            let what = match (model_robots.is_empty(), model_tasks.is_empty()) {
+                (true, true) => "no robots and no tasks",
+                (true, false) => "no robots",
+                _ => "no tasks",
             };
             self.diags.push(
                 Diagnostic::new(
@@ -519,7 +541,12 @@ impl<'a, 's> Checker<'a, 's> {
             let from =
                 self.resolve_loc(&m.from, r, &model_robots, &task_index, &task_names, "move");
             let to = self.resolve_loc(&m.to, r, &model_robots, &task_index, &task_names, "move");
-            let secs = fields::eval_value(&m.value, "move", fields::Ty::Duration(true), self.diags);
+            let secs = fields::eval_value(
+                &m.value,
+                "the move time",
+                fields::Ty::Duration(true),
+                self.diags,
+            );
             let (Some(from), Some(to), Some(fields::Val::Num(secs))) = (from, to, secs) else {
                 continue;
             };
@@ -565,7 +592,13 @@ impl<'a, 's> Checker<'a, 's> {
                 });
             }
         }
-        self.move_times(&model_robots, &model_moves, &robots, &task_names);
+        self.move_times(
+            &model_robots,
+            &model_moves,
+            &robots,
+            &task_names,
+            &kind_unknown,
+        );
 
         // Conflicts.
         let mut model_conflicts = Vec::new();
@@ -815,6 +848,14 @@ impl<'a, 's> Checker<'a, 's> {
             // Edge spans: the dependency entry in the `after` set of each later task.
             let mut d = Diagnostic::new(Code::E0303, format!("dependency cycle: {text}"))
                 .help("none of these tasks can ever start; remove one of the dependencies");
+            // The primary label goes to the dependency written first in the file.
+            let first = (0..cycle.len())
+                .filter_map(|k| {
+                    g.find_edge(cycle[k], cycle[(k + 1) % cycle.len()])
+                        .map(|e| (g[e].start, k))
+                })
+                .min()
+                .map_or(0, |(_, k)| k);
             for (k, &node) in cycle.iter().enumerate() {
                 let next = cycle[(k + 1) % cycle.len()];
                 let e = g.find_edge(node, next).map(|e| g[e]);
@@ -823,7 +864,7 @@ impl<'a, 's> Checker<'a, 's> {
                     tasks[g[next]].name.name, tasks[g[node]].name.name
                 );
                 if let Some(span) = e {
-                    d = if k == 0 {
+                    d = if k == first {
                         d.primary(span, msg)
                     } else {
                         d.secondary(span, msg)
@@ -872,9 +913,10 @@ impl<'a, 's> Checker<'a, 's> {
         moves: &[DeclaredMove],
         decls: &[&ast::RobotDecl],
         task_names: &[&str],
+        kind_unknown: &[bool],
     ) {
         for (ri, r) in robots.iter().enumerate() {
-            if r.uses_geometry || r.move_time_ticks.is_some() {
+            if r.uses_geometry || r.move_time_ticks.is_some() || kind_unknown[ri] {
                 continue;
             }
             let locs: Vec<Loc> = r.locations().collect();
@@ -916,7 +958,7 @@ impl<'a, 's> Checker<'a, 's> {
                     if names.len() == 1 {
                         format!("task `{}`", names[0])
                     } else {
-                        format!("tasks {}", names.join(", "))
+                        format!("tasks `{}`", names.join("`, `"))
                     },
                     loc_text(a, task_names),
                     loc_text(b, task_names)

@@ -54,8 +54,6 @@ pub enum Item {
     Conflict(ConflictDecl),
     Move(MoveDecl),
     Property(PropertyDecl),
-    /// What the parser skipped after a syntax error (already reported).
-    Error,
 }
 
 #[derive(Clone, Debug, PartialEq)]
