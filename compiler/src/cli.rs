@@ -72,6 +72,45 @@ enum Command {
         #[arg(short, long, default_value = "cell.svg")]
         output: PathBuf,
     },
+    /// Lower the cell to PRISM source (model and properties) for PRISM or Storm
+    Prism {
+        /// The cell file
+        file: PathBuf,
+        /// Write the model here instead of stdout
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Write the properties file here
+        #[arg(long)]
+        props: Option<PathBuf>,
+        /// mdp: the scheduler's choices stay open; dtmc: resolved uniformly (the random policy)
+        #[arg(long, value_enum, default_value_t = PrismModel::Mdp)]
+        model: PrismModel,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+    },
+    /// Exact analysis by explicit state-space exploration (for small cells): states,
+    /// transitions, deadlocks, optimal and random expected cycle time, collision probability
+    Explore {
+        /// The cell file
+        file: PathBuf,
+        /// Stop with a clear message beyond this many states (bounds the memory used:
+        /// roughly 100 bytes a state)
+        #[arg(long, default_value_t = 20_000_000)]
+        max_states: usize,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+        /// Print the results as JSON on stdout
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum PrismModel {
+    Mdp,
+    Dtmc,
 }
 
 /// Run the command line on `args` (including the program name).
@@ -113,6 +152,27 @@ where
         ),
         Command::Show { file, json } => cmd_show(&file, json, stdout, stderr),
         Command::Plot { file, output } => cmd_plot(&file, &output, stdout, stderr),
+        Command::Explore {
+            file,
+            max_states,
+            interrupt,
+            json,
+        } => cmd_explore(&file, max_states, interrupt, json, stdout, stderr),
+        Command::Prism {
+            file,
+            output,
+            props,
+            model,
+            interrupt,
+        } => cmd_prism(
+            &file,
+            output.as_deref(),
+            props.as_deref(),
+            model,
+            interrupt,
+            stdout,
+            stderr,
+        ),
     };
     let _ = stdout.flush();
     let _ = stderr.flush();
@@ -369,4 +429,204 @@ fn cmd_plot(
 /// later subcommands before they go on).
 pub fn report(stderr: &mut dyn WriteColor, sources: &Sources, diags: &[Diagnostic]) {
     let _ = diagnostics::emit(stderr, sources, diags);
+}
+
+/// Compile a cell file through check and geometry to the runtime's spec, reporting
+/// diagnostics; `Err(exit code)` when it cannot go on.
+pub fn compile_spec(
+    path: &Path,
+    interrupt: Option<f64>,
+    stderr: &mut dyn WriteColor,
+) -> Result<(Sources, crate::model::Cell, cell_runtime::spec::CellSpec), i32> {
+    if let Some(p) = interrupt {
+        if !(0.0..=1.0).contains(&p) {
+            return Err(usage_error(
+                stderr,
+                &format!("--interrupt must be a probability in [0, 1], not {p}"),
+            ));
+        }
+    }
+    let mut sources = Sources::new();
+    let id = load(&mut sources, path).map_err(|msg| usage_error(stderr, &msg))?;
+    let compiled = crate::pipeline::compile(&mut sources, id);
+    if report_compiled(stderr, &sources, path, &compiled) > 0 {
+        return Err(1);
+    }
+    let (Some(cell), Some(layout)) = (compiled.cell, compiled.layout) else {
+        return Err(usage_error(
+            stderr,
+            &format!("`{}` holds no cell (a library?)", path.display()),
+        ));
+    };
+    let mut spec = crate::lower::automaton::spec(&cell, &layout);
+    if let Some(p) = interrupt {
+        spec.set_interrupt(p);
+    }
+    Ok((sources, cell, spec))
+}
+
+fn cmd_prism(
+    path: &Path,
+    output: Option<&Path>,
+    props: Option<&Path>,
+    model: PrismModel,
+    interrupt: Option<f64>,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    use crate::lower::prism::{self, ModelType, PrismOptions};
+    let (sources, cell, spec) = match compile_spec(path, interrupt, stderr) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let opts = PrismOptions {
+        model: match model {
+            PrismModel::Mdp => ModelType::Mdp,
+            PrismModel::Dtmc => ModelType::Dtmc,
+        },
+        shield: true,
+        source_name: path.display().to_string(),
+    };
+    let out = match prism::emit(&spec, &cell, &sources, &opts) {
+        Ok(out) => out,
+        Err(diags) => {
+            let _ = diagnostics::emit(stderr, &sources, &diags);
+            return 1;
+        }
+    };
+    let write_file = |p: &Path, text: &str, stderr: &mut dyn WriteColor| -> bool {
+        match std::fs::write(p, text) {
+            Ok(()) => true,
+            Err(e) => {
+                usage_error(stderr, &format!("cannot write `{}`: {e}", p.display()));
+                false
+            }
+        }
+    };
+    match output {
+        Some(p) => {
+            if !write_file(p, &out.model, stderr) {
+                return 2;
+            }
+        }
+        None => {
+            let _ = write!(stdout, "{}", out.model);
+        }
+    }
+    if let Some(p) = props {
+        if !write_file(p, &out.props, stderr) {
+            return 2;
+        }
+    }
+    0
+}
+
+#[derive(Serialize)]
+struct ExploreJson {
+    states: u64,
+    transitions: u64,
+    choices: u64,
+    deadlocks: u64,
+    optimal_cycle_s: Option<f64>,
+    random_cycle_s: Option<f64>,
+    max_collision_probability: f64,
+    explore_seconds: f64,
+    solve_seconds: f64,
+    model_bytes: u64,
+}
+
+/// A finite number, or `None` for an infinite expectation (JSON has no infinity).
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+fn cmd_explore(
+    path: &Path,
+    max_states: usize,
+    interrupt: Option<f64>,
+    json: bool,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    use cell_runtime::automaton::Automaton;
+    use cell_runtime::explore::{ExploreOptions, explore};
+    let (_sources, _cell, spec) = match compile_spec(path, interrupt, stderr) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let aut = match Automaton::new(&spec) {
+        Ok(a) => a,
+        Err(e) => return usage_error(stderr, &format!("internal error: {e}")),
+    };
+    let space = match explore(&aut, &ExploreOptions { max_states }) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = writeln!(
+                stderr,
+                "error: exact analysis stopped: {e} (raise --max-states if memory allows, or use `cellc verify`, which samples)"
+            );
+            return 1;
+        }
+    };
+    let t0 = std::time::Instant::now();
+    let optimal = space.min_expected_time();
+    let random = space.random_expected_time();
+    let collision = space.max_collision_probability();
+    let solve_seconds = t0.elapsed().as_secs_f64();
+    let st = *space.stats();
+    let out = ExploreJson {
+        states: st.states,
+        transitions: st.transitions,
+        choices: st.choices,
+        deadlocks: st.deadlocks,
+        optimal_cycle_s: finite(optimal.initial_seconds()),
+        random_cycle_s: finite(random.initial_seconds()),
+        max_collision_probability: collision.initial(),
+        explore_seconds: st.seconds,
+        solve_seconds,
+        model_bytes: st.bytes,
+    };
+    if json {
+        let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
+        let _ = writeln!(stdout);
+    } else {
+        let show = |x: Option<f64>| x.map_or("infinite".to_string(), |v| format!("{v:.6} s"));
+        let _ = writeln!(stdout, "cell `{}`: exact analysis", spec.name);
+        let _ = writeln!(stdout, "  reachable states       {}", out.states);
+        let _ = writeln!(
+            stdout,
+            "  transitions            {} ({} choices)",
+            out.transitions, out.choices
+        );
+        let _ = writeln!(stdout, "  deadlocks              {}", out.deadlocks);
+        let _ = writeln!(
+            stdout,
+            "  optimal cycle time     {} (Rmin, best scheduler)",
+            show(out.optimal_cycle_s)
+        );
+        let _ = writeln!(
+            stdout,
+            "  random cycle time      {} (uniform scheduler, the PRISM dtmc)",
+            show(out.random_cycle_s)
+        );
+        let _ = writeln!(
+            stdout,
+            "  max P(collision)       {}",
+            out.max_collision_probability
+        );
+        let _ = writeln!(
+            stdout,
+            "  time                   {:.3} s exploring, {:.3} s solving; {:.1} MB of model",
+            out.explore_seconds,
+            out.solve_seconds,
+            out.model_bytes as f64 / 1e6
+        );
+        if !(optimal.converged && random.converged) {
+            let _ = writeln!(
+                stdout,
+                "  warning: value iteration did not converge everywhere"
+            );
+        }
+    }
+    i32::from(out.deadlocks > 0)
 }

@@ -61,6 +61,8 @@ pub enum Code {
     // Other warnings.
     W0601,
     W0602,
+    // Lowering.
+    E0701,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -112,6 +114,7 @@ impl Code {
         Code::W0505,
         Code::W0601,
         Code::W0602,
+        Code::E0701,
     ];
 
     pub fn as_str(self) -> String {
@@ -294,6 +297,10 @@ impl Code {
             Code::W0601 => (
                 "duration rounded up to whole ticks",
                 "Both back ends count time in whole ticks (the cell's `tick`, 100 ms by default). A duration that is not a whole number of ticks is rounded up. Use a finer tick, or a duration that is a multiple of it, to silence the warning.",
+            ),
+            Code::E0701 => (
+                "zero-duration task in PRISM",
+                "PRISM cannot express a task that takes no time: the task would have to be marked done in the same synchronised step as the interruption draw of the robot arriving there, and the two live in different modules. The runtime back end (simulation, verification, scheduling) accepts such tasks as they are. For the PRISM output, give the task a duration of at least one tick.",
             ),
             Code::W0602 => (
                 "cell without robots or tasks",

@@ -9,6 +9,7 @@ pub mod cli;
 pub mod diagnostics;
 pub mod generate;
 pub mod geometry;
+pub mod lower;
 pub mod model;
 pub mod pipeline;
 pub mod source;

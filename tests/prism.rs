@@ -1,0 +1,123 @@
+//! Snapshots of the emitted PRISM: small examples whole, the underbody cell as a
+//! summary plus one robot module and one task module. The text must be deterministic.
+
+use std::path::{Path, PathBuf};
+
+use cellc::lower::prism::{self, ModelType, PrismOptions, PrismOutput};
+use cellc::pipeline;
+use cellc::source::Sources;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn emit_file(rel: &str, model: ModelType) -> PrismOutput {
+    let text = std::fs::read_to_string(root().join(rel)).unwrap();
+    let mut sources = Sources::new();
+    let compiled = pipeline::compile_text(&mut sources, rel, &text);
+    let (Some(cell), Some(layout)) = (&compiled.cell, &compiled.layout) else {
+        panic!("{rel} does not compile");
+    };
+    let spec = cellc::lower::automaton::spec(cell, layout);
+    let opts = PrismOptions {
+        model,
+        shield: true,
+        source_name: rel.to_string(),
+    };
+    prism::emit(&spec, cell, &sources, &opts).expect("emits")
+}
+
+/// The text between a line starting with `start` and the next line equal to `end`.
+fn section<'a>(text: &'a str, start: &str, end: &str) -> &'a str {
+    let i = text.find(start).unwrap_or_else(|| panic!("no {start}"));
+    let j = text[i..].find(end).map(|j| i + j + end.len()).unwrap();
+    &text[i..j]
+}
+
+#[test]
+fn small_glue_whole() {
+    let out = emit_file("examples/small_glue.cell", ModelType::Mdp);
+    insta::assert_snapshot!("small_glue_mdp.prism", out.model);
+    insta::assert_snapshot!("small_glue_mdp.props", out.props);
+    let dtmc = emit_file("examples/small_glue.cell", ModelType::Dtmc);
+    insta::assert_snapshot!("small_glue_dtmc.props", dtmc.props);
+    // Only the model type line differs between mdp and dtmc.
+    let diff: Vec<(&str, &str)> = out
+        .model
+        .lines()
+        .zip(dtmc.model.lines())
+        .filter(|(a, b)| a != b)
+        .collect();
+    assert_eq!(diff, vec![("mdp", "dtmc")]);
+}
+
+#[test]
+fn fixture_station_whole() {
+    let out = emit_file("examples/fixture_station.cell", ModelType::Mdp);
+    insta::assert_snapshot!("fixture_station_mdp.prism", out.model);
+    insta::assert_snapshot!("fixture_station_mdp.props", out.props);
+}
+
+#[test]
+fn underbody_summary() {
+    let out = emit_file("examples/underbody.cell", ModelType::Mdp);
+    let m = &out.model;
+    let count = |prefix: &str| {
+        m.lines()
+            .filter(|l| l.trim_start().starts_with(prefix))
+            .count()
+    };
+    let summary = format!(
+        "bytes: {}\nlines: {}\nmodules: {}\nconstants: {}\nformulas: {}\nlabels: {}\nassign/home/recover commands: {}\nadvance commands: {}\n",
+        m.len(),
+        m.lines().count(),
+        count("module "),
+        count("const "),
+        count("formula "),
+        count("label "),
+        m.lines()
+            .filter(|l| l.trim_start().starts_with("[R"))
+            .count(),
+        count("[advance]"),
+    );
+    insta::assert_snapshot!("underbody_summary", summary);
+    insta::assert_snapshot!(
+        "underbody_robot_R00",
+        section(m, "// Robot R00 : spot_welder", "endmodule")
+    );
+    insta::assert_snapshot!("underbody_task_t1", section(m, "// Task t1 ", "endmodule"));
+    insta::assert_snapshot!("underbody_mdp.props", out.props);
+}
+
+#[test]
+fn output_is_deterministic() {
+    for rel in [
+        "examples/underbody.cell",
+        "examples/small_glue.cell",
+        "examples/fixture_station.cell",
+    ] {
+        let a = emit_file(rel, ModelType::Mdp);
+        let b = emit_file(rel, ModelType::Mdp);
+        assert_eq!(a, b, "{rel}: two runs differ");
+    }
+}
+
+#[test]
+fn zero_duration_task_is_a_diagnostic() {
+    let text =
+        "cell z {\n  robot A { reach = {t}; move_time = 1 s; }\n  task t { duration = 0 s; }\n}\n";
+    let mut sources = Sources::new();
+    let compiled = pipeline::compile_text(&mut sources, "z.cell", text);
+    let (Some(cell), Some(layout)) = (&compiled.cell, &compiled.layout) else {
+        panic!("compiles")
+    };
+    let spec = cellc::lower::automaton::spec(cell, layout);
+    let err = prism::emit(&spec, cell, &sources, &PrismOptions::default()).unwrap_err();
+    assert_eq!(err.len(), 1);
+    assert_eq!(err[0].code, cellc::diagnostics::Code::E0701);
+    let rendered = cellc::diagnostics::render_plain(&sources, &err);
+    assert!(rendered.contains("z.cell:3:8"), "{rendered}");
+}
