@@ -189,7 +189,8 @@ struct CheckJson {
     diagnostics: Vec<diagnostics::JsonDiagnostic>,
 }
 
-/// Read and check one file; I/O problems are returned as a message.
+/// Read one file and run the language checks only (no geometry); I/O problems are
+/// returned as a message. `cellc check` runs the whole pipeline.
 pub fn load_and_check(sources: &mut Sources, path: &Path) -> Result<check::Checked, String> {
     let text = std::fs::read(path).map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
     let text =
@@ -209,8 +210,9 @@ fn cmd_check(
     let mut all_json = Vec::new();
     for path in files {
         let mut sources = Sources::new();
-        let checked = match load_and_check(&mut sources, path) {
-            Ok(c) => c,
+        // The whole front of the compiler: the language checks, then geometry.
+        let checked = match load(&mut sources, path) {
+            Ok(id) => crate::pipeline::compile(&mut sources, id),
             Err(msg) => return usage_error(stderr, &msg),
         };
         let errors = checked.diagnostics.iter().filter(|d| d.is_error()).count();

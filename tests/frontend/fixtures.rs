@@ -224,18 +224,10 @@ fn error_fixtures() {
         if code.severity() == Severity::Warning && diags.iter().any(|d| d.is_error()) {
             problems.push(format!("{name}: a warning fixture has errors"));
         }
-        if GEOMETRY.contains(&code) {
-            // `cellc check` runs the front end only (cli.rs, `load_and_check`); the
-            // geometry codes come from `pipeline::compile`, whose errors must fail too.
-            let got = i32::from(cellc::diagnostics::has_errors(diags));
-            if got != want_exit {
-                problems.push(format!("{name}: errors {got}, not {want_exit}"));
-            }
-        } else {
-            let got_exit = exit_code(&path);
-            if got_exit != want_exit {
-                problems.push(format!("{name}: exit code {got_exit}, not {want_exit}"));
-            }
+        // `cellc check` runs the language checks and geometry (pipeline::compile).
+        let got_exit = exit_code(&path);
+        if got_exit != want_exit {
+            problems.push(format!("{name}: exit code {got_exit}, not {want_exit}"));
         }
         let rendered = render_plain(&sources, diags);
         insta::with_settings!({ description => description(&text), omit_expression => true }, {
