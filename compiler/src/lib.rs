@@ -5,6 +5,7 @@
 //! → lowering (later stages). [`pipeline::compile`] runs check and geometry in one call.
 
 pub mod check;
+pub mod commands;
 pub mod cli;
 pub mod diagnostics;
 pub mod generate;
