@@ -8,6 +8,7 @@ pub mod automaton;
 pub mod explore;
 pub mod monitor;
 pub mod props;
+pub mod sched;
 pub mod sim;
 pub mod smc;
 pub mod spec;

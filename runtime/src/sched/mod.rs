@@ -1,0 +1,21 @@
+//! Schedulers: every one chooses only among the shield's actions
+//! ([`crate::Automaton::allowed`]), through the [`crate::sim::Scheduler`] trait.
+//!
+//! - [`Random`]: uniform, the baseline (the PRISM dtmc);
+//! - [`greedy::Greedy`]: the action with the best controller evaluation ([`eval`]);
+//! - [`mcts::Mcts`]: UCT at every decision, with chance nodes for interruptions;
+//! - [`ql::QLearning`]: tabular Q-learning, the seed's variant and a finer default.
+
+pub mod eval;
+pub mod greedy;
+pub mod mcts;
+pub mod ql;
+
+pub use crate::sim::Random;
+pub use eval::{ActionEval, EvalMode, Evaluator};
+
+pub(crate) type Map<K, V> = hashbrown::HashMap<K, V, foldhash::fast::FixedState>;
+
+pub(crate) fn new_map<K, V>() -> Map<K, V> {
+    hashbrown::HashMap::with_hasher(foldhash::fast::FixedState::with_seed(0x9e37_79b9))
+}

@@ -1,0 +1,298 @@
+//! Tabular Q-learning over cycles (episodes), then run greedily on the learned table.
+//!
+//! Reward is minus the ticks each action lets pass, γ = 1, so a Q value is minus the
+//! expected remaining cycle time. Q values are initialised from the controller
+//! evaluation ([`Evaluator`]) the first time a state is seen, and states never met in
+//! training fall back to the evaluation too. Two presets:
+//! - [`QlConfig::paper`], the seed's section 5.3: state (CL_r, RT_r normalised to
+//!   [0, 5], RS_r, TT_r, TS_t), ε = max(0.02, e^(−0.01 t)), α = 0.1, γ = 1, Q from the
+//!   controller's (rollout) evaluation. The normalised remaining time aliases states
+//!   that differ only in how much of a phase is left.
+//! - [`QlConfig::default`]: the exact state, Q initialised from the admissible lower
+//!   bound (optimistic, so unexplored actions get tried, as in learning real-time
+//!   search), α = 1 when the cell is deterministic (every transition is then exact),
+//!   else max(0.05, 1/n) over the n visits of the pair, and a faster-decaying ε.
+
+use super::{Map, new_map};
+use crate::automaton::{Action, Automaton, State};
+use crate::sched::eval::{EvalMode, Evaluator};
+use crate::sim::{PathRng, Scheduler, path_rng};
+use rand::Rng;
+use std::sync::Arc;
+
+/// How a state is turned into a table key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Abstraction {
+    /// The exact packed state.
+    Exact,
+    /// The seed's features, remaining times normalised to 0..=5.
+    Paper,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Alpha {
+    Const(f64),
+    /// 1 for a deterministic cell; else max(floor, 1/n).
+    Visits {
+        floor: f64,
+    },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QlConfig {
+    pub abstraction: Abstraction,
+    pub episodes: u64,
+    pub alpha: Alpha,
+    /// ε_t = max(eps_floor, e^(−eps_rate t)) in episode t.
+    pub eps_floor: f64,
+    pub eps_rate: f64,
+    /// Which estimate initialises Q.
+    pub init: EvalMode,
+    /// Actions per training episode before it is cut off.
+    pub max_steps: u64,
+}
+
+impl QlConfig {
+    /// The seed's Q-learning (section 5.3).
+    pub fn paper(episodes: u64) -> QlConfig {
+        QlConfig {
+            abstraction: Abstraction::Paper,
+            episodes,
+            alpha: Alpha::Const(0.1),
+            eps_floor: 0.02,
+            eps_rate: 0.01,
+            init: EvalMode::Rollout,
+            max_steps: 10_000,
+        }
+    }
+
+    /// The default: exact states, optimistic initial values, visit-count learning rate.
+    pub fn default_with(episodes: u64) -> QlConfig {
+        QlConfig {
+            abstraction: Abstraction::Exact,
+            episodes,
+            alpha: Alpha::Visits { floor: 0.05 },
+            eps_floor: 0.0,
+            eps_rate: 0.05,
+            init: EvalMode::LowerBound,
+            max_steps: 10_000,
+        }
+    }
+}
+
+impl Default for QlConfig {
+    fn default() -> Self {
+        QlConfig::default_with(2000)
+    }
+}
+
+/// Q values of one table entry: (action id, value, visits).
+type Entry = Vec<(u32, f64, u32)>;
+
+/// Value given to an action whose rollout never completes.
+const DEAD: f64 = -1e9;
+
+#[derive(Clone)]
+pub struct QLearning {
+    ev: Arc<Evaluator>,
+    cfg: QlConfig,
+    index: Map<Box<[u8]>, u32>,
+    entries: Vec<Entry>,
+    /// Per robot: the largest phase length, for normalising remaining times.
+    max_rt: Vec<u32>,
+    deterministic: bool,
+    curve: Vec<f64>,
+    init_ev: Arc<Evaluator>,
+}
+
+impl QLearning {
+    pub fn new(ev: Arc<Evaluator>, cfg: QlConfig) -> QLearning {
+        let spec = ev.automaton().spec();
+        let max_rt = spec
+            .robots
+            .iter()
+            .map(|r| {
+                r.move_ticks.iter().chain(&r.work_ticks).chain([&r.repair_ticks]).copied().max()
+            })
+            .map(|m| m.unwrap_or(1).max(1))
+            .collect();
+        let deterministic = spec.robots.iter().all(|r| r.interrupt <= 0.0 || r.interrupt >= 1.0);
+        let init_ev = Arc::new((*ev).clone().with_mode(cfg.init));
+        QLearning {
+            ev,
+            cfg,
+            index: new_map(),
+            entries: Vec::new(),
+            max_rt,
+            deterministic,
+            curve: Vec::new(),
+            init_ev,
+        }
+    }
+
+    /// Cycle time (seconds) of every training episode so far.
+    pub fn curve(&self) -> &[f64] {
+        &self.curve
+    }
+
+    /// Number of table entries (distinct keys seen).
+    pub fn table_len(&self) -> usize {
+        self.entries.len()
+    }
+
+    fn key(&self, aut: &Automaton, s: &State) -> Box<[u8]> {
+        match self.cfg.abstraction {
+            Abstraction::Exact => aut.key(s).into_boxed_slice(),
+            Abstraction::Paper => {
+                let mut k = Vec::with_capacity(s.robots().len() * 6 + s.done_words().len() * 8);
+                for (r, rs) in s.robots().iter().enumerate() {
+                    let m = self.max_rt[r] as u64;
+                    let q = ((5 * rs.rt as u64 + m / 2) / m).min(5) as u8;
+                    k.extend_from_slice(&rs.loc.to_le_bytes());
+                    k.extend_from_slice(&rs.tgt.map_or(u16::MAX, |t| t).to_le_bytes());
+                    k.push(rs.phase as u8);
+                    k.push(q);
+                }
+                for w in s.done_words() {
+                    k.extend_from_slice(&w.to_le_bytes());
+                }
+                k.into_boxed_slice()
+            }
+        }
+    }
+
+    fn init_value(&self, s: &State, a: Action) -> f64 {
+        let e = self.init_ev.estimate(s, a);
+        if e >= 1e12 { DEAD } else { -e }
+    }
+
+    /// The entry of `s`, created (and initialised for `allowed`) if new.
+    fn entry(&mut self, s: &State, allowed: &[Action]) -> usize {
+        let aut = self.ev.automaton();
+        let key = self.key(aut, s);
+        let i = match self.index.get(&key) {
+            Some(&i) => i as usize,
+            None => {
+                let i = self.entries.len();
+                self.index.insert(key, i as u32);
+                self.entries.push(Vec::with_capacity(allowed.len()));
+                i
+            }
+        };
+        // With an abstraction, an aliased state may allow actions the entry lacks.
+        for &a in allowed {
+            let Some(id) = aut.action_id(a) else { continue };
+            if !self.entries[i].iter().any(|e| e.0 == id) {
+                let v = self.init_value(s, a);
+                self.entries[i].push((id, v, 0));
+            }
+        }
+        i
+    }
+
+    fn q(&self, e: usize, a: Action) -> f64 {
+        let id = self.ev.automaton().action_id(a);
+        self.entries[e].iter().find(|x| Some(x.0) == id).map_or(DEAD, |x| x.1)
+    }
+
+    fn argmax(&self, e: usize, allowed: &[Action]) -> usize {
+        let mut best = (f64::NEG_INFINITY, 0);
+        for (i, &a) in allowed.iter().enumerate() {
+            let q = self.q(e, a);
+            if q > best.0 {
+                best = (q, i);
+            }
+        }
+        best.1
+    }
+
+    /// Train for the configured number of episodes (cycles from the initial state) on
+    /// the cell as given, interruptions included. `progress` is called after each
+    /// episode with the number done. Episode `t` draws from `path_rng(seed, t)`.
+    pub fn train(&mut self, seed: u64, mut progress: impl FnMut(u64)) {
+        let aut = self.ev.automaton().clone();
+        let mut s = aut.initial();
+        let mut allowed = Vec::new();
+        let mut next_allowed = Vec::new();
+        for ep in 0..self.cfg.episodes {
+            let mut rng: PathRng = path_rng(seed, ep);
+            let eps = (-self.cfg.eps_rate * ep as f64).exp().max(self.cfg.eps_floor);
+            aut.reset(&mut s);
+            let mut ticks = 0u64;
+            aut.allowed(&s, &mut allowed);
+            let mut cur = self.entry(&s, &allowed);
+            for _ in 0..self.cfg.max_steps {
+                if aut.cycle_completed(&s) || allowed.is_empty() {
+                    break;
+                }
+                let i = if allowed.len() == 1 {
+                    0
+                } else if rng.random::<f64>() < eps {
+                    rng.random_range(0..allowed.len())
+                } else {
+                    self.argmax(cur, &allowed)
+                };
+                let a = allowed[i];
+                let dt = aut.step(&mut s, a, &mut rng) as u64;
+                ticks += dt;
+                let done = aut.cycle_completed(&s);
+                aut.allowed(&s, &mut next_allowed);
+                let (future, next) = if done {
+                    (0.0, None)
+                } else if next_allowed.is_empty() {
+                    (DEAD, None)
+                } else {
+                    let n = self.entry(&s, &next_allowed);
+                    let m = next_allowed.iter().map(|&b| self.q(n, b)).fold(f64::MIN, f64::max);
+                    (m, Some(n))
+                };
+                let target = -(dt as f64) + future;
+                let det = self.deterministic;
+                let alpha_cfg = self.cfg.alpha;
+                let id = aut.action_id(a);
+                if let Some(x) = self.entries[cur].iter_mut().find(|x| Some(x.0) == id) {
+                    x.2 = x.2.saturating_add(1);
+                    let alpha = match alpha_cfg {
+                        Alpha::Const(c) => c,
+                        Alpha::Visits { .. } if det => 1.0,
+                        Alpha::Visits { floor } => (1.0 / x.2 as f64).max(floor),
+                    };
+                    x.1 += alpha * (target - x.1);
+                }
+                std::mem::swap(&mut allowed, &mut next_allowed);
+                match next {
+                    Some(n) => cur = n,
+                    None => break,
+                }
+            }
+            self.curve.push(ticks as f64 * aut.tick_s());
+            progress(ep + 1);
+        }
+    }
+}
+
+impl Scheduler for QLearning {
+    fn choose(&mut self, state: &State, allowed: &[Action], _: &mut PathRng) -> usize {
+        let aut = self.ev.automaton();
+        let key = self.key(aut, state);
+        match self.index.get(&key) {
+            Some(&e) => {
+                let e = e as usize;
+                // Actions the (aliased) entry lacks are valued by the evaluation.
+                let mut best = (f64::NEG_INFINITY, 0);
+                for (i, &a) in allowed.iter().enumerate() {
+                    let id = aut.action_id(a);
+                    let q = match self.entries[e].iter().find(|x| Some(x.0) == id) {
+                        Some(x) => x.1,
+                        None => self.init_value(state, a),
+                    };
+                    if q > best.0 {
+                        best = (q, i);
+                    }
+                }
+                best.1
+            }
+            None => self.ev.best(state, allowed),
+        }
+    }
+}
