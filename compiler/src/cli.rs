@@ -105,6 +105,28 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The optimal (or best found) schedule, with its cycle time, a proven lower bound
+    /// and whether it is optimal; for stochastic cells the expected cycle time of the
+    /// optimal (small cells) or re-planning policy
+    Optimal {
+        /// The cell file
+        file: PathBuf,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+        /// Time budget of the search, e.g. 10s or 500ms
+        #[arg(long, default_value = "10s", value_parser = crate::commands::optimal::parse_budget)]
+        budget: std::time::Duration,
+        /// Seed of the simulation of the re-planning policy
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write a Gantt chart of the schedule as SVG here
+        #[arg(long)]
+        gantt: Option<PathBuf>,
+        /// Print the results as JSON on stdout
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -158,6 +180,25 @@ where
             interrupt,
             json,
         } => cmd_explore(&file, max_states, interrupt, json, stdout, stderr),
+        Command::Optimal {
+            file,
+            interrupt,
+            budget,
+            seed,
+            gantt,
+            json,
+        } => crate::commands::optimal::run(
+            &file,
+            &crate::commands::optimal::OptimalOptions {
+                interrupt,
+                budget,
+                seed,
+                gantt: gantt.as_deref(),
+                json,
+            },
+            stdout,
+            stderr,
+        ),
         Command::Prism {
             file,
             output,

@@ -13,6 +13,7 @@ pub mod geometry;
 pub mod lower;
 pub mod model;
 pub mod pipeline;
+pub mod report;
 pub mod source;
 pub mod stdlib;
 pub mod syntax;

@@ -1,3 +1,5 @@
 //! The implementations of the runtime-facing subcommands (`cli.rs` holds the argument
 //! definitions and dispatches here). Each takes its parsed options and the output
 //! streams, and returns the exit code.
+
+pub mod optimal;

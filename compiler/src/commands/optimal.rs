@@ -1,0 +1,340 @@
+//! `cellc optimal`: the optimal (or best found) schedule with its distance to the
+//! optimum or to a lower bound.
+//!
+//! * Deterministic cell (no interruptions, or `--interrupt 0`): A* search
+//!   ([`cell_runtime::search`]) within the budget.
+//! * Stochastic cell whose state space fits within [`EXACT_STATES`]: the exact optimal
+//!   policy of the MDP (`explore` + `min_expected_time`).
+//! * Larger stochastic cells: the re-planning policy ([`cell_runtime::replan`]),
+//!   its expected cycle time by simulation; the deterministic optimum with
+//!   interruptions off is the lower bound.
+//!
+//! In every case the schedule shown is the cycle without interruptions.
+
+use std::io::Write;
+use std::path::Path;
+use std::time::Duration;
+
+use cell_runtime::automaton::Automaton;
+use cell_runtime::explore::{ExploreOptions, explore};
+use cell_runtime::replan::Replanner;
+use cell_runtime::search::{self, SearchOptions, SearchResult};
+use codespan_reporting::term::termcolor::WriteColor;
+use serde::Serialize;
+
+/// Stochastic cells up to this many states get the exact MDP optimum.
+pub const EXACT_STATES: usize = 2_000_000;
+/// Cycles simulated for the re-planning policy.
+pub const REPLAN_CYCLES: u64 = 2000;
+/// Expanded states per re-plan.
+pub const REPLAN_BUDGET: u64 = 2000;
+
+pub struct OptimalOptions<'a> {
+    pub interrupt: Option<f64>,
+    pub budget: Duration,
+    pub seed: u64,
+    pub gantt: Option<&'a Path>,
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct Row {
+    robot: String,
+    task: String,
+    start_s: f64,
+    end_s: f64,
+}
+
+#[derive(Serialize)]
+struct OptimalJson {
+    cycle_s: Option<f64>,
+    lower_bound_s: f64,
+    proven: bool,
+    expanded_states: u64,
+    seconds: f64,
+    /// "search", "exact-mdp" or "replanning".
+    method: &'static str,
+    /// Half width of the 95 % confidence interval of `cycle_s` (re-planning only).
+    ci95_s: Option<f64>,
+    /// The cycle time of the schedule shown (without interruptions).
+    schedule_cycle_s: Option<f64>,
+    schedule: Vec<Row>,
+}
+
+/// Parse a budget such as `10s`, `1.5s`, `500ms`, `2m` or a plain number of seconds.
+pub fn parse_budget(s: &str) -> Result<Duration, String> {
+    let t = s.trim();
+    let (num, scale) = if let Some(x) = t.strip_suffix("ms") {
+        (x, 1e-3)
+    } else if let Some(x) = t.strip_suffix('s') {
+        (x, 1.0)
+    } else if let Some(x) = t.strip_suffix('m') {
+        (x, 60.0)
+    } else {
+        (t, 1.0)
+    };
+    match num.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 && v * scale < 1e9 => {
+            Ok(Duration::from_secs_f64(v * scale))
+        }
+        _ => Err(format!(
+            "budget `{s}` is not a duration such as 10s or 500ms"
+        )),
+    }
+}
+
+fn error(stderr: &mut dyn WriteColor, msg: &str) -> i32 {
+    let _ = writeln!(stderr, "error: {msg}");
+    2
+}
+
+pub fn run(
+    path: &Path,
+    opts: &OptimalOptions,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let (_sources, _cell, spec) = match crate::cli::compile_spec(path, opts.interrupt, stderr) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let aut = match Automaton::new(&spec) {
+        Ok(a) => a,
+        Err(e) => return error(stderr, &format!("internal error: {e}")),
+    };
+    let stochastic = spec
+        .robots
+        .iter()
+        .any(|r| r.interrupt > 0.0 && r.interrupt < 1.0);
+    let mut det_spec = spec.clone();
+    if stochastic {
+        det_spec.set_interrupt(0.0);
+    }
+    let det = match Automaton::new(&det_spec) {
+        Ok(a) => a,
+        Err(e) => return error(stderr, &format!("internal error: {e}")),
+    };
+    let sopts = SearchOptions {
+        time_limit: Some(opts.budget),
+        ..Default::default()
+    };
+    let res: SearchResult = match search::optimal(&det, &sopts) {
+        Ok(r) => r,
+        Err(e) => return error(stderr, &format!("internal error: {e}")),
+    };
+    let tick = spec.tick_s;
+    let replay = match search::replay(&det, &res.actions) {
+        Ok(r) => r,
+        Err(e) => {
+            return error(
+                stderr,
+                &format!("internal error: the schedule found is not safe: {e}"),
+            );
+        }
+    };
+    let rows: Vec<Row> = search::schedule_rows(&replay.events)
+        .iter()
+        .map(|r| Row {
+            robot: spec.robots[r.robot].name.clone(),
+            task: spec.tasks[r.task].name.clone(),
+            start_s: r.start as f64 * tick,
+            end_s: r.end as f64 * tick,
+        })
+        .collect();
+    let sched_s = res.cycle_ticks.map(|t| t as f64 * tick);
+    let mut out = OptimalJson {
+        cycle_s: sched_s,
+        lower_bound_s: res.lower_bound_ticks as f64 * tick,
+        proven: res.proven,
+        expanded_states: res.expanded,
+        seconds: res.seconds,
+        method: "search",
+        ci95_s: None,
+        schedule_cycle_s: sched_s,
+        schedule: rows,
+    };
+    if stochastic {
+        let t0 = std::time::Instant::now();
+        match explore(
+            &aut,
+            &ExploreOptions {
+                max_states: EXACT_STATES,
+            },
+        ) {
+            Ok(space) => {
+                let v = space.min_expected_time().initial_seconds();
+                out.cycle_s = v.is_finite().then_some(v);
+                out.method = "exact-mdp";
+                out.proven = v.is_finite();
+                out.expanded_states = space.n_states() as u64;
+            }
+            Err(_) => {
+                let sched = Replanner::new(&aut, REPLAN_BUDGET);
+                let paths = cell_runtime::sim::simulate_many(
+                    &aut,
+                    &sched,
+                    opts.seed,
+                    REPLAN_CYCLES,
+                    cell_runtime::sim::DEFAULT_MAX_STEPS * 10,
+                );
+                let done: Vec<f64> = paths
+                    .iter()
+                    .filter(|p| p.completed())
+                    .map(|p| p.seconds(&aut))
+                    .collect();
+                if done.len() < paths.len() {
+                    let _ = writeln!(
+                        stderr,
+                        "warning: {} of {} simulated cycles did not complete",
+                        paths.len() - done.len(),
+                        paths.len()
+                    );
+                }
+                let n = done.len() as f64;
+                if n > 0.0 {
+                    let mean = done.iter().sum::<f64>() / n;
+                    let var =
+                        done.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+                    out.cycle_s = Some(mean);
+                    out.ci95_s = Some(1.96 * (var / n).sqrt());
+                } else {
+                    out.cycle_s = None;
+                }
+                out.method = "replanning";
+                out.proven = false;
+            }
+        }
+        out.seconds += t0.elapsed().as_secs_f64();
+    }
+    if let Some(p) = opts.gantt {
+        let robots: Vec<String> = spec.robots.iter().map(|r| r.name.clone()).collect();
+        let tasks: Vec<String> = spec.tasks.iter().map(|t| t.name.clone()).collect();
+        let title = format!(
+            "{}: {} schedule",
+            spec.name,
+            if res.proven { "optimal" } else { "best found" }
+        );
+        let svg = crate::report::gantt::gantt_svg(&title, &robots, &tasks, &replay.events, tick);
+        if let Err(e) = std::fs::write(p, svg) {
+            return error(stderr, &format!("cannot write `{}`: {e}", p.display()));
+        }
+    }
+    if opts.json {
+        let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
+        let _ = writeln!(stdout);
+    } else {
+        print_text(stdout, &spec.name, &out, &res, tick);
+        if let Some(p) = opts.gantt {
+            let _ = writeln!(stdout, "wrote {}", p.display());
+        }
+    }
+    if out.cycle_s.is_none() { 1 } else { 0 }
+}
+
+fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResult, tick: f64) {
+    let wr = out
+        .schedule
+        .iter()
+        .map(|r| r.robot.len())
+        .max()
+        .unwrap_or(5)
+        .max(5);
+    let wt = out
+        .schedule
+        .iter()
+        .map(|r| r.task.len())
+        .max()
+        .unwrap_or(4)
+        .max(4);
+    let _ = writeln!(w, "cell `{name}`: schedule without interruptions");
+    let _ = writeln!(
+        w,
+        "  {:wr$}  {:wt$}  {:>9}  {:>9}",
+        "robot", "task", "start [s]", "end [s]"
+    );
+    for r in &out.schedule {
+        let _ = writeln!(
+            w,
+            "  {:wr$}  {:wt$}  {:>9.3}  {:>9.3}",
+            r.robot, r.task, r.start_s, r.end_s
+        );
+    }
+    let gap = |c: f64, lb: f64| {
+        if lb > 0.0 {
+            format!("{:.2} %", 100.0 * (c - lb) / lb)
+        } else {
+            "-".into()
+        }
+    };
+    match out.method {
+        "search" => match out.cycle_s {
+            Some(c) => {
+                let _ = writeln!(w, "  cycle time        {c:.3} s");
+                let _ = writeln!(
+                    w,
+                    "  lower bound       {:.3} s ({}; gap {})",
+                    out.lower_bound_s,
+                    if out.proven {
+                        "proven optimal"
+                    } else {
+                        "optimum not proven within the budget"
+                    },
+                    gap(c, out.lower_bound_s)
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    w,
+                    "  no complete schedule {} (lower bound {:.3} s)",
+                    if out.proven {
+                        "exists"
+                    } else {
+                        "found within the budget"
+                    },
+                    out.lower_bound_s
+                );
+            }
+        },
+        method => {
+            if let Some(c) = out.schedule_cycle_s {
+                let _ = writeln!(w, "  cycle time without interruptions {c:.3} s");
+            }
+            let what = if method == "exact-mdp" {
+                "exact optimal policy of the MDP"
+            } else {
+                "re-planning policy, simulated"
+            };
+            match (out.cycle_s, out.ci95_s) {
+                (Some(c), Some(ci)) => {
+                    let _ = writeln!(w, "  expected cycle    {c:.3} s ± {ci:.3} s (95 %; {what})");
+                }
+                (Some(c), None) => {
+                    let _ = writeln!(w, "  expected cycle    {c:.6} s ({what})");
+                }
+                _ => {
+                    let _ = writeln!(w, "  expected cycle    infinite ({what})");
+                }
+            }
+            let _ = writeln!(
+                w,
+                "  lower bound       {:.3} s (the deterministic optimum{}{})",
+                out.lower_bound_s,
+                if res.proven { "" } else { "'s bound" },
+                out.cycle_s.map_or(String::new(), |c| format!(
+                    "; gap {}",
+                    gap(c, out.lower_bound_s)
+                ))
+            );
+        }
+    }
+    let _ = writeln!(
+        w,
+        "  search            {} expanded, {} generated states, {:.3} s (bound at the start {:.3} s, greedy {})",
+        res.expanded,
+        res.generated,
+        res.seconds,
+        res.root_bound_ticks as f64 * tick,
+        res.greedy_ticks
+            .map_or("none".into(), |g| format!("{:.3} s", g as f64 * tick))
+    );
+}

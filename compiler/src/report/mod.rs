@@ -1,0 +1,3 @@
+//! Reports of schedules: the Gantt chart.
+
+pub mod gantt;

@@ -1,0 +1,641 @@
+//! The minimum cycle time of a deterministic cell (no interruptions) by best-first
+//! search (A*) over the automaton's actions, anytime within a budget.
+//!
+//! * Actions come from the shield only ([`Automaton::allowed`]).
+//! * The cost `g` is elapsed ticks; only `advance` adds to it. Between two advances the
+//!   scheduler takes zero-time actions (assign, home, recover), each robot at most once
+//!   (an acting robot becomes busy: every move takes at least one tick).
+//! * [`lower_bound`] is an admissible estimate of the ticks still needed (see there).
+//! * Duplicate detection: a hash table from the packed state ([`Automaton::pack`]) plus
+//!   the last robot that acted in the current instant to the least `g` seen.
+//! * Anytime: the search is seeded with a greedy schedule, dives greedily from the
+//!   expanded states now and then, and when the budget runs out returns the best
+//!   schedule found and the best proven lower bound (the least `f` still open).
+//!
+//! # Interleavings within one instant
+//! Zero-time actions of different robots mostly commute, so the search takes them in
+//! increasing robot order, with one exception. The rule: after robot `r` acted with
+//! action `b`, a robot `r' < r` may act with `a` only if `a` was *not* allowed in the
+//! state just before `b`.
+//!
+//! Why it loses no schedule: an action of robot `x` only changes `x`'s own part of the
+//! state, and the shield's guard for it reads the other robots' current motions and
+//! targets (which the same-instant actions of others change) and the done set and
+//! dependencies (which zero-time actions do not change). Let `a` (robot `x`) and `b`
+//! (robot `y != x`) both be allowed in `s`, and `b; a` be allowed. Then `a; b` is
+//! allowed too: `a` is allowed in `s`, and `b` after `a` needs `b`'s new motion not to
+//! conflict with `a`'s new motion (the conflict relation is symmetric and `b; a` checked
+//! exactly this pair), `b`'s target not to be `a`'s (`b; a` checked it), and everything
+//! else as in `s`. Both orders reach the same state. So in any sequence of one instant
+//! that breaks the rule (`b` by `r`, then `a` by `r' < r` with `a` allowed before `b`),
+//! swapping the two gives an allowed sequence to the same state with one inversion
+//! fewer; repeating this ends in a sequence that keeps the rule. Since the successor
+//! set depends on the last actor, the last actor is part of the duplicate key.
+
+use crate::automaton::{Action, Automaton, Phase, State};
+use crate::sim::{Observer, TraceEvent, TraceRecorder};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::hash::BuildHasher;
+use std::time::{Duration, Instant};
+
+const NO_ACTOR: u8 = u8::MAX;
+
+/// How long a search may run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SearchOptions {
+    /// Wall-clock budget (`None`: unlimited). Results within a time budget depend on
+    /// the machine; use `max_expansions` for reproducible ones.
+    pub time_limit: Option<Duration>,
+    /// Budget in expanded states (`None`: unlimited).
+    pub max_expansions: Option<u64>,
+    /// Expand this many states between two greedy dives (0: no dives).
+    pub dive_every: u64,
+}
+
+impl Default for SearchOptions {
+    fn default() -> Self {
+        SearchOptions {
+            time_limit: Some(Duration::from_secs(10)),
+            max_expansions: None,
+            dive_every: 2048,
+        }
+    }
+}
+
+/// Why a search could not run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SearchError {
+    /// Some robot has an interruption probability strictly between 0 and 1.
+    Stochastic { robot: String, p: f64 },
+}
+
+impl std::fmt::Display for SearchError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SearchError::Stochastic { robot, p } => write!(
+                f,
+                "robot {robot} is interrupted with probability {p}: the search needs a deterministic cell"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SearchError {}
+
+/// The result of a search.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SearchResult {
+    /// The best schedule found, from the start state to `cycle_completed` (empty if
+    /// none was found).
+    pub actions: Vec<Action>,
+    /// Its cycle time in ticks (`None`: no schedule found; the cycle cannot complete
+    /// when `proven` is also true).
+    pub cycle_ticks: Option<u64>,
+    /// A proven lower bound on the optimum, in ticks (equal to `cycle_ticks` when
+    /// proven).
+    pub lower_bound_ticks: u64,
+    /// Whether `cycle_ticks` is the optimum.
+    pub proven: bool,
+    /// The lower bound of the start state alone ([`lower_bound`]).
+    pub root_bound_ticks: u64,
+    /// The cycle time of the greedy seed schedule, if it completed.
+    pub greedy_ticks: Option<u64>,
+    pub expanded: u64,
+    pub generated: u64,
+    pub seconds: f64,
+}
+
+/// Per robot tables for the bound.
+struct RobotBound {
+    /// Per local location: the least move time into it from another location.
+    min_in: Vec<u64>,
+    /// Per local location: shortest path time to home.
+    to_home: Vec<u64>,
+    /// Per local location: work ticks.
+    work: Vec<u64>,
+    repair: u64,
+}
+
+/// Precomputed tables of [`lower_bound`] for one automaton.
+pub struct Bound {
+    robots: Vec<RobotBound>,
+    /// Per task: `(robot, local location)` of each robot that reaches it.
+    capable: Vec<Vec<(usize, usize)>>,
+    /// Tasks in an order where dependencies come first.
+    topo: Vec<usize>,
+    after: Vec<Vec<usize>>,
+}
+
+impl Bound {
+    pub fn new(aut: &Automaton) -> Bound {
+        let spec = aut.spec();
+        let robots = spec
+            .robots
+            .iter()
+            .map(|r| {
+                let l = r.locations();
+                // Floyd-Warshall: move times need not obey the triangle inequality.
+                let mut d: Vec<u64> = r.move_ticks.iter().map(|&m| m as u64).collect();
+                for k in 0..l {
+                    for i in 0..l {
+                        for j in 0..l {
+                            let via = d[i * l + k] + d[k * l + j];
+                            if via < d[i * l + j] {
+                                d[i * l + j] = via;
+                            }
+                        }
+                    }
+                }
+                let min_in = (0..l)
+                    .map(|b| {
+                        (0..l)
+                            .filter(|&a| a != b)
+                            .map(|a| r.move_ticks[a * l + b] as u64)
+                            .min()
+                            .unwrap_or(0)
+                    })
+                    .collect();
+                let to_home = (0..l).map(|a| d[a * l]).collect();
+                let work =
+                    std::iter::once(0).chain(r.work_ticks.iter().map(|&w| w as u64)).collect();
+                RobotBound { min_in, to_home, work, repair: r.repair_ticks as u64 }
+            })
+            .collect();
+        let n = spec.tasks.len();
+        let mut capable = vec![Vec::new(); n];
+        for (ri, r) in spec.robots.iter().enumerate() {
+            for (k, &t) in r.reach.iter().enumerate() {
+                capable[t].push((ri, k + 1));
+            }
+        }
+        let after: Vec<Vec<usize>> = spec.tasks.iter().map(|t| t.after.clone()).collect();
+        // Kahn's algorithm; a cyclic remainder (rejected by the compiler) goes last.
+        let mut indeg: Vec<usize> = after.iter().map(|a| a.len()).collect();
+        let mut users = vec![Vec::new(); n];
+        for (t, a) in after.iter().enumerate() {
+            for &d in a {
+                users[d].push(t);
+            }
+        }
+        let mut topo: Vec<usize> = (0..n).filter(|&t| indeg[t] == 0).collect();
+        let mut i = 0;
+        while i < topo.len() {
+            let t = topo[i];
+            for &u in &users[t] {
+                indeg[u] -= 1;
+                if indeg[u] == 0 {
+                    topo.push(u);
+                }
+            }
+            i += 1;
+        }
+        if topo.len() < n {
+            let mut seen = vec![false; n];
+            for &t in &topo {
+                seen[t] = true;
+            }
+            topo.extend((0..n).filter(|&t| !seen[t]));
+        }
+        Bound { robots, capable, topo, after }
+    }
+
+    /// An admissible lower bound on the ticks from `s` to `cycle_completed`: the
+    /// maximum of
+    /// 1. per robot: the rest of its current job and its way home;
+    /// 2. per task not done: the earliest it can be finished by a robot that reaches it
+    ///    (when that robot is free, after the task's dependencies are finished, plus
+    ///    the least move into it and its work), plus that robot's way home; dependency
+    ///    chains are followed in topological order;
+    /// 3. the remaining work and moves (each task counted with its cheapest robot) plus
+    ///    the robots' current jobs, spread over all robots;
+    /// 4. per robot: its current job plus every task only it can do.
+    ///
+    /// `buf` is scratch space.
+    pub fn eval(&self, aut: &Automaton, s: &State, buf: &mut Vec<u64>) -> u64 {
+        let nr = self.robots.len();
+        let n = self.topo.len();
+        // Per robot: free at, end location.
+        let mut h = 0u64;
+        let mut load = 0u64;
+        buf.clear();
+        buf.resize(n + 2 * nr, u64::MAX);
+        let (finish, rest) = buf.split_at_mut(n);
+        let (avail, excl) = rest.split_at_mut(nr);
+        for (r, rs) in s.robots().iter().enumerate() {
+            let tb = &self.robots[r];
+            let rt = rs.rt as u64;
+            let (free, end) = match rs.phase {
+                Phase::Idle => (0, rs.loc as usize),
+                Phase::Moving => {
+                    let tg = rs.tgt.unwrap_or(rs.loc) as usize;
+                    let f = rt + tb.work[tg];
+                    if let Some(t) = aut.target_task(s, r) {
+                        finish[t] = f;
+                    }
+                    (f, tg)
+                }
+                Phase::Working => {
+                    if let Some(t) = aut.task_at(s, r) {
+                        finish[t] = rt;
+                    }
+                    (rt, rs.loc as usize)
+                }
+                Phase::Broken => (tb.to_home[rs.loc as usize] + tb.repair, 0),
+                Phase::Returning => (rt + tb.repair, 0),
+                Phase::Repairing => (rt, 0),
+            };
+            avail[r] = free;
+            excl[r] = 0;
+            load += free;
+            h = h.max(free + tb.to_home[end]);
+        }
+        // Tasks done get 0; committed ones were set above.
+        let mut excl_home = vec![u64::MAX; nr];
+        for &t in &self.topo {
+            if s.is_done(t) {
+                finish[t] = 0;
+                continue;
+            }
+            if finish[t] != u64::MAX {
+                // Committed: the robot's way home is in term 1.
+                continue;
+            }
+            let depf = self.after[t].iter().map(|&d| finish[d]).max().unwrap_or(0);
+            let mut best_f = u64::MAX;
+            let mut best_end = u64::MAX;
+            let mut cheapest = u64::MAX;
+            for &(r, l) in &self.capable[t] {
+                let tb = &self.robots[r];
+                let cost = tb.min_in[l] + tb.work[l];
+                let f = avail[r].max(depf) + cost;
+                best_f = best_f.min(f);
+                best_end = best_end.min(f + tb.to_home[l]);
+                cheapest = cheapest.min(cost);
+            }
+            finish[t] = best_f;
+            h = h.max(best_end);
+            if cheapest != u64::MAX {
+                load += cheapest;
+            }
+            if let [(r, l)] = self.capable[t][..] {
+                excl[r] += cheapest;
+                excl_home[r] = excl_home[r].min(self.robots[r].to_home[l]);
+            }
+        }
+        if nr > 0 {
+            h = h.max(load.div_ceil(nr as u64));
+        }
+        for r in 0..nr {
+            if excl[r] > 0 {
+                h = h.max(avail[r] + excl[r] + excl_home[r]);
+            }
+        }
+        h
+    }
+}
+
+/// [`Bound::eval`] without precomputed tables (builds them each call).
+pub fn lower_bound(aut: &Automaton, s: &State) -> u64 {
+    Bound::new(aut).eval(aut, s, &mut Vec::new())
+}
+
+fn check_deterministic(aut: &Automaton) -> Result<(), SearchError> {
+    for r in &aut.spec().robots {
+        if r.interrupt > 0.0 && r.interrupt < 1.0 {
+            return Err(SearchError::Stochastic { robot: r.name.clone(), p: r.interrupt });
+        }
+    }
+    Ok(())
+}
+
+fn actor(a: Action) -> u8 {
+    match a {
+        Action::Assign { robot, .. } | Action::Home { robot } | Action::Recover { robot } => {
+            robot as u8
+        }
+        Action::Advance => NO_ACTOR,
+    }
+}
+
+/// Take `a` in `s` deterministically; the ticks that passed.
+fn take(aut: &Automaton, s: &mut State, a: Action) -> u64 {
+    match a {
+        Action::Advance => {
+            // Probabilities are 0 or 1 here, so no random draw is made.
+            let mut rng = crate::sim::seeded_rng(0);
+            aut.advance_sample(s, &mut rng) as u64
+        }
+        _ => {
+            aut.apply(s, a);
+            0
+        }
+    }
+}
+
+/// A greedy schedule from `start`: per instant, take the assign with the least
+/// `g + bound` (then recover, then advance, then home, the least `g + bound` first).
+/// `None` if it runs into a deadlock or does not finish within `max_steps`.
+pub fn greedy(
+    aut: &Automaton,
+    bound: &Bound,
+    start: &State,
+    max_steps: usize,
+) -> Option<(Vec<Action>, u64)> {
+    let mut s = start.clone();
+    let mut acts = Vec::new();
+    let mut path = Vec::new();
+    let mut g = 0u64;
+    let mut buf = Vec::new();
+    let mut t = s.clone();
+    for _ in 0..max_steps {
+        if aut.cycle_completed(&s) {
+            return Some((path, g));
+        }
+        aut.allowed(&s, &mut acts);
+        let rank = |a: &Action| match a {
+            Action::Assign { .. } => 0,
+            Action::Recover { .. } => 1,
+            Action::Advance => 2,
+            Action::Home { .. } => 3,
+        };
+        let best_rank = acts.iter().map(rank).min()?;
+        let mut best: Option<(u64, Action)> = None;
+        for &a in acts.iter().filter(|a| rank(a) == best_rank) {
+            t.clone_from(&s);
+            let dt = take(aut, &mut t, a);
+            let f = dt + bound.eval(aut, &t, &mut buf);
+            if best.is_none_or(|(bf, _)| f < bf) {
+                best = Some((f, a));
+            }
+        }
+        let (_, a) = best?;
+        g += take(aut, &mut s, a);
+        path.push(a);
+    }
+    None
+}
+
+struct Node {
+    parent: u32,
+    action: u32,
+    g: u64,
+    last: u8,
+}
+
+/// The minimum cycle time from the initial state of a deterministic cell.
+pub fn optimal(aut: &Automaton, opts: &SearchOptions) -> Result<SearchResult, SearchError> {
+    search_from(aut, &aut.initial(), opts)
+}
+
+/// The minimum time from `start` to `cycle_completed` in a deterministic cell.
+pub fn search_from(
+    aut: &Automaton,
+    start: &State,
+    opts: &SearchOptions,
+) -> Result<SearchResult, SearchError> {
+    check_deterministic(aut)?;
+    let t0 = Instant::now();
+    let bound = Bound::new(aut);
+    let mut buf = Vec::new();
+    let kl = aut.key_len();
+    let stride = kl + 1;
+    let hasher = foldhash::fast::FixedState::with_seed(0x5eed);
+    let mut keys: Vec<u8> = Vec::new();
+    let mut nodes: Vec<Node> = Vec::new();
+    let mut table: hashbrown::HashTable<u32> = hashbrown::HashTable::new();
+    let mut heap: BinaryHeap<(Reverse<u64>, u64, Reverse<u32>)> = BinaryHeap::new();
+
+    let root_h = bound.eval(aut, start, &mut buf);
+    let max_steps = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
+    let greedy_seed = greedy(aut, &bound, start, max_steps);
+    let greedy_ticks = greedy_seed.as_ref().map(|x| x.1);
+    // Incumbent: ticks and how to get there (a node, then greedy actions).
+    let mut inc_ticks = greedy_ticks.unwrap_or(u64::MAX);
+    let mut inc_path: Vec<Action> = greedy_seed.map(|x| x.0).unwrap_or_default();
+
+    let mut key = vec![0u8; stride];
+    aut.pack(start, &mut key[..kl]);
+    key[kl] = NO_ACTOR;
+    keys.extend_from_slice(&key);
+    nodes.push(Node { parent: u32::MAX, action: 0, g: 0, last: NO_ACTOR });
+    table.insert_unique(hasher.hash_one(&key[..]), 0, |&i| {
+        hasher.hash_one(&keys[i as usize * stride..(i as usize + 1) * stride])
+    });
+    if aut.cycle_completed(start) {
+        inc_ticks = 0;
+        inc_path.clear();
+    } else {
+        heap.push((Reverse(root_h), 0, Reverse(0)));
+    }
+
+    let path_to = |nodes: &[Node], mut i: u32| {
+        let mut p = Vec::new();
+        while nodes[i as usize].parent != u32::MAX {
+            p.push(aut.action_of(nodes[i as usize].action).unwrap_or(Action::Advance));
+            i = nodes[i as usize].parent;
+        }
+        p.reverse();
+        p
+    };
+
+    let mut lb = root_h.min(inc_ticks);
+    let mut expanded = 0u64;
+    let mut generated = 1u64;
+    let mut s = start.clone();
+    let mut pred = start.clone();
+    let mut t = start.clone();
+    let mut acts = Vec::new();
+    let mut exhausted = true;
+    while let Some(&(Reverse(f), g, Reverse(id))) = heap.peek() {
+        if f >= inc_ticks {
+            break;
+        }
+        if opts.max_expansions.is_some_and(|m| expanded >= m)
+            || (expanded % 256 == 0 && opts.time_limit.is_some_and(|tl| t0.elapsed() >= tl))
+        {
+            exhausted = false;
+            break;
+        }
+        heap.pop();
+        let node = &nodes[id as usize];
+        if node.g < g {
+            continue; // a better path to this state was found since
+        }
+        lb = lb.max(f);
+        let last = node.last;
+        let parent = node.parent;
+        aut.unpack(&keys[id as usize * stride..id as usize * stride + kl], &mut s);
+        if last != NO_ACTOR {
+            let p = parent as usize;
+            aut.unpack(&keys[p * stride..p * stride + kl], &mut pred);
+        }
+        expanded += 1;
+        if opts.dive_every > 0 && expanded % opts.dive_every == 0 {
+            if let Some((rest, dt)) = greedy(aut, &bound, &s, max_steps) {
+                if g + dt < inc_ticks {
+                    inc_ticks = g + dt;
+                    inc_path = path_to(&nodes, id);
+                    inc_path.extend(rest);
+                }
+            }
+        }
+        aut.allowed(&s, &mut acts);
+        for &a in &acts {
+            let who = actor(a);
+            if last != NO_ACTOR && who != NO_ACTOR && who < last && aut.is_allowed(&pred, a) {
+                continue; // the reduction of the module documentation
+            }
+            t.clone_from(&s);
+            let g2 = g + take(aut, &mut t, a);
+            if aut.cycle_completed(&t) {
+                if g2 < inc_ticks {
+                    inc_ticks = g2;
+                    inc_path = path_to(&nodes, id);
+                    inc_path.push(a);
+                }
+                continue;
+            }
+            let f2 = g2 + bound.eval(aut, &t, &mut buf);
+            if f2 >= inc_ticks {
+                continue;
+            }
+            aut.pack(&t, &mut key[..kl]);
+            key[kl] = who;
+            let hsh = hasher.hash_one(&key[..]);
+            let found = table
+                .find(hsh, |&i| keys[i as usize * stride..(i as usize + 1) * stride] == key[..])
+                .copied();
+            let aid = aut.action_id(a).unwrap_or(0);
+            let nid = match found {
+                Some(i) => {
+                    let n = &mut nodes[i as usize];
+                    if n.g <= g2 {
+                        continue;
+                    }
+                    n.g = g2;
+                    n.parent = id;
+                    n.action = aid;
+                    i
+                }
+                None => {
+                    let i = nodes.len() as u32;
+                    keys.extend_from_slice(&key);
+                    nodes.push(Node { parent: id, action: aid, g: g2, last: who });
+                    table.insert_unique(hsh, i, |&j| {
+                        hasher.hash_one(&keys[j as usize * stride..(j as usize + 1) * stride])
+                    });
+                    i
+                }
+            };
+            generated += 1;
+            heap.push((Reverse(f2), g2, Reverse(nid)));
+        }
+    }
+    let open_min = heap.peek().map(|&(Reverse(f), _, _)| f);
+    let proven = exhausted || open_min.is_some_and(|f| f >= inc_ticks);
+    if proven {
+        lb = inc_ticks;
+    } else if let Some(f) = open_min {
+        lb = lb.max(f).min(inc_ticks);
+    }
+    let found = inc_ticks != u64::MAX;
+    Ok(SearchResult {
+        actions: if found { inc_path } else { Vec::new() },
+        cycle_ticks: found.then_some(inc_ticks),
+        lower_bound_ticks: if found { lb } else { lb.min(u64::MAX - 1) },
+        proven,
+        root_bound_ticks: root_h,
+        greedy_ticks,
+        expanded,
+        generated,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// One row of a schedule table: `robot` worked on `task` from tick `start` to `end`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ScheduleRow {
+    pub robot: usize,
+    pub task: usize,
+    pub start: u64,
+    pub end: u64,
+}
+
+/// A schedule replayed through the shield.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Replay {
+    pub ticks: u64,
+    pub events: Vec<TraceEvent>,
+    pub completed: bool,
+}
+
+/// Replay `actions` from the initial state, checking each against the shield; the
+/// trace of phases. `Err` names the first action the shield does not allow.
+pub fn replay(aut: &Automaton, actions: &[Action]) -> Result<Replay, String> {
+    let mut rec = TraceRecorder::new(aut);
+    let mut s = aut.initial();
+    rec.start(&s);
+    let mut ticks = 0u64;
+    let mut acts = Vec::new();
+    for (i, &a) in actions.iter().enumerate() {
+        aut.allowed(&s, &mut acts);
+        if !acts.contains(&a) {
+            return Err(format!("step {i}: {} is not allowed", aut.action_name(a)));
+        }
+        ticks += take(aut, &mut s, a);
+        rec.step(a, &s, ticks);
+    }
+    let completed = aut.cycle_completed(&s);
+    Ok(Replay { ticks, events: rec.finish(), completed })
+}
+
+/// The working phases of a trace as schedule rows, sorted by start, robot.
+pub fn schedule_rows(events: &[TraceEvent]) -> Vec<ScheduleRow> {
+    let mut rows: Vec<ScheduleRow> = events
+        .iter()
+        .filter(|e| e.phase == Phase::Working)
+        .filter_map(|e| {
+            Some(ScheduleRow { robot: e.robot, task: e.task?, start: e.start, end: e.end })
+        })
+        .collect();
+    rows.sort_by_key(|r| (r.start, r.robot));
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::automaton::tests::{robot, tasks};
+    use crate::explore::{ExploreOptions, explore};
+    use crate::spec::CellSpec;
+
+    fn cell() -> CellSpec {
+        let mut t = tasks(4);
+        t[3].after = vec![0, 1];
+        CellSpec {
+            name: "s".into(),
+            tick_s: 0.1,
+            robots: vec![
+                robot("A", vec![0, 1, 3], &[3, 4, 2], vec![2, 5, 3], 0.0, 5),
+                robot("B", vec![1, 2, 3], &[2, 6, 3], vec![1, 3, 4], 0.0, 5),
+            ],
+            tasks: t,
+            conflicts: vec![],
+        }
+    }
+
+    #[test]
+    fn matches_exploration() {
+        let aut = Automaton::new(&cell()).unwrap();
+        let space = explore(&aut, &ExploreOptions::default()).unwrap();
+        let exact = space.min_expected_time().initial();
+        let r = optimal(&aut, &SearchOptions { time_limit: None, ..Default::default() }).unwrap();
+        assert!(r.proven);
+        assert_eq!(r.cycle_ticks.unwrap() as f64, exact);
+        assert!(r.root_bound_ticks as f64 <= exact);
+        let rp = replay(&aut, &r.actions).unwrap();
+        assert!(rp.completed);
+        assert_eq!(rp.ticks, r.cycle_ticks.unwrap());
+    }
+}
