@@ -63,7 +63,6 @@ fn draw<'a>(
         .x_label_area_size(32)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..end * 1.02, 0.0..n as f64)?;
-    let names = robots.to_vec();
     chart
         .configure_mesh()
         .disable_y_mesh()
@@ -71,21 +70,19 @@ fn draw<'a>(
         .bold_line_style(RGBColor(215, 215, 215))
         .x_desc("time [s]")
         .x_labels(20)
-        .y_labels(n)
-        .y_label_formatter(&|y: &f64| {
-            // Lane i spans [n-1-i, n-i]; label at its middle.
-            let i = n as f64 - y - 0.5;
-            let k = i.round();
-            if (i - k).abs() < 1e-6 && k >= 0.0 {
-                names.get(k as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
+        .y_labels(0)
         .label_style(("sans-serif", 13))
         .draw()?;
-    // Move the y labels to the lane centres by drawing them ourselves instead.
     let lane = |r: usize| (n - 1 - r) as f64;
+    // Robot names at the lane centres, left of the axis.
+    for (r, name) in robots.iter().enumerate() {
+        let (px, py) = chart.backend_coord(&(0.0, lane(r) + 0.5));
+        root.draw(&Text::new(
+            name.clone(),
+            (px - 62, py - 7),
+            ("sans-serif", 14).into_font(),
+        ))?;
+    }
     for e in events {
         if e.robot >= robots.len() {
             continue;

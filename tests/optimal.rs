@@ -1,0 +1,257 @@
+//! `cellc optimal`: the search's proven optimum against exact exploration, replay of
+//! the schedule through the shield and the invariant monitor, admissibility of the
+//! lower bound on examples and on generated small cells.
+
+use cell_runtime::automaton::{Action, Automaton};
+use cell_runtime::explore::{ExploreOptions, explore};
+use cell_runtime::monitor::Monitor;
+use cell_runtime::search::{Bound, SearchOptions, optimal};
+use cell_runtime::spec::{CellSpec, Motion, RobotSpec, TaskSpec};
+use codespan_reporting::term::termcolor::NoColor;
+use proptest::prelude::*;
+use std::path::Path;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap()
+}
+
+fn spec_of(rel: &str) -> Option<CellSpec> {
+    let mut err = NoColor::new(Vec::new());
+    cellc::cli::compile_spec(&root().join(rel), Some(0.0), &mut err)
+        .ok()
+        .map(|x| x.2)
+}
+
+/// Replays `actions` through the shield and the monitor; the ticks taken.
+fn replay_checked(aut: &Automaton, spec: &CellSpec, actions: &[Action]) -> u64 {
+    let mut mon = Monitor::new(spec, 1_000_000);
+    let mut s = aut.initial();
+    mon.begin(&s);
+    let mut acts = Vec::new();
+    let mut rng = cell_runtime::sim::seeded_rng(0);
+    let mut ticks = 0u64;
+    for &a in actions {
+        aut.allowed(&s, &mut acts);
+        assert!(acts.contains(&a), "{} not allowed", aut.action_name(a));
+        ticks += aut.step(&mut s, a, &mut rng) as u64;
+        mon.observe(&s);
+    }
+    assert!(aut.cycle_completed(&s));
+    assert_eq!(mon.count(), 0, "{:?}", mon.violations());
+    ticks
+}
+
+/// Search, explore, compare; returns (optimum, root bound) in ticks.
+fn check_cell(spec: &CellSpec) -> Option<(u64, u64)> {
+    let aut = Automaton::new(spec).unwrap();
+    let space = explore(
+        &aut,
+        &ExploreOptions {
+            max_states: 3_000_000,
+        },
+    )
+    .ok()?;
+    let exact = space.min_expected_time().initial();
+    let r = optimal(
+        &aut,
+        &SearchOptions {
+            time_limit: None,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(r.proven, "{}: not proven", spec.name);
+    if !exact.is_finite() {
+        assert_eq!(r.cycle_ticks, None, "{}", spec.name);
+        return None;
+    }
+    let c = r.cycle_ticks.expect("a schedule");
+    assert!(
+        (c as f64 - exact).abs() < 1e-9,
+        "{}: search {c} vs explore {exact}",
+        spec.name
+    );
+    assert!(
+        r.root_bound_ticks <= c,
+        "{}: bound {} > optimum {c}",
+        spec.name,
+        r.root_bound_ticks
+    );
+    assert_eq!(replay_checked(&aut, spec, &r.actions), c);
+    Some((c, r.root_bound_ticks))
+}
+
+#[test]
+fn examples_and_fixtures_match_exploration() {
+    let mut files = vec![
+        "examples/small_glue.cell".to_string(),
+        "examples/fixture_station.cell".to_string(),
+        "tests/fixtures/storm/underbody_reduced.cell".to_string(),
+    ];
+    let mut ok: Vec<_> = std::fs::read_dir(root().join("tests/fixtures/ok"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "cell"))
+        .map(|p| {
+            format!(
+                "tests/fixtures/ok/{}",
+                p.file_name().unwrap().to_string_lossy()
+            )
+        })
+        .collect();
+    ok.sort();
+    files.extend(ok);
+    let mut checked = 0;
+    for f in &files {
+        let Some(spec) = spec_of(f) else { continue };
+        if let Some((c, lb)) = check_cell(&spec) {
+            checked += 1;
+            eprintln!(
+                "{f}: optimum {c} ticks, root bound {lb} ({:.1} %)",
+                100.0 * lb as f64 / c.max(1) as f64
+            );
+        }
+    }
+    assert!(checked >= 3, "only {checked} cells checked");
+}
+
+#[test]
+fn the_cli_reports_json() {
+    let mut out = Vec::new();
+    let mut err = NoColor::new(Vec::new());
+    let file = root().join("examples/small_glue.cell");
+    let code = cellc::cli::run(
+        [
+            "cellc",
+            "optimal",
+            file.to_str().unwrap(),
+            "--interrupt",
+            "0",
+            "--json",
+        ],
+        &mut out,
+        &mut err,
+    );
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(v["proven"], true);
+    assert!((v["cycle_s"].as_f64().unwrap() - 11.0).abs() < 1e-9);
+    assert!(v["schedule"].as_array().is_some_and(|s| !s.is_empty()));
+}
+
+fn small_cell() -> impl Strategy<Value = CellSpec> {
+    (4usize..=6, any::<u64>()).prop_map(|(n, seed)| {
+        let mut x = seed | 1;
+        let mut next = move |m: u64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x % m
+        };
+        let tasks: Vec<TaskSpec> = (0..n)
+            .map(|t| TaskSpec {
+                name: format!("t{t}"),
+                after: (0..t).filter(|_| next(5) == 0).collect(),
+            })
+            .collect();
+        let mut reach = [Vec::new(), Vec::new()];
+        for t in 0..n {
+            match next(3) {
+                0 => reach[0].push(t),
+                1 => reach[1].push(t),
+                _ => {
+                    reach[0].push(t);
+                    reach[1].push(t);
+                }
+            }
+        }
+        let robots: Vec<RobotSpec> = reach
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let l = r.len() + 1;
+                let mut mv = vec![0; l * l];
+                for a in 0..l {
+                    for b in 0..l {
+                        if a != b {
+                            mv[a * l + b] = 1 + next(6) as u32;
+                        }
+                    }
+                }
+                RobotSpec {
+                    name: format!("R{i}"),
+                    reach: r.clone(),
+                    move_ticks: mv,
+                    work_ticks: r.iter().map(|_| next(8) as u32).collect(),
+                    interrupt: 0.0,
+                    repair_ticks: 3,
+                }
+            })
+            .collect();
+        // A few declared conflicts between tasks (never at home).
+        let mut conflicts = Vec::new();
+        for _ in 0..next(3) {
+            let (l0, l1) = (robots[0].locations() as u64, robots[1].locations() as u64);
+            if l0 > 1 && l1 > 1 {
+                let a = 1 + next(l0 - 1) as u16;
+                let b = 1 + next(l1 - 1) as u16;
+                // As a declared conflict: every motion ending there, either way.
+                for fa in 0..l0 as u16 {
+                    for fb in 0..l1 as u16 {
+                        let pair = (
+                            Motion {
+                                robot: 0,
+                                from: fa,
+                                to: a,
+                            },
+                            Motion {
+                                robot: 1,
+                                from: fb,
+                                to: b,
+                            },
+                        );
+                        if !conflicts.contains(&pair) {
+                            conflicts.push(pair);
+                        }
+                    }
+                }
+            }
+        }
+        CellSpec {
+            name: format!("gen{seed}"),
+            tick_s: 0.1,
+            robots,
+            tasks,
+            conflicts,
+        }
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, .. ProptestConfig::default() })]
+    #[test]
+    fn bound_is_admissible_and_search_is_exact(spec in small_cell()) {
+        prop_assume!(spec.validate().is_ok());
+        let aut = Automaton::new(&spec).unwrap();
+        let space = explore(&aut, &ExploreOptions { max_states: 1_000_000 }).unwrap();
+        let v = space.min_expected_time();
+        // The bound is below the exact value in every reachable state.
+        let b = Bound::new(&aut);
+        let mut buf = Vec::new();
+        for i in 0..space.n_states() {
+            let s = space.state(&aut, i).unwrap();
+            let h = b.eval(&aut, &s, &mut buf) as f64;
+            prop_assert!(h <= v.values[i] + 1e-9, "state {i}: bound {h} > {}", v.values[i]);
+        }
+        let r = optimal(&aut, &SearchOptions { time_limit: None, ..Default::default() }).unwrap();
+        prop_assert!(r.proven);
+        match r.cycle_ticks {
+            Some(c) => {
+                prop_assert!((c as f64 - v.initial()).abs() < 1e-9, "search {c} vs {}", v.initial());
+                prop_assert_eq!(replay_checked(&aut, &spec, &r.actions), c);
+            }
+            None => prop_assert!(!v.initial().is_finite()),
+        }
+    }
+}
