@@ -127,6 +127,64 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Check every property of the cell by statistical model checking (simulation of
+    /// the runtime automaton): SPRT for `P >= p`, estimates with confidence intervals
+    /// for `P =?` and `R =?`. Exit 1 when a bound is false or undecided, or `--check`
+    /// saw an invariant violation
+    Verify {
+        /// The cell file
+        file: PathBuf,
+        /// The scheduler whose paths are sampled
+        #[arg(long, value_enum, default_value_t = VerifyScheduler::Random)]
+        scheduler: VerifyScheduler,
+        /// For `P >= p`: sprt (default), or an estimate compared to the bound (ci:
+        /// Student-t, apmc: Chernoff-Hoeffding); for `P =?`: apmc (default) or ci
+        #[arg(long, value_enum)]
+        method: Option<VerifyMethod>,
+        /// SPRT: probability of rejecting a bound that holds
+        #[arg(long, default_value_t = 0.01)]
+        alpha: f64,
+        /// SPRT: probability of accepting a bound that does not hold
+        #[arg(long, default_value_t = 0.01)]
+        beta: f64,
+        /// SPRT: half-width of the indifference region around the bound
+        #[arg(long, default_value_t = 0.01)]
+        delta: f64,
+        /// Confidence of the estimates' intervals
+        #[arg(long, default_value_t = 0.99)]
+        confidence: f64,
+        /// Half-width of a probability estimate's interval (sets the number of paths,
+        /// also for `R =?`)
+        #[arg(long, default_value_t = 0.01)]
+        width: f64,
+        /// Cut a path off after this many actions (reported, never counted)
+        #[arg(long, default_value_t = 10_000)]
+        max_path: u64,
+        /// Seed of every random choice
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+        /// Run the independent invariant monitor on every sampled path
+        #[arg(long)]
+        check: bool,
+        /// Print the results as JSON on stdout
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum VerifyScheduler {
+    Random,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum VerifyMethod {
+    Sprt,
+    Ci,
+    Apmc,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -180,6 +238,41 @@ where
             interrupt,
             json,
         } => cmd_explore(&file, max_states, interrupt, json, stdout, stderr),
+        Command::Verify {
+            file,
+            scheduler: VerifyScheduler::Random,
+            method,
+            alpha,
+            beta,
+            delta,
+            confidence,
+            width,
+            max_path,
+            seed,
+            interrupt,
+            check,
+            json,
+        } => {
+            use crate::commands::verify::{self, Method, VerifyOptions};
+            let opts = VerifyOptions {
+                method: method.map(|m| match m {
+                    VerifyMethod::Sprt => Method::Sprt,
+                    VerifyMethod::Ci => Method::Ci,
+                    VerifyMethod::Apmc => Method::Apmc,
+                }),
+                alpha,
+                beta,
+                delta,
+                confidence,
+                width,
+                max_path,
+                seed,
+                interrupt,
+                check,
+                json,
+            };
+            verify::run(&file, &opts, stdout, stderr)
+        }
         Command::Optimal {
             file,
             interrupt,

@@ -211,9 +211,41 @@ pub fn sprt<S: Scheduler + Clone + Send + Sync>(
                 return Ok(SprtResult { holds, samples: n, successes: k });
             }
         }
-        batch = (batch * 2).min(8192);
+        batch = next_batch(n, k, llr, on_success, on_failure, accept_h0, accept_h1);
     }
     Err(SmcError::NoDecision { samples: n })
+}
+
+/// The size of the SPRT's next batch: the number of samples the log-likelihood ratio
+/// needs to reach the boundary it drifts towards at the success rate seen so far
+/// (between 32 and 8192). Simulating much beyond the stopping sample only wastes time;
+/// the decision itself does not depend on the batch size, since results are consumed
+/// in path order.
+fn next_batch(
+    n: u64,
+    k: u64,
+    llr: f64,
+    on_success: f64,
+    on_failure: f64,
+    accept_h0: f64,
+    accept_h1: f64,
+) -> u64 {
+    let rate = k as f64 / n.max(1) as f64;
+    let mut drift = 0.0;
+    if k > 0 {
+        drift += rate * on_success;
+    }
+    if k < n {
+        drift += (1.0 - rate) * on_failure;
+    }
+    let rem = if drift < 0.0 {
+        (llr - accept_h0) / -drift
+    } else if drift > 0.0 {
+        (accept_h1 - llr) / drift
+    } else {
+        f64::INFINITY
+    };
+    if rem.is_nan() { 64 } else { rem.ceil().clamp(32.0, 8192.0) as u64 }
 }
 
 /// Chernoff-Hoeffding (APMC) sample count: with `N = ceil(ln(2 / (1 - confidence)) /

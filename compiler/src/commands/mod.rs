@@ -3,3 +3,4 @@
 //! streams, and returns the exit code.
 
 pub mod optimal;
+pub mod verify;

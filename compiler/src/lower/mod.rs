@@ -7,3 +7,4 @@
 
 pub mod automaton;
 pub mod prism;
+pub mod props;
