@@ -12,7 +12,13 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group};
 const SIZES: &[(usize, usize)] = &[(2, 8), (4, 12), (10, 40), (10, 60), (20, 200)];
 
 fn cell_text(robots: usize, tasks: usize) -> String {
-    generate(&GenOptions { robots, tasks, seed: 1, interrupt: 0.0125 }).expect("valid generator options")
+    generate(&GenOptions {
+        robots,
+        tasks,
+        seed: 1,
+        interrupt: 0.0125,
+    })
+    .expect("valid generator options")
 }
 
 fn check_once(text: &str) -> usize {
@@ -27,16 +33,21 @@ fn frontend(c: &mut Criterion) {
     for &(r, t) in SIZES {
         let text = cell_text(r, t);
         group.throughput(Throughput::Bytes(text.len() as u64));
-        group.bench_with_input(BenchmarkId::from_parameter(format!("{r}x{t}")), &text, |b, text| {
-            b.iter(|| check_once(text))
-        });
+        group.bench_with_input(
+            BenchmarkId::from_parameter(format!("{r}x{t}")),
+            &text,
+            |b, text| b.iter(|| check_once(text)),
+        );
     }
     group.finish();
 }
 
 /// A plain table of medians over repeated runs, side by side in one process.
 fn summary() {
-    println!("\n{:>10} {:>10} {:>12} {:>14}", "cell", "bytes", "median ms", "MB/s");
+    println!(
+        "\n{:>10} {:>10} {:>12} {:>14}",
+        "cell", "bytes", "median ms", "MB/s"
+    );
     for &(r, t) in SIZES {
         let text = cell_text(r, t);
         let mut times: Vec<f64> = (0..31)

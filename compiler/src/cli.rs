@@ -26,6 +26,75 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Train a scheduler where needed and run cycles under it: overall, average, min
+    /// and max cycle time (the seed's Table 4) and the best cycle's schedule
+    Run {
+        /// The cell file
+        file: PathBuf,
+        /// random, greedy, mcts, ql-paper, ql or optimal
+        #[arg(long, default_value = "ql")]
+        scheduler: String,
+        /// Number of cycles
+        #[arg(long, default_value_t = 2000)]
+        cycles: u64,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+        /// Training episodes of the learned schedulers
+        #[arg(long)]
+        train_episodes: Option<u64>,
+        /// Seed of every random choice
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write a Gantt chart of the best cycle here (SVG)
+        #[arg(long)]
+        gantt: Option<PathBuf>,
+        /// Write the learning curve here (SVG)
+        #[arg(long)]
+        curve: Option<PathBuf>,
+        /// Run the invariant monitor on every cycle and fail on any violation
+        #[arg(long)]
+        check: bool,
+        /// Print the results as JSON on stdout
+        #[arg(long)]
+        json: bool,
+    },
+    /// Every scheduler side by side (the seed's Table 4), with the improvement over
+    /// random and the gap to the optimum
+    Compare {
+        /// The cell file
+        file: PathBuf,
+        /// Number of cycles per scheduler
+        #[arg(long, default_value_t = 2000)]
+        cycles: u64,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+        /// Seed of every random choice
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write a Gantt chart of the best learned cycle here (SVG)
+        #[arg(long)]
+        gantt: Option<PathBuf>,
+        /// Print the results as JSON on stdout
+        #[arg(long)]
+        json: bool,
+    },
+    /// The controller's evaluation of each allowed action: lower bound and greedy
+    /// rollout estimate of the remaining cycle time
+    Evaluate {
+        /// The cell file
+        file: PathBuf,
+        /// Evaluate the state after these actions, e.g. `assign(R00, t3),advance`
+        #[arg(long)]
+        after: Vec<String>,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+        /// Print the results as JSON on stdout
+        #[arg(long)]
+        json: bool,
+    },
     /// Type-check .cell files and report every problem found
     Check {
         /// The files to check
@@ -213,6 +282,58 @@ where
         }
     };
     let result = match cli.command {
+        Command::Run {
+            file,
+            scheduler,
+            cycles,
+            interrupt,
+            train_episodes,
+            seed,
+            gantt,
+            curve,
+            check,
+            json,
+        } => crate::commands::run::run(
+            &file,
+            &crate::commands::run::RunOptions {
+                scheduler: &scheduler,
+                cycles,
+                interrupt,
+                train_episodes,
+                seed,
+                gantt: gantt.as_deref(),
+                curve: curve.as_deref(),
+                check,
+                json,
+            },
+            stdout,
+            stderr,
+        ),
+        Command::Compare {
+            file,
+            cycles,
+            interrupt,
+            seed,
+            gantt,
+            json,
+        } => crate::commands::compare::run(
+            &file,
+            &crate::commands::compare::CompareOptions {
+                cycles,
+                interrupt,
+                seed,
+                gantt: gantt.as_deref(),
+                json,
+            },
+            stdout,
+            stderr,
+        ),
+        Command::Evaluate {
+            file,
+            after,
+            interrupt,
+            json,
+        } => crate::commands::evaluate::run(&file, &after, interrupt, json, stdout, stderr),
         Command::Check { files, json } => cmd_check(&files, json, stdout, stderr),
         Command::Explain { code } => cmd_explain(&code, stdout, stderr),
         Command::Gen {
@@ -238,6 +359,25 @@ where
             interrupt,
             json,
         } => cmd_explore(&file, max_states, interrupt, json, stdout, stderr),
+        Command::Optimal {
+            file,
+            interrupt,
+            budget,
+            seed,
+            gantt,
+            json,
+        } => crate::commands::optimal::run(
+            &file,
+            &crate::commands::optimal::OptimalOptions {
+                interrupt,
+                budget,
+                seed,
+                gantt: gantt.as_deref(),
+                json,
+            },
+            stdout,
+            stderr,
+        ),
         Command::Verify {
             file,
             scheduler: VerifyScheduler::Random,
@@ -273,25 +413,6 @@ where
             };
             verify::run(&file, &opts, stdout, stderr)
         }
-        Command::Optimal {
-            file,
-            interrupt,
-            budget,
-            seed,
-            gantt,
-            json,
-        } => crate::commands::optimal::run(
-            &file,
-            &crate::commands::optimal::OptimalOptions {
-                interrupt,
-                budget,
-                seed,
-                gantt: gantt.as_deref(),
-                json,
-            },
-            stdout,
-            stderr,
-        ),
         Command::Prism {
             file,
             output,

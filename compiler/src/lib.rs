@@ -5,8 +5,8 @@
 //! → lowering (later stages). [`pipeline::compile`] runs check and geometry in one call.
 
 pub mod check;
-pub mod commands;
 pub mod cli;
+pub mod commands;
 pub mod diagnostics;
 pub mod generate;
 pub mod geometry;

@@ -376,6 +376,33 @@ pub fn greedy(
     None
 }
 
+/// The schedule that the controller evaluation's greedy policy follows from `start`:
+/// at each step the allowed action with the least estimated remaining time.
+fn rollout_schedule(
+    aut: &Automaton,
+    start: &State,
+    max_steps: usize,
+) -> Option<(Vec<Action>, u64)> {
+    let ev = crate::sched::eval::Evaluator::new(aut);
+    let mut s = start.clone();
+    let mut acts = Vec::new();
+    let mut path = Vec::new();
+    let mut g = 0u64;
+    for _ in 0..max_steps {
+        if aut.cycle_completed(&s) {
+            return Some((path, g));
+        }
+        aut.allowed(&s, &mut acts);
+        if acts.is_empty() {
+            return None;
+        }
+        let a = acts[ev.best(&s, &acts)];
+        g += take(aut, &mut s, a);
+        path.push(a);
+    }
+    None
+}
+
 struct Node {
     parent: u32,
     action: u32,
@@ -408,7 +435,14 @@ pub fn search_from(
 
     let root_h = bound.eval(aut, start, &mut buf);
     let max_steps = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
-    let greedy_seed = greedy(aut, &bound, start, max_steps);
+    // Two cheap seeds for the incumbent: the bound-greedy schedule and the schedule of
+    // the controller evaluation's rollout policy (often much better where conflicts
+    // make robots wait, which the bound does not see); the better one starts.
+    let greedy_seed =
+        match (greedy(aut, &bound, start, max_steps), rollout_schedule(aut, start, max_steps)) {
+            (Some(a), Some(b)) => Some(if b.1 < a.1 { b } else { a }),
+            (a, b) => a.or(b),
+        };
     let greedy_ticks = greedy_seed.as_ref().map(|x| x.1);
     // Incumbent: ticks and how to get there (a node, then greedy actions).
     let mut inc_ticks = greedy_ticks.unwrap_or(u64::MAX);

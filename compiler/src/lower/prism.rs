@@ -110,11 +110,36 @@ pub fn emit(
     if !errors.is_empty() {
         return Err(errors);
     }
+    let mut blockers: Vec<Blocker> = Vec::with_capacity(spec.conflicts.len() * 2);
+    for (a, b) in &spec.conflicts {
+        for (mine, other) in [(a, b), (b, a)] {
+            if mine.from != mine.to {
+                blockers.push((
+                    mine.robot,
+                    mine.to,
+                    mine.from,
+                    other.robot,
+                    motion_id(spec, *other),
+                ));
+            }
+        }
+    }
+    // Sorting by one packed key is several times faster than comparing tuples.
+    let key = |b: &Blocker| -> u128 {
+        ((b.0 as u128) << 96)
+            | ((b.1 as u128) << 80)
+            | ((b.2 as u128) << 64)
+            | ((b.3 as u128) << 48)
+            | b.4 as u128
+    };
+    blockers.sort_unstable_by_key(key);
+    blockers.dedup();
     let e = Emitter {
         spec,
         cell,
         sources,
         opts,
+        blockers,
     };
     Ok(PrismOutput {
         model: e.model(),
@@ -122,11 +147,17 @@ pub fn emit(
     })
 }
 
+/// One entry of the blocking index: (robot, destination, start, other robot, id of the
+/// other robot's conflicting motion), kept sorted so each formula reads a slice.
+type Blocker = (usize, LocalLoc, LocalLoc, usize, usize);
+
 struct Emitter<'a> {
     spec: &'a CellSpec,
     cell: &'a Cell,
     sources: &'a Sources,
     opts: &'a PrismOptions,
+    /// Sorted and deduplicated, built in one pass over the conflict relation.
+    blockers: Vec<Blocker>,
 }
 
 impl Emitter<'_> {
@@ -145,15 +176,28 @@ impl Emitter<'_> {
         }
     }
 
-    /// The id of a motion of its robot, as the formula `mid_R` numbers them.
     fn mid(&self, m: Motion) -> usize {
-        m.from as usize * self.spec.robots[m.robot].locations() + m.to as usize
+        motion_id(self.spec, m)
     }
 
     /// "The current motion of robot `robot` is one of `ids`", as a disjunction.
-    fn current_in(&self, robot: usize, ids: &std::collections::BTreeSet<usize>) -> String {
+    /// Runs of three or more consecutive ids become one range test.
+    fn current_in(&self, robot: usize, ids: &[usize]) -> String {
         let n = self.rname(robot);
-        let parts: Vec<String> = ids.iter().map(|m| format!("mid_{n}={m}")).collect();
+        let mut parts: Vec<String> = Vec::new();
+        let mut i = 0;
+        while i < ids.len() {
+            let mut j = i;
+            while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
+                j += 1;
+            }
+            if j - i >= 2 {
+                parts.push(format!("(mid_{n}>={} & mid_{n}<={})", ids[i], ids[j]));
+            } else {
+                parts.extend(ids[i..=j].iter().map(|m| format!("mid_{n}={m}")));
+            }
+            i = j + 1;
+        }
         parts.join(" | ")
     }
 
@@ -423,23 +467,25 @@ impl Emitter<'_> {
         let _ = writeln!(o, "\n// Atoms of the property language.");
         let _ = writeln!(o, "label \"cycle_completed\" = cycle_completed;");
         // Group the pairs by the first motion: (mid_R = m & (mid_S = … | …)).
-        let mut groups: std::collections::BTreeMap<
-            (usize, usize, usize),
-            std::collections::BTreeSet<usize>,
-        > = Default::default();
-        for (a, b) in &s.conflicts {
-            groups
-                .entry((a.robot, self.mid(*a), b.robot))
-                .or_default()
-                .insert(self.mid(*b));
-        }
-        let coll: Vec<String> = groups
+        let mut pairs: Vec<(usize, usize, usize, usize)> = s
+            .conflicts
             .iter()
-            .map(|(&(ra, ma, rb), ids)| {
+            .map(|(a, b)| (a.robot, b.robot, self.mid(*a), self.mid(*b)))
+            .collect();
+        // The layout lists pairs by robot pair, then motion: usually sorted already.
+        if !pairs.is_sorted() {
+            pairs.sort_unstable();
+        }
+        pairs.dedup();
+        let coll: Vec<String> = pairs
+            .chunk_by(|x, y| (x.0, x.1, x.2) == (y.0, y.1, y.2))
+            .map(|g| {
+                let ids: Vec<usize> = g.iter().map(|p| p.3).collect();
                 format!(
-                    "(mid_{}={ma} & ({}))",
-                    self.rname(ra),
-                    self.current_in(rb, ids)
+                    "(mid_{}={} & ({}))",
+                    self.rname(g[0].0),
+                    g[0].2,
+                    self.current_in(g[0].1, &ids)
                 )
             })
             .collect();
@@ -499,37 +545,28 @@ impl Emitter<'_> {
     }
 
     fn blocked(&self, r: usize, to: LocalLoc) -> String {
-        type Ids = std::collections::BTreeSet<usize>;
-        let mut by_from: std::collections::BTreeMap<
-            LocalLoc,
-            std::collections::BTreeMap<usize, Ids>,
-        > = Default::default();
-        for (a, b) in &self.spec.conflicts {
-            for (mine, other) in [(a, b), (b, a)] {
-                if mine.robot == r && mine.to == to && mine.from != to {
-                    by_from
-                        .entry(mine.from)
-                        .or_default()
-                        .entry(other.robot)
-                        .or_default()
-                        .insert(self.mid(*other));
-                }
-            }
-        }
-        if by_from.is_empty() {
+        let lo = self.blockers.partition_point(|b| (b.0, b.1) < (r, to));
+        let hi = self.blockers.partition_point(|b| (b.0, b.1) <= (r, to));
+        let entries = &self.blockers[lo..hi];
+        if entries.is_empty() {
             return "false".into();
         }
         let n = self.rname(r);
-        let parts: Vec<String> = by_from
-            .into_iter()
-            .map(|(from, others)| {
-                let alts: Vec<String> = others
-                    .iter()
-                    .map(|(&s, ids)| self.current_in(s, ids))
-                    .collect();
-                format!("(loc_{n}={from} & ({}))", alts.join(" | "))
-            })
-            .collect();
+        let mut parts: Vec<String> = Vec::new();
+        for from_group in entries.chunk_by(|x, y| x.2 == y.2) {
+            let alts: Vec<String> = from_group
+                .chunk_by(|x, y| x.3 == y.3)
+                .map(|g| {
+                    let ids: Vec<usize> = g.iter().map(|b| b.4).collect();
+                    self.current_in(g[0].3, &ids)
+                })
+                .collect();
+            parts.push(format!(
+                "(loc_{n}={} & ({}))",
+                from_group[0].2,
+                alts.join(" | ")
+            ));
+        }
         or_list_lines(&parts)
     }
 
@@ -765,6 +802,11 @@ impl Emitter<'_> {
             _ => self.state(s),
         }
     }
+}
+
+/// The id of a motion of its robot, as the formula `mid_R` numbers them.
+fn motion_id(spec: &CellSpec, m: Motion) -> usize {
+    m.from as usize * spec.robots[m.robot].locations() + m.to as usize
 }
 
 fn cmp_text(c: Cmp) -> &'static str {

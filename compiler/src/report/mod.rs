@@ -1,3 +1,4 @@
 //! Reports of schedules: the Gantt chart.
 
+pub mod curve;
 pub mod gantt;

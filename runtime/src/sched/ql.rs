@@ -8,10 +8,11 @@
 //!   [0, 5], RS_r, TT_r, TS_t), ε = max(0.02, e^(−0.01 t)), α = 0.1, γ = 1, Q from the
 //!   controller's (rollout) evaluation. The normalised remaining time aliases states
 //!   that differ only in how much of a phase is left.
-//! - [`QlConfig::default`]: the exact state, Q initialised from the admissible lower
-//!   bound (optimistic, so unexplored actions get tried, as in learning real-time
-//!   search), α = 1 when the cell is deterministic (every transition is then exact),
-//!   else max(0.05, 1/n) over the n visits of the pair, and a faster-decaying ε.
+//! - [`QlConfig::default`]: the exact state (no aliasing), Q initialised from the
+//!   greedy rollout (a reachable cycle time, so learning starts from a good policy),
+//!   α = max(0.05, 1/n) over the n visits of the pair, and the seed's ε schedule. On
+//!   the examples it matches or beats `ql-paper`; an optimistic start from the lower
+//!   bound was tried and learnt too slowly in 2000 episodes.
 
 use super::{Map, new_map};
 use crate::automaton::{Action, Automaton, State};
@@ -66,15 +67,17 @@ impl QlConfig {
         }
     }
 
-    /// The default: exact states, optimistic initial values, visit-count learning rate.
+    /// The default: exact states (no aliasing), Q initialised from the greedy rollout
+    /// (a real, reachable cycle time, so learning starts from a good policy and only
+    /// improves on it), a visit-count learning rate, the seed's ε schedule.
     pub fn default_with(episodes: u64) -> QlConfig {
         QlConfig {
             abstraction: Abstraction::Exact,
             episodes,
             alpha: Alpha::Visits { floor: 0.05 },
-            eps_floor: 0.0,
-            eps_rate: 0.05,
-            init: EvalMode::LowerBound,
+            eps_floor: 0.02,
+            eps_rate: 0.01,
+            init: EvalMode::Rollout,
             max_steps: 10_000,
         }
     }

@@ -1,0 +1,513 @@
+//! `cellc run`: train a scheduler where needed, run N cycles under it, report the
+//! seed's Table 4 columns (overall, average, min, max cycle time) and the best cycle's
+//! schedule. Shared with `cellc compare`.
+
+use std::io::{IsTerminal, Write};
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use cell_runtime::automaton::{Action, Automaton, State};
+use cell_runtime::explore::{ExploreOptions, StateSpace, explore};
+use cell_runtime::monitor::Monitor;
+use cell_runtime::replan::Replanner;
+use cell_runtime::sched::greedy::Greedy;
+use cell_runtime::sched::mcts::{Mcts, MctsConfig};
+use cell_runtime::sched::ql::{QLearning, QlConfig};
+use cell_runtime::sched::{Evaluator, Random};
+use cell_runtime::search::{self, SearchOptions};
+use cell_runtime::sim::{
+    PathEnd, PathRng, Scheduler, Simulator, TraceEvent, TraceRecorder, path_rng,
+};
+use codespan_reporting::term::termcolor::WriteColor;
+use serde::Serialize;
+
+/// The scheduler names, in the order `compare` shows them.
+pub const SCHEDULERS: [&str; 6] = ["random", "greedy", "mcts", "ql-paper", "ql", "optimal"];
+
+/// Stochastic cells up to this many states get the exact MDP policy as `optimal`.
+pub const EXACT_STATES: usize = 2_000_000;
+
+pub struct RunOptions<'a> {
+    pub scheduler: &'a str,
+    pub cycles: u64,
+    pub interrupt: Option<f64>,
+    pub train_episodes: Option<u64>,
+    pub seed: u64,
+    pub gantt: Option<&'a Path>,
+    pub curve: Option<&'a Path>,
+    pub check: bool,
+    pub json: bool,
+}
+
+/// The exact optimal policy of an explored MDP, owning what it reads.
+struct ExactPolicy {
+    aut: Arc<Automaton>,
+    space: Arc<StateSpace>,
+    policy: Arc<Vec<Option<u32>>>,
+}
+
+impl Scheduler for ExactPolicy {
+    fn choose(&mut self, s: &State, allowed: &[Action], _: &mut PathRng) -> usize {
+        let id = self
+            .space
+            .index_of(&self.aut, s)
+            .and_then(|i| self.policy[i]);
+        id.and_then(|id| {
+            allowed
+                .iter()
+                .position(|&a| self.aut.action_id(a) == Some(id))
+        })
+        .unwrap_or(0)
+    }
+}
+
+/// A fixed schedule (the proven optimum of a deterministic cell) as a policy: the
+/// action planned in each state on its path; off the path, re-planning.
+struct PlanFollower {
+    aut: Arc<Automaton>,
+    plan: std::collections::HashMap<Vec<u8>, Action>,
+    fallback: Replanner,
+}
+
+impl Scheduler for PlanFollower {
+    fn choose(&mut self, s: &State, allowed: &[Action], rng: &mut PathRng) -> usize {
+        if let Some(a) = self.plan.get(&self.aut.key(s)) {
+            if let Some(i) = allowed.iter().position(|b| b == a) {
+                return i;
+            }
+        }
+        self.fallback.choose(s, allowed, rng)
+    }
+}
+
+/// What the optimum is known to be.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct OptimumInfo {
+    /// Proven optimum (deterministic search) or exact MDP optimum, seconds.
+    pub optimal_s: Option<f64>,
+    /// How `optimal` decides: "search", "exact-mdp" or "replanning".
+    pub method: &'static str,
+}
+
+/// A trained (or ready) scheduler with its training time and learning curve.
+pub struct Built {
+    pub sched: Box<dyn Scheduler>,
+    pub train_s: f64,
+    pub curve: Vec<f64>,
+    pub optimum: OptimumInfo,
+}
+
+fn progress_bar(len: u64, msg: &str) -> Option<indicatif::ProgressBar> {
+    if !std::io::stderr().is_terminal() || len < 200 {
+        return None;
+    }
+    let pb = indicatif::ProgressBar::new(len);
+    pb.set_message(msg.to_string());
+    if let Ok(st) = indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} {eta}") {
+        pb.set_style(st);
+    }
+    Some(pb)
+}
+
+/// Build scheduler `name` for `aut` (training the learned ones). `Err`: unknown name.
+pub fn build(
+    name: &str,
+    aut: &Arc<Automaton>,
+    ev: &Arc<Evaluator>,
+    episodes: Option<u64>,
+    seed: u64,
+) -> Result<Built, String> {
+    let t0 = Instant::now();
+    let plain = |sched: Box<dyn Scheduler>| Built {
+        sched,
+        train_s: 0.0,
+        curve: Vec::new(),
+        optimum: OptimumInfo::default(),
+    };
+    let train_seed = seed ^ 0x7261_696e;
+    let built = match name {
+        "random" => plain(Box::new(Random)),
+        "greedy" => plain(Box::new(Greedy::new(ev.clone()))),
+        "mcts" => plain(Box::new(Mcts::new(
+            ev.clone(),
+            MctsConfig {
+                seed,
+                ..Default::default()
+            },
+        ))),
+        "ql" | "ql-paper" => {
+            let cfg = if name == "ql" {
+                QlConfig::default_with(episodes.unwrap_or(QlConfig::default().episodes))
+            } else {
+                QlConfig::paper(episodes.unwrap_or(2000))
+            };
+            let mut q = QLearning::new(ev.clone(), cfg);
+            let pb = progress_bar(cfg.episodes, &format!("training {name}"));
+            q.train(train_seed, |n| {
+                if let Some(pb) = &pb {
+                    if n % 64 == 0 {
+                        pb.set_position(n);
+                    }
+                }
+            });
+            if let Some(pb) = pb {
+                pb.finish_and_clear();
+            }
+            let curve = q.curve().to_vec();
+            Built {
+                sched: Box::new(q),
+                train_s: t0.elapsed().as_secs_f64(),
+                curve,
+                optimum: OptimumInfo::default(),
+            }
+        }
+        "optimal" => {
+            let deterministic = aut
+                .spec()
+                .robots
+                .iter()
+                .all(|r| r.interrupt <= 0.0 || r.interrupt >= 1.0);
+            if deterministic {
+                let opts = SearchOptions {
+                    time_limit: Some(Duration::from_secs(30)),
+                    ..Default::default()
+                };
+                let res = search::optimal(aut, &opts).map_err(|e| e.to_string())?;
+                let mut plan = std::collections::HashMap::new();
+                let mut s = aut.initial();
+                let mut rng = path_rng(0, 0);
+                for &a in &res.actions {
+                    plan.insert(aut.key(&s), a);
+                    aut.step(&mut s, a, &mut rng);
+                }
+                let optimal_s = res
+                    .proven
+                    .then(|| res.cycle_ticks.map(|t| t as f64 * aut.tick_s()))
+                    .flatten();
+                Built {
+                    sched: Box::new(PlanFollower {
+                        aut: aut.clone(),
+                        plan,
+                        fallback: Replanner::new(aut, 2000),
+                    }),
+                    train_s: t0.elapsed().as_secs_f64(),
+                    curve: Vec::new(),
+                    optimum: OptimumInfo {
+                        optimal_s,
+                        method: "search",
+                    },
+                }
+            } else {
+                match explore(
+                    aut,
+                    &ExploreOptions {
+                        max_states: EXACT_STATES,
+                    },
+                ) {
+                    Ok(space) => {
+                        let v = space.min_expected_time();
+                        let policy = space.min_policy(&v);
+                        let optimal_s = Some(v.initial_seconds()).filter(|x| x.is_finite());
+                        Built {
+                            sched: Box::new(ExactPolicy {
+                                aut: aut.clone(),
+                                space: Arc::new(space),
+                                policy: Arc::new(policy),
+                            }),
+                            train_s: t0.elapsed().as_secs_f64(),
+                            curve: Vec::new(),
+                            optimum: OptimumInfo {
+                                optimal_s,
+                                method: "exact-mdp",
+                            },
+                        }
+                    }
+                    Err(_) => Built {
+                        sched: Box::new(Replanner::new(aut, 2000)),
+                        train_s: 0.0,
+                        curve: Vec::new(),
+                        optimum: OptimumInfo {
+                            optimal_s: None,
+                            method: "replanning",
+                        },
+                    },
+                }
+            }
+        }
+        other => {
+            return Err(format!(
+                "unknown scheduler `{other}` (one of: {})",
+                SCHEDULERS.join(", ")
+            ));
+        }
+    };
+    Ok(built)
+}
+
+/// Statistics of a run of cycles (seconds).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct RunStats {
+    pub cycles: u64,
+    pub completed: u64,
+    pub overall_s: f64,
+    pub avg_s: f64,
+    pub min_s: f64,
+    pub max_s: f64,
+    pub violations: u64,
+    pub decisions: u64,
+    pub run_s: f64,
+    #[serde(skip)]
+    pub best_events: Vec<TraceEvent>,
+    #[serde(skip)]
+    pub first_violation: Option<String>,
+}
+
+/// Run cycles `0..n` (cycle i draws from `path_rng(seed, i)`), sequentially so that a
+/// learned or caching scheduler is one policy across the run.
+pub fn run_cycles(
+    aut: &Automaton,
+    sched: &mut dyn Scheduler,
+    n: u64,
+    seed: u64,
+    check: bool,
+) -> RunStats {
+    let t0 = Instant::now();
+    let mut sim = Simulator::new(aut);
+    let mut monitor = Monitor::new(aut.spec(), cell_runtime::sim::DEFAULT_MAX_STEPS);
+    let mut st = RunStats {
+        cycles: n,
+        min_s: f64::INFINITY,
+        ..Default::default()
+    };
+    let mut best = u64::MAX;
+    let mut total = 0u64;
+    let pb = progress_bar(n, "running");
+    for i in 0..n {
+        let mut rng = path_rng(seed, i);
+        let mut rec = TraceRecorder::new(aut);
+        let res = if check {
+            monitor.clear();
+            let r = sim.run(&mut *sched, &mut rng, &mut (&mut monitor, &mut rec));
+            if monitor.count() > 0 {
+                st.violations += monitor.count();
+                if st.first_violation.is_none() {
+                    st.first_violation = monitor
+                        .violations()
+                        .first()
+                        .map(|v| format!("cycle {i}: {v}"));
+                }
+            }
+            r
+        } else {
+            sim.run(&mut *sched, &mut rng, &mut rec)
+        };
+        st.decisions += res.steps;
+        if res.end == PathEnd::Completed {
+            st.completed += 1;
+            total += res.ticks;
+            st.min_s = st.min_s.min(res.seconds(aut));
+            st.max_s = st.max_s.max(res.seconds(aut));
+            if res.ticks < best {
+                best = res.ticks;
+                st.best_events = rec.finish();
+            }
+        }
+        if let Some(pb) = &pb {
+            if i % 64 == 0 {
+                pb.set_position(i);
+            }
+        }
+    }
+    if let Some(pb) = pb {
+        pb.finish_and_clear();
+    }
+    st.overall_s = total as f64 * aut.tick_s();
+    st.avg_s = if st.completed > 0 {
+        st.overall_s / st.completed as f64
+    } else {
+        f64::NAN
+    };
+    if st.completed == 0 {
+        st.min_s = f64::NAN;
+        st.max_s = f64::NAN;
+    }
+    st.run_s = t0.elapsed().as_secs_f64();
+    st
+}
+
+/// The working phases of `events` as rows (robot, task, start s, end s).
+pub fn schedule_table(aut: &Automaton, events: &[TraceEvent]) -> Vec<(String, String, f64, f64)> {
+    let spec = aut.spec();
+    search::schedule_rows(events)
+        .iter()
+        .map(|r| {
+            (
+                spec.robots
+                    .get(r.robot)
+                    .map_or("?".into(), |x| x.name.clone()),
+                spec.tasks
+                    .get(r.task)
+                    .map_or("?".into(), |x| x.name.clone()),
+                r.start as f64 * aut.tick_s(),
+                r.end as f64 * aut.tick_s(),
+            )
+        })
+        .collect()
+}
+
+pub fn write_gantt(
+    aut: &Automaton,
+    title: &str,
+    events: &[TraceEvent],
+    out: &Path,
+) -> Result<(), String> {
+    let spec = aut.spec();
+    let robots: Vec<String> = spec.robots.iter().map(|r| r.name.clone()).collect();
+    let tasks: Vec<String> = spec.tasks.iter().map(|t| t.name.clone()).collect();
+    let svg = crate::report::gantt::gantt_svg(title, &robots, &tasks, events, aut.tick_s());
+    std::fs::write(out, svg).map_err(|e| format!("cannot write `{}`: {e}", out.display()))
+}
+
+fn error(stderr: &mut dyn WriteColor, msg: &str) -> i32 {
+    let _ = writeln!(stderr, "error: {msg}");
+    2
+}
+
+/// Compile `path` and make the automaton and evaluator (exit code on failure).
+pub fn prepare(
+    path: &Path,
+    interrupt: Option<f64>,
+    stderr: &mut dyn WriteColor,
+) -> Result<(Arc<Automaton>, Arc<Evaluator>), i32> {
+    let (_sources, _cell, spec) = crate::cli::compile_spec(path, interrupt, stderr)?;
+    let aut = Automaton::new(&spec).map_err(|e| error(stderr, &format!("internal error: {e}")))?;
+    let ev = Arc::new(Evaluator::new(&aut));
+    Ok((Arc::new(aut), ev))
+}
+
+#[derive(Serialize)]
+struct RunJson<'a> {
+    scheduler: &'a str,
+    interrupt: Option<f64>,
+    #[serde(flatten)]
+    stats: &'a RunStats,
+    train_s: f64,
+    schedule: Vec<Row>,
+}
+
+#[derive(Serialize)]
+struct Row {
+    robot: String,
+    task: String,
+    start_s: f64,
+    end_s: f64,
+}
+
+pub fn run(
+    path: &Path,
+    o: &RunOptions,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let (aut, ev) = match prepare(path, o.interrupt, stderr) {
+        Ok(x) => x,
+        Err(c) => return c,
+    };
+    let mut built = match build(o.scheduler, &aut, &ev, o.train_episodes, o.seed) {
+        Ok(b) => b,
+        Err(e) => return error(stderr, &e),
+    };
+    let st = run_cycles(&aut, &mut *built.sched, o.cycles, o.seed, o.check);
+    let rows = schedule_table(&aut, &st.best_events);
+    if let Some(g) = o.gantt {
+        let title = format!(
+            "{}: best cycle under {} ({:.1} s)",
+            aut.spec().name,
+            o.scheduler,
+            st.min_s
+        );
+        if let Err(e) = write_gantt(&aut, &title, &st.best_events, g) {
+            return error(stderr, &e);
+        }
+    }
+    if let Some(c) = o.curve {
+        let svg = crate::report::curve::curve_svg(
+            &format!("{}: {} training", aut.spec().name, o.scheduler),
+            &built.curve,
+        );
+        if let Err(e) = std::fs::write(c, svg) {
+            return error(stderr, &format!("cannot write `{}`: {e}", c.display()));
+        }
+    }
+    if o.json {
+        let out = RunJson {
+            scheduler: o.scheduler,
+            interrupt: o.interrupt,
+            stats: &st,
+            train_s: built.train_s,
+            schedule: rows
+                .iter()
+                .map(|r| Row {
+                    robot: r.0.clone(),
+                    task: r.1.clone(),
+                    start_s: r.2,
+                    end_s: r.3,
+                })
+                .collect(),
+        };
+        let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
+        let _ = writeln!(stdout);
+    } else {
+        let _ = writeln!(
+            stdout,
+            "cell `{}`, scheduler {}, {} cycles",
+            aut.spec().name,
+            o.scheduler,
+            o.cycles
+        );
+        let _ = writeln!(stdout, "  completed   {}", st.completed);
+        let _ = writeln!(stdout, "  overall     {:.1} s", st.overall_s);
+        let _ = writeln!(stdout, "  average     {:.3} s", st.avg_s);
+        let _ = writeln!(
+            stdout,
+            "  min / max   {:.1} s / {:.1} s",
+            st.min_s, st.max_s
+        );
+        let _ = writeln!(
+            stdout,
+            "  training    {:.3} s, run {:.3} s",
+            built.train_s, st.run_s
+        );
+        if o.check {
+            let _ = writeln!(stdout, "  monitor     {} violations", st.violations);
+        }
+        let _ = writeln!(stdout, "best cycle ({:.1} s):", st.min_s);
+        let _ = writeln!(
+            stdout,
+            "  {:<8} {:<12} {:>8} {:>8}",
+            "robot", "task", "start", "end"
+        );
+        for r in &rows {
+            let _ = writeln!(stdout, "  {:<8} {:<12} {:>8.1} {:>8.1}", r.0, r.1, r.2, r.3);
+        }
+    }
+    if o.check && st.violations > 0 {
+        let _ = writeln!(
+            stderr,
+            "error: the monitor saw {} violations ({})",
+            st.violations,
+            st.first_violation.as_deref().unwrap_or("")
+        );
+        return 1;
+    }
+    if st.completed < st.cycles {
+        let _ = writeln!(
+            stderr,
+            "warning: {} of {} cycles did not complete",
+            st.cycles - st.completed,
+            st.cycles
+        );
+    }
+    0
+}
