@@ -166,6 +166,27 @@ impl BitMatrix {
     }
 
     /// The set columns of row `r`, in order.
+    /// The set columns of row `r` of `self` or of `other` (same shape), in order.
+    pub fn row_union<'a>(
+        &'a self,
+        other: &'a BitMatrix,
+        r: usize,
+    ) -> impl Iterator<Item = usize> + 'a {
+        let range = r * self.words_per_row..(r + 1) * self.words_per_row;
+        let (a, b) = (&self.words[range.clone()], &other.words[range]);
+        a.iter().zip(b).enumerate().flat_map(|(k, (&x, &y))| {
+            let mut w = x | y;
+            std::iter::from_fn(move || {
+                if w == 0 {
+                    return None;
+                }
+                let bit = w.trailing_zeros() as usize;
+                w &= w - 1;
+                Some(k * 64 + bit)
+            })
+        })
+    }
+
     pub fn row(&self, r: usize) -> impl Iterator<Item = usize> + '_ {
         let words = &self.words[r * self.words_per_row..(r + 1) * self.words_per_row];
         words.iter().enumerate().flat_map(|(k, &w)| {
@@ -296,16 +317,14 @@ impl Layout {
             let ra = &self.robots[blk.a];
             let rb = &self.robots[blk.b];
             (0..blk.derived.rows()).flat_map(move |ma| {
-                let mut cols: Vec<usize> =
-                    blk.derived.row(ma).chain(blk.declared.row(ma)).collect();
-                cols.sort_unstable();
-                cols.dedup();
-                cols.into_iter().map(move |mb| ConflictPair {
-                    a: ra.motion(blk.a, ma),
-                    b: rb.motion(blk.b, mb),
-                    derived: blk.derived.get(ma, mb),
-                    declared: blk.declared.get(ma, mb),
-                })
+                blk.derived
+                    .row_union(&blk.declared, ma)
+                    .map(move |mb| ConflictPair {
+                        a: ra.motion(blk.a, ma),
+                        b: rb.motion(blk.b, mb),
+                        derived: blk.derived.get(ma, mb),
+                        declared: blk.declared.get(ma, mb),
+                    })
             })
         })
     }

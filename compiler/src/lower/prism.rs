@@ -110,11 +110,20 @@ pub fn emit(
     if !errors.is_empty() {
         return Err(errors);
     }
-    let mut blockers: Vec<Blocker> = Vec::with_capacity(spec.conflicts.len() * 2);
+    // Sorted as packed u128 keys (robot, destination, start, other robot, other motion),
+    // several times faster than sorting tuples; then unpacked once.
+    let pack = |robot: usize, to: LocalLoc, from: LocalLoc, other: usize, id: usize| -> u128 {
+        ((robot as u128) << 96)
+            | ((to as u128) << 80)
+            | ((from as u128) << 64)
+            | ((other as u128) << 48)
+            | id as u128
+    };
+    let mut keys: Vec<u128> = Vec::with_capacity(spec.conflicts.len() * 2);
     for (a, b) in &spec.conflicts {
         for (mine, other) in [(a, b), (b, a)] {
             if mine.from != mine.to {
-                blockers.push((
+                keys.push(pack(
                     mine.robot,
                     mine.to,
                     mine.from,
@@ -124,16 +133,20 @@ pub fn emit(
             }
         }
     }
-    // Sorting by one packed key is several times faster than comparing tuples.
-    let key = |b: &Blocker| -> u128 {
-        ((b.0 as u128) << 96)
-            | ((b.1 as u128) << 80)
-            | ((b.2 as u128) << 64)
-            | ((b.3 as u128) << 48)
-            | b.4 as u128
-    };
-    blockers.sort_unstable_by_key(key);
-    blockers.dedup();
+    keys.sort_unstable();
+    keys.dedup();
+    let blockers: Vec<Blocker> = keys
+        .iter()
+        .map(|&k| {
+            (
+                (k >> 96) as usize,
+                (k >> 80) as u16 as LocalLoc,
+                (k >> 64) as u16 as LocalLoc,
+                (k >> 48) as u16 as usize,
+                (k & ((1u128 << 48) - 1)) as usize,
+            )
+        })
+        .collect();
     let e = Emitter {
         spec,
         cell,
@@ -182,23 +195,33 @@ impl Emitter<'_> {
 
     /// "The current motion of robot `robot` is one of `ids`", as a disjunction.
     /// Runs of three or more consecutive ids become one range test.
+    /// (Written into one buffer: the conflict formulas are most of a large model.)
     fn current_in(&self, robot: usize, ids: &[usize]) -> String {
         let n = self.rname(robot);
-        let mut parts: Vec<String> = Vec::new();
+        let mut out = String::with_capacity(ids.len() * (n.len() + 10));
         let mut i = 0;
         while i < ids.len() {
             let mut j = i;
             while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
                 j += 1;
             }
+            let sep = |out: &mut String| {
+                if !out.is_empty() {
+                    out.push_str(" | ");
+                }
+            };
             if j - i >= 2 {
-                parts.push(format!("(mid_{n}>={} & mid_{n}<={})", ids[i], ids[j]));
+                sep(&mut out);
+                let _ = write!(out, "(mid_{n}>={} & mid_{n}<={})", ids[i], ids[j]);
             } else {
-                parts.extend(ids[i..=j].iter().map(|m| format!("mid_{n}={m}")));
+                for m in &ids[i..=j] {
+                    sep(&mut out);
+                    let _ = write!(out, "mid_{n}={m}");
+                }
             }
             i = j + 1;
         }
-        parts.join(" | ")
+        out
     }
 
     fn model(&self) -> String {
