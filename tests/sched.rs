@@ -1,0 +1,174 @@
+//! The schedulers through the command line, in-process: every scheduler runs whole
+//! cycles under the shield with the invariant monitor on and sees no violation, the
+//! learned ones do not average worse than random, `compare` has the documented JSON
+//! shape and is deterministic from `--seed`, and on the small cells the exact optimum
+//! is never beaten (it cannot be) while the learned schedulers come close to it.
+
+use std::path::{Path, PathBuf};
+
+use codespan_reporting::term::termcolor::NoColor;
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// Run `cellc ARGS` in-process; (exit code, stdout).
+fn cellc(args: &[&str]) -> (i32, String) {
+    let mut out = Vec::new();
+    let mut err = NoColor::new(Vec::new());
+    let mut argv = vec!["cellc"];
+    argv.extend_from_slice(args);
+    let code = cellc::cli::run(argv, &mut out, &mut err);
+    (code, String::from_utf8(out).unwrap())
+}
+
+fn example(name: &str) -> String {
+    root().join("examples").join(name).display().to_string()
+}
+
+const SCHEDULERS: &[&str] = &["random", "greedy", "mcts", "ql-paper", "ql", "optimal"];
+
+#[test]
+fn every_scheduler_runs_safely_under_the_monitor() {
+    for cell in ["small_glue.cell", "fixture_station.cell"] {
+        let path = example(cell);
+        let mut random_avg = None;
+        for s in SCHEDULERS {
+            let (code, out) = cellc(&[
+                "run",
+                &path,
+                "--scheduler",
+                s,
+                "--cycles",
+                "60",
+                "--check",
+                "--json",
+            ]);
+            assert_eq!(code, 0, "{cell} {s}: exit {code}: {out}");
+            let v: Value = serde_json::from_str(&out).unwrap();
+            assert_eq!(v["violations"].as_u64(), Some(0), "{cell} {s}");
+            assert_eq!(
+                v["completed"].as_u64(),
+                Some(60),
+                "{cell} {s}: every cycle completes"
+            );
+            let avg = v["avg_s"].as_f64().unwrap();
+            assert!(v["min_s"].as_f64().unwrap() <= avg && avg <= v["max_s"].as_f64().unwrap());
+            assert!(
+                !v["schedule"].as_array().unwrap().is_empty(),
+                "{cell} {s}: best cycle's schedule"
+            );
+            if *s == "random" {
+                random_avg = Some(avg);
+            }
+            if s.starts_with("ql") {
+                let r = random_avg.unwrap();
+                assert!(avg <= r + 1e-9, "{cell} {s}: {avg} worse than random {r}");
+            }
+        }
+    }
+}
+
+#[test]
+fn compare_shape_and_determinism() {
+    let path = example("small_glue.cell");
+    let args = [
+        "compare",
+        path.as_str(),
+        "--cycles",
+        "80",
+        "--seed",
+        "3",
+        "--json",
+    ];
+    let (code, out) = cellc(&args);
+    assert_eq!(code, 0, "{out}");
+    let (_, again) = cellc(&args);
+    let strip = |s: &str| -> Value {
+        let mut v: Value = serde_json::from_str(s).unwrap();
+        for row in v["rows"].as_array_mut().unwrap() {
+            // Wall-clock times differ between runs; everything else must not.
+            row["train_s"] = Value::Null;
+            row["run_s"] = Value::Null;
+        }
+        v
+    };
+    assert_eq!(strip(&out), strip(&again), "same seed, same results");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    let names: Vec<&str> = rows
+        .iter()
+        .map(|r| r["scheduler"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, SCHEDULERS);
+    for r in rows {
+        for key in [
+            "interrupt",
+            "overall_s",
+            "avg_s",
+            "min_s",
+            "max_s",
+            "improvement_pct",
+            "gap_pct",
+            "train_s",
+            "run_s",
+        ] {
+            assert!(r.get(key).is_some(), "missing {key} in {r}");
+        }
+    }
+    // small_glue is small enough for the exact MDP optimum.
+    let opt = v["optimal_cycle_s"].as_f64().expect("exact optimum known");
+    let lb = v["lower_bound_s"].as_f64().unwrap();
+    assert!(lb <= opt + 1e-9, "bound {lb} above optimum {opt}");
+    let (_, other) = cellc(&[
+        "compare",
+        path.as_str(),
+        "--cycles",
+        "80",
+        "--seed",
+        "4",
+        "--json",
+    ]);
+    assert_ne!(
+        strip(&out),
+        strip(&other),
+        "a different seed samples different cycles"
+    );
+}
+
+#[test]
+fn learned_schedulers_reach_the_deterministic_optimum_on_small_cells() {
+    for cell in ["small_glue.cell", "fixture_station.cell"] {
+        let path = example(cell);
+        let (code, out) = cellc(&[
+            "compare",
+            &path,
+            "--interrupt",
+            "0",
+            "--cycles",
+            "20",
+            "--json",
+        ]);
+        assert_eq!(code, 0);
+        let v: Value = serde_json::from_str(&out).unwrap();
+        let opt = v["optimal_cycle_s"].as_f64().expect("optimum known");
+        for r in v["rows"].as_array().unwrap() {
+            let s = r["scheduler"].as_str().unwrap();
+            let avg = r["avg_s"].as_f64().unwrap();
+            assert!(
+                avg >= opt - 1e-9,
+                "{cell} {s}: {avg} beats the proven optimum {opt}"
+            );
+            if s == "ql" {
+                assert!(
+                    avg <= opt * 1.01 + 1e-9,
+                    "{cell} ql: {avg} not within 1 % of {opt}"
+                );
+            }
+        }
+    }
+}
