@@ -55,7 +55,7 @@ pub fn run(
         .iter()
         .map(|r| r.interrupt)
         .fold(0.0, f64::max);
-    let lower_bound_s = ev.lower_bound(&aut.initial()) as f64 * aut.tick_s();
+    let mut lower_bound_s = ev.lower_bound(&aut.initial()) as f64 * aut.tick_s();
     let mut stats = Vec::new();
     let mut optimal_cycle_s = None;
     let mut best_events = (f64::INFINITY, String::new(), Vec::new());
@@ -69,6 +69,10 @@ pub fn run(
         };
         if name == "optimal" {
             optimal_cycle_s = built.optimum.optimal_s;
+            // The search's proven bound is at least the controller's bound.
+            if let Some(lb) = built.optimum.lower_bound_s {
+                lower_bound_s = lower_bound_s.max(lb);
+            }
         }
         let st = run_cycles(&aut, &mut *built.sched, o.cycles, o.seed, true);
         if st.violations > 0 {

@@ -86,6 +86,8 @@ impl Scheduler for PlanFollower {
 pub struct OptimumInfo {
     /// Proven optimum (deterministic search) or exact MDP optimum, seconds.
     pub optimal_s: Option<f64>,
+    /// The best proven lower bound on the deterministic optimum, where the search ran.
+    pub lower_bound_s: Option<f64>,
     /// How `optimal` decides: "search", "exact-mdp" or "replanning".
     pub method: &'static str,
 }
@@ -170,7 +172,7 @@ pub fn build(
                 .all(|r| r.interrupt <= 0.0 || r.interrupt >= 1.0);
             if deterministic {
                 let opts = SearchOptions {
-                    time_limit: Some(Duration::from_secs(30)),
+                    time_limit: Some(Duration::from_secs(10)),
                     ..Default::default()
                 };
                 let res = search::optimal(aut, &opts).map_err(|e| e.to_string())?;
@@ -195,6 +197,7 @@ pub fn build(
                     curve: Vec::new(),
                     optimum: OptimumInfo {
                         optimal_s,
+                        lower_bound_s: Some(res.lower_bound_ticks as f64 * aut.tick_s()),
                         method: "search",
                     },
                 }
@@ -219,6 +222,7 @@ pub fn build(
                             curve: Vec::new(),
                             optimum: OptimumInfo {
                                 optimal_s,
+                                lower_bound_s: None,
                                 method: "exact-mdp",
                             },
                         }
@@ -229,6 +233,7 @@ pub fn build(
                         curve: Vec::new(),
                         optimum: OptimumInfo {
                             optimal_s: None,
+                            lower_bound_s: None,
                             method: "replanning",
                         },
                     },
