@@ -447,11 +447,7 @@ struct CheckJson {
 /// Read one file and run the language checks only (no geometry); I/O problems are
 /// returned as a message. `cellc check` runs the whole pipeline.
 pub fn load_and_check(sources: &mut Sources, path: &Path) -> Result<check::Checked, String> {
-    let text = std::fs::read(path).map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
-    let text =
-        String::from_utf8(text).map_err(|_| format!("`{}` is not UTF-8 text", path.display()))?;
-    let canonical = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-    let id = sources.add(path.display().to_string(), text, Origin::Disk(canonical));
+    let id = load(sources, path)?;
     Ok(check::check(sources, id))
 }
 
