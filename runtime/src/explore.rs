@@ -67,7 +67,12 @@ impl std::fmt::Display for ExploreError {
             ExploreError::TooManyBranches { arriving } => {
                 write!(f, "{arriving} robots may be interrupted in one step: too many branches")
             }
-            ExploreError::TooLarge => write!(f, "more than 2^32 transitions"),
+            ExploreError::TooLarge => {
+                write!(
+                    f,
+                    "more than 2^32 transitions, 2^16 actions or 2^16 distinct branch probabilities"
+                )
+            }
         }
     }
 }
@@ -96,10 +101,14 @@ pub struct StateSpace {
     table: HashTable<u32>,
     hasher: foldhash::fast::FixedState,
     choice_start: Vec<u32>,
-    choice_action: Vec<u32>,
+    /// The action id of each choice (16 bits: a cell small enough to explore has far
+    /// fewer than 65 536 actions; a larger one is `TooLarge`).
+    choice_action: Vec<u16>,
     branch_start: Vec<u32>,
     target: Vec<u32>,
-    prob_id: Vec<u32>,
+    /// Index into `probs` of each branch; few distinct probabilities occur (products of
+    /// the robots' p and 1 - p), so 16 bits suffice and halve the largest array but one.
+    prob_id: Vec<u16>,
     probs: Vec<f64>,
     /// Ticks of the `advance` of each state (0 if it has none).
     advance_dt: Vec<u32>,
@@ -150,7 +159,7 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
         stats: ExploreStats::default(),
         sccs: std::sync::OnceLock::new(),
     };
-    let mut prob_index: hashbrown::HashMap<u64, u32, foldhash::fast::FixedState> =
+    let mut prob_index: hashbrown::HashMap<u64, u16, foldhash::fast::FixedState> =
         hashbrown::HashMap::with_hasher(foldhash::fast::FixedState::with_seed(1));
     prob_index.insert(1f64.to_bits(), 0);
     let mut key = vec![0u8; key_len];
@@ -187,7 +196,8 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
             }
             succ_ids.clear();
             for &a in &actions {
-                sp.choice_action.push(aut.action_id(a).unwrap_or(0));
+                let id = aut.action_id(a).unwrap_or(0);
+                sp.choice_action.push(u16::try_from(id).map_err(|_| ExploreError::TooLarge)?);
                 if a == Action::Advance {
                     dt = aut
                         .advance_outcomes(&state, &mut outcomes)
@@ -195,7 +205,8 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
                     for (s, p) in outcomes.iter() {
                         aut.pack(s, &mut key);
                         let t = sp.intern(&key, opts.max_states)?;
-                        let next = prob_index.len() as u32;
+                        let next =
+                            u16::try_from(prob_index.len()).map_err(|_| ExploreError::TooLarge)?;
                         let pid = *prob_index.entry(p.to_bits()).or_insert(next);
                         if pid == next {
                             sp.probs.push(p);
@@ -228,15 +239,11 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
     let n = sp.n_states();
     sp.goal.resize(n.div_ceil(64), 0);
     sp.collision.resize(n.div_ceil(64), 0);
-    for v in [
-        &mut sp.choice_start,
-        &mut sp.choice_action,
-        &mut sp.branch_start,
-        &mut sp.target,
-        &mut sp.prob_id,
-    ] {
+    for v in [&mut sp.choice_start, &mut sp.branch_start, &mut sp.target] {
         v.shrink_to_fit();
     }
+    sp.prob_id.shrink_to_fit();
+    sp.choice_action.shrink_to_fit();
     sp.keys.shrink_to_fit();
     sp.advance_dt.shrink_to_fit();
     sp.stats = ExploreStats {
@@ -295,14 +302,13 @@ impl StateSpace {
     /// Bytes held by the arrays and the hash table.
     pub fn bytes(&self) -> usize {
         let v4 = self.choice_start.capacity()
-            + self.choice_action.capacity()
             + self.branch_start.capacity()
             + self.target.capacity()
-            + self.prob_id.capacity()
             + self.advance_dt.capacity()
             + self.deadlocks.capacity();
         self.keys.capacity()
             + 4 * v4
+            + 2 * (self.prob_id.capacity() + self.choice_action.capacity())
             + 8 * (self.probs.capacity() + self.goal.capacity() + self.collision.capacity())
             + self.table.allocation_size()
     }
@@ -693,7 +699,7 @@ impl StateSpace {
                             })
                             .sum::<f64>();
                     if best.is_none_or(|(y, _)| x < y) {
-                        best = Some((x, self.choice_action[c]));
+                        best = Some((x, self.choice_action[c] as u32));
                     }
                 }
                 best.map(|(_, a)| a)
