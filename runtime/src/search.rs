@@ -170,33 +170,7 @@ impl Bound {
             }
         }
         let after: Vec<Vec<usize>> = spec.tasks.iter().map(|t| t.after.clone()).collect();
-        // Kahn's algorithm; a cyclic remainder (rejected by the compiler) goes last.
-        let mut indeg: Vec<usize> = after.iter().map(|a| a.len()).collect();
-        let mut users = vec![Vec::new(); n];
-        for (t, a) in after.iter().enumerate() {
-            for &d in a {
-                users[d].push(t);
-            }
-        }
-        let mut topo: Vec<usize> = (0..n).filter(|&t| indeg[t] == 0).collect();
-        let mut i = 0;
-        while i < topo.len() {
-            let t = topo[i];
-            for &u in &users[t] {
-                indeg[u] -= 1;
-                if indeg[u] == 0 {
-                    topo.push(u);
-                }
-            }
-            i += 1;
-        }
-        if topo.len() < n {
-            let mut seen = vec![false; n];
-            for &t in &topo {
-                seen[t] = true;
-            }
-            topo.extend((0..n).filter(|&t| !seen[t]));
-        }
+        let topo = spec.topo_order();
         Bound { robots, capable, topo, after }
     }
 

@@ -90,6 +90,36 @@ impl fmt::Display for SpecError {
 impl std::error::Error for SpecError {}
 
 impl CellSpec {
+    /// The tasks in dependency order (Kahn's algorithm, ready tasks in index order);
+    /// a cyclic remainder, which the compiler rejects, goes last in index order.
+    pub fn topo_order(&self) -> Vec<usize> {
+        let n = self.tasks.len();
+        let mut indeg: Vec<usize> = self.tasks.iter().map(|t| t.after.len()).collect();
+        let mut users = vec![Vec::new(); n];
+        for (t, task) in self.tasks.iter().enumerate() {
+            for &d in &task.after {
+                users[d].push(t);
+            }
+        }
+        let mut topo: Vec<usize> = (0..n).filter(|&t| indeg[t] == 0).collect();
+        let mut i = 0;
+        while i < topo.len() {
+            for &u in &users[topo[i]] {
+                indeg[u] -= 1;
+                if indeg[u] == 0 {
+                    topo.push(u);
+                }
+            }
+            i += 1;
+        }
+        if topo.len() < n {
+            let mut seen = vec![false; n];
+            topo.iter().for_each(|&t| seen[t] = true);
+            topo.extend((0..n).filter(|&t| !seen[t]));
+        }
+        topo
+    }
+
     /// Override every robot's interruption probability (`--interrupt P`).
     pub fn set_interrupt(&mut self, p: f64) {
         for r in &mut self.robots {

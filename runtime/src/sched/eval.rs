@@ -99,30 +99,7 @@ impl Evaluator {
                 *c = 0;
             }
         }
-        // Kahn's order over `after` (acyclic in a valid cell; leftovers appended).
-        let mut indeg: Vec<usize> = spec.tasks.iter().map(|t| t.after.len()).collect();
-        let mut users = vec![Vec::new(); n];
-        for (t, task) in spec.tasks.iter().enumerate() {
-            for &d in &task.after {
-                users[d].push(t);
-            }
-        }
-        let mut topo: Vec<usize> = (0..n).filter(|&t| indeg[t] == 0).collect();
-        let mut i = 0;
-        while i < topo.len() {
-            for &u in &users[topo[i]] {
-                indeg[u] -= 1;
-                if indeg[u] == 0 {
-                    topo.push(u);
-                }
-            }
-            i += 1;
-        }
-        if topo.len() < n {
-            let mut seen = vec![false; n];
-            topo.iter().for_each(|&t| seen[t] = true);
-            topo.extend((0..n).filter(|&t| !seen[t]));
-        }
+        let topo = spec.topo_order();
         Evaluator {
             aut: aut.clone(),
             det,
