@@ -135,18 +135,7 @@ impl Bound {
             .iter()
             .map(|r| {
                 let l = r.locations();
-                // Floyd-Warshall: move times need not obey the triangle inequality.
-                let mut d: Vec<u64> = r.move_ticks.iter().map(|&m| m as u64).collect();
-                for k in 0..l {
-                    for i in 0..l {
-                        for j in 0..l {
-                            let via = d[i * l + k] + d[k * l + j];
-                            if via < d[i * l + j] {
-                                d[i * l + j] = via;
-                            }
-                        }
-                    }
-                }
+                let d = r.shortest_move_ticks();
                 let min_in = (0..l)
                     .map(|b| {
                         (0..l)

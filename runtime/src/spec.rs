@@ -66,6 +66,25 @@ impl RobotSpec {
         self.move_ticks[from as usize * self.locations() + to as usize]
     }
 
+    /// Shortest move times between local locations (row-major `L × L`), by
+    /// Floyd–Warshall: declared move times need not obey the triangle inequality, and
+    /// bounds must not exceed what a chain of moves achieves.
+    pub fn shortest_move_ticks(&self) -> Vec<u64> {
+        let l = self.locations();
+        let mut d: Vec<u64> = self.move_ticks.iter().map(|&m| m as u64).collect();
+        for k in 0..l {
+            for i in 0..l {
+                for j in 0..l {
+                    let via = d[i * l + k] + d[k * l + j];
+                    if via < d[i * l + j] {
+                        d[i * l + j] = via;
+                    }
+                }
+            }
+        }
+        d
+    }
+
     /// The local location of a task, if the robot reaches it.
     pub fn local(&self, task: usize) -> Option<LocalLoc> {
         self.reach.binary_search(&task).ok().map(|i| (i + 1) as LocalLoc)

@@ -75,17 +75,7 @@ impl Evaluator {
         let mut out = vec![u64::MAX; n];
         for r in &spec.robots {
             let l = r.locations();
-            let mut d: Vec<u64> = r.move_ticks.iter().map(|&x| x as u64).collect();
-            for k in 0..l {
-                for i in 0..l {
-                    for j in 0..l {
-                        let via = d[i * l + k] + d[k * l + j];
-                        if via < d[i * l + j] {
-                            d[i * l + j] = via;
-                        }
-                    }
-                }
-            }
+            let d = r.shortest_move_ticks();
             for (k, &t) in r.reach.iter().enumerate() {
                 let loc = k + 1;
                 let inn = (0..l).filter(|&i| i != loc).map(|i| d[i * l + loc]).min().unwrap_or(0);
