@@ -5,6 +5,7 @@
 use cell_runtime::automaton::{Action, Automaton};
 use cell_runtime::explore::{ExploreOptions, explore};
 use cell_runtime::monitor::Monitor;
+use cell_runtime::routes::RouteScratch;
 use cell_runtime::search::{Bound, SearchOptions, optimal};
 use cell_runtime::spec::{CellSpec, Motion, RobotSpec, TaskSpec};
 use codespan_reporting::term::termcolor::NoColor;
@@ -141,7 +142,7 @@ fn the_cli_reports_json() {
 }
 
 fn small_cell() -> impl Strategy<Value = CellSpec> {
-    (4usize..=6, any::<u64>()).prop_map(|(n, seed)| {
+    (4usize..=6, 2usize..=3, any::<u64>()).prop_map(|(n, nr, seed)| {
         let mut x = seed | 1;
         let mut next = move |m: u64| {
             x ^= x << 13;
@@ -155,14 +156,15 @@ fn small_cell() -> impl Strategy<Value = CellSpec> {
                 after: (0..t).filter(|_| next(5) == 0).collect(),
             })
             .collect();
-        let mut reach = [Vec::new(), Vec::new()];
+        // Each task reached by one robot or by all of them.
+        let mut reach = vec![Vec::new(); nr];
         for t in 0..n {
-            match next(3) {
-                0 => reach[0].push(t),
-                1 => reach[1].push(t),
-                _ => {
-                    reach[0].push(t);
-                    reach[1].push(t);
+            let k = next(nr as u64 + 1) as usize;
+            if k < nr {
+                reach[k].push(t);
+            } else {
+                for r in reach.iter_mut() {
+                    r.push(t);
                 }
             }
         }
@@ -236,13 +238,33 @@ proptest! {
         let aut = Automaton::new(&spec).unwrap();
         let space = explore(&aut, &ExploreOptions { max_states: 1_000_000 }).unwrap();
         let v = space.min_expected_time();
-        // The bound is below the exact value in every reachable state.
+        // Both bounds are below the exact value in every reachable state.
         let b = Bound::new(&aut);
         let mut buf = Vec::new();
+        let mut sc = RouteScratch::default();
         for i in 0..space.n_states() {
             let s = space.state(&aut, i).unwrap();
             let h = b.eval(&aut, &s, &mut buf) as f64;
-            prop_assert!(h <= v.values[i] + 1e-9, "state {i}: bound {h} > {}", v.values[i]);
+            let hs = b.eval_strong(&aut, &s, &mut buf, &mut sc) as f64;
+            prop_assert!(hs >= h);
+            prop_assert!(hs <= v.values[i] + 1e-9, "state {i}: bound {hs} > {}", v.values[i]);
+        }
+        // With interruptions too: a broken robot's way home and repair, and its task
+        // open again, are in the bound; more interruptions only add time.
+        let mut noisy = spec.clone();
+        for r in &mut noisy.robots {
+            r.interrupt = 0.25;
+        }
+        let naut = Automaton::new(&noisy).unwrap();
+        // (Skipped where the noisy state space is too large for a quick test.)
+        if let Ok(nspace) = explore(&naut, &ExploreOptions { max_states: 200_000 }) {
+            let nv = nspace.min_expected_time();
+            let nb = Bound::new(&naut);
+            for i in 0..nspace.n_states() {
+                let s = nspace.state(&naut, i).unwrap();
+                let hs = nb.eval_strong(&naut, &s, &mut buf, &mut sc) as f64;
+                prop_assert!(hs <= nv.values[i] + 1e-9, "noisy state {i}: bound {hs} > {}", nv.values[i]);
+            }
         }
         let r = optimal(&aut, &SearchOptions { time_limit: None, ..Default::default() }).unwrap();
         prop_assert!(r.proven);

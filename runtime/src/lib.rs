@@ -9,6 +9,7 @@ pub mod explore;
 pub mod monitor;
 pub mod props;
 pub mod replan;
+pub mod routes;
 pub mod sched;
 pub mod search;
 pub mod sim;

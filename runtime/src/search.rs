@@ -33,6 +33,7 @@
 //! set depends on the last actor, the last actor is part of the duplicate key.
 
 use crate::automaton::{Action, Automaton, Phase, State};
+use crate::routes::{RouteBound, RouteScratch};
 use crate::sim::{Observer, TraceEvent, TraceRecorder};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -115,6 +116,10 @@ struct RobotBound {
     /// Per local location: work ticks.
     work: Vec<u64>,
     repair: u64,
+    /// Whether an arrival may be interrupted (`p > 0`): a robot moving
+    /// to a task then either works there or goes home broken, so the bound commits it
+    /// to neither (see [`Bound::eval`]).
+    chancy: bool,
 }
 
 /// Precomputed tables of [`lower_bound`] for one automaton.
@@ -125,6 +130,8 @@ pub struct Bound {
     /// Tasks in an order where dependencies come first.
     topo: Vec<usize>,
     after: Vec<Vec<usize>>,
+    /// The route bound ([`crate::routes`]), where its tables fit.
+    routes: Option<RouteBound>,
 }
 
 impl Bound {
@@ -148,7 +155,13 @@ impl Bound {
                 let to_home = (0..l).map(|a| d[a * l]).collect();
                 let work =
                     std::iter::once(0).chain(r.work_ticks.iter().map(|&w| w as u64)).collect();
-                RobotBound { min_in, to_home, work, repair: r.repair_ticks as u64 }
+                RobotBound {
+                    min_in,
+                    to_home,
+                    work,
+                    repair: r.repair_ticks as u64,
+                    chancy: r.interrupt > 0.0,
+                }
             })
             .collect();
         let n = spec.tasks.len();
@@ -160,7 +173,25 @@ impl Bound {
         }
         let after: Vec<Vec<usize>> = spec.tasks.iter().map(|t| t.after.clone()).collect();
         let topo = spec.topo_order();
-        Bound { robots, capable, topo, after }
+        Bound { robots, capable, topo, after, routes: RouteBound::new(aut) }
+    }
+
+    /// The stronger bound: the maximum of [`Bound::eval`] and the route bound of
+    /// [`crate::routes`] (a tour per robot over a best sharing of the remaining
+    /// tasks). Costlier, so the search computes it only for states it is about to
+    /// expand.
+    pub fn eval_strong(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        buf: &mut Vec<u64>,
+        sc: &mut RouteScratch,
+    ) -> u64 {
+        let h = self.eval(aut, s, buf);
+        match &self.routes {
+            Some(r) => h.max(r.eval(aut, s, sc)),
+            None => h,
+        }
     }
 
     /// An admissible lower bound on the ticks from `s` to `cycle_completed`: the
@@ -174,6 +205,12 @@ impl Bound {
     ///    the robots' current jobs, spread over all robots;
     /// 4. per robot: its current job plus every task only it can do.
     ///
+    /// A robot moving to a task that its arrival may or may not interrupt counts as
+    /// free on arrival, standing there, with the task still open: that is below both
+    /// outcomes (working there costs the task's work from there; broken, it must go
+    /// home and be repaired first, and the task is open again). A move to a standing
+    /// robot's own location costs nothing.
+    ///
     /// `buf` is scratch space.
     pub fn eval(&self, aut: &Automaton, s: &State, buf: &mut Vec<u64>) -> u64 {
         let nr = self.robots.len();
@@ -182,14 +219,18 @@ impl Bound {
         let mut h = 0u64;
         let mut load = 0u64;
         buf.clear();
-        buf.resize(n + 2 * nr, u64::MAX);
+        buf.resize(n + 3 * nr, u64::MAX);
         let (finish, rest) = buf.split_at_mut(n);
-        let (avail, excl) = rest.split_at_mut(nr);
+        let (avail, rest) = rest.split_at_mut(nr);
+        let (excl, ends) = rest.split_at_mut(nr);
         for (r, rs) in s.robots().iter().enumerate() {
             let tb = &self.robots[r];
             let rt = rs.rt as u64;
             let (free, end) = match rs.phase {
                 Phase::Idle => (0, rs.loc as usize),
+                Phase::Moving if tb.chancy && aut.target_task(s, r).is_some() => {
+                    (rt, rs.tgt.unwrap_or(rs.loc) as usize)
+                }
                 Phase::Moving => {
                     let tg = rs.tgt.unwrap_or(rs.loc) as usize;
                     let f = rt + tb.work[tg];
@@ -209,6 +250,7 @@ impl Bound {
                 Phase::Repairing => (rt, 0),
             };
             avail[r] = free;
+            ends[r] = end as u64;
             excl[r] = 0;
             load += free;
             h = h.max(free + tb.to_home[end]);
@@ -230,7 +272,8 @@ impl Bound {
             let mut cheapest = u64::MAX;
             for &(r, l) in &self.capable[t] {
                 let tb = &self.robots[r];
-                let cost = tb.min_in[l] + tb.work[l];
+                let move_in = if ends[r] as usize == l { 0 } else { tb.min_in[l] };
+                let cost = move_in + tb.work[l];
                 let f = avail[r].max(depf) + cost;
                 best_f = best_f.min(f);
                 best_end = best_end.min(f + tb.to_home[l]);
@@ -258,9 +301,9 @@ impl Bound {
     }
 }
 
-/// [`Bound::eval`] without precomputed tables (builds them each call).
+/// [`Bound::eval_strong`] without precomputed tables (builds them each call).
 pub fn lower_bound(aut: &Automaton, s: &State) -> u64 {
-    Bound::new(aut).eval(aut, s, &mut Vec::new())
+    Bound::new(aut).eval_strong(aut, s, &mut Vec::new(), &mut RouteScratch::default())
 }
 
 fn check_deterministic(aut: &Automaton) -> Result<(), SearchError> {
@@ -370,8 +413,12 @@ struct Node {
     parent: u32,
     action: u32,
     g: u64,
+    /// [`Bound::eval_strong`] of the state, once computed (`UNKNOWN` before).
+    h: u32,
     last: u8,
 }
+
+const UNKNOWN: u32 = u32::MAX;
 
 /// The minimum cycle time from the initial state of a deterministic cell.
 pub fn optimal(aut: &Automaton, opts: &SearchOptions) -> Result<SearchResult, SearchError> {
@@ -396,7 +443,8 @@ pub fn search_from(
     let mut table: hashbrown::HashTable<u32> = hashbrown::HashTable::new();
     let mut heap: BinaryHeap<(Reverse<u64>, u64, Reverse<u32>)> = BinaryHeap::new();
 
-    let root_h = bound.eval(aut, start, &mut buf);
+    let mut sc = RouteScratch::default();
+    let root_h = bound.eval_strong(aut, start, &mut buf, &mut sc);
     let max_steps = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
     // Two cheap seeds for the incumbent: the bound-greedy schedule and the schedule of
     // the controller evaluation's rollout policy (often much better where conflicts
@@ -415,7 +463,13 @@ pub fn search_from(
     aut.pack(start, &mut key[..kl]);
     key[kl] = NO_ACTOR;
     keys.extend_from_slice(&key);
-    nodes.push(Node { parent: u32::MAX, action: 0, g: 0, last: NO_ACTOR });
+    nodes.push(Node {
+        parent: u32::MAX,
+        action: 0,
+        g: 0,
+        h: root_h.min(UNKNOWN as u64 - 1) as u32,
+        last: NO_ACTOR,
+    });
     table.insert_unique(hasher.hash_one(&key[..]), 0, |&i| {
         hasher.hash_one(&keys[i as usize * stride..(i as usize + 1) * stride])
     });
@@ -459,10 +513,20 @@ pub fn search_from(
         if node.g < g {
             continue; // a better path to this state was found since
         }
-        lb = lb.max(f);
         let last = node.last;
         let parent = node.parent;
         aut.unpack(&keys[id as usize * stride..id as usize * stride + kl], &mut s);
+        if node.h == UNKNOWN {
+            // Lazy evaluation of the strong bound: states are queued with the cheap
+            // one and get the strong one when they first reach the front.
+            let h = bound.eval_strong(aut, &s, &mut buf, &mut sc);
+            nodes[id as usize].h = h.min(UNKNOWN as u64 - 1) as u32;
+            if g.saturating_add(h) > f {
+                heap.push((Reverse(g.saturating_add(h)), g, Reverse(id)));
+                continue;
+            }
+        }
+        lb = lb.max(f);
         if last != NO_ACTOR {
             let p = parent as usize;
             aut.unpack(&keys[p * stride..p * stride + kl], &mut pred);
@@ -493,7 +557,7 @@ pub fn search_from(
                 }
                 continue;
             }
-            let f2 = g2 + bound.eval(aut, &t, &mut buf);
+            let mut f2 = g2 + bound.eval(aut, &t, &mut buf);
             if f2 >= inc_ticks {
                 continue;
             }
@@ -513,12 +577,18 @@ pub fn search_from(
                     n.g = g2;
                     n.parent = id;
                     n.action = aid;
+                    if n.h != UNKNOWN {
+                        f2 = f2.max(g2 + n.h as u64);
+                        if f2 >= inc_ticks {
+                            continue;
+                        }
+                    }
                     i
                 }
                 None => {
                     let i = nodes.len() as u32;
                     keys.extend_from_slice(&key);
-                    nodes.push(Node { parent: id, action: aid, g: g2, last: who });
+                    nodes.push(Node { parent: id, action: aid, g: g2, h: UNKNOWN, last: who });
                     table.insert_unique(hsh, i, |&j| {
                         hasher.hash_one(&keys[j as usize * stride..(j as usize + 1) * stride])
                     });

@@ -1,0 +1,296 @@
+//! The route bound: a lower bound on the remaining cycle time that sees each robot's
+//! whole tour, not just one move per task.
+//!
+//! Relaxation: forget conflicts and dependencies; keep that every task not yet done
+//! (nor being done) must be done by one robot that reaches it, that a robot does its
+//! tasks one after another, moving between them, and that it must end at home. In that
+//! relaxed cell the remaining time is the least, over all ways of sharing the remaining
+//! tasks out among the robots, of the longest robot tour:
+//!
+//! ```text
+//! h = min over partitions (T_r) of R:  max over r of  avail_r + tour_r(end_r, T_r)
+//! ```
+//!
+//! where `avail_r` is when robot `r` finishes its current job, `end_r` where it will
+//! then stand, and `tour_r(e, T)` the least time to go from `e` through every task of
+//! `T` (working at each) and home, with move times closed under the triangle
+//! inequality ([`RobotSpec::shortest_move_ticks`]). Any real schedule gives such a
+//! partition and each robot's real finish is at least its relaxed tour, so `h` is
+//! admissible.
+//!
+//! * `tour_r` is tabulated once per robot by Held–Karp over subsets of its reach set
+//!   (`2^k · k²` work and `(k + 1) · 2^k` entries for a reach set of `k` tasks), only
+//!   when every reach set has at most [`MAX_REACH`] tasks.
+//! * The partition is a subset dynamic programme over the remaining tasks, robot by
+//!   robot (`min over T ⊆ S ∩ reach_r of max(F(S \ T), g_r(T))`), about
+//!   `2^(m - k) · 3^k` steps per robot for `m` remaining tasks; it is skipped (the
+//!   bound is then 0) beyond [`MAX_REMAINING`] remaining tasks.
+//!
+//! Written by hand: it is a small, hot, table-driven loop that no general solver
+//! would run as fast.
+
+use crate::automaton::{Automaton, Phase, State};
+use crate::spec::RobotSpec;
+
+/// Largest reach set for which tours are tabulated (the table has `(k + 1) · 2^k`
+/// entries of 4 bytes: 4.25 MiB per robot at 16).
+pub const MAX_REACH: usize = 16;
+
+/// Most remaining tasks for which the partition is computed.
+pub const MAX_REMAINING: usize = 14;
+
+const INF: u32 = u32::MAX / 4;
+
+struct RobotTours {
+    /// `tour[e << k | mask]`: from local location `e` through the local tasks of
+    /// `mask` (bit `i` = `reach[i]`) and home.
+    tour: Vec<u32>,
+    k: usize,
+    /// Per local location: the shortest way home.
+    to_home: Vec<u32>,
+    /// Per local location: work ticks (0 at home).
+    work: Vec<u32>,
+    repair: u32,
+    /// `interrupt > 0`: arrivals may be interrupted (see [`RouteBound::eval`]).
+    chancy: bool,
+}
+
+impl RobotTours {
+    fn new(r: &RobotSpec) -> RobotTours {
+        let k = r.reach.len();
+        let l = k + 1;
+        let d: Vec<u32> =
+            r.shortest_move_ticks().iter().map(|&x| x.min(INF as u64) as u32).collect();
+        let work: Vec<u32> = std::iter::once(0).chain(r.work_ticks.iter().copied()).collect();
+        let full = 1usize << k;
+        // q[mask * k + f]: work at task f (in mask), then the rest of mask, then home.
+        let mut q = vec![INF; full * k];
+        for mask in 1..full {
+            for f in 0..k {
+                if mask >> f & 1 == 0 {
+                    continue;
+                }
+                let rest = mask & !(1 << f);
+                let fl = f + 1;
+                let tail = if rest == 0 {
+                    d[fl * l]
+                } else {
+                    let mut best = INF;
+                    let mut b = rest;
+                    while b != 0 {
+                        let x = b.trailing_zeros() as usize;
+                        b &= b - 1;
+                        best = best.min(d[fl * l + x + 1].saturating_add(q[rest * k + x]));
+                    }
+                    best
+                };
+                q[mask * k + f] = work[fl].saturating_add(tail).min(INF);
+            }
+        }
+        let mut tour = vec![INF; l * full];
+        for e in 0..l {
+            tour[e * full] = d[e * l];
+            for mask in 1..full {
+                let mut best = INF;
+                let mut b = mask;
+                while b != 0 {
+                    let f = b.trailing_zeros() as usize;
+                    b &= b - 1;
+                    best = best.min(d[e * l + f + 1].saturating_add(q[mask * k + f]));
+                }
+                tour[e * full + mask] = best.min(INF);
+            }
+        }
+        let to_home = (0..l).map(|a| d[a * l]).collect();
+        let chancy = r.interrupt > 0.0;
+        RobotTours { tour, k, to_home, work, repair: r.repair_ticks, chancy }
+    }
+}
+
+/// The route bound's tables for one automaton, and its scratch space.
+pub struct RouteBound {
+    robots: Vec<RobotTours>,
+    /// Per global task, per robot: the local bit index in that robot's reach set.
+    local_bit: Vec<Vec<Option<u8>>>,
+    n_tasks: usize,
+}
+
+/// Scratch buffers for [`RouteBound::eval`] (reused between calls).
+#[derive(Default)]
+pub struct RouteScratch {
+    elems: Vec<usize>,
+    f: Vec<u32>,
+    g: Vec<u32>,
+    cost: Vec<u32>,
+    local: Vec<u32>,
+    committed: Vec<bool>,
+}
+
+impl RouteBound {
+    /// `None` when some reach set is larger than [`MAX_REACH`].
+    pub fn new(aut: &Automaton) -> Option<RouteBound> {
+        let spec = aut.spec();
+        if spec.robots.iter().any(|r| r.reach.len() > MAX_REACH) {
+            return None;
+        }
+        let robots: Vec<RobotTours> = spec.robots.iter().map(RobotTours::new).collect();
+        let n = spec.tasks.len();
+        let mut local_bit = vec![vec![None; spec.robots.len()]; n];
+        for (ri, r) in spec.robots.iter().enumerate() {
+            for (i, &t) in r.reach.iter().enumerate() {
+                local_bit[t][ri] = Some(i as u8);
+            }
+        }
+        Some(RouteBound { robots, local_bit, n_tasks: n })
+    }
+
+    /// The bound in ticks from `s` (0 when more than [`MAX_REMAINING`] tasks remain;
+    /// `u64::MAX` when a remaining task is reached by no robot).
+    ///
+    /// A robot moving to a task whose arrival may or may not be interrupted counts as
+    /// free on arrival, standing there, with the task open: its tour from there is no
+    /// longer than working there and no longer than going home broken, being repaired
+    /// and touring from home (the task then open again), since tours obey the triangle
+    /// inequality. So the bound holds for every outcome, and on every path of a
+    /// stochastic cell.
+    pub fn eval(&self, aut: &Automaton, s: &State, sc: &mut RouteScratch) -> u64 {
+        let nr = self.robots.len();
+        // Per robot: when it is free and where it then stands.
+        let mut avail = [0u32; 64];
+        let mut end = [0usize; 64];
+        if nr > avail.len() {
+            return 0;
+        }
+        sc.elems.clear();
+        sc.committed.clear();
+        sc.committed.resize(self.n_tasks, false);
+        for (r, rs) in s.robots().iter().enumerate() {
+            let tb = &self.robots[r];
+            let rt = rs.rt;
+            let (a, e) = match rs.phase {
+                Phase::Idle => (0, rs.loc as usize),
+                Phase::Moving if tb.chancy && aut.target_task(s, r).is_some() => {
+                    (rt, rs.tgt.unwrap_or(rs.loc) as usize)
+                }
+                Phase::Moving => {
+                    let tg = rs.tgt.unwrap_or(rs.loc) as usize;
+                    (rt + tb.work[tg], tg)
+                }
+                Phase::Working => (rt, rs.loc as usize),
+                Phase::Broken => (tb.to_home[rs.loc as usize] + tb.repair, 0),
+                Phase::Returning => (rt + tb.repair, 0),
+                Phase::Repairing => (rt, 0),
+            };
+            avail[r] = a;
+            end[r] = e;
+            if rs.phase == Phase::Moving
+                && !tb.chancy
+                && let Some(t) = aut.target_task(s, r)
+            {
+                sc.committed[t] = true;
+            }
+            if rs.phase == Phase::Working
+                && let Some(t) = aut.task_at(s, r)
+            {
+                sc.committed[t] = true;
+            }
+        }
+        for t in 0..self.n_tasks {
+            if !s.is_done(t) && !sc.committed[t] {
+                sc.elems.push(t);
+            }
+        }
+        let m = sc.elems.len();
+        if m > MAX_REMAINING {
+            return 0;
+        }
+        let full = 1usize << m;
+        // Robots in increasing order of how many remaining tasks they reach; the last
+        // one is evaluated at the whole set only.
+        let mut order: Vec<(u32, usize)> = (0..nr)
+            .map(|r| {
+                let u = sc.elems.iter().filter(|&&t| self.local_bit[t][r].is_some()).count();
+                (u as u32, r)
+            })
+            .collect();
+        order.sort_unstable();
+        // Every remaining task must be reachable by someone.
+        for &t in &sc.elems {
+            if self.local_bit[t].iter().all(|b| b.is_none()) {
+                return u64::MAX;
+            }
+        }
+        sc.f.clear();
+        sc.f.resize(full, INF);
+        sc.g.clear();
+        sc.g.resize(full, INF);
+        sc.cost.clear();
+        sc.cost.resize(full, INF);
+        sc.local.clear();
+        sc.local.resize(full, 0);
+        let last = order.len() - 1;
+        for (pos, &(_, r)) in order.iter().enumerate() {
+            let tb = &self.robots[r];
+            // The remaining tasks this robot reaches (as bits of `elems`), and the
+            // cost of each subset of them: avail + tour from its end location.
+            let mut umask = 0usize;
+            for (i, &t) in sc.elems.iter().enumerate() {
+                if let Some(b) = self.local_bit[t][r] {
+                    umask |= 1 << i;
+                    sc.local[1 << i] = 1 << b;
+                }
+            }
+            let base = end[r] << tb.k;
+            let av = avail[r];
+            // Subsets of umask in increasing order (Gray-free: T = (T - umask) & umask).
+            let mut t = 0usize;
+            loop {
+                if t != 0 {
+                    let low = t & t.wrapping_neg();
+                    sc.local[t] = sc.local[t & (t - 1)] | sc.local[low];
+                }
+                sc.cost[t] = av.saturating_add(tb.tour[base | sc.local[t] as usize]).min(INF);
+                if t == umask {
+                    break;
+                }
+                t = (t.wrapping_sub(umask)) & umask;
+            }
+            if pos == 0 {
+                // F(S) = cost(S) for S within reach, else unreachable.
+                let mut t = 0usize;
+                loop {
+                    sc.f[t] = sc.cost[t];
+                    if t == umask {
+                        break;
+                    }
+                    t = (t.wrapping_sub(umask)) & umask;
+                }
+                if last == 0 {
+                    return sc.f[full - 1] as u64;
+                }
+                continue;
+            }
+            let best_for = |s_set: usize, f: &[u32], cost: &[u32]| -> u32 {
+                let avail_set = s_set & umask;
+                let mut best = f[s_set].max(cost[0]);
+                let mut t = avail_set;
+                while t != 0 {
+                    let v = f[s_set ^ t].max(cost[t]);
+                    if v < best {
+                        best = v;
+                    }
+                    t = (t - 1) & avail_set;
+                }
+                best
+            };
+            if pos == last {
+                return best_for(full - 1, &sc.f, &sc.cost) as u64;
+            }
+            for s_set in 0..full {
+                sc.g[s_set] = best_for(s_set, &sc.f, &sc.cost);
+            }
+            std::mem::swap(&mut sc.f, &mut sc.g);
+        }
+        0
+    }
+}
