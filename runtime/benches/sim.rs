@@ -10,15 +10,27 @@ use cell_runtime::sim::{Random, Simulator, path_rng};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::time::Instant;
 
-fn peak_rss_mib() -> f64 {
+/// A field of /proc/self/status in MiB (`VmHWM`: peak RSS, `VmRSS`: RSS); NaN off Linux.
+fn status_mib(field: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
+                .find(|l| l.starts_with(field))
                 .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
         })
         .map_or(f64::NAN, |kib| kib / 1024.0)
+}
+
+fn peak_rss_mib() -> f64 {
+    status_mib("VmHWM:")
+}
+
+/// Reset the peak RSS of this process to its current RSS (Linux: `5` to
+/// /proc/self/clear_refs), so that a later `peak_rss_mib` is the peak of what ran in
+/// between, on top of what was resident before. False if that is not possible.
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
 fn simulation(c: &mut Criterion) {
@@ -51,20 +63,25 @@ fn simulation(c: &mut Criterion) {
 
 fn exploration(c: &mut Criterion) {
     let aut = Automaton::new(&common::two_by_eight(0.0125)).unwrap();
-    let before = peak_rss_mib();
+    // Peak RSS of one build and the three analyses of `cellc explore` (all three value
+    // vectors held at the end, as there), measured from a reset just before the build.
+    let before = status_mib("VmRSS:");
+    let reset = reset_peak_rss();
     let t = Instant::now();
     let sp = explore(&aut, &ExploreOptions::default()).unwrap();
     let built = t.elapsed().as_secs_f64();
+    let peak_build = peak_rss_mib();
     let t = Instant::now();
     let min = sp.min_expected_time();
     let rnd = sp.random_expected_time();
     let col = sp.max_collision_probability();
     let solved = t.elapsed().as_secs_f64();
+    let peak = peak_rss_mib();
     let st = sp.stats();
+    let mib = |b: f64| b / (1 << 20) as f64;
     eprintln!(
         "two-by-eight: {} states, {} choices, {} transitions ({} dtmc), {} deadlocks; build {:.3} s \
-         ({:.2} M states/s), {:.1} MiB model, peak RSS {:.1} MiB (before {:.1}); values {:.3} s: \
-         Rmin {:.6} s, random {:.6} s, Pmax collision {}",
+         ({:.2} M states/s), values {:.3} s: Rmin {:.6} s, random {:.6} s, Pmax collision {}",
         st.states,
         st.choices,
         st.transitions,
@@ -72,15 +89,29 @@ fn exploration(c: &mut Criterion) {
         st.deadlocks,
         built,
         st.states as f64 / built / 1e6,
-        st.bytes as f64 / (1 << 20) as f64,
-        peak_rss_mib(),
-        before,
         solved,
         min.initial_seconds(),
         rnd.initial_seconds(),
         col.initial()
     );
-    drop(sp);
+    eprintln!(
+        "two-by-eight memory: model arrays {:.1} MiB after the build, {:.1} MiB with the SCC \
+         order; value vectors 3 x {:.1} MiB; peak RSS {:.1} MiB over the build and the values \
+         (the build alone {:.1} MiB), {}",
+        mib(st.bytes as f64),
+        mib(sp.bytes() as f64),
+        mib((min.values.len() * 8) as f64),
+        peak,
+        peak_build,
+        if reset {
+            format!(
+                "counted from a reset of VmHWM just before the build ({before:.1} MiB resident then)"
+            )
+        } else {
+            "VmHWM not reset: the peak of the whole process so far".to_string()
+        }
+    );
+    drop((sp, min, rnd, col));
     let mut g = c.benchmark_group("explore");
     g.sample_size(10);
     g.bench_function("two_by_eight_interrupt", |b| {

@@ -9,6 +9,15 @@
 //! get no choices here (the PRISM model's `reset` leaves them; it changes no
 //! reachability or `R=? [F ...]` value).
 //!
+//! # Memory
+//! The hash table is needed to find states again only while the graph is built; it is
+//! then as large as a quarter of the model (a power-of-two table at most 7/8 full), so
+//! it is dropped at the end of [`explore`] and rebuilt on the first [`StateSpace::index_of`]
+//! (the analyses never need it). The analyses allocate no predecessor lists: every
+//! graph computation walks the components in reverse topological order, so a peak
+//! during the values is the model, the component order (one `u32` per state) and the
+//! value vectors.
+//!
 //! # What is counted
 //! Counts follow Storm's for the PRISM model of the same cell:
 //! - `states`: reachable states;
@@ -90,7 +99,8 @@ pub struct ExploreStats {
     pub collision_states: u64,
     /// Wall time of the exploration.
     pub seconds: f64,
-    /// Bytes held by the model's arrays and hash table.
+    /// Bytes held by the model's arrays at the end of the exploration (the hash table
+    /// of the build is dropped then, see the module documentation).
     pub bytes: u64,
 }
 
@@ -98,7 +108,9 @@ pub struct ExploreStats {
 pub struct StateSpace {
     key_len: usize,
     keys: Vec<u8>,
-    table: HashTable<u32>,
+    /// Index of each key, for [`StateSpace::index_of`]; built on first use (see the
+    /// module documentation, "Memory").
+    table: std::sync::OnceLock<HashTable<u32>>,
     hasher: foldhash::fast::FixedState,
     choice_start: Vec<u32>,
     /// The action id of each choice (16 bits: a cell small enough to explore has far
@@ -143,7 +155,7 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
     let mut sp = StateSpace {
         key_len,
         keys: Vec::new(),
-        table: HashTable::new(),
+        table: std::sync::OnceLock::new(),
         hasher: foldhash::fast::FixedState::with_seed(0x243f_6a88_85a3_08d3),
         choice_start: vec![0],
         choice_action: Vec::new(),
@@ -159,6 +171,8 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
         stats: ExploreStats::default(),
         sccs: std::sync::OnceLock::new(),
     };
+    // The dedup table of the build, dropped at its end.
+    let mut table = HashTable::new();
     let mut prob_index: hashbrown::HashMap<u64, u16, foldhash::fast::FixedState> =
         hashbrown::HashMap::with_hasher(foldhash::fast::FixedState::with_seed(1));
     prob_index.insert(1f64.to_bits(), 0);
@@ -171,7 +185,7 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
     let mut extra_choices = 0u64;
     let mut dtmc_transitions = 0u64;
     aut.pack(&state, &mut key);
-    sp.intern(&key, opts.max_states)?;
+    sp.intern(&mut table, &key, opts.max_states)?;
     let mut i = 0usize;
     while i < sp.n_states() {
         aut.unpack(&sp.keys[i * key_len..(i + 1) * key_len], &mut state);
@@ -204,7 +218,7 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
                         .map_err(|e| ExploreError::TooManyBranches { arriving: e.arriving })?;
                     for (s, p) in outcomes.iter() {
                         aut.pack(s, &mut key);
-                        let t = sp.intern(&key, opts.max_states)?;
+                        let t = sp.intern(&mut table, &key, opts.max_states)?;
                         let next =
                             u16::try_from(prob_index.len()).map_err(|_| ExploreError::TooLarge)?;
                         let pid = *prob_index.entry(p.to_bits()).or_insert(next);
@@ -219,7 +233,7 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
                     succ.clone_from(&state);
                     aut.apply(&mut succ, a);
                     aut.pack(&succ, &mut key);
-                    let t = sp.intern(&key, opts.max_states)?;
+                    let t = sp.intern(&mut table, &key, opts.max_states)?;
                     sp.target.push(t);
                     sp.prob_id.push(0);
                     succ_ids.push(t);
@@ -236,6 +250,7 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
         sp.choice_start.push(c);
         i += 1;
     }
+    drop(table);
     let n = sp.n_states();
     sp.goal.resize(n.div_ceil(64), 0);
     sp.collision.resize(n.div_ceil(64), 0);
@@ -265,16 +280,22 @@ impl StateSpace {
         self.hasher.hash_one(key)
     }
 
-    fn intern(&mut self, key: &[u8], max_states: usize) -> Result<u32, ExploreError> {
+    /// The index of `key`, added as a new state if `table` does not hold it yet.
+    fn intern(
+        &mut self,
+        table: &mut HashTable<u32>,
+        key: &[u8],
+        max_states: usize,
+    ) -> Result<u32, ExploreError> {
         let len = self.key_len;
         let h = self.hash(key);
         let keys = &self.keys;
         let found = if len <= 8 {
             // Short keys (the common case) compare as one word, not through memcmp.
             let k = word(key);
-            self.table.find(h, |&i| word(&keys[i as usize * len..(i as usize + 1) * len]) == k)
+            table.find(h, |&i| word(&keys[i as usize * len..(i as usize + 1) * len]) == k)
         } else {
-            self.table.find(h, |&i| &keys[i as usize * len..(i as usize + 1) * len] == key)
+            table.find(h, |&i| &keys[i as usize * len..(i as usize + 1) * len] == key)
         };
         if let Some(&i) = found {
             return Ok(i);
@@ -285,10 +306,23 @@ impl StateSpace {
         }
         self.keys.extend_from_slice(key);
         let (keys, hasher) = (&self.keys, &self.hasher);
-        self.table.insert_unique(h, n as u32, |&i| {
+        table.insert_unique(h, n as u32, |&i| {
             hasher.hash_one(&keys[i as usize * len..(i as usize + 1) * len])
         });
         Ok(n as u32)
+    }
+
+    /// The table from keys to indices, built on the first call.
+    fn table(&self) -> &HashTable<u32> {
+        self.table.get_or_init(|| {
+            let (n, len) = (self.n_states(), self.key_len);
+            let key = |i: u32| &self.keys[i as usize * len..(i as usize + 1) * len];
+            let mut table = HashTable::with_capacity(n);
+            for i in 0..n as u32 {
+                table.insert_unique(self.hash(key(i)), i, |&j| self.hash(key(j)));
+            }
+            table
+        })
     }
 
     pub fn n_states(&self) -> usize {
@@ -299,7 +333,8 @@ impl StateSpace {
         &self.stats
     }
 
-    /// Bytes held by the arrays and the hash table.
+    /// Bytes held by the arrays: the model's, the component order once an analysis has
+    /// computed it, and the hash table once [`StateSpace::index_of`] has built it.
     pub fn bytes(&self) -> usize {
         let v4 = self.choice_start.capacity()
             + self.branch_start.capacity()
@@ -310,7 +345,9 @@ impl StateSpace {
             + 4 * v4
             + 2 * (self.prob_id.capacity() + self.choice_action.capacity())
             + 8 * (self.probs.capacity() + self.goal.capacity() + self.collision.capacity())
-            + self.table.allocation_size()
+            + self.table.get().map_or(0, |t| t.allocation_size())
+            + 4 * self.sccs.get().map_or(0, |c| c.order.capacity())
+            + 8 * self.sccs.get().map_or(0, |c| c.starts.capacity())
     }
 
     /// The state with index `i`.
@@ -325,7 +362,7 @@ impl StateSpace {
     pub fn index_of(&self, aut: &Automaton, s: &State) -> Option<usize> {
         let key = aut.key(s);
         let len = self.key_len;
-        self.table
+        self.table()
             .find(self.hash(&key), |&i| {
                 self.keys[i as usize * len..(i as usize + 1) * len] == key[..]
             })
@@ -365,7 +402,7 @@ impl StateSpace {
 
     /// Strongly connected components in reverse topological order (a component comes
     /// after every component it can reach), as the states of each component in
-    /// `order` with `bounds` delimiting them.
+    /// `order`, each component starting where `starts` has a bit.
     fn sccs(&self) -> Sccs {
         let n = self.n_states();
         const UNSEEN: u32 = u32::MAX;
@@ -375,7 +412,7 @@ impl StateSpace {
         let mut stack: Vec<u32> = Vec::new();
         let mut call: Vec<(u32, u32)> = Vec::new();
         let mut order = Vec::with_capacity(n);
-        let mut bounds = vec![0u32];
+        let mut starts = vec![0u64; n.div_ceil(64)];
         let mut counter = 0u32;
         let edge_range = |v: usize| {
             let c = self.choices(v);
@@ -410,6 +447,7 @@ impl StateSpace {
                 } else {
                     call.pop();
                     if low[v] == index[v] {
+                        set(&mut starts, order.len());
                         while let Some(w) = stack.pop() {
                             on_stack[w as usize / 64] &= !(1 << (w % 64));
                             order.push(w);
@@ -417,7 +455,6 @@ impl StateSpace {
                                 break;
                             }
                         }
-                        bounds.push(order.len() as u32);
                     }
                     if let Some(&(p, _)) = call.last() {
                         low[p as usize] = low[p as usize].min(low[v]);
@@ -425,21 +462,20 @@ impl StateSpace {
                 }
             }
         }
-        let cyclic = bounds.windows(2).any(|w| {
-            w[1] - w[0] > 1 || {
-                let s = order[w[0] as usize] as usize;
-                self.successors(s).contains(&(s as u32))
-            }
-        });
-        Sccs { order, bounds, cyclic }
+        drop((index, low, on_stack, stack, call));
+        let mut sccs = Sccs { order, starts, cyclic: false };
+        let cyclic = sccs
+            .components()
+            .any(|comp| comp.len() > 1 || self.successors(comp[0] as usize).contains(&comp[0]));
+        sccs.cyclic = cyclic;
+        sccs
     }
 
     /// For each state: can it reach a state of `target` at all?
     fn can_reach(&self, sccs: &Sccs, target: &[u64]) -> Vec<u64> {
         let n = self.n_states();
         let mut reach = vec![0u64; n.div_ceil(64)];
-        for w in sccs.bounds.windows(2) {
-            let comp = &sccs.order[w[0] as usize..w[1] as usize];
+        for comp in sccs.components() {
             let yes = comp.iter().any(|&s| {
                 bit(target, s as usize)
                     || self.successors(s as usize).iter().any(|&t| bit(&reach, t as usize))
@@ -458,14 +494,11 @@ impl StateSpace {
         let n = self.n_states();
         let mut good = vec![0u64; n.div_ceil(64)];
         let reach = self.can_reach(sccs, &self.goal);
-        let mut comp_of = vec![0u32; n];
-        for (c, w) in sccs.bounds.windows(2).enumerate() {
-            for &s in &sccs.order[w[0] as usize..w[1] as usize] {
-                comp_of[s as usize] = c as u32;
-            }
-        }
-        for (ci, w) in sccs.bounds.windows(2).enumerate() {
-            let comp = &sccs.order[w[0] as usize..w[1] as usize];
+        // The states of the components already decided. A successor of a state of the
+        // current component is either in it or decided (reverse topological order), so
+        // "not decided" means "in the current component".
+        let mut decided = vec![0u64; n.div_ceil(64)];
+        for comp in sccs.components() {
             let first = comp[0] as usize;
             // Edges inside the component lead to states of the same verdict; edges out
             // lead to states already decided.
@@ -474,83 +507,67 @@ impl StateSpace {
                     bit(&self.goal, s as usize)
                         || self.successors(s as usize).iter().all(|&t| {
                             bit(&good, t as usize)
-                                || comp_of[t as usize] == ci as u32 && bit(&reach, t as usize)
+                                || !bit(&decided, t as usize) && bit(&reach, t as usize)
                         })
                 });
-            if ok {
-                for &s in comp {
+            for &s in comp {
+                if ok {
                     set(&mut good, s as usize);
                 }
+                set(&mut decided, s as usize);
             }
         }
         good
     }
 
-    /// MDP: states from which some scheduler reaches the goal with probability 1
-    /// (the standard greatest/least fixed point, over predecessor lists).
-    #[allow(clippy::needless_range_loop)] // indices into several parallel arrays
-    fn prob1_exists(&self) -> Vec<u64> {
+    /// MDP: states from which some scheduler reaches the goal with probability 1: the
+    /// greatest fixed point `u` of "reaches the goal with choices that stay in `u`".
+    /// Each round computes that backward reachability component by component in reverse
+    /// topological order (the successors outside a component are final), sweeping a
+    /// cyclic component until nothing is added; this needs no predecessor lists.
+    fn prob1_exists(&self, sccs: &Sccs) -> Vec<u64> {
         let n = self.n_states();
-        let nc = self.choice_action.len();
-        // Predecessors: for each target, the choices with a branch to it.
-        let mut pred_start = vec![0u32; n + 1];
-        for &t in &self.target {
-            pred_start[t as usize + 1] += 1;
-        }
-        for i in 0..n {
-            pred_start[i + 1] += pred_start[i];
-        }
-        let mut fill = pred_start.clone();
-        let mut pred = vec![0u32; self.target.len()];
-        for c in 0..nc {
-            for b in self.branches(c) {
-                let t = self.target[b] as usize;
-                pred[fill[t] as usize] = c as u32;
-                fill[t] += 1;
-            }
-        }
-        drop(fill);
-        let mut choice_state = vec![0u32; nc];
-        for s in 0..n {
-            for c in self.choices(s) {
-                choice_state[c] = s as u32;
-            }
-        }
         let words = n.div_ceil(64);
         let mut u = vec![!0u64; words];
-        let mut valid = vec![0u64; nc.div_ceil(64)];
-        let mut work = Vec::new();
+        // Clear the padding bits of the last word, so that `u` compares with `r`.
+        if n % 64 != 0 {
+            u[words - 1] &= (1u64 << (n % 64)) - 1;
+        }
         loop {
-            valid.iter_mut().for_each(|w| *w = 0);
-            for c in 0..nc {
-                if bit(&u, choice_state[c] as usize)
-                    && self.branches(c).all(|b| bit(&u, self.target[b] as usize))
-                {
-                    set(&mut valid, c);
-                }
-            }
             let mut r = vec![0u64; words];
-            work.clear();
-            for s in 0..n {
-                if bit(&self.goal, s) {
-                    set(&mut r, s);
-                    work.push(s as u32);
-                }
-            }
-            while let Some(t) = work.pop() {
-                for &c in
-                    &pred[pred_start[t as usize] as usize..pred_start[t as usize + 1] as usize]
-                {
-                    let s = choice_state[c as usize] as usize;
-                    if !bit(&r, s) && bit(&valid, c as usize) {
-                        set(&mut r, s);
-                        work.push(s as u32);
+            for comp in sccs.components() {
+                loop {
+                    let mut added = false;
+                    for &s in comp {
+                        let s = s as usize;
+                        if bit(&r, s) {
+                            continue;
+                        }
+                        // A choice counts if all its branches stay in `u` and one of
+                        // them is already in `r`.
+                        let yes = bit(&self.goal, s)
+                            || bit(&u, s)
+                                && self.choices(s).any(|c| {
+                                    let mut hit = false;
+                                    for b in self.branches(c) {
+                                        let t = self.target[b] as usize;
+                                        if !bit(&u, t) {
+                                            return false;
+                                        }
+                                        hit |= bit(&r, t);
+                                    }
+                                    hit
+                                });
+                        if yes {
+                            set(&mut r, s);
+                            added = true;
+                        }
+                    }
+                    // A single state is decided in one pass (a self-loop cannot add it).
+                    if !added || comp.len() == 1 {
+                        break;
                     }
                 }
-            }
-            // Mask the padding bits of the last word before comparing.
-            if n % 64 != 0 {
-                u[words - 1] &= (1u64 << (n % 64)) - 1;
             }
             if r == u {
                 return u;
@@ -575,7 +592,7 @@ impl StateSpace {
                 }
                 if sccs.cyclic {
                     let good = if kind == Kind::MinTime {
-                        self.prob1_exists()
+                        self.prob1_exists(sccs)
                     } else {
                         self.prob1_uniform(sccs)
                     };
@@ -601,8 +618,7 @@ impl StateSpace {
         }
         let mut converged = true;
         let mut sweeps = 0u64;
-        for w in sccs.bounds.windows(2) {
-            let comp = &sccs.order[w[0] as usize..w[1] as usize];
+        for comp in sccs.components() {
             let single = comp.len() == 1 && !self.successors(comp[0] as usize).contains(&comp[0]);
             let mut rounds = 0u64;
             loop {
@@ -717,10 +733,37 @@ enum Kind {
     MaxCollision,
 }
 
+/// The strongly connected components: `order` lists the states component by component,
+/// and bit `i` of `starts` is set where a component begins in `order`. (A bit per state
+/// rather than a `u32` bound per component: most components are single states.)
 struct Sccs {
     order: Vec<u32>,
-    bounds: Vec<u32>,
+    starts: Vec<u64>,
+    /// Whether some component has a cycle (more than one state, or a self-loop).
     cyclic: bool,
+}
+
+impl Sccs {
+    /// The components, in reverse topological order.
+    fn components(&self) -> impl Iterator<Item = &[u32]> + '_ {
+        let n = self.order.len();
+        let mut at = 0;
+        std::iter::from_fn(move || {
+            if at >= n {
+                return None;
+            }
+            let start = at;
+            // The next set bit after `start`, or `n`.
+            let mut w = (start + 1) / 64;
+            let mut bits = self.starts.get(w).map_or(0, |&x| x & (!0u64 << ((start + 1) % 64)));
+            while bits == 0 && w + 1 < self.starts.len() {
+                w += 1;
+                bits = self.starts[w];
+            }
+            at = if bits == 0 { n } else { (w * 64 + bits.trailing_zeros() as usize).min(n) };
+            Some(&self.order[start..at])
+        })
+    }
 }
 
 /// Values per state of an analysis (expected ticks, or a probability).
