@@ -6,7 +6,7 @@ use cell_runtime::automaton::{Action, Automaton};
 use cell_runtime::explore::{ExploreOptions, explore};
 use cell_runtime::monitor::Monitor;
 use cell_runtime::routes::RouteScratch;
-use cell_runtime::search::{Bound, SearchOptions, optimal};
+use cell_runtime::search::{Bound, SearchOptions, best_case, optimal};
 use cell_runtime::spec::{CellSpec, Motion, RobotSpec, TaskSpec};
 use codespan_reporting::term::termcolor::NoColor;
 use proptest::prelude::*;
@@ -265,9 +265,18 @@ proptest! {
                 let hs = nb.eval_strong(&naut, &s, &mut buf, &mut sc) as f64;
                 prop_assert!(hs <= nv.values[i] + 1e-9, "noisy state {i}: bound {hs} > {}", nv.values[i]);
             }
+            // The best case of any run bounds the optimal policy's expected time.
+            let bc = best_case(&naut, &SearchOptions { time_limit: None, ..Default::default() });
+            prop_assert!(bc.proven);
+            if let Some(c) = bc.cycle_ticks {
+                prop_assert!(c as f64 <= nv.initial() + 1e-9, "best case {c} > {}", nv.initial());
+            }
         }
         let r = optimal(&aut, &SearchOptions { time_limit: None, ..Default::default() }).unwrap();
         prop_assert!(r.proven);
+        // Without interruptions the best case is the optimum.
+        let bc = best_case(&aut, &SearchOptions { time_limit: None, ..Default::default() });
+        prop_assert_eq!(bc.cycle_ticks, r.cycle_ticks);
         match r.cycle_ticks {
             Some(c) => {
                 prop_assert!((c as f64 - v.initial()).abs() < 1e-9, "search {c} vs {}", v.initial());

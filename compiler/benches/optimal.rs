@@ -1,6 +1,7 @@
 //! Where the optimum stops being provable: `cellc optimal` over generated cells
 //! (`cellc gen`, no interruptions), from 2 robots × 8 tasks to 6 × 30, with a time
-//! budget per cell. Prints a table: proven or not, cycle time, lower bound, gap,
+//! budget per cell. Prints a table: proven or not, cycle time, lower bound, the
+//! bound at the start, the greedy seed, gap,
 //! expanded states, seconds. Run with `cargo bench -p cellc --bench optimal`.
 
 use cell_runtime::automaton::Automaton;
@@ -10,25 +11,30 @@ use codespan_reporting::term::termcolor::NoColor;
 use std::time::Duration;
 
 fn main() {
-    let sizes: [(usize, usize, u64); 7] = [
-        (2, 8, 2),
-        (3, 10, 2),
-        (3, 12, 5),
+    let sizes: [(usize, usize, u64); 11] = [
+        (2, 8, 10),
+        (2, 12, 10),
+        (3, 10, 10),
+        (3, 12, 10),
+        (3, 16, 10),
+        (4, 12, 10),
         (4, 16, 10),
         (4, 20, 10),
         (5, 24, 10),
+        (6, 24, 10),
         (6, 30, 10),
     ];
     let dir = std::env::temp_dir().join(format!("cellc-bench-optimal-{}", std::process::id()));
     let _ = std::fs::create_dir_all(&dir);
     println!(
-        "{:>6} {:>5} {:>7} {:>6} {:>9} {:>9} {:>9} {:>7} {:>10} {:>7}",
+        "{:>6} {:>5} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>7} {:>10} {:>7}",
         "robots",
         "tasks",
         "budget",
         "proven",
         "cycle_s",
         "bound_s",
+        "root_s",
         "greedy_s",
         "gap_%",
         "expanded",
@@ -66,13 +72,14 @@ fn main() {
         let c = r.cycle_ticks.map_or(f64::NAN, |c| c as f64 * t);
         let lb = r.lower_bound_ticks as f64 * t;
         println!(
-            "{:>6} {:>5} {:>6}s {:>6} {:>9.2} {:>9.2} {:>9.2} {:>7.1} {:>10} {:>7.2}",
+            "{:>6} {:>5} {:>6}s {:>6} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>7.1} {:>10} {:>7.2}",
             robots,
             tasks,
             budget,
             r.proven,
             c,
             lb,
+            r.root_bound_ticks as f64 * t,
             r.greedy_ticks.map_or(f64::NAN, |g| g as f64 * t),
             if lb > 0.0 { 100.0 * (c - lb) / lb } else { 0.0 },
             r.expanded,

@@ -23,8 +23,11 @@
 //!   when every reach set has at most [`MAX_REACH`] tasks.
 //! * The partition is a subset dynamic programme over the remaining tasks, robot by
 //!   robot (`min over T ⊆ S ∩ reach_r of max(F(S \ T), g_r(T))`), about
-//!   `2^(m - k) · 3^k` steps per robot for `m` remaining tasks; it is skipped (the
-//!   bound is then 0) beyond [`MAX_REMAINING`] remaining tasks.
+//!   `2^(m - k) · 3^k` steps per robot for `m` remaining tasks. Where that would
+//!   exceed the budget ([`MAX_STEPS`] in the search, [`ROOT_STEPS`] for one-off
+//!   evaluations) or `m` exceeds [`MAX_REMAINING`], the programme runs over
+//!   the remaining tasks with the most work only: a bound for fewer tasks is still a
+//!   bound, since a tour through more tasks is never shorter.
 //!
 //! Written by hand: it is a small, hot, table-driven loop that no general solver
 //! would run as fast.
@@ -36,8 +39,16 @@ use crate::spec::RobotSpec;
 /// entries of 4 bytes: 4.25 MiB per robot at 16).
 pub const MAX_REACH: usize = 16;
 
-/// Most remaining tasks for which the partition is computed.
+/// Most remaining tasks the partition is computed over.
 pub const MAX_REMAINING: usize = 14;
+
+/// Budget of inner steps of one evaluation in the search (a fraction of a
+/// millisecond).
+pub const MAX_STEPS: f64 = 100_000.0;
+
+/// Budget of inner steps for a one-off evaluation (the start state: tenths of a
+/// second at most).
+pub const ROOT_STEPS: f64 = 20_000_000.0;
 
 const INF: u32 = u32::MAX / 4;
 
@@ -113,6 +124,9 @@ pub struct RouteBound {
     /// Per global task, per robot: the local bit index in that robot's reach set.
     local_bit: Vec<Vec<Option<u8>>>,
     n_tasks: usize,
+    /// Per task: the least work ticks of any robot that reaches it (which tasks to
+    /// keep when the programme would be too large).
+    min_work: Vec<u32>,
 }
 
 /// Scratch buffers for [`RouteBound::eval`] (reused between calls).
@@ -141,11 +155,29 @@ impl RouteBound {
                 local_bit[t][ri] = Some(i as u8);
             }
         }
-        Some(RouteBound { robots, local_bit, n_tasks: n })
+        let mut min_work = vec![u32::MAX; n];
+        for r in &spec.robots {
+            for (i, &t) in r.reach.iter().enumerate() {
+                min_work[t] = min_work[t].min(r.work_ticks[i]);
+            }
+        }
+        Some(RouteBound { robots, local_bit, n_tasks: n, min_work })
     }
 
-    /// The bound in ticks from `s` (0 when more than [`MAX_REMAINING`] tasks remain;
-    /// `u64::MAX` when a remaining task is reached by no robot).
+    /// About how many inner steps the programme over `elems` takes: per robot but the
+    /// one with the most of them, `2^(m - u) · 3^u` for the `u` of them it reaches.
+    fn steps(&self, elems: &[usize]) -> f64 {
+        let m = elems.len() as i32;
+        let mut us: Vec<i32> = (0..self.robots.len())
+            .map(|r| elems.iter().filter(|&&t| self.local_bit[t][r].is_some()).count() as i32)
+            .collect();
+        us.sort_unstable();
+        us.pop();
+        us.iter().map(|&u| 2f64.powi(m - u) * 3f64.powi(u)).sum()
+    }
+
+    /// The bound in ticks from `s` (`u64::MAX` when a remaining task is reached by no
+    /// robot).
     ///
     /// A robot moving to a task whose arrival may or may not be interrupted counts as
     /// free on arrival, standing there, with the task open: its tour from there is no
@@ -153,7 +185,7 @@ impl RouteBound {
     /// and touring from home (the task then open again), since tours obey the triangle
     /// inequality. So the bound holds for every outcome, and on every path of a
     /// stochastic cell.
-    pub fn eval(&self, aut: &Automaton, s: &State, sc: &mut RouteScratch) -> u64 {
+    pub fn eval(&self, aut: &Automaton, s: &State, sc: &mut RouteScratch, max_steps: f64) -> u64 {
         let nr = self.robots.len();
         // Per robot: when it is free and where it then stands.
         let mut avail = [0u32; 64];
@@ -200,10 +232,23 @@ impl RouteBound {
                 sc.elems.push(t);
             }
         }
-        let m = sc.elems.len();
-        if m > MAX_REMAINING {
-            return 0;
+        // Every remaining task must be reachable by someone.
+        for &t in &sc.elems {
+            if self.local_bit[t].iter().all(|b| b.is_none()) {
+                return u64::MAX;
+            }
         }
+        if sc.elems.len() > MAX_REMAINING || self.steps(&sc.elems) > max_steps {
+            // Keep the tasks with the most work (ties: lower index).
+            let mw = &self.min_work;
+            sc.elems.sort_by_key(|&t| (std::cmp::Reverse(mw[t]), t));
+            sc.elems.truncate(MAX_REMAINING);
+            while sc.elems.len() > 1 && self.steps(&sc.elems) > max_steps {
+                sc.elems.pop();
+            }
+            sc.elems.sort_unstable();
+        }
+        let m = sc.elems.len();
         let full = 1usize << m;
         // Robots in increasing order of how many remaining tasks they reach; the last
         // one is evaluated at the whole set only.
@@ -214,12 +259,6 @@ impl RouteBound {
             })
             .collect();
         order.sort_unstable();
-        // Every remaining task must be reachable by someone.
-        for &t in &sc.elems {
-            if self.local_bit[t].iter().all(|b| b.is_none()) {
-                return u64::MAX;
-            }
-        }
         sc.f.clear();
         sc.f.resize(full, INF);
         sc.g.clear();

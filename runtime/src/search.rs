@@ -187,9 +187,21 @@ impl Bound {
         buf: &mut Vec<u64>,
         sc: &mut RouteScratch,
     ) -> u64 {
+        self.eval_strong_within(aut, s, buf, sc, crate::routes::MAX_STEPS)
+    }
+
+    /// [`Bound::eval_strong`] with a budget of route-bound steps.
+    fn eval_strong_within(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        buf: &mut Vec<u64>,
+        sc: &mut RouteScratch,
+        max_steps: f64,
+    ) -> u64 {
         let h = self.eval(aut, s, buf);
         match &self.routes {
-            Some(r) => h.max(r.eval(aut, s, sc)),
+            Some(r) => h.max(r.eval(aut, s, sc, max_steps)),
             None => h,
         }
     }
@@ -301,9 +313,11 @@ impl Bound {
     }
 }
 
-/// [`Bound::eval_strong`] without precomputed tables (builds them each call).
+/// [`Bound::eval_strong`] without precomputed tables (builds them each call), with
+/// the larger one-off budget of route-bound steps.
 pub fn lower_bound(aut: &Automaton, s: &State) -> u64 {
-    Bound::new(aut).eval_strong(aut, s, &mut Vec::new(), &mut RouteScratch::default())
+    let (b, mut sc) = (Bound::new(aut), RouteScratch::default());
+    b.eval_strong_within(aut, s, &mut Vec::new(), &mut sc, crate::routes::ROOT_STEPS)
 }
 
 fn check_deterministic(aut: &Automaton) -> Result<(), SearchError> {
@@ -432,7 +446,33 @@ pub fn search_from(
     opts: &SearchOptions,
 ) -> Result<SearchResult, SearchError> {
     check_deterministic(aut)?;
+    Ok(search_impl(aut, start, opts, false))
+}
+
+/// The best case of a stochastic cell: the least cycle time of any run, the
+/// scheduler's choices and the interruptions' outcomes taken together (every outcome
+/// of `advance` with a positive probability is a successor). Every run of every
+/// policy takes at least this long, so it is a lower bound on every policy's expected
+/// cycle time, proven without assuming that interruptions only add time. On a
+/// deterministic cell it is [`optimal`]. `actions` is left empty: a best run may
+/// contain interruptions, which no scheduler can choose.
+pub fn best_case(aut: &Automaton, opts: &SearchOptions) -> SearchResult {
+    let mut r = search_impl(aut, &aut.initial(), opts, true);
+    r.actions.clear();
+    r
+}
+
+fn search_impl(
+    aut: &Automaton,
+    start: &State,
+    opts: &SearchOptions,
+    branch_outcomes: bool,
+) -> SearchResult {
     let t0 = Instant::now();
+    let mut outcomes = crate::automaton::Outcomes::new();
+    // Successors of one action: a pool of states reused between expansions.
+    let mut pool: Vec<State> = Vec::new();
+    let mut pool_g: Vec<u64> = Vec::new();
     let bound = Bound::new(aut);
     let mut buf = Vec::new();
     let kl = aut.key_len();
@@ -444,7 +484,7 @@ pub fn search_from(
     let mut heap: BinaryHeap<(Reverse<u64>, u64, Reverse<u32>)> = BinaryHeap::new();
 
     let mut sc = RouteScratch::default();
-    let root_h = bound.eval_strong(aut, start, &mut buf, &mut sc);
+    let root_h = bound.eval_strong_within(aut, start, &mut buf, &mut sc, crate::routes::ROOT_STEPS);
     let max_steps = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
     // Two cheap seeds for the incumbent: the bound-greedy schedule and the schedule of
     // the controller evaluation's rollout policy (often much better where conflicts
@@ -503,7 +543,7 @@ pub fn search_from(
             break;
         }
         if opts.max_expansions.is_some_and(|m| expanded >= m)
-            || (expanded % 256 == 0 && opts.time_limit.is_some_and(|tl| t0.elapsed() >= tl))
+            || (expanded % 16 == 0 && opts.time_limit.is_some_and(|tl| t0.elapsed() >= tl))
         {
             exhausted = false;
             break;
@@ -547,56 +587,84 @@ pub fn search_from(
             if last != NO_ACTOR && who != NO_ACTOR && who < last && aut.is_allowed(&pred, a) {
                 continue; // the reduction of the module documentation
             }
-            t.clone_from(&s);
-            let g2 = g + take(aut, &mut t, a);
-            if aut.cycle_completed(&t) {
-                if g2 < inc_ticks {
-                    inc_ticks = g2;
-                    inc_path = path_to(&nodes, id);
-                    inc_path.push(a);
+            let mut n_succ = 0;
+            let mut put = |st: &State, g2: u64, n: &mut usize| {
+                if *n == pool.len() {
+                    pool.push(st.clone());
+                    pool_g.push(g2);
+                } else {
+                    pool[*n].clone_from(st);
+                    pool_g[*n] = g2;
                 }
-                continue;
-            }
-            let mut f2 = g2 + bound.eval(aut, &t, &mut buf);
-            if f2 >= inc_ticks {
-                continue;
-            }
-            aut.pack(&t, &mut key[..kl]);
-            key[kl] = who;
-            let hsh = hasher.hash_one(&key[..]);
-            let found = table
-                .find(hsh, |&i| keys[i as usize * stride..(i as usize + 1) * stride] == key[..])
-                .copied();
-            let aid = aut.action_id(a).unwrap_or(0);
-            let nid = match found {
-                Some(i) => {
-                    let n = &mut nodes[i as usize];
-                    if n.g <= g2 {
-                        continue;
+                *n += 1;
+            };
+            let branched = branch_outcomes
+                && a == Action::Advance
+                && match aut.advance_outcomes(&s, &mut outcomes) {
+                    Ok(dt) => {
+                        for (st, _) in outcomes.iter() {
+                            put(st, g + dt as u64, &mut n_succ);
+                        }
+                        true
                     }
-                    n.g = g2;
-                    n.parent = id;
-                    n.action = aid;
-                    if n.h != UNKNOWN {
-                        f2 = f2.max(g2 + n.h as u64);
-                        if f2 >= inc_ticks {
+                    // Too many joint arrivals (`Automaton::new` rules this out).
+                    Err(_) => false,
+                };
+            if !branched {
+                t.clone_from(&s);
+                let dt = take(aut, &mut t, a);
+                put(&t, g + dt, &mut n_succ);
+            }
+            for (t, &g2) in pool[..n_succ].iter().zip(&pool_g[..n_succ]) {
+                if aut.cycle_completed(t) {
+                    if g2 < inc_ticks {
+                        inc_ticks = g2;
+                        inc_path = path_to(&nodes, id);
+                        inc_path.push(a);
+                    }
+                    continue;
+                }
+                let mut f2 = g2 + bound.eval(aut, t, &mut buf);
+                if f2 >= inc_ticks {
+                    continue;
+                }
+                aut.pack(t, &mut key[..kl]);
+                key[kl] = who;
+                let hsh = hasher.hash_one(&key[..]);
+                let found = table
+                    .find(hsh, |&i| keys[i as usize * stride..(i as usize + 1) * stride] == key[..])
+                    .copied();
+                let aid = aut.action_id(a).unwrap_or(0);
+                let nid = match found {
+                    Some(i) => {
+                        let n = &mut nodes[i as usize];
+                        if n.g <= g2 {
                             continue;
                         }
+                        n.g = g2;
+                        n.parent = id;
+                        n.action = aid;
+                        if n.h != UNKNOWN {
+                            f2 = f2.max(g2 + n.h as u64);
+                            if f2 >= inc_ticks {
+                                continue;
+                            }
+                        }
+                        i
                     }
-                    i
-                }
-                None => {
-                    let i = nodes.len() as u32;
-                    keys.extend_from_slice(&key);
-                    nodes.push(Node { parent: id, action: aid, g: g2, h: UNKNOWN, last: who });
-                    table.insert_unique(hsh, i, |&j| {
-                        hasher.hash_one(&keys[j as usize * stride..(j as usize + 1) * stride])
-                    });
-                    i
-                }
-            };
-            generated += 1;
-            heap.push((Reverse(f2), g2, Reverse(nid)));
+                    None => {
+                        let i = nodes.len() as u32;
+                        keys.extend_from_slice(&key);
+                        nodes.push(Node { parent: id, action: aid, g: g2, h: UNKNOWN, last: who });
+                        table.insert_unique(hsh, i, |&j| {
+                            hasher.hash_one(&keys[j as usize * stride..(j as usize + 1) * stride])
+                        });
+                        i
+                    }
+                };
+                generated += 1;
+                heap.push((Reverse(f2), g2, Reverse(nid)));
+            }
         }
     }
     let open_min = heap.peek().map(|&(Reverse(f), _, _)| f);
@@ -607,7 +675,7 @@ pub fn search_from(
         lb = lb.max(f).min(inc_ticks);
     }
     let found = inc_ticks != u64::MAX;
-    Ok(SearchResult {
+    SearchResult {
         actions: if found { inc_path } else { Vec::new() },
         cycle_ticks: found.then_some(inc_ticks),
         lower_bound_ticks: if found { lb } else { lb.min(u64::MAX - 1) },
@@ -617,7 +685,7 @@ pub fn search_from(
         expanded,
         generated,
         seconds: t0.elapsed().as_secs_f64(),
-    })
+    }
 }
 
 /// One row of a schedule table: `robot` worked on `task` from tick `start` to `end`.

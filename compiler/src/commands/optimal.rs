@@ -6,8 +6,9 @@
 //! * Stochastic cell whose state space fits within [`EXACT_STATES`]: the exact optimal
 //!   policy of the MDP (`explore` + `min_expected_time`).
 //! * Larger stochastic cells: the re-planning policy ([`cell_runtime::replan`]),
-//!   its expected cycle time by simulation; the deterministic optimum with
-//!   interruptions off is the lower bound.
+//!   its expected cycle time by simulation. The lower bound is the best case
+//!   ([`search::best_case`]): the least cycle time of any run, interruptions' outcomes
+//!   chosen as well, which no policy's expected cycle time can beat.
 //!
 //! In every case the schedule shown is the cycle without interruptions.
 
@@ -58,6 +59,10 @@ struct OptimalJson {
     ci95_s: Option<f64>,
     /// The cycle time of the schedule shown (without interruptions).
     schedule_cycle_s: Option<f64>,
+    /// Re-planning only: whether `lower_bound_s` is the best case itself (`true`) or
+    /// the best case search's bound when its budget ran out (`false`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lower_bound_proven_best_case: Option<bool>,
     schedule: Vec<Row>,
 }
 
@@ -151,6 +156,7 @@ pub fn run(
         method: "search",
         ci95_s: None,
         schedule_cycle_s: sched_s,
+        lower_bound_proven_best_case: None,
         schedule: rows,
     };
     if stochastic {
@@ -164,11 +170,17 @@ pub fn run(
             Ok(space) => {
                 let v = space.min_expected_time().initial_seconds();
                 out.cycle_s = v.is_finite().then_some(v);
+                if v.is_finite() {
+                    out.lower_bound_s = v;
+                }
                 out.method = "exact-mdp";
                 out.proven = v.is_finite();
                 out.expanded_states = space.n_states() as u64;
             }
             Err(_) => {
+                let best = search::best_case(&aut, &sopts);
+                out.lower_bound_s = best.lower_bound_ticks as f64 * tick;
+                out.lower_bound_proven_best_case = Some(best.proven);
                 let sched = Replanner::new(&aut, REPLAN_BUDGET);
                 let paths = cell_runtime::sim::simulate_many(
                     &aut,
@@ -315,11 +327,15 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
                     let _ = writeln!(w, "  expected cycle    infinite ({what})");
                 }
             }
+            let basis = match out.lower_bound_proven_best_case {
+                None => "the exact optimum",
+                Some(true) => "the best case: no run of any policy is faster",
+                Some(false) => "a bound on the best case of any run",
+            };
             let _ = writeln!(
                 w,
-                "  lower bound       {:.3} s (the deterministic optimum{}{})",
+                "  lower bound       {:.3} s ({basis}{})",
                 out.lower_bound_s,
-                if res.proven { "" } else { "'s bound" },
                 out.cycle_s.map_or(String::new(), |c| format!(
                     "; gap {}",
                     gap(c, out.lower_bound_s)

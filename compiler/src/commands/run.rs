@@ -227,16 +227,24 @@ pub fn build(
                             },
                         }
                     }
-                    Err(_) => Built {
-                        sched: Box::new(Replanner::new(aut, 2000)),
-                        train_s: 0.0,
-                        curve: Vec::new(),
-                        optimum: OptimumInfo {
-                            optimal_s: None,
-                            lower_bound_s: None,
-                            method: "replanning",
-                        },
-                    },
+                    Err(_) => {
+                        // The best case of any run bounds every policy's mean.
+                        let opts = SearchOptions {
+                            time_limit: Some(Duration::from_secs(10)),
+                            ..Default::default()
+                        };
+                        let best = search::best_case(aut, &opts);
+                        Built {
+                            sched: Box::new(Replanner::new(aut, 2000)),
+                            train_s: 0.0,
+                            curve: Vec::new(),
+                            optimum: OptimumInfo {
+                                optimal_s: None,
+                                lower_bound_s: Some(best.lower_bound_ticks as f64 * aut.tick_s()),
+                                method: "replanning",
+                            },
+                        }
+                    }
                 }
             }
         }
