@@ -236,6 +236,81 @@ impl ConflictTable {
     }
 }
 
+/// The shield's view of the conflict relation: for each motion `m` that conflicts with
+/// something, a row of bits over *all* global motion ids (bit `g` set when `g` conflicts
+/// with `m`). Because robot `r`'s motions from location `a` have the consecutive ids
+/// `base + a * locs .. base + (a + 1) * locs`, the targets that the current motion of
+/// another robot forbids for `r` at `a` are one unaligned `locs`-bit slice of that row:
+/// a shift of two words. The shield ORs one slice per other robot and then tests each
+/// candidate with a single bit, instead of a row lookup per (candidate, other robot)
+/// pair in [`ConflictTable`] (the underbody cell: 4 robots, 44 % of motion pairs in
+/// conflict, 5 words per row, 14 KiB in all, which stays in L1).
+///
+/// A bitset crate (`bitvec`, `fixedbitset`) would give the same bits but not the
+/// unaligned slice read at a computed offset, which is the whole point; the layout is a
+/// dozen lines. Built only when every robot has at most 64 locations (a slice fits a
+/// word) and the rows fit [`BLOCKING_LIMIT_BYTES`]; otherwise the shield tests pairs
+/// in [`ConflictTable`] as before. The monitor does not use it (it checks
+/// independently).
+#[derive(Clone, Debug)]
+struct Blocking {
+    /// Per global motion: the word offset of its row in `bits`, or `NONE` when the
+    /// motion conflicts with nothing.
+    row: Vec<u32>,
+    /// Row length plus one padding word, so that a slice read may touch `w + 1`.
+    bits: Vec<u64>,
+}
+
+/// At most this many robots for the shield's one-pass path (per-robot data in masks of
+/// 32 bits and a stack array).
+const SMALL_ROBOTS: usize = 32;
+
+/// Beyond this size the shield falls back to [`ConflictTable`] lookups.
+const BLOCKING_LIMIT_BYTES: usize = 16 << 20;
+
+impl Blocking {
+    fn new(robots: &[RobotTables], motions: usize, pairs: &[(u32, u32)]) -> Option<Blocking> {
+        if robots.iter().any(|t| t.locs > 64) {
+            return None;
+        }
+        let mut row = vec![NONE; motions];
+        let mut n = 0usize;
+        for &(a, b) in pairs {
+            for m in [a, b] {
+                if row[m as usize] == NONE {
+                    row[m as usize] = n as u32;
+                    n += 1;
+                }
+            }
+        }
+        let words = motions / 64 + 2;
+        if n.saturating_mul(words).saturating_mul(8) > BLOCKING_LIMIT_BYTES
+            || n * words > NONE as usize
+        {
+            return None;
+        }
+        for r in row.iter_mut().filter(|r| **r != NONE) {
+            *r *= words as u32;
+        }
+        let mut bits = vec![0u64; n * words];
+        for &(a, b) in pairs {
+            for (m, g) in [(a, b), (b, a)] {
+                bits[row[m as usize] as usize + g as usize / 64] |= 1 << (g % 64);
+            }
+        }
+        Some(Blocking { row, bits })
+    }
+
+    /// Bits `off .. off + 64` of the row at word offset `row` (bit `i` = bit `off + i`).
+    #[inline]
+    fn slice(&self, row: u32, off: u32) -> u64 {
+        let w = row as usize + off as usize / 64;
+        let sh = off % 64;
+        // `(x << 1) << (63 - sh)` is `x << (64 - sh)`, and 0 when `sh` is 0.
+        self.bits[w] >> sh | (self.bits[w + 1] << 1) << (63 - sh)
+    }
+}
+
 /// Bit layout of a packed state key.
 #[derive(Clone, Debug)]
 struct Packing {
@@ -381,6 +456,8 @@ pub struct Automaton {
     /// Local location of task t for robot r at `r * n_tasks + t` (`u16::MAX` if none).
     local: Vec<LocalLoc>,
     conflicts: ConflictTable,
+    /// The shield's per-location slices of the conflict relation (see [`Blocking`]).
+    blocking: Option<Blocking>,
     packing: Packing,
     /// First action id of each robot's assigns (see [`Automaton::action_id`]).
     assign_base: Vec<u32>,
@@ -388,6 +465,9 @@ pub struct Automaton {
     /// Test-only fault injection: the shield forgets the conflict relation.
     #[cfg(test)]
     pub(crate) fault_ignore_conflicts: bool,
+    /// Test-only: always take the shield's general path.
+    #[cfg(test)]
+    pub(crate) force_general_shield: bool,
 }
 
 impl Automaton {
@@ -461,6 +541,7 @@ impl Automaton {
         };
         let pairs: Vec<(u32, u32)> = spec.conflicts.iter().map(|(a, b)| (gid(a), gid(b))).collect();
         let conflicts = ConflictTable::new(base as usize, &pairs);
+        let blocking = Blocking::new(&robots, base as usize, &pairs);
         let bits: u64 =
             fields.iter().map(|&(a, b, c)| (a + b + c + 3) as u64).sum::<u64>() + n_tasks as u64;
         let packing = Packing { fields, key_len: bits.div_ceil(8).max(1) as usize };
@@ -479,11 +560,14 @@ impl Automaton {
             all_done,
             local,
             conflicts,
+            blocking,
             packing,
             assign_base,
             n_action_ids: next_action as u32,
             #[cfg(test)]
             fault_ignore_conflicts: false,
+            #[cfg(test)]
+            force_general_shield: false,
         })
     }
 
@@ -595,16 +679,148 @@ impl Automaton {
         open
     }
 
+    /// The targets robot `r` at location `a` may not move to because of another robot's
+    /// current motion, as a mask over its local locations (bit `b`: motion `(a, b)`
+    /// conflicts with the current motion of a robot other than `r`).
+    #[inline]
+    fn blocked_targets(&self, b: &Blocking, s: &State, r: usize, a: LocalLoc) -> u64 {
+        #[cfg(test)]
+        if self.fault_ignore_conflicts {
+            return 0;
+        }
+        let tab = &self.robots[r];
+        let off = tab.base + a as u32 * tab.locs as u32;
+        let mut blocked = 0;
+        for (o, os) in s.robots.iter().enumerate() {
+            let row = b.row[self.current_mid(o, os) as usize];
+            if o != r && row != NONE {
+                blocked |= b.slice(row, off);
+            }
+        }
+        blocked
+    }
+
     /// Call `f` on every action the shield allows in `s`, in a fixed order (per robot:
     /// assigns by local location, then home or recover; `Advance` last). Stops early
     /// when `f` returns false.
     #[inline]
-    pub fn for_each_allowed(&self, s: &State, mut f: impl FnMut(Action) -> bool) {
+    pub fn for_each_allowed(&self, s: &State, f: impl FnMut(Action) -> bool) {
+        #[cfg(test)]
+        if self.force_general_shield {
+            return self.for_each_allowed_general(s, f);
+        }
+        match &self.blocking {
+            Some(b) if self.words == 1 && s.robots.len() <= SMALL_ROBOTS => {
+                self.for_each_allowed_small(b, s, f)
+            }
+            _ => self.for_each_allowed_general(s, f),
+        }
+    }
+
+    /// [`Automaton::for_each_allowed`] for the common cell: at most 64 tasks,
+    /// [`SMALL_ROBOTS`] robots, and the [`Blocking`] table. One pass over the robots
+    /// collects what the guards need (the row of each current motion, the targeted
+    /// tasks, who waits for a decision); then each waiting robot ORs one slice per other
+    /// robot and tests each candidate with one bit. It yields exactly the actions, in
+    /// exactly the order, of the general path (a unit test walks both side by side).
+    #[inline]
+    fn for_each_allowed_small(&self, b: &Blocking, s: &State, mut f: impl FnMut(Action) -> bool) {
+        let n = s.robots.len();
+        let mut rows = [NONE; SMALL_ROBOTS];
+        // Robots whose current motion conflicts with something, and robots that wait
+        // for a decision (idle or broken), as bit masks.
+        let (mut conflicting, mut waiting) = (0u32, 0u32);
+        let mut targeted = 0u64;
+        for (o, (os, tab)) in s.robots.iter().zip(&self.robots).enumerate() {
+            let (from, to) = os.motion();
+            let row = b.row[(tab.base + from as u32 * tab.locs as u32 + to as u32) as usize];
+            rows[o] = row;
+            conflicting |= ((row != NONE) as u32) << o;
+            match os.phase {
+                Phase::Moving | Phase::Working => {
+                    if let Some(l) = os.tgt {
+                        let t = tab.task_of[l as usize];
+                        if t != NONE {
+                            targeted |= 1 << t;
+                        }
+                    }
+                }
+                Phase::Idle | Phase::Broken => waiting |= 1 << o,
+                Phase::Returning | Phase::Repairing => {}
+            }
+        }
+        let any_busy = waiting.count_ones() as usize != n;
+        if waiting != 0 {
+            #[cfg(test)]
+            let ignore = self.fault_ignore_conflicts;
+            #[cfg(not(test))]
+            let ignore = false;
+            let done = s.done[0];
+            let mut open = self.all_done[0] & !done & !targeted;
+            for &t in &self.with_after {
+                if open >> t & 1 == 1 && self.after[t as usize] & !done != 0 {
+                    open &= !(1 << t);
+                }
+            }
+            let mut w = waiting;
+            while w != 0 {
+                let r = w.trailing_zeros() as usize;
+                w &= w - 1;
+                let (rs, tab) = (&s.robots[r], &self.robots[r]);
+                let off = tab.base + rs.loc as u32 * tab.locs as u32;
+                let mut blocked = 0u64;
+                let mut c = conflicting & !(1 << r);
+                while c != 0 && !ignore {
+                    let o = c.trailing_zeros() as usize;
+                    c &= c - 1;
+                    blocked |= b.slice(rows[o], off);
+                }
+                let robot = r as u32;
+                if rs.phase == Phase::Broken {
+                    if blocked & 1 == 0 && !f(Action::Recover { robot }) {
+                        return;
+                    }
+                    continue;
+                }
+                let local = &self.local[r * self.n_tasks()..(r + 1) * self.n_tasks()];
+                let mut m = self.reach_word[r] & open;
+                while m != 0 {
+                    let t = m.trailing_zeros();
+                    m &= m - 1;
+                    if blocked >> local[t as usize] & 1 == 0
+                        && !f(Action::Assign { robot, task: t })
+                    {
+                        return;
+                    }
+                }
+                if rs.loc != HOME && blocked & 1 == 0 && !f(Action::Home { robot }) {
+                    return;
+                }
+            }
+        }
+        if any_busy {
+            f(Action::Advance);
+        }
+    }
+
+    /// [`Automaton::for_each_allowed`] for any cell.
+    fn for_each_allowed_general(&self, s: &State, mut f: impl FnMut(Action) -> bool) {
         let mut any_busy = false;
         // With at most 64 tasks the assignable tasks are one word, computed once.
         let mut open: Option<u64> = None;
         for (r, rs) in s.robots.iter().enumerate() {
             let tab = &self.robots[r];
+            if rs.phase.is_busy() {
+                any_busy = true;
+                continue;
+            }
+            // Bit b set: motion (loc, b) conflicts with another robot's current motion;
+            // `None` without the table, when each candidate is tested on its own.
+            let blocked = self.blocking.as_ref().map(|b| self.blocked_targets(b, s, r, rs.loc));
+            let free = |k: LocalLoc| match blocked {
+                Some(m) => m >> k & 1 == 0,
+                None => !self.conflicts_with_others(s, r, self.mid(r, rs.loc, k)),
+            };
             match rs.phase {
                 Phase::Idle if self.words == 1 => {
                     let open = *open.get_or_insert_with(|| self.open_tasks_word(s));
@@ -612,18 +828,14 @@ impl Automaton {
                     while m != 0 {
                         let t = m.trailing_zeros();
                         m &= m - 1;
-                        let k = self.local[r * self.n_tasks() + t as usize];
-                        if self.conflicts_with_others(s, r, self.mid(r, rs.loc, k)) {
+                        if !free(self.local[r * self.n_tasks() + t as usize]) {
                             continue;
                         }
                         if !f(Action::Assign { robot: r as u32, task: t }) {
                             return;
                         }
                     }
-                    if rs.loc != HOME
-                        && !self.conflicts_with_others(s, r, self.mid(r, rs.loc, HOME))
-                        && !f(Action::Home { robot: r as u32 })
-                    {
+                    if rs.loc != HOME && free(HOME) && !f(Action::Home { robot: r as u32 }) {
                         return;
                     }
                 }
@@ -633,7 +845,7 @@ impl Automaton {
                         if self.done(s, t as usize)
                             || !self.deps_done(s, t as usize)
                             || self.targeted_by_other(s, r, t)
-                            || self.conflicts_with_others(s, r, self.mid(r, rs.loc, k as LocalLoc))
+                            || !free(k as LocalLoc)
                         {
                             continue;
                         }
@@ -641,21 +853,16 @@ impl Automaton {
                             return;
                         }
                     }
-                    if rs.loc != HOME
-                        && !self.conflicts_with_others(s, r, self.mid(r, rs.loc, HOME))
-                        && !f(Action::Home { robot: r as u32 })
-                    {
+                    if rs.loc != HOME && free(HOME) && !f(Action::Home { robot: r as u32 }) {
                         return;
                     }
                 }
                 Phase::Broken => {
-                    if !self.conflicts_with_others(s, r, self.mid(r, rs.loc, HOME))
-                        && !f(Action::Recover { robot: r as u32 })
-                    {
+                    if free(HOME) && !f(Action::Recover { robot: r as u32 }) {
                         return;
                     }
                 }
-                _ => any_busy = true,
+                Phase::Moving | Phase::Working | Phase::Returning | Phase::Repairing => {}
             }
         }
         if any_busy {
@@ -694,7 +901,11 @@ impl Automaton {
 
     /// Every task done and every robot idle at home.
     pub fn cycle_completed(&self, s: &State) -> bool {
-        s.done == self.all_done && s.robots.iter().all(|r| r.phase == Phase::Idle && r.loc == HOME)
+        // Word by word rather than `==` on the vectors, which calls `memcmp`: this runs
+        // once per simulation step.
+        s.done.len() == self.all_done.len()
+            && s.done.iter().zip(&self.all_done).all(|(d, a)| d == a)
+            && s.robots.iter().all(|r| r.phase == Phase::Idle && r.loc == HOME)
     }
 
     /// No action allowed and the cycle not complete.
@@ -863,10 +1074,16 @@ impl Automaton {
     /// `advance`, sampling interruptions from `rng` (one draw per arriving robot whose
     /// interruption probability is strictly between 0 and 1, in robot order). Returns dt.
     pub fn advance_sample<R: Rng + ?Sized>(&self, s: &mut State, rng: &mut R) -> u32 {
-        let dt = self.advance_time(s);
+        let dt = s.robots.iter().filter(|r| r.phase.is_busy()).map(|r| r.rt).min().unwrap_or(0);
+        // One pass: finishing robot r's phase touches only robot r and the done set, so
+        // time may pass for the next robot after r has finished.
         for r in 0..s.robots.len() {
-            let rs = &s.robots[r];
-            if !rs.phase.is_busy() || rs.rt != 0 {
+            let rs = &mut s.robots[r];
+            if !rs.phase.is_busy() {
+                continue;
+            }
+            rs.rt -= dt;
+            if rs.rt != 0 {
                 continue;
             }
             let interrupted = Self::arriving(rs) && {
@@ -1216,5 +1433,86 @@ pub(crate) mod tests {
         assert!(s.is_done(1));
         assert_eq!(s.robot(1).unwrap().phase, Phase::Idle);
         assert_eq!(s.robot(1).unwrap().loc, 1);
+    }
+
+    /// A random cell with dense conflicts (about `density` of the motion pairs of
+    /// different robots), dependencies on earlier tasks, and interruptions.
+    fn dense_cell(seed: u64, robots: usize, n_tasks: usize, density: f64) -> CellSpec {
+        let mut rng = rand_pcg::Pcg64::new(seed as u128, 7);
+        let mut specs = Vec::new();
+        for r in 0..robots {
+            let mut reach: Vec<usize> =
+                (0..n_tasks).filter(|&t| t % robots == r || rng.random::<f64>() < 0.5).collect();
+            reach.dedup();
+            let home: Vec<u32> = reach.iter().map(|_| rng.random_range(1..6)).collect();
+            let work = reach.iter().map(|_| rng.random_range(0..4)).collect();
+            specs.push(robot(&format!("R{r}"), reach, &home, work, 0.1, 3));
+        }
+        let mut tasks = tasks(n_tasks);
+        for (t, task) in tasks.iter_mut().enumerate().skip(1) {
+            if rng.random::<f64>() < 0.2 {
+                task.after = vec![rng.random_range(0..t)];
+            }
+        }
+        let mut conflicts = Vec::new();
+        let motions = |r: usize| {
+            let l = specs[r].locations() as LocalLoc;
+            (0..l).flat_map(move |a| (0..l).map(move |b| Motion { robot: r, from: a, to: b }))
+        };
+        for a in 0..robots {
+            for b in a + 1..robots {
+                for ma in motions(a) {
+                    for mb in motions(b) {
+                        if rng.random::<f64>() < density {
+                            conflicts.push((ma, mb));
+                        }
+                    }
+                }
+            }
+        }
+        CellSpec { name: "dense".into(), tick_s: 0.1, robots: specs, tasks, conflicts }
+    }
+
+    /// The shield's one-pass path, its general path with the [`Blocking`] table and its
+    /// general path with pair tests yield the same actions in the same order, on random
+    /// walks through dense cells (small, 4 x 12 as the underbody cell, more than 64
+    /// tasks, and robots with more than 64 locations).
+    #[test]
+    fn shield_paths_agree() {
+        let cells = [
+            two_robots(),
+            dense_cell(1, 4, 12, 0.44),
+            dense_cell(2, 4, 12, 0.05),
+            dense_cell(3, 3, 70, 0.02),
+            dense_cell(4, 2, 140, 0.001),
+        ];
+        for spec in &cells {
+            let fast = Automaton::new(spec).unwrap();
+            let mut general = fast.clone();
+            general.force_general_shield = true;
+            let mut pairs = general.clone();
+            pairs.blocking = None;
+            let mut rng = rand_pcg::Pcg64::new(11, 12);
+            let (mut s, mut a, mut b, mut c) = (fast.initial(), vec![], vec![], vec![]);
+            let (mut choices, mut deadlocks) = (0, 0);
+            for _ in 0..20_000 {
+                fast.allowed(&s, &mut a);
+                general.allowed(&s, &mut b);
+                pairs.allowed(&s, &mut c);
+                assert_eq!(a, b, "{}: {s:?}", spec.name);
+                assert_eq!(a, c, "{}: {s:?}", spec.name);
+                assert_eq!(!a.is_empty(), fast.any_allowed(&s));
+                if fast.cycle_completed(&s) || a.is_empty() {
+                    deadlocks += a.is_empty() as usize;
+                    fast.reset(&mut s);
+                    continue;
+                }
+                choices += a.len();
+                let x = a[rng.random_range(0..a.len())];
+                assert!(fast.is_allowed(&s, x));
+                fast.step(&mut s, x, &mut rng);
+            }
+            assert!(choices > 20_000, "{}: {choices} choices, {deadlocks} deadlocks", spec.name);
+        }
     }
 }
