@@ -7,8 +7,13 @@
 //! (interruptions off); the root's actions start from the controller evaluation (one
 //! rollout each, as a first visit), and new inner actions are tried in the order of
 //! their lower bound. Selection minimises mean cost-to-go minus an exploration bonus
-//! (UCB1, scaled by the root's estimate). The chosen action has the least mean cost
-//! (the least cost seen, for a deterministic cell, where every path is exact).
+//! (UCB1, scaled by the root's estimate). The chosen action is the one with the least
+//! cost seen on any sampled path: exact for a deterministic cell, and, with
+//! interruptions, better than the least mean cost, which mixes in the exploration of
+//! poor actions deeper in the tree and the noise of rare repairs (measured with
+//! `cellc compare`: underbody at 1.25 % 9.04 s by mean, 8.82 s by most visits, 7.91 s
+//! by least cost; small_glue and fixture_station at 20 % within 1.5 % and 1.8 % of
+//! the exact MDP optimum, where ql is within 4.5 % and 5.5 %).
 //!
 //! The budget is a number of iterations per decision (deterministic) and optionally a
 //! wall-clock limit (then results depend on the machine). Decisions are cached per
@@ -63,14 +68,11 @@ pub struct Mcts {
     cfg: MctsConfig,
     memo: Map<Box<[u8]>, u32>,
     decisions: u64,
-    deterministic: bool,
 }
 
 impl Mcts {
     pub fn new(ev: Arc<Evaluator>, cfg: MctsConfig) -> Mcts {
-        let deterministic =
-            ev.automaton().spec().robots.iter().all(|r| r.interrupt <= 0.0 || r.interrupt >= 1.0);
-        Mcts { ev, cfg, memo: new_map(), decisions: 0, deterministic }
+        Mcts { ev, cfg, memo: new_map(), decisions: 0 }
     }
 
     fn node(&self, state: State, root: bool) -> Node {
@@ -195,11 +197,11 @@ impl Mcts {
             }
         }
         let root = &nodes[0];
-        let pick = |i: usize| if self.deterministic { root.best[i] } else { root.q[i] };
+        // The least cost seen (see the module documentation).
         let mut best = (f64::INFINITY, 0usize);
         for i in 0..root.actions.len() {
-            if root.n[i] > 0 && pick(i) < best.0 {
-                best = (pick(i), i);
+            if root.n[i] > 0 && root.best[i] < best.0 {
+                best = (root.best[i], i);
             }
         }
         let a = root.actions.get(best.1).copied();
