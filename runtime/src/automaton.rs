@@ -731,23 +731,24 @@ impl Automaton {
         // for a decision (idle or broken), as bit masks.
         let (mut conflicting, mut waiting) = (0u32, 0u32);
         let mut targeted = 0u64;
+        // Phases as bit sets (bit `phase as u32`), so that this loop, which sees every
+        // robot on every call, has no branch on the phase: those mispredict.
+        const MOVES: u32 = 1 << Phase::Moving as u32 | 1 << Phase::Returning as u32;
+        const TARGETS: u32 = 1 << Phase::Moving as u32 | 1 << Phase::Working as u32;
+        const WAITS: u32 = 1 << Phase::Idle as u32 | 1 << Phase::Broken as u32;
         for (o, (os, tab)) in s.robots.iter().zip(&self.robots).enumerate() {
-            let (from, to) = os.motion();
-            let row = b.row[(tab.base + from as u32 * tab.locs as u32 + to as u32) as usize];
+            let p = os.phase as u32;
+            let tgt = os.tgt.unwrap_or(os.loc);
+            // The current motion, as [`RobotState::motion`].
+            let to = if MOVES >> p & 1 == 1 { tgt } else { os.loc };
+            let row = b.row[(tab.base + os.loc as u32 * tab.locs as u32 + to as u32) as usize];
             rows[o] = row;
             conflicting |= ((row != NONE) as u32) << o;
-            match os.phase {
-                Phase::Moving | Phase::Working => {
-                    if let Some(l) = os.tgt {
-                        let t = tab.task_of[l as usize];
-                        if t != NONE {
-                            targeted |= 1 << t;
-                        }
-                    }
-                }
-                Phase::Idle | Phase::Broken => waiting |= 1 << o,
-                Phase::Returning | Phase::Repairing => {}
-            }
+            waiting |= (WAITS >> p & 1) << o;
+            // Moving to or working on a task: the task is targeted.
+            let t = tab.task_of[tgt as usize];
+            let targets = (TARGETS >> p & 1 == 1) & os.tgt.is_some() & (t != NONE);
+            targeted |= (targets as u64) << (t & 63);
         }
         let any_busy = waiting.count_ones() as usize != n;
         if waiting != 0 {
@@ -782,14 +783,18 @@ impl Automaton {
                     }
                     continue;
                 }
+                // The candidates' tests first, without branches, then the allowed ones.
                 let local = &self.local[r * self.n_tasks()..(r + 1) * self.n_tasks()];
-                let mut m = self.reach_word[r] & open;
+                let (mut m, mut ok) = (self.reach_word[r] & open, 0u64);
                 while m != 0 {
                     let t = m.trailing_zeros();
                     m &= m - 1;
-                    if blocked >> local[t as usize] & 1 == 0
-                        && !f(Action::Assign { robot, task: t })
-                    {
+                    ok |= (!blocked >> local[t as usize] & 1) << t;
+                }
+                while ok != 0 {
+                    let t = ok.trailing_zeros();
+                    ok &= ok - 1;
+                    if !f(Action::Assign { robot, task: t }) {
                         return;
                     }
                 }
@@ -1074,16 +1079,22 @@ impl Automaton {
     /// `advance`, sampling interruptions from `rng` (one draw per arriving robot whose
     /// interruption probability is strictly between 0 and 1, in robot order). Returns dt.
     pub fn advance_sample<R: Rng + ?Sized>(&self, s: &mut State, rng: &mut R) -> u32 {
-        let dt = s.robots.iter().filter(|r| r.phase.is_busy()).map(|r| r.rt).min().unwrap_or(0);
+        // Written without branches on the phase (they mispredict): idle and broken
+        // robots count as `u64::MAX` ticks left and lose 0 ticks.
+        let dt = s
+            .robots
+            .iter()
+            .map(|r| if r.phase.is_busy() { r.rt as u64 } else { u64::MAX })
+            .min()
+            .filter(|&d| d != u64::MAX)
+            .unwrap_or(0) as u32;
         // One pass: finishing robot r's phase touches only robot r and the done set, so
         // time may pass for the next robot after r has finished.
         for r in 0..s.robots.len() {
             let rs = &mut s.robots[r];
-            if !rs.phase.is_busy() {
-                continue;
-            }
-            rs.rt -= dt;
-            if rs.rt != 0 {
+            let busy = rs.phase.is_busy();
+            rs.rt -= if busy { dt } else { 0 };
+            if !busy || rs.rt != 0 {
                 continue;
             }
             let interrupted = Self::arriving(rs) && {
