@@ -400,10 +400,10 @@ pub fn greedy(
 /// at each step the allowed action with the least estimated remaining time.
 fn rollout_schedule(
     aut: &Automaton,
+    ev: &crate::sched::eval::Evaluator,
     start: &State,
     max_steps: usize,
 ) -> Option<(Vec<Action>, u64)> {
-    let ev = crate::sched::eval::Evaluator::new(aut);
     let mut s = start.clone();
     let mut acts = Vec::new();
     let mut path = Vec::new();
@@ -484,13 +484,15 @@ fn search_impl(
     let mut heap: BinaryHeap<(Reverse<u64>, u64, Reverse<u32>)> = BinaryHeap::new();
 
     let mut sc = RouteScratch::default();
+    let ev = crate::sched::eval::Evaluator::new(aut);
     let root_h = bound.eval_strong_within(aut, start, &mut buf, &mut sc, crate::routes::ROOT_STEPS);
     let max_steps = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
     // Two cheap seeds for the incumbent: the bound-greedy schedule and the schedule of
     // the controller evaluation's rollout policy (often much better where conflicts
     // make robots wait, which the bound does not see); the better one starts.
     let greedy_seed =
-        match (greedy(aut, &bound, start, max_steps), rollout_schedule(aut, start, max_steps)) {
+        match (greedy(aut, &bound, start, max_steps), rollout_schedule(aut, &ev, start, max_steps))
+        {
             (Some(a), Some(b)) => Some(if b.1 < a.1 { b } else { a }),
             (a, b) => a.or(b),
         };
@@ -573,7 +575,14 @@ fn search_impl(
         }
         expanded += 1;
         if opts.dive_every > 0 && expanded % opts.dive_every == 0 {
-            if let Some((rest, dt)) = greedy(aut, &bound, &s, max_steps) {
+            // Alternate the two dives: the bound-greedy one and the (costlier)
+            // controller rollout.
+            let dive = if (expanded / opts.dive_every) % 2 == 1 {
+                greedy(aut, &bound, &s, max_steps)
+            } else {
+                rollout_schedule(aut, &ev, &s, max_steps)
+            };
+            if let Some((rest, dt)) = dive {
                 if g + dt < inc_ticks {
                     inc_ticks = g + dt;
                     inc_path = path_to(&nodes, id);
