@@ -241,23 +241,25 @@ impl ConflictTable {
 /// with `m`). Because robot `r`'s motions from location `a` have the consecutive ids
 /// `base + a * locs .. base + (a + 1) * locs`, the targets that the current motion of
 /// another robot forbids for `r` at `a` are one unaligned `locs`-bit slice of that row:
-/// a shift of two words. The shield ORs one slice per other robot and then tests each
-/// candidate with a single bit, instead of a row lookup per (candidate, other robot)
-/// pair in [`ConflictTable`] (the underbody cell: 4 robots, 44 % of motion pairs in
-/// conflict, 5 words per row, 14 KiB in all, which stays in L1).
+/// two word reads and two shifts. The shield ORs one slice per other robot and then
+/// tests each candidate with a single bit, instead of a [`ConflictTable`] lookup per
+/// (candidate, other robot) pair. The underbody cell (4 robots, 290 motions, 44 % of
+/// the motion pairs in conflict) has rows of 6 words and at most 14 KiB in all, which
+/// stays in L1.
 ///
-/// A bitset crate (`bitvec`, `fixedbitset`) would give the same bits but not the
-/// unaligned slice read at a computed offset, which is the whole point; the layout is a
-/// dozen lines. Built only when every robot has at most 64 locations (a slice fits a
-/// word) and the rows fit [`BLOCKING_LIMIT_BYTES`]; otherwise the shield tests pairs
-/// in [`ConflictTable`] as before. The monitor does not use it (it checks
-/// independently).
+/// `bitvec` could load the same unaligned field, through its generic ordering and
+/// element machinery in the simulator's hottest loop; `fixedbitset` cannot. The two
+/// shifts here are a few lines and need no dependency. Built only when every robot has
+/// at most 64 locations (a slice fits a word) and the rows fit
+/// [`BLOCKING_LIMIT_BYTES`]; otherwise the shield tests pairs in [`ConflictTable`] as
+/// before. The monitor does not use it (it checks independently).
 #[derive(Clone, Debug)]
 struct Blocking {
     /// Per global motion: the word offset of its row in `bits`, or `NONE` when the
     /// motion conflicts with nothing.
     row: Vec<u32>,
-    /// Row length plus one padding word, so that a slice read may touch `w + 1`.
+    /// The rows one after another, each `motions / 64 + 2` words: the last word is
+    /// padding, so that a slice read may touch word `w + 1`.
     bits: Vec<u64>,
 }
 
