@@ -250,7 +250,7 @@ proptest! {
             prop_assert!(hs <= v.values[i] + 1e-9, "state {i}: bound {hs} > {}", v.values[i]);
         }
         // With interruptions too: a broken robot's way home and repair, and its task
-        // open again, are in the bound; more interruptions only add time.
+        // open again, are in the bound, on every path.
         let mut noisy = spec.clone();
         for r in &mut noisy.robots {
             r.interrupt = 0.25;

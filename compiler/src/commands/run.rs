@@ -86,7 +86,8 @@ impl Scheduler for PlanFollower {
 pub struct OptimumInfo {
     /// Proven optimum (deterministic search) or exact MDP optimum, seconds.
     pub optimal_s: Option<f64>,
-    /// The best proven lower bound on the deterministic optimum, where the search ran.
+    /// The best proven lower bound: the search's on a deterministic cell, the best case
+    /// ([`search::best_case`]) for re-planning.
     pub lower_bound_s: Option<f64>,
     /// How `optimal` decides: "search", "exact-mdp" or "replanning".
     pub method: &'static str,
