@@ -2,7 +2,10 @@
 //! cycles under the shield with the invariant monitor on and sees no violation, the
 //! learned ones do not average worse than random, `compare` has the documented JSON
 //! shape and is deterministic from `--seed`, and on the small cells the exact optimum
-//! is never beaten (it cannot be) while the learned schedulers come close to it.
+//! is never beaten (it cannot be) while the learned schedulers come close to it: the
+//! targets of the schedulers issue (within 1 % of the proven optimum on the underbody
+//! cell without interruptions, within 2 % of the exact MDP optimum on the small
+//! examples at 5 %, within 1 % of re-planning on the underbody cell at 1.25 %).
 
 use std::path::{Path, PathBuf};
 
@@ -171,4 +174,80 @@ fn learned_schedulers_reach_the_deterministic_optimum_on_small_cells() {
             }
         }
     }
+}
+
+/// The rows of `cellc compare FILE ARGS --json`: scheduler name to average cycle, and
+/// the JSON itself.
+fn compare_rows(file: &str, args: &[&str]) -> (Vec<(String, f64)>, Value) {
+    let path = example(file);
+    let mut argv = vec!["compare", path.as_str()];
+    argv.extend_from_slice(args);
+    argv.push("--json");
+    let (code, out) = cellc(&argv);
+    assert_eq!(code, 0, "{file} {args:?}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let rows = v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["scheduler"].as_str().unwrap().to_string(),
+                r["avg_s"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    (rows, v)
+}
+
+fn best_learned(rows: &[(String, f64)]) -> f64 {
+    rows.iter()
+        .filter(|(s, _)| s == "ql" || s == "mcts")
+        .map(|r| r.1)
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn underbody_without_interruptions_learned_within_one_percent_of_the_proven_optimum() {
+    let (rows, v) = compare_rows("underbody.cell", &["--interrupt", "0", "--cycles", "20"]);
+    let opt = v["optimal_cycle_s"]
+        .as_f64()
+        .expect("the optimum is proven");
+    assert!((v["lower_bound_s"].as_f64().unwrap() - opt).abs() < 1e-9);
+    let best = best_learned(&rows);
+    assert!(best >= opt - 1e-9, "{best} beats the proven optimum {opt}");
+    assert!(
+        best <= opt * 1.01,
+        "best of ql and mcts {best} vs optimum {opt}"
+    );
+}
+
+#[test]
+fn small_examples_with_interruptions_learned_within_two_percent_of_the_exact_mdp() {
+    for cell in ["small_glue.cell", "fixture_station.cell"] {
+        let (rows, v) = compare_rows(cell, &["--interrupt", "0.05", "--cycles", "2000"]);
+        let opt = v["optimal_cycle_s"].as_f64().expect("exact MDP optimum");
+        let best = best_learned(&rows);
+        assert!(
+            best <= opt * 1.02,
+            "{cell}: best of ql and mcts {best} vs exact {opt}"
+        );
+        let random = rows.iter().find(|r| r.0 == "random").unwrap().1;
+        let ql = rows.iter().find(|r| r.0 == "ql").unwrap().1;
+        assert!(ql <= random, "{cell}: ql {ql} worse than random {random}");
+    }
+}
+
+#[test]
+fn underbody_learned_within_one_percent_of_replanning() {
+    let (rows, v) = compare_rows("underbody.cell", &["--cycles", "2000"]);
+    let replan = rows.iter().find(|r| r.0 == "optimal").unwrap().1;
+    let best = best_learned(&rows);
+    assert!(
+        best <= replan * 1.01,
+        "best learned {best} vs re-planning {replan}"
+    );
+    // The bound is reported and is below every scheduler's average.
+    let lb = v["lower_bound_s"].as_f64().unwrap();
+    assert!(rows.iter().all(|r| r.1 >= lb), "{rows:?} vs bound {lb}");
 }
