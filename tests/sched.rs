@@ -3,7 +3,7 @@
 //! learned ones do not average worse than random, `compare` has the documented JSON
 //! shape and is deterministic from `--seed`, and on the small cells the exact optimum
 //! is never beaten (it cannot be) while the learned schedulers come close to it: the
-//! targets of the schedulers issue (within 1 % of the proven optimum on the underbody
+//! schedulers' targets (within 1 % of the proven optimum on the underbody
 //! cell without interruptions, within 2 % of the exact MDP optimum on the small
 //! examples at 5 %, within 1 % of re-planning on the underbody cell at 1.25 %).
 
