@@ -52,6 +52,39 @@ pub const ROOT_STEPS: f64 = 20_000_000.0;
 
 const INF: u32 = u32::MAX / 4;
 
+/// When robot `r` of `s` is next free (ticks from now), the local location it then
+/// stands at, and the task its current job finishes by then, if any; for both bounds
+/// ([`RouteBound::eval`], [`crate::search::Bound::eval`]). `work` and `to_home` are
+/// per local location; `chancy`: arrivals may be interrupted, so a robot moving to a
+/// task counts as free on arrival with the task not committed (see
+/// [`RouteBound::eval`]).
+pub(crate) fn release(
+    aut: &Automaton,
+    s: &State,
+    r: usize,
+    work: impl Fn(usize) -> u64,
+    to_home: impl Fn(usize) -> u64,
+    repair: u64,
+    chancy: bool,
+) -> (u64, usize, Option<usize>) {
+    let rs = &s.robots()[r];
+    let rt = rs.rt as u64;
+    match rs.phase {
+        Phase::Idle => (0, rs.loc as usize, None),
+        Phase::Moving => {
+            let tg = rs.tgt.unwrap_or(rs.loc) as usize;
+            match aut.target_task(s, r) {
+                Some(_) if chancy => (rt, tg, None),
+                t => (rt + work(tg), tg, t),
+            }
+        }
+        Phase::Working => (rt, rs.loc as usize, aut.task_at(s, r)),
+        Phase::Broken => (to_home(rs.loc as usize) + repair, 0, None),
+        Phase::Returning => (rt + repair, 0, None),
+        Phase::Repairing => (rt, 0, None),
+    }
+}
+
 struct RobotTours {
     /// `tour[e << k | mask]`: from local location `e` through the local tasks of
     /// `mask` (bit `i` = `reach[i]`) and home.
@@ -196,34 +229,20 @@ impl RouteBound {
         sc.elems.clear();
         sc.committed.clear();
         sc.committed.resize(self.n_tasks, false);
-        for (r, rs) in s.robots().iter().enumerate() {
+        for r in 0..nr {
             let tb = &self.robots[r];
-            let rt = rs.rt;
-            let (a, e) = match rs.phase {
-                Phase::Idle => (0, rs.loc as usize),
-                Phase::Moving if tb.chancy && aut.target_task(s, r).is_some() => {
-                    (rt, rs.tgt.unwrap_or(rs.loc) as usize)
-                }
-                Phase::Moving => {
-                    let tg = rs.tgt.unwrap_or(rs.loc) as usize;
-                    (rt + tb.work[tg], tg)
-                }
-                Phase::Working => (rt, rs.loc as usize),
-                Phase::Broken => (tb.to_home[rs.loc as usize] + tb.repair, 0),
-                Phase::Returning => (rt + tb.repair, 0),
-                Phase::Repairing => (rt, 0),
-            };
-            avail[r] = a;
+            let (a, e, task) = release(
+                aut,
+                s,
+                r,
+                |l| tb.work[l] as u64,
+                |l| tb.to_home[l] as u64,
+                tb.repair as u64,
+                tb.chancy,
+            );
+            avail[r] = a.min(INF as u64) as u32;
             end[r] = e;
-            if rs.phase == Phase::Moving
-                && !tb.chancy
-                && let Some(t) = aut.target_task(s, r)
-            {
-                sc.committed[t] = true;
-            }
-            if rs.phase == Phase::Working
-                && let Some(t) = aut.task_at(s, r)
-            {
+            if let Some(t) = task {
                 sc.committed[t] = true;
             }
         }

@@ -235,32 +235,20 @@ impl Bound {
         let (finish, rest) = buf.split_at_mut(n);
         let (avail, rest) = rest.split_at_mut(nr);
         let (excl, ends) = rest.split_at_mut(nr);
-        for (r, rs) in s.robots().iter().enumerate() {
+        for r in 0..nr {
             let tb = &self.robots[r];
-            let rt = rs.rt as u64;
-            let (free, end) = match rs.phase {
-                Phase::Idle => (0, rs.loc as usize),
-                Phase::Moving if tb.chancy && aut.target_task(s, r).is_some() => {
-                    (rt, rs.tgt.unwrap_or(rs.loc) as usize)
-                }
-                Phase::Moving => {
-                    let tg = rs.tgt.unwrap_or(rs.loc) as usize;
-                    let f = rt + tb.work[tg];
-                    if let Some(t) = aut.target_task(s, r) {
-                        finish[t] = f;
-                    }
-                    (f, tg)
-                }
-                Phase::Working => {
-                    if let Some(t) = aut.task_at(s, r) {
-                        finish[t] = rt;
-                    }
-                    (rt, rs.loc as usize)
-                }
-                Phase::Broken => (tb.to_home[rs.loc as usize] + tb.repair, 0),
-                Phase::Returning => (rt + tb.repair, 0),
-                Phase::Repairing => (rt, 0),
-            };
+            let (free, end, task) = crate::routes::release(
+                aut,
+                s,
+                r,
+                |l| tb.work[l],
+                |l| tb.to_home[l],
+                tb.repair,
+                tb.chancy,
+            );
+            if let Some(t) = task {
+                finish[t] = free;
+            }
             avail[r] = free;
             ends[r] = end as u64;
             excl[r] = 0;
