@@ -85,6 +85,17 @@ pub(crate) fn release(
     }
 }
 
+/// The least `f(i)` over the set bits `i` of `mask` (`INF` for none).
+fn min_over_bits(mask: usize, f: impl Fn(usize) -> u32) -> u32 {
+    let mut best = INF;
+    let mut b = mask;
+    while b != 0 {
+        best = best.min(f(b.trailing_zeros() as usize));
+        b &= b - 1;
+    }
+    best
+}
+
 struct RobotTours {
     /// `tour[e << k | mask]`: from local location `e` through the local tasks of
     /// `mask` (bit `i` = `reach[i]`) and home.
@@ -119,14 +130,7 @@ impl RobotTours {
                 let tail = if rest == 0 {
                     d[fl * l]
                 } else {
-                    let mut best = INF;
-                    let mut b = rest;
-                    while b != 0 {
-                        let x = b.trailing_zeros() as usize;
-                        b &= b - 1;
-                        best = best.min(d[fl * l + x + 1].saturating_add(q[rest * k + x]));
-                    }
-                    best
+                    min_over_bits(rest, |x| d[fl * l + x + 1].saturating_add(q[rest * k + x]))
                 };
                 q[mask * k + f] = work[fl].saturating_add(tail).min(INF);
             }
@@ -135,13 +139,8 @@ impl RobotTours {
         for e in 0..l {
             tour[e * full] = d[e * l];
             for mask in 1..full {
-                let mut best = INF;
-                let mut b = mask;
-                while b != 0 {
-                    let f = b.trailing_zeros() as usize;
-                    b &= b - 1;
-                    best = best.min(d[e * l + f + 1].saturating_add(q[mask * k + f]));
-                }
+                let best =
+                    min_over_bits(mask, |f| d[e * l + f + 1].saturating_add(q[mask * k + f]));
                 tour[e * full + mask] = best.min(INF);
             }
         }
