@@ -237,7 +237,8 @@ pub fn build(
                         let best = search::best_case(aut, &opts);
                         Built {
                             sched: Box::new(Replanner::new(aut, 2000)),
-                            train_s: 0.0,
+                            // The time of the best-case search that gives its bound.
+                            train_s: t0.elapsed().as_secs_f64(),
                             curve: Vec::new(),
                             optimum: OptimumInfo {
                                 optimal_s: None,
