@@ -251,3 +251,29 @@ fn underbody_learned_within_one_percent_of_replanning() {
     let lb = v["lower_bound_s"].as_f64().unwrap();
     assert!(rows.iter().all(|r| r.1 >= lb), "{rows:?} vs bound {lb}");
 }
+
+#[test]
+fn a_cell_without_robots_is_a_clear_error_for_every_runtime_command() {
+    let dir = std::env::temp_dir().join(format!("cellc-no-robots-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("x.cell");
+    std::fs::write(
+        &path,
+        "cell x {\n  tick = 100 ms;\n  task t0 { duration = 1 s; }\n}\n",
+    )
+    .unwrap();
+    let p = path.display().to_string();
+    for cmd in ["explore", "verify", "optimal", "run", "compare", "evaluate"] {
+        let mut out = Vec::new();
+        let mut err = NoColor::new(Vec::new());
+        let code = cellc::cli::run(vec!["cellc", cmd, &p], &mut out, &mut err);
+        let msg = String::from_utf8(err.into_inner()).unwrap();
+        assert_eq!(code, 1, "{cmd}: {msg}");
+        assert!(
+            msg.contains("cannot run: task t0 is reached by no robot"),
+            "{cmd}: {msg}"
+        );
+        assert!(!msg.contains("internal error"), "{cmd}: {msg}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

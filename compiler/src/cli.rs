@@ -718,6 +718,19 @@ pub fn compile_spec(
     Ok((sources, cell, spec))
 }
 
+/// The runtime automaton of a compiled cell, or exit code 1 with a clear error when
+/// the cell cannot run (the checker accepts a cell without robots with a warning, but
+/// its tasks can never be done).
+pub fn automaton_of(
+    spec: &cell_runtime::spec::CellSpec,
+    stderr: &mut dyn WriteColor,
+) -> Result<cell_runtime::automaton::Automaton, i32> {
+    cell_runtime::automaton::Automaton::new(spec).map_err(|e| {
+        let _ = writeln!(stderr, "error: cell `{}` cannot run: {}", spec.name, e.0);
+        1
+    })
+}
+
 fn cmd_prism(
     path: &Path,
     output: Option<&Path>,
@@ -801,15 +814,14 @@ fn cmd_explore(
     stdout: &mut dyn Write,
     stderr: &mut dyn WriteColor,
 ) -> i32 {
-    use cell_runtime::automaton::Automaton;
     use cell_runtime::explore::{ExploreOptions, explore};
     let (_sources, _cell, spec) = match compile_spec(path, interrupt, stderr) {
         Ok(x) => x,
         Err(code) => return code,
     };
-    let aut = match Automaton::new(&spec) {
+    let aut = match automaton_of(&spec, stderr) {
         Ok(a) => a,
-        Err(e) => return usage_error(stderr, &format!("internal error: {e}")),
+        Err(code) => return code,
     };
     let space = match explore(&aut, &ExploreOptions { max_states }) {
         Ok(s) => s,

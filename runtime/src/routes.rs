@@ -285,7 +285,9 @@ impl RouteBound {
         sc.cost.resize(full, INF);
         sc.local.clear();
         sc.local.resize(full, 0);
-        let last = order.len() - 1;
+        let Some(last) = order.len().checked_sub(1) else {
+            return 0; // no robots
+        };
         for (pos, &(_, r)) in order.iter().enumerate() {
             let tb = &self.robots[r];
             // The remaining tasks this robot reaches (as bits of `elems`), and the

@@ -103,9 +103,9 @@ pub fn run(
         Ok(x) => x,
         Err(code) => return code,
     };
-    let aut = match Automaton::new(&spec) {
+    let aut = match crate::cli::automaton_of(&spec, stderr) {
         Ok(a) => a,
-        Err(e) => return error(stderr, &format!("internal error: {e}")),
+        Err(code) => return code,
     };
     let stochastic = spec
         .robots

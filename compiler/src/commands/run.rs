@@ -396,7 +396,7 @@ pub fn prepare(
     stderr: &mut dyn WriteColor,
 ) -> Result<(Arc<Automaton>, Arc<Evaluator>), i32> {
     let (_sources, _cell, spec) = crate::cli::compile_spec(path, interrupt, stderr)?;
-    let aut = Automaton::new(&spec).map_err(|e| error(stderr, &format!("internal error: {e}")))?;
+    let aut = crate::cli::automaton_of(&spec, stderr)?;
     let ev = Arc::new(Evaluator::new(&aut));
     Ok((Arc::new(aut), ev))
 }

@@ -417,12 +417,9 @@ pub fn run(
         Ok(x) => x,
         Err(code) => return code,
     };
-    let aut = match Automaton::new(&spec) {
+    let aut = match crate::cli::automaton_of(&spec, stderr) {
         Ok(a) => a,
-        Err(e) => {
-            let _ = writeln!(stderr, "error: internal error: {e}");
-            return 2;
-        }
+        Err(code) => return code,
     };
     let reports: Vec<PropertyReport> = cell
         .properties
