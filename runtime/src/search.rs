@@ -231,10 +231,11 @@ impl Bound {
         let mut h = 0u64;
         let mut load = 0u64;
         buf.clear();
-        buf.resize(n + 3 * nr, u64::MAX);
+        buf.resize(n + 4 * nr, u64::MAX);
         let (finish, rest) = buf.split_at_mut(n);
         let (avail, rest) = rest.split_at_mut(nr);
-        let (excl, ends) = rest.split_at_mut(nr);
+        let (excl, rest) = rest.split_at_mut(nr);
+        let (ends, excl_home) = rest.split_at_mut(nr);
         for r in 0..nr {
             let tb = &self.robots[r];
             let (free, end, task) = crate::routes::release(
@@ -256,7 +257,6 @@ impl Bound {
             h = h.max(free + tb.to_home[end]);
         }
         // Tasks done get 0; committed ones were set above.
-        let mut excl_home = vec![u64::MAX; nr];
         for &t in &self.topo {
             if s.is_done(t) {
                 finish[t] = 0;
