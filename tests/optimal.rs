@@ -118,6 +118,33 @@ fn examples_and_fixtures_match_exploration() {
 }
 
 #[test]
+fn the_search_stops_cleanly_at_its_memory_bound() {
+    // fixture_station: the bound at the start (112 ticks) is below the optimum (123),
+    // so the search must expand states, and 1 byte is reached at once.
+    let spec = spec_of("examples/fixture_station.cell").unwrap();
+    let aut = Automaton::new(&spec).unwrap();
+    let full = optimal(
+        &aut,
+        &SearchOptions {
+            time_limit: None,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(full.proven && !full.stopped_by_memory && full.bytes > 0);
+    let opts = SearchOptions {
+        time_limit: None,
+        dive_every: 0,
+        max_bytes: Some(1),
+        ..Default::default()
+    };
+    let r = optimal(&aut, &opts).unwrap();
+    assert!(r.stopped_by_memory && !r.proven, "{r:?}");
+    assert!(r.lower_bound_ticks <= full.cycle_ticks.unwrap());
+    assert!(r.cycle_ticks.unwrap() >= full.cycle_ticks.unwrap());
+}
+
+#[test]
 fn the_cli_reports_json() {
     let mut out = Vec::new();
     let mut err = NoColor::new(Vec::new());

@@ -183,7 +183,8 @@ enum Command {
         /// Override every robot's interruption probability, in [0, 1]
         #[arg(long)]
         interrupt: Option<f64>,
-        /// Time budget of the search, e.g. 10s or 500ms
+        /// Time budget of the search, e.g. 10s or 500ms (the search also stops at 4 GiB of
+        /// states and says so)
         #[arg(long, default_value = "10s", value_parser = crate::commands::optimal::parse_budget)]
         budget: std::time::Duration,
         /// Seed of the simulation of the re-planning policy

@@ -44,8 +44,12 @@ impl Replanner {
     /// Plan from `s` and remember the action of every state along the plan.
     fn plan_from(&mut self, s: &State) {
         self.replans += 1;
-        let opts =
-            SearchOptions { time_limit: None, max_expansions: Some(self.budget), dive_every: 256 };
+        let opts = SearchOptions {
+            time_limit: None,
+            max_expansions: Some(self.budget),
+            dive_every: 256,
+            ..Default::default()
+        };
         let Ok(r) = search_from(&self.det, s, &opts) else { return };
         let mut t = s.clone();
         let mut rng = crate::sim::seeded_rng(0);

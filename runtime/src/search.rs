@@ -52,7 +52,14 @@ pub struct SearchOptions {
     pub max_expansions: Option<u64>,
     /// Expand this many states between two greedy dives (0: no dives).
     pub dive_every: u64,
+    /// Bound on the bytes the search holds (states, keys, hash table, queue); past it
+    /// the search stops as at the end of its budget and says so
+    /// ([`SearchResult::stopped_by_memory`]). `None`: unbounded.
+    pub max_bytes: Option<u64>,
 }
+
+/// The default [`SearchOptions::max_bytes`]: 4 GiB.
+pub const DEFAULT_MAX_BYTES: u64 = 4 << 30;
 
 impl Default for SearchOptions {
     fn default() -> Self {
@@ -60,6 +67,7 @@ impl Default for SearchOptions {
             time_limit: Some(Duration::from_secs(10)),
             max_expansions: None,
             dive_every: 2048,
+            max_bytes: Some(DEFAULT_MAX_BYTES),
         }
     }
 }
@@ -105,6 +113,10 @@ pub struct SearchResult {
     pub expanded: u64,
     pub generated: u64,
     pub seconds: f64,
+    /// The search stopped because it reached [`SearchOptions::max_bytes`].
+    pub stopped_by_memory: bool,
+    /// Bytes held by the search when it stopped (an estimate from its containers).
+    pub bytes: u64,
 }
 
 /// Per robot tables for the bound.
@@ -528,8 +540,26 @@ fn search_impl(
     let mut t = start.clone();
     let mut acts = Vec::new();
     let mut exhausted = true;
+    let mut stopped_by_memory = false;
+    let held = |keys: &Vec<u8>,
+                nodes: &Vec<Node>,
+                table: &hashbrown::HashTable<u32>,
+                heap: &BinaryHeap<_>| {
+        (keys.capacity()
+            + nodes.capacity() * std::mem::size_of::<Node>()
+            + table.capacity() * (std::mem::size_of::<u32>() + 1)
+            + heap.capacity() * std::mem::size_of::<(Reverse<u64>, u64, Reverse<u32>)>())
+            as u64
+    };
     while let Some(&(Reverse(f), g, Reverse(id))) = heap.peek() {
         if f >= inc_ticks {
+            break;
+        }
+        if expanded % 16 == 0
+            && opts.max_bytes.is_some_and(|m| held(&keys, &nodes, &table, &heap) >= m)
+        {
+            exhausted = false;
+            stopped_by_memory = true;
             break;
         }
         if opts.max_expansions.is_some_and(|m| expanded >= m)
@@ -682,6 +712,8 @@ fn search_impl(
         expanded,
         generated,
         seconds: t0.elapsed().as_secs_f64(),
+        stopped_by_memory,
+        bytes: held(&keys, &nodes, &table, &heap),
     }
 }
 

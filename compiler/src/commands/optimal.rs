@@ -63,6 +63,8 @@ struct OptimalJson {
     /// the best case search's bound when its budget ran out (`false`).
     #[serde(skip_serializing_if = "Option::is_none")]
     lower_bound_proven_best_case: Option<bool>,
+    /// The search stopped at its memory bound (`search::DEFAULT_MAX_BYTES`).
+    stopped_by_memory: bool,
     schedule: Vec<Row>,
 }
 
@@ -157,6 +159,7 @@ pub fn run(
         ci95_s: None,
         schedule_cycle_s: sched_s,
         lower_bound_proven_best_case: None,
+        stopped_by_memory: res.stopped_by_memory,
         schedule: rows,
     };
     if stochastic {
@@ -288,6 +291,8 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
                     out.lower_bound_s,
                     if out.proven {
                         "proven optimal"
+                    } else if res.stopped_by_memory {
+                        "optimum not proven: the search stopped at its memory bound"
                     } else {
                         "optimum not proven within the budget"
                     },
@@ -353,4 +358,12 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
         res.greedy_ticks
             .map_or("none".into(), |g| format!("{:.3} s", g as f64 * tick))
     );
+    if res.stopped_by_memory {
+        let _ = writeln!(
+            w,
+            "  memory            stopped at {:.0} MiB (the bound is {} MiB)",
+            res.bytes as f64 / (1u64 << 20) as f64,
+            search::DEFAULT_MAX_BYTES >> 20
+        );
+    }
 }
