@@ -66,6 +66,9 @@ struct OptimalJson {
     /// The search stopped at its memory bound (`search::DEFAULT_MAX_BYTES`).
     stopped_by_memory: bool,
     schedule: Vec<Row>,
+    /// Re-planning only: expanded states and seconds of the best-case search.
+    #[serde(skip)]
+    best_case_search: Option<(u64, f64)>,
 }
 
 /// Parse a budget such as `10s`, `1.5s`, `500ms`, `2m` or a plain number of seconds.
@@ -159,6 +162,7 @@ pub fn run(
         ci95_s: None,
         schedule_cycle_s: sched_s,
         lower_bound_proven_best_case: None,
+        best_case_search: None,
         stopped_by_memory: res.stopped_by_memory,
         schedule: rows,
     };
@@ -184,6 +188,7 @@ pub fn run(
                 let best = search::best_case(&aut, &sopts);
                 out.lower_bound_s = best.lower_bound_ticks as f64 * tick;
                 out.lower_bound_proven_best_case = Some(best.proven);
+                out.best_case_search = Some((best.expanded, best.seconds));
                 let sched = Replanner::new(&aut, REPLAN_BUDGET);
                 let paths = cell_runtime::sim::simulate_many(
                     &aut,
@@ -346,11 +351,22 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
                     gap(c, out.lower_bound_s)
                 ))
             );
+            if let Some((n, secs)) = out.best_case_search {
+                let _ = writeln!(
+                    w,
+                    "  best-case search  {n} expanded, {secs:.3} s (interruption outcomes branched)"
+                );
+            }
         }
     }
     let _ = writeln!(
         w,
-        "  search            {} expanded, {} generated states, {:.3} s (bound at the start {:.3} s, greedy {})",
+        "  {}{} expanded, {} generated states, {:.3} s (bound at the start {:.3} s, greedy {})",
+        if out.method == "search" {
+            "search            "
+        } else {
+            "schedule search   "
+        },
         res.expanded,
         res.generated,
         res.seconds,
