@@ -193,7 +193,7 @@ fn compare_rows(file: &str, args: &[&str]) -> (Vec<(String, f64)>, Value) {
         .map(|r| {
             (
                 r["scheduler"].as_str().unwrap().to_string(),
-                r["avg_s"].as_f64().unwrap(),
+                r["avg_s"].as_f64().unwrap_or(f64::NAN),
             )
         })
         .collect();
@@ -276,4 +276,29 @@ fn a_cell_without_robots_is_a_clear_error_for_every_runtime_command() {
         assert!(!msg.contains("internal error"), "{cmd}: {msg}");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn when_no_cycle_can_complete_compare_and_optimal_say_so() {
+    // Every arrival interrupted: no task is ever done.
+    let args = ["--interrupt", "1", "--cycles", "5"];
+    let (rows, v) = compare_rows("small_glue.cell", &args);
+    assert!(v["lower_bound_s"].is_null(), "{v}");
+    assert!(
+        v["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|r| r["avg_s"].is_null())
+    );
+    assert_eq!(rows.len(), SCHEDULERS.len());
+    let path = example("small_glue.cell");
+    let (_, text) = cellc(&["compare", &path, "--interrupt", "1", "--cycles", "5"]);
+    assert!(text.contains("no cycle can complete"), "{text}");
+    let (code, text) = cellc(&["optimal", &path, "--interrupt", "1"]);
+    assert_eq!(code, 1);
+    assert!(
+        text.contains("no complete schedule exists (proven)"),
+        "{text}"
+    );
 }

@@ -102,7 +102,8 @@ pub struct SearchResult {
     /// when `proven` is also true).
     pub cycle_ticks: Option<u64>,
     /// A proven lower bound on the optimum, in ticks (equal to `cycle_ticks` when
-    /// proven).
+    /// proven; see [`SearchResult::lower_bound_s`] for one in seconds that says when
+    /// no cycle can complete).
     pub lower_bound_ticks: u64,
     /// Whether `cycle_ticks` is the optimum.
     pub proven: bool,
@@ -117,6 +118,18 @@ pub struct SearchResult {
     pub stopped_by_memory: bool,
     /// Bytes held by the search when it stopped (an estimate from its containers).
     pub bytes: u64,
+}
+
+impl SearchResult {
+    /// The lower bound in seconds: infinite when the search proved that no cycle can
+    /// complete.
+    pub fn lower_bound_s(&self, tick_s: f64) -> f64 {
+        if self.proven && self.cycle_ticks.is_none() {
+            f64::INFINITY
+        } else {
+            self.lower_bound_ticks as f64 * tick_s
+        }
+    }
 }
 
 /// Per robot tables for the bound.

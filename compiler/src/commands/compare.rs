@@ -147,28 +147,37 @@ pub fn run(
         }
     );
     let _ = writeln!(stdout, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    // A scheduler that completed no cycle has no average: "-" (null in the JSON).
+    let num = |x: f64, prec: usize, unit: &str, sign: bool| {
+        if !x.is_finite() {
+            "-".to_string()
+        } else if sign {
+            format!("{x:+.prec$}{unit}")
+        } else {
+            format!("{x:.prec$}{unit}")
+        }
+    };
     for r in &out.rows {
         let _ = writeln!(
             stdout,
-            "| {} | {:.1} | {:.3} | {:.1} | {:.1} | {:+.1} % | {:+.2} % | {:.3} | {:.3} |",
+            "| {} | {:.1} | {} | {} | {} | {} | {} | {:.3} | {:.3} |",
             r.scheduler,
             r.overall_s,
-            r.avg_s,
-            r.min_s,
-            r.max_s,
-            r.improvement_pct,
-            r.gap_pct,
+            num(r.avg_s, 3, "", false),
+            num(r.min_s, 1, "", false),
+            num(r.max_s, 1, "", false),
+            num(r.improvement_pct, 1, " %", true),
+            num(r.gap_pct, 2, " %", true),
             r.train_s,
             r.run_s
         );
     }
-    match optimal_cycle_s {
-        Some(x) => {
-            let _ = writeln!(stdout, "optimum {x:.3} s; lower bound {lower_bound_s:.3} s");
-        }
-        None => {
-            let _ = writeln!(stdout, "optimum unknown; lower bound {lower_bound_s:.3} s");
-        }
+    if lower_bound_s.is_infinite() {
+        let _ = writeln!(stdout, "no cycle can complete (the search proves it)");
+    } else if let Some(x) = optimal_cycle_s {
+        let _ = writeln!(stdout, "optimum {x:.3} s; lower bound {lower_bound_s:.3} s");
+    } else {
+        let _ = writeln!(stdout, "optimum unknown; lower bound {lower_bound_s:.3} s");
     }
     0
 }

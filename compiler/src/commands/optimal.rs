@@ -154,7 +154,7 @@ pub fn run(
     let sched_s = res.cycle_ticks.map(|t| t as f64 * tick);
     let mut out = OptimalJson {
         cycle_s: sched_s,
-        lower_bound_s: res.lower_bound_ticks as f64 * tick,
+        lower_bound_s: res.lower_bound_s(tick),
         proven: res.proven,
         expanded_states: res.expanded,
         seconds: res.seconds,
@@ -186,7 +186,7 @@ pub fn run(
             }
             Err(_) => {
                 let best = search::best_case(&aut, &sopts);
-                out.lower_bound_s = best.lower_bound_ticks as f64 * tick;
+                out.lower_bound_s = best.lower_bound_s(tick);
                 out.lower_bound_proven_best_case = Some(best.proven);
                 out.best_case_search = Some((best.expanded, best.seconds));
                 let sched = Replanner::new(&aut, REPLAN_BUDGET);
@@ -305,16 +305,15 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
                 );
             }
             None => {
-                let _ = writeln!(
-                    w,
-                    "  no complete schedule {} (lower bound {:.3} s)",
-                    if out.proven {
-                        "exists"
-                    } else {
-                        "found within the budget"
-                    },
-                    out.lower_bound_s
-                );
+                if out.proven {
+                    let _ = writeln!(w, "  no complete schedule exists (proven)");
+                } else {
+                    let _ = writeln!(
+                        w,
+                        "  no complete schedule found within the budget (lower bound {:.3} s)",
+                        out.lower_bound_s
+                    );
+                }
             }
         },
         method => {

@@ -198,7 +198,7 @@ pub fn build(
                     curve: Vec::new(),
                     optimum: OptimumInfo {
                         optimal_s,
-                        lower_bound_s: Some(res.lower_bound_ticks as f64 * aut.tick_s()),
+                        lower_bound_s: Some(res.lower_bound_s(aut.tick_s())),
                         method: "search",
                     },
                 }
@@ -242,7 +242,7 @@ pub fn build(
                             curve: Vec::new(),
                             optimum: OptimumInfo {
                                 optimal_s: None,
-                                lower_bound_s: Some(best.lower_bound_ticks as f64 * aut.tick_s()),
+                                lower_bound_s: Some(best.lower_bound_s(aut.tick_s())),
                                 method: "replanning",
                             },
                         }
@@ -483,12 +483,16 @@ pub fn run(
         );
         let _ = writeln!(stdout, "  completed   {}", st.completed);
         let _ = writeln!(stdout, "  overall     {:.1} s", st.overall_s);
-        let _ = writeln!(stdout, "  average     {:.3} s", st.avg_s);
-        let _ = writeln!(
-            stdout,
-            "  min / max   {:.1} s / {:.1} s",
-            st.min_s, st.max_s
-        );
+        if st.completed == 0 {
+            let _ = writeln!(stdout, "  average     - (no cycle completed)");
+        } else {
+            let _ = writeln!(stdout, "  average     {:.3} s", st.avg_s);
+            let _ = writeln!(
+                stdout,
+                "  min / max   {:.1} s / {:.1} s",
+                st.min_s, st.max_s
+            );
+        }
         let _ = writeln!(
             stdout,
             "  training    {:.3} s, run {:.3} s",
@@ -497,14 +501,16 @@ pub fn run(
         if o.check {
             let _ = writeln!(stdout, "  monitor     {} violations", st.violations);
         }
-        let _ = writeln!(stdout, "best cycle ({:.1} s):", st.min_s);
-        let _ = writeln!(
-            stdout,
-            "  {:<8} {:<12} {:>8} {:>8}",
-            "robot", "task", "start", "end"
-        );
-        for r in &rows {
-            let _ = writeln!(stdout, "  {:<8} {:<12} {:>8.1} {:>8.1}", r.0, r.1, r.2, r.3);
+        if st.completed > 0 {
+            let _ = writeln!(stdout, "best cycle ({:.1} s):", st.min_s);
+            let _ = writeln!(
+                stdout,
+                "  {:<8} {:<12} {:>8} {:>8}",
+                "robot", "task", "start", "end"
+            );
+            for r in &rows {
+                let _ = writeln!(stdout, "  {:<8} {:<12} {:>8.1} {:>8.1}", r.0, r.1, r.2, r.3);
+            }
         }
     }
     if o.check && st.violations > 0 {
