@@ -11,8 +11,7 @@ use std::time::Instant;
 
 use cell_runtime::automaton::Automaton;
 use cell_runtime::sim::{Random, Simulator, path_rng, simulate_many};
-use cellc::generate::{GenOptions, generate};
-use cellc::source::Sources;
+use cellc::generate::{GenOptions, generated_spec};
 use codespan_reporting::term::termcolor::NoColor;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -33,19 +32,14 @@ fn underbody(interrupt: Option<f64>) -> Automaton {
 }
 
 fn generated(robots: usize, tasks: usize) -> Automaton {
-    let text = generate(&GenOptions {
+    let spec = generated_spec(&GenOptions {
         robots,
         tasks,
         seed: 1,
         interrupt: 0.0125,
     })
     .expect("the generator accepts the cell");
-    let mut sources = Sources::new();
-    let compiled = cellc::pipeline::compile_text(&mut sources, "gen.cell", &text);
-    let (Some(cell), Some(layout)) = (compiled.cell, compiled.layout) else {
-        panic!("generated {robots}x{tasks} cell does not compile");
-    };
-    Automaton::new(&cellc::lower::automaton::spec(&cell, &layout)).unwrap()
+    Automaton::new(&spec).unwrap()
 }
 
 /// Steps and median seconds of `runs` runs of `paths` paths each.

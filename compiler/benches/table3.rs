@@ -11,8 +11,7 @@ use cell_runtime::automaton::Automaton;
 use cell_runtime::props::{PathFormula, StateExpr};
 use cell_runtime::sim::{Random, Simulator, path_rng, simulate_many};
 use cell_runtime::smc::{self, Comparison, SmcOptions, SprtParams};
-use cellc::generate::{GenOptions, generate};
-use cellc::source::Sources;
+use cellc::generate::{GenOptions, generated_spec};
 
 const GRID: [(usize, usize); 21] = [
     (2, 8),
@@ -44,19 +43,14 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn automaton(robots: usize, tasks: usize) -> Automaton {
-    let text = generate(&GenOptions {
+    let spec = generated_spec(&GenOptions {
         robots,
         tasks,
         seed: 1,
         interrupt: 0.0125,
     })
     .expect("the generator accepts the grid");
-    let mut sources = Sources::new();
-    let compiled = cellc::pipeline::compile_text(&mut sources, "gen.cell", &text);
-    let (Some(cell), Some(layout)) = (compiled.cell, compiled.layout) else {
-        panic!("generated {robots}x{tasks} cell does not compile");
-    };
-    Automaton::new(&cellc::lower::automaton::spec(&cell, &layout)).unwrap()
+    Automaton::new(&spec).unwrap()
 }
 
 fn main() {

@@ -181,3 +181,18 @@ fn round2(x: f64) -> f64 {
 fn f(x: f64) -> String {
     crate::check::fmt_num(x)
 }
+
+/// A generated cell compiled to the runtime's spec (check, geometry and lowering),
+/// for benchmarks and tests that need the automaton rather than the text.
+pub fn generated_spec(o: &GenOptions) -> Result<cell_runtime::spec::CellSpec, String> {
+    let text = generate(o)?;
+    let mut sources = crate::source::Sources::new();
+    let compiled = crate::pipeline::compile_text(&mut sources, "gen.cell", &text);
+    match (compiled.cell, compiled.layout) {
+        (Some(cell), Some(layout)) => Ok(crate::lower::automaton::spec(&cell, &layout)),
+        _ => Err(format!(
+            "the generated {}x{} cell does not compile",
+            o.robots, o.tasks
+        )),
+    }
+}
