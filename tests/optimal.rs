@@ -6,7 +6,7 @@ use cell_runtime::automaton::{Action, Automaton};
 use cell_runtime::explore::{ExploreOptions, explore};
 use cell_runtime::monitor::Monitor;
 use cell_runtime::routes::RouteScratch;
-use cell_runtime::search::{Bound, SearchOptions, best_case, optimal};
+use cell_runtime::search::{Bound, SearchOptions, best_case, expected_lower_bound, optimal};
 use cell_runtime::spec::{CellSpec, Motion, RobotSpec, TaskSpec};
 use codespan_reporting::term::termcolor::NoColor;
 use proptest::prelude::*;
@@ -281,6 +281,9 @@ proptest! {
         let mut noisy = spec.clone();
         for r in &mut noisy.robots {
             r.interrupt = 0.25;
+            // A long repair, so that an interruption costs more than the best case and
+            // the expected bound below rises above it.
+            r.repair_ticks = 25;
         }
         let naut = Automaton::new(&noisy).unwrap();
         // (Skipped where the noisy state space is too large for a quick test.)
@@ -297,6 +300,10 @@ proptest! {
             prop_assert!(bc.proven);
             if let Some(c) = bc.cycle_ticks {
                 prop_assert!(c as f64 <= nv.initial() + 1e-9, "best case {c} > {}", nv.initial());
+                // And the bound on every policy's mean that interruptions raise.
+                let e = expected_lower_bound(&naut, bc.lower_bound_ticks);
+                prop_assert!(e >= c as f64);
+                prop_assert!(e <= nv.initial() + 1e-9, "expected bound {e} > {}", nv.initial());
             }
         }
         let r = optimal(&aut, &SearchOptions { time_limit: None, ..Default::default() }).unwrap();

@@ -475,6 +475,42 @@ pub fn best_case(aut: &Automaton, opts: &SearchOptions) -> SearchResult {
     r
 }
 
+/// A lower bound on the expected cycle time of every policy, in ticks, from
+/// `best_ticks`, a bound on the cycle time of every run (such as
+/// [`best_case`]'s `lower_bound_ticks`).
+///
+/// Every completed cycle has exactly one successful arrival per task (a successful
+/// arrival is followed by the work that completes the task, and only tasks not done are
+/// assigned). Arrivals are interrupted independently, each with probability at least
+/// `p_min`, the least interruption probability of any robot, so the number `K` of
+/// interruptions in a cycle dominates the failures before the `n`-th success of
+/// Bernoulli trials with `p_min`, whatever the policy: `P(K >= 1) >= q = 1 - (1 -
+/// p_min)^n`. A run with an interruption of robot `r` at task `t` takes at least `r`'s
+/// way from home to `t`, back, and its repair: at least `L1`, the least of these over
+/// robots that can be interrupted. Every run takes at least `best_ticks`. So
+/// `E[cycle] >= best + q · max(0, L1 - best)`.
+pub fn expected_lower_bound(aut: &Automaton, best_ticks: u64) -> f64 {
+    let spec = aut.spec();
+    let n = spec.tasks.len() as i32;
+    let p_min = spec.robots.iter().map(|r| r.interrupt).fold(f64::INFINITY, f64::min);
+    let best = best_ticks as f64;
+    if p_min.is_nan() || p_min <= 0.0 || n == 0 {
+        return best;
+    }
+    let q = 1.0 - (1.0 - p_min.min(1.0)).powi(n);
+    let l1 = spec
+        .robots
+        .iter()
+        .filter(|r| r.interrupt > 0.0)
+        .filter_map(|r| {
+            let l = r.locations();
+            let d = r.shortest_move_ticks();
+            (1..l).map(|t| d[t] + d[t * l]).min().map(|trip| (trip + r.repair_ticks as u64) as f64)
+        })
+        .fold(f64::INFINITY, f64::min);
+    if l1.is_finite() { best + q * (l1 - best).max(0.0) } else { best }
+}
+
 fn search_impl(
     aut: &Automaton,
     start: &State,

@@ -69,6 +69,10 @@ struct OptimalJson {
     /// Re-planning only: expanded states and seconds of the best-case search.
     #[serde(skip)]
     best_case_search: Option<(u64, f64)>,
+    /// Re-planning only: the best case of any run (seconds), from which
+    /// `lower_bound_s` follows ([`search::expected_lower_bound`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    best_case_s: Option<f64>,
 }
 
 /// Parse a budget such as `10s`, `1.5s`, `500ms`, `2m` or a plain number of seconds.
@@ -163,6 +167,7 @@ pub fn run(
         schedule_cycle_s: sched_s,
         lower_bound_proven_best_case: None,
         best_case_search: None,
+        best_case_s: None,
         stopped_by_memory: res.stopped_by_memory,
         schedule: rows,
     };
@@ -187,6 +192,12 @@ pub fn run(
             Err(_) => {
                 let best = search::best_case(&aut, &sopts);
                 out.lower_bound_s = best.lower_bound_s(tick);
+                if out.lower_bound_s.is_finite() {
+                    // Interruptions that must happen now and then raise it.
+                    out.lower_bound_s =
+                        search::expected_lower_bound(&aut, best.lower_bound_ticks) * tick;
+                    out.best_case_s = Some(best.lower_bound_s(tick));
+                }
                 out.lower_bound_proven_best_case = Some(best.proven);
                 out.best_case_search = Some((best.expanded, best.seconds));
                 let sched = Replanner::new(&aut, REPLAN_BUDGET);
@@ -336,10 +347,17 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
                     let _ = writeln!(w, "  expected cycle    infinite ({what})");
                 }
             }
-            let basis = match out.lower_bound_proven_best_case {
-                None => "the exact optimum",
-                Some(true) => "the best case: no run of any policy is faster",
-                Some(false) => "a bound on the best case of any run",
+            let basis = match (out.lower_bound_proven_best_case, out.best_case_s) {
+                (None, _) => "the exact optimum".to_string(),
+                (Some(proven), Some(b)) => format!(
+                    "on any policy's mean: {} {b:.3} s, raised by the interruptions that must occur",
+                    if proven {
+                        "the best case of any run,"
+                    } else {
+                        "a bound on every run,"
+                    }
+                ),
+                (Some(_), None) => "no cycle can complete".to_string(),
             };
             let _ = writeln!(
                 w,

@@ -242,7 +242,12 @@ pub fn build(
                             curve: Vec::new(),
                             optimum: OptimumInfo {
                                 optimal_s: None,
-                                lower_bound_s: Some(best.lower_bound_s(aut.tick_s())),
+                                lower_bound_s: Some(if best.lower_bound_s(1.0).is_finite() {
+                                    search::expected_lower_bound(aut, best.lower_bound_ticks)
+                                        * aut.tick_s()
+                                } else {
+                                    f64::INFINITY
+                                }),
                                 method: "replanning",
                             },
                         }
