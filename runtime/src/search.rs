@@ -5,12 +5,19 @@
 //! * The cost `g` is elapsed ticks; only `advance` adds to it. Between two advances the
 //!   scheduler takes zero-time actions (assign, home, recover), each robot at most once
 //!   (an acting robot becomes busy: every move takes at least one tick).
-//! * [`lower_bound`] is an admissible estimate of the ticks still needed (see there).
+//! * Bounds: a state is queued with the cheap [`Bound::eval`] and, when it first
+//!   reaches the front, gets the route bound of [`crate::routes`] too
+//!   ([`Bound::eval_strong`]) and is queued again if its `f` rose. Both are admissible
+//!   on every path, interruptions included.
 //! * Duplicate detection: a hash table from the packed state ([`Automaton::pack`]) plus
 //!   the last robot that acted in the current instant to the least `g` seen.
-//! * Anytime: the search is seeded with a greedy schedule, dives greedily from the
-//!   expanded states now and then, and when the budget runs out returns the best
-//!   schedule found and the best proven lower bound (the least `f` still open).
+//! * Anytime: the search is seeded with a greedy schedule, dives from the expanded
+//!   states now and then (the bound-greedy schedule and the controller's rollout in
+//!   turn), and when the budget (time, expansions or memory) runs out returns the
+//!   best schedule found and the best proven lower bound (the least `f` still open).
+//! * [`best_case`] runs the same search on a stochastic cell with every outcome of
+//!   `advance` as a successor; [`expected_lower_bound`] turns its result into a bound
+//!   on every policy's mean.
 //!
 //! # Interleavings within one instant
 //! Zero-time actions of different robots mostly commute, so the search takes them in
