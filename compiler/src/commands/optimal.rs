@@ -20,6 +20,8 @@ use cell_runtime::automaton::Automaton;
 use cell_runtime::explore::{ExploreOptions, explore};
 use cell_runtime::replan::Replanner;
 use cell_runtime::search::{self, SearchOptions, SearchResult};
+
+use super::run::Row;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 
@@ -36,14 +38,6 @@ pub struct OptimalOptions<'a> {
     pub seed: u64,
     pub gantt: Option<&'a Path>,
     pub json: bool,
-}
-
-#[derive(Serialize)]
-struct Row {
-    robot: String,
-    task: String,
-    start_s: f64,
-    end_s: f64,
 }
 
 #[derive(Serialize)]
@@ -146,15 +140,7 @@ pub fn run(
             );
         }
     };
-    let rows: Vec<Row> = search::schedule_rows(&replay.events)
-        .iter()
-        .map(|r| Row {
-            robot: spec.robots[r.robot].name.clone(),
-            task: spec.tasks[r.task].name.clone(),
-            start_s: r.start as f64 * tick,
-            end_s: r.end as f64 * tick,
-        })
-        .collect();
+    let rows = super::run::schedule_table(&det, &replay.events);
     let sched_s = res.cycle_ticks.map(|t| t as f64 * tick);
     let mut out = OptimalJson {
         cycle_s: sched_s,

@@ -356,22 +356,31 @@ pub fn run_cycles(
     st
 }
 
-/// The working phases of `events` as rows (robot, task, start s, end s).
-pub fn schedule_table(aut: &Automaton, events: &[TraceEvent]) -> Vec<(String, String, f64, f64)> {
+/// One row of a schedule as `run` and `optimal` print it (and as their JSON has it).
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub robot: String,
+    pub task: String,
+    pub start_s: f64,
+    pub end_s: f64,
+}
+
+/// The working phases of `events` as rows, by name and in seconds.
+pub fn schedule_table(aut: &Automaton, events: &[TraceEvent]) -> Vec<Row> {
     let spec = aut.spec();
     search::schedule_rows(events)
         .iter()
-        .map(|r| {
-            (
-                spec.robots
-                    .get(r.robot)
-                    .map_or("?".into(), |x| x.name.clone()),
-                spec.tasks
-                    .get(r.task)
-                    .map_or("?".into(), |x| x.name.clone()),
-                r.start as f64 * aut.tick_s(),
-                r.end as f64 * aut.tick_s(),
-            )
+        .map(|r| Row {
+            robot: spec
+                .robots
+                .get(r.robot)
+                .map_or("?".into(), |x| x.name.clone()),
+            task: spec
+                .tasks
+                .get(r.task)
+                .map_or("?".into(), |x| x.name.clone()),
+            start_s: r.start as f64 * aut.tick_s(),
+            end_s: r.end as f64 * aut.tick_s(),
         })
         .collect()
 }
@@ -416,14 +425,6 @@ struct RunJson<'a> {
     schedule: Vec<Row>,
 }
 
-#[derive(Serialize)]
-struct Row {
-    robot: String,
-    task: String,
-    start_s: f64,
-    end_s: f64,
-}
-
 pub fn run(
     path: &Path,
     o: &RunOptions,
@@ -466,15 +467,7 @@ pub fn run(
             interrupt: o.interrupt,
             stats: &st,
             train_s: built.train_s,
-            schedule: rows
-                .iter()
-                .map(|r| Row {
-                    robot: r.0.clone(),
-                    task: r.1.clone(),
-                    start_s: r.2,
-                    end_s: r.3,
-                })
-                .collect(),
+            schedule: rows,
         };
         let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
         let _ = writeln!(stdout);
@@ -514,7 +507,11 @@ pub fn run(
                 "robot", "task", "start", "end"
             );
             for r in &rows {
-                let _ = writeln!(stdout, "  {:<8} {:<12} {:>8.1} {:>8.1}", r.0, r.1, r.2, r.3);
+                let _ = writeln!(
+                    stdout,
+                    "  {:<8} {:<12} {:>8.1} {:>8.1}",
+                    r.robot, r.task, r.start_s, r.end_s
+                );
             }
         }
     }
