@@ -2,7 +2,7 @@
 //! evaluation ([`Evaluator::best`]). Decisions are cached per exact state, so a run of
 //! many cycles evaluates each state once.
 
-use super::{Map, new_map};
+use super::DecisionCache;
 use crate::automaton::{Action, State};
 use crate::sched::eval::Evaluator;
 use crate::sim::{PathRng, Scheduler};
@@ -11,28 +11,25 @@ use std::sync::Arc;
 #[derive(Clone)]
 pub struct Greedy {
     ev: Arc<Evaluator>,
-    memo: Map<Box<[u8]>, u32>,
+    memo: DecisionCache,
 }
 
 impl Greedy {
     pub fn new(ev: Arc<Evaluator>) -> Greedy {
-        Greedy { ev, memo: new_map() }
+        Greedy { ev, memo: DecisionCache::new() }
     }
 }
 
 impl Scheduler for Greedy {
     fn choose(&mut self, state: &State, allowed: &[Action], _: &mut PathRng) -> usize {
         let aut = self.ev.automaton();
-        let key = aut.key(state).into_boxed_slice();
-        if let Some(&id) = self.memo.get(&key) {
-            if let Some(i) = allowed.iter().position(|&a| aut.action_id(a) == Some(id)) {
-                return i;
+        match self.memo.lookup(aut, state, allowed) {
+            Ok(i) => i,
+            Err(key) => {
+                let i = self.ev.best(state, allowed);
+                self.memo.remember(aut, key, allowed[i]);
+                i
             }
         }
-        let i = self.ev.best(state, allowed);
-        if let Some(id) = aut.action_id(allowed[i]) {
-            self.memo.insert(key, id);
-        }
-        i
     }
 }

@@ -19,7 +19,7 @@
 //! wall-clock limit (then results depend on the machine). Decisions are cached per
 //! exact state, so the scheduler is a fixed policy over a run of many cycles.
 
-use super::{Map, new_map};
+use super::DecisionCache;
 use crate::automaton::{Action, State};
 use crate::sched::eval::Evaluator;
 use crate::sim::{PathRng, Scheduler, path_rng};
@@ -66,13 +66,13 @@ struct Node {
 pub struct Mcts {
     ev: Arc<Evaluator>,
     cfg: MctsConfig,
-    memo: Map<Box<[u8]>, u32>,
+    memo: DecisionCache,
     decisions: u64,
 }
 
 impl Mcts {
     pub fn new(ev: Arc<Evaluator>, cfg: MctsConfig) -> Mcts {
-        Mcts { ev, cfg, memo: new_map(), decisions: 0 }
+        Mcts { ev, cfg, memo: DecisionCache::new(), decisions: 0 }
     }
 
     fn node(&self, state: State, root: bool) -> Node {
@@ -212,17 +212,14 @@ impl Mcts {
 impl Scheduler for Mcts {
     fn choose(&mut self, state: &State, allowed: &[Action], _: &mut PathRng) -> usize {
         let aut = self.ev.automaton();
-        let key = aut.key(state).into_boxed_slice();
-        if let Some(&id) = self.memo.get(&key) {
-            if let Some(i) = allowed.iter().position(|&a| aut.action_id(a) == Some(id)) {
-                return i;
+        match self.memo.lookup(aut, state, allowed) {
+            Ok(i) => i,
+            Err(key) => {
+                let i = self.search(state, allowed);
+                self.decisions += 1;
+                self.memo.remember(aut, key, allowed[i]);
+                i
             }
         }
-        let i = self.search(state, allowed);
-        self.decisions += 1;
-        if let Some(id) = aut.action_id(allowed[i]) {
-            self.memo.insert(key, id);
-        }
-        i
     }
 }
