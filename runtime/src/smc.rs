@@ -159,6 +159,15 @@ fn prob_param(name: &str, x: f64, open: bool) -> Result<(), SmcError> {
     }
 }
 
+/// The parameters of a Student-t estimate: a confidence in (0, 1), two samples at least.
+fn estimate_params(samples: u64, confidence: f64) -> Result<(), SmcError> {
+    prob_param("confidence", confidence, true)?;
+    if samples < 2 {
+        return Err(SmcError::BadParameter("at least 2 samples are needed".into()));
+    }
+    Ok(())
+}
+
 /// Wald's SPRT for `P ⋈ p [formula]`.
 ///
 /// With the indifference region `[p - delta, p + delta]` (clamped to `[0, 1]`), it
@@ -294,10 +303,7 @@ pub fn estimate_probability<S: Scheduler + Clone + Send + Sync>(
     confidence: f64,
     opts: &SmcOptions,
 ) -> Result<Estimate, SmcError> {
-    prob_param("confidence", confidence, true)?;
-    if samples < 2 {
-        return Err(SmcError::BadParameter("at least 2 samples are needed".into()));
-    }
+    estimate_params(samples, confidence)?;
     let v = sample(aut, sched, opts, 0..samples, &check_path::<S>(aut, formula));
     count_undecided(&v)?;
     let xs: Vec<f64> = v.into_iter().map(|x| (x == Some(true)) as u8 as f64).collect();
@@ -318,10 +324,7 @@ pub fn estimate_reward<S: Scheduler + Clone + Send + Sync>(
     confidence: f64,
     opts: &SmcOptions,
 ) -> Result<Estimate, SmcError> {
-    prob_param("confidence", confidence, true)?;
-    if samples < 2 {
-        return Err(SmcError::BadParameter("at least 2 samples are needed".into()));
-    }
+    estimate_params(samples, confidence)?;
     let f = |sim: &mut Simulator, s: &mut S, rng: &mut PathRng| {
         let mut c = RewardChecker::new(aut, target);
         let r = sim.run(s, rng, &mut c);
