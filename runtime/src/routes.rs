@@ -170,6 +170,8 @@ pub struct RouteScratch {
     cost: Vec<u32>,
     local: Vec<u32>,
     committed: Vec<bool>,
+    /// (remaining tasks it reaches, robot), ascending.
+    order: Vec<(u32, usize)>,
 }
 
 impl RouteBound {
@@ -198,14 +200,20 @@ impl RouteBound {
 
     /// About how many inner steps the programme over `elems` takes: per robot but the
     /// one with the most of them, `2^(m - u) · 3^u` for the `u` of them it reaches.
-    fn steps(&self, elems: &[usize]) -> f64 {
+    /// `order` is [`RouteBound::order_by_reach`] of `elems`.
+    fn steps(elems: &[usize], order: &[(u32, usize)]) -> f64 {
         let m = elems.len() as i32;
-        let mut us: Vec<i32> = (0..self.robots.len())
-            .map(|r| elems.iter().filter(|&&t| self.local_bit[t][r].is_some()).count() as i32)
-            .collect();
-        us.sort_unstable();
-        us.pop();
-        us.iter().map(|&u| 2f64.powi(m - u) * 3f64.powi(u)).sum()
+        let rest = &order[..order.len().saturating_sub(1)];
+        rest.iter().map(|&(u, _)| 2f64.powi(m - u as i32) * 3f64.powi(u as i32)).sum()
+    }
+
+    /// The robots in increasing order of how many of `elems` they reach, into `order`.
+    fn order_by_reach(&self, elems: &[usize], order: &mut Vec<(u32, usize)>) {
+        order.clear();
+        order.extend((0..self.robots.len()).map(|r| {
+            (elems.iter().filter(|&&t| self.local_bit[t][r].is_some()).count() as u32, r)
+        }));
+        order.sort_unstable();
     }
 
     /// The bound in ticks from `s` (`u64::MAX` when a remaining task is reached by no
@@ -256,27 +264,26 @@ impl RouteBound {
                 return u64::MAX;
             }
         }
-        if sc.elems.len() > MAX_REMAINING || self.steps(&sc.elems) > max_steps {
+        self.order_by_reach(&sc.elems, &mut sc.order);
+        if sc.elems.len() > MAX_REMAINING || Self::steps(&sc.elems, &sc.order) > max_steps {
             // Keep the tasks with the most work (ties: lower index).
             let mw = &self.min_work;
             sc.elems.sort_by_key(|&t| (std::cmp::Reverse(mw[t]), t));
             sc.elems.truncate(MAX_REMAINING);
-            while sc.elems.len() > 1 && self.steps(&sc.elems) > max_steps {
+            loop {
+                self.order_by_reach(&sc.elems, &mut sc.order);
+                if sc.elems.len() <= 1 || Self::steps(&sc.elems, &sc.order) <= max_steps {
+                    break;
+                }
                 sc.elems.pop();
             }
             sc.elems.sort_unstable();
         }
         let m = sc.elems.len();
         let full = 1usize << m;
-        // Robots in increasing order of how many remaining tasks they reach; the last
-        // one is evaluated at the whole set only.
-        let mut order: Vec<(u32, usize)> = (0..nr)
-            .map(|r| {
-                let u = sc.elems.iter().filter(|&&t| self.local_bit[t][r].is_some()).count();
-                (u as u32, r)
-            })
-            .collect();
-        order.sort_unstable();
+        // Robots in increasing order of how many remaining tasks they reach (`order`,
+        // unchanged by sorting `elems` back); the last one is evaluated at the whole
+        // set only.
         sc.f.clear();
         sc.f.resize(full, INF);
         sc.g.clear();
@@ -285,10 +292,10 @@ impl RouteBound {
         sc.cost.resize(full, INF);
         sc.local.clear();
         sc.local.resize(full, 0);
-        let Some(last) = order.len().checked_sub(1) else {
+        let Some(last) = sc.order.len().checked_sub(1) else {
             return 0; // no robots
         };
-        for (pos, &(_, r)) in order.iter().enumerate() {
+        for (pos, &(_, r)) in sc.order.iter().enumerate() {
             let tb = &self.robots[r];
             // The remaining tasks this robot reaches (as bits of `elems`), and the
             // cost of each subset of them: avail + tour from its end location.
