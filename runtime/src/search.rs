@@ -358,11 +358,12 @@ fn actor(a: Action) -> u8 {
     }
 }
 
-/// Take `a` in `s` deterministically; the ticks that passed.
+/// Take `a` in `s`; the ticks that passed. In a deterministic cell no random draw is
+/// made; in the best-case search (interruptions possible) the seeds and dives draw from
+/// one fixed stream, so what they find is one real run, still an upper bound there.
 fn take(aut: &Automaton, s: &mut State, a: Action) -> u64 {
     match a {
         Action::Advance => {
-            // Probabilities are 0 or 1 here, so no random draw is made.
             let mut rng = crate::sim::seeded_rng(0);
             aut.advance_sample(s, &mut rng) as u64
         }
@@ -371,6 +372,31 @@ fn take(aut: &Automaton, s: &mut State, a: Action) -> u64 {
             0
         }
     }
+}
+
+/// Follow `pick` (`None`: give up) from `start` until `cycle_completed`; the actions
+/// and ticks. `None` if it gives up, runs into a deadlock or does not finish within
+/// `max_steps`.
+fn follow(
+    aut: &Automaton,
+    start: &State,
+    max_steps: usize,
+    mut pick: impl FnMut(&State, &[Action]) -> Option<Action>,
+) -> Option<(Vec<Action>, u64)> {
+    let mut s = start.clone();
+    let mut acts = Vec::new();
+    let mut path = Vec::new();
+    let mut g = 0u64;
+    for _ in 0..max_steps {
+        if aut.cycle_completed(&s) {
+            return Some((path, g));
+        }
+        aut.allowed(&s, &mut acts);
+        let a = pick(&s, &acts)?;
+        g += take(aut, &mut s, a);
+        path.push(a);
+    }
+    None
 }
 
 /// A greedy schedule from `start`: per instant, take the assign with the least
@@ -382,38 +408,27 @@ pub fn greedy(
     start: &State,
     max_steps: usize,
 ) -> Option<(Vec<Action>, u64)> {
-    let mut s = start.clone();
-    let mut acts = Vec::new();
-    let mut path = Vec::new();
-    let mut g = 0u64;
     let mut buf = Vec::new();
-    let mut t = s.clone();
-    for _ in 0..max_steps {
-        if aut.cycle_completed(&s) {
-            return Some((path, g));
-        }
-        aut.allowed(&s, &mut acts);
-        let rank = |a: &Action| match a {
-            Action::Assign { .. } => 0,
-            Action::Recover { .. } => 1,
-            Action::Advance => 2,
-            Action::Home { .. } => 3,
-        };
+    let mut t = start.clone();
+    let rank = |a: &Action| match a {
+        Action::Assign { .. } => 0,
+        Action::Recover { .. } => 1,
+        Action::Advance => 2,
+        Action::Home { .. } => 3,
+    };
+    follow(aut, start, max_steps, |s, acts| {
         let best_rank = acts.iter().map(rank).min()?;
         let mut best: Option<(u64, Action)> = None;
         for &a in acts.iter().filter(|a| rank(a) == best_rank) {
-            t.clone_from(&s);
+            t.clone_from(s);
             let dt = take(aut, &mut t, a);
             let f = dt + bound.eval(aut, &t, &mut buf);
             if best.is_none_or(|(bf, _)| f < bf) {
                 best = Some((f, a));
             }
         }
-        let (_, a) = best?;
-        g += take(aut, &mut s, a);
-        path.push(a);
-    }
-    None
+        best.map(|b| b.1)
+    })
 }
 
 /// The schedule that the controller evaluation's greedy policy follows from `start`:
@@ -424,23 +439,7 @@ fn rollout_schedule(
     start: &State,
     max_steps: usize,
 ) -> Option<(Vec<Action>, u64)> {
-    let mut s = start.clone();
-    let mut acts = Vec::new();
-    let mut path = Vec::new();
-    let mut g = 0u64;
-    for _ in 0..max_steps {
-        if aut.cycle_completed(&s) {
-            return Some((path, g));
-        }
-        aut.allowed(&s, &mut acts);
-        if acts.is_empty() {
-            return None;
-        }
-        let a = acts[ev.best(&s, &acts)];
-        g += take(aut, &mut s, a);
-        path.push(a);
-    }
-    None
+    follow(aut, start, max_steps, |s, acts| (!acts.is_empty()).then(|| acts[ev.best(s, acts)]))
 }
 
 struct Node {
