@@ -137,6 +137,17 @@ impl SearchResult {
             self.lower_bound_ticks as f64 * tick_s
         }
     }
+
+    /// For a [`best_case`] result of `aut`: the bound on every policy's mean cycle
+    /// time in seconds ([`expected_lower_bound`]; infinite when no cycle can complete).
+    pub fn mean_lower_bound_s(&self, aut: &Automaton) -> f64 {
+        let b = self.lower_bound_s(aut.tick_s());
+        if b.is_finite() {
+            expected_lower_bound(aut, self.lower_bound_ticks) * aut.tick_s()
+        } else {
+            b
+        }
+    }
 }
 
 /// Per robot tables for the bound.

@@ -177,13 +177,9 @@ pub fn run(
             }
             Err(_) => {
                 let best = search::best_case(&aut, &sopts);
-                out.lower_bound_s = best.lower_bound_s(tick);
-                if out.lower_bound_s.is_finite() {
-                    // Interruptions that must happen now and then raise it.
-                    out.lower_bound_s =
-                        search::expected_lower_bound(&aut, best.lower_bound_ticks) * tick;
-                    out.best_case_s = Some(best.lower_bound_s(tick));
-                }
+                // The best case, raised by the interruptions that must happen.
+                out.lower_bound_s = best.mean_lower_bound_s(&aut);
+                out.best_case_s = Some(best.lower_bound_s(tick)).filter(|b| b.is_finite());
                 out.lower_bound_proven_best_case = Some(best.proven);
                 out.best_case_search = Some((best.expanded, best.seconds));
                 let sched = Replanner::new(&aut, REPLAN_BUDGET);

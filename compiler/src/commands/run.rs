@@ -242,12 +242,7 @@ pub fn build(
                             curve: Vec::new(),
                             optimum: OptimumInfo {
                                 optimal_s: None,
-                                lower_bound_s: Some(if best.lower_bound_s(1.0).is_finite() {
-                                    search::expected_lower_bound(aut, best.lower_bound_ticks)
-                                        * aut.tick_s()
-                                } else {
-                                    f64::INFINITY
-                                }),
+                                lower_bound_s: Some(best.mean_lower_bound_s(aut)),
                                 method: "replanning",
                             },
                         }
