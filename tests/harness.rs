@@ -33,7 +33,7 @@ pub fn cell_files(dir: &Path) -> Vec<PathBuf> {
 /// Check one file through the library, as `cellc check` does (the front end only).
 pub fn check_file(path: &Path) -> (Sources, Checked) {
     let mut sources = Sources::new();
-    let checked = cellc::cli::load_and_check(&mut sources, path)
+    let checked = cellc::pipeline::load_and_check(&mut sources, path)
         .unwrap_or_else(|e| panic!("cannot load {}: {e}", path.display()));
     (sources, checked)
 }

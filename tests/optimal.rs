@@ -18,7 +18,7 @@ fn root() -> &'static Path {
 
 fn spec_of(rel: &str) -> Option<CellSpec> {
     let mut err = NoColor::new(Vec::new());
-    cellc::cli::compile_spec(&root().join(rel), Some(0.0), &mut err)
+    cellc::pipeline::compile_spec(&root().join(rel), Some(0.0), &mut err)
         .ok()
         .map(|x| x.2)
 }

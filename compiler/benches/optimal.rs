@@ -58,7 +58,7 @@ fn main() {
             continue;
         }
         let mut err = NoColor::new(Vec::new());
-        let Ok((_, _, spec)) = cellc::cli::compile_spec(&path, Some(0.0), &mut err) else {
+        let Ok((_, _, spec)) = cellc::pipeline::compile_spec(&path, Some(0.0), &mut err) else {
             println!("{robots} x {tasks}: does not compile");
             continue;
         };

@@ -22,7 +22,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn underbody(interrupt: Option<f64>) -> Automaton {
     let cell = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/underbody.cell");
     let mut err = NoColor::new(Vec::new());
-    let Ok((_, _, spec)) = cellc::cli::compile_spec(&cell, interrupt, &mut err) else {
+    let Ok((_, _, spec)) = cellc::pipeline::compile_spec(&cell, interrupt, &mut err) else {
         panic!(
             "the underbody example must compile:\n{}",
             String::from_utf8_lossy(err.get_ref())

@@ -1,9 +1,16 @@
-//! The implementations of the runtime-facing subcommands (`cli.rs` holds the argument
-//! definitions and dispatches here). Each takes its parsed options and the output
-//! streams, and returns the exit code.
-pub mod verify;
-
+//! The implementations of the subcommands (`cli.rs` holds the argument definitions
+//! and dispatches here). Each takes its parsed options and the output streams, and
+//! returns the exit code. What they share on the way to the runtime is in
+//! `pipeline.rs`.
+pub mod check;
 pub mod compare;
 pub mod evaluate;
+pub mod explain;
+pub mod explore;
+pub mod generate;
 pub mod optimal;
+pub mod plot;
+pub mod prism;
 pub mod run;
+pub mod show;
+pub mod verify;

@@ -102,11 +102,12 @@ pub fn run(
     stdout: &mut dyn Write,
     stderr: &mut dyn WriteColor,
 ) -> i32 {
-    let (_sources, _cell, spec) = match crate::cli::compile_spec(path, opts.interrupt, stderr) {
+    let (_sources, _cell, spec) = match crate::pipeline::compile_spec(path, opts.interrupt, stderr)
+    {
         Ok(x) => x,
         Err(code) => return code,
     };
-    let aut = match crate::cli::automaton_of(&spec, stderr) {
+    let aut = match crate::pipeline::automaton_of(&spec, stderr) {
         Ok(a) => a,
         Err(code) => return code,
     };

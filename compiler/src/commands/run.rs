@@ -404,8 +404,8 @@ pub fn prepare(
     interrupt: Option<f64>,
     stderr: &mut dyn WriteColor,
 ) -> Result<(Arc<Automaton>, Arc<Evaluator>), i32> {
-    let (_sources, _cell, spec) = crate::cli::compile_spec(path, interrupt, stderr)?;
-    let aut = crate::cli::automaton_of(&spec, stderr)?;
+    let (_sources, _cell, spec) = crate::pipeline::compile_spec(path, interrupt, stderr)?;
+    let aut = crate::pipeline::automaton_of(&spec, stderr)?;
     let ev = Arc::new(Evaluator::new(&aut));
     Ok((Arc::new(aut), ev))
 }

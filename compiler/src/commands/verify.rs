@@ -413,11 +413,11 @@ pub fn run(
         let _ = writeln!(stderr, "error: --max-path must be at least 1");
         return 2;
     }
-    let (_sources, cell, spec) = match crate::cli::compile_spec(path, o.interrupt, stderr) {
+    let (_sources, cell, spec) = match crate::pipeline::compile_spec(path, o.interrupt, stderr) {
         Ok(x) => x,
         Err(code) => return code,
     };
-    let aut = match crate::cli::automaton_of(&spec, stderr) {
+    let aut = match crate::pipeline::automaton_of(&spec, stderr) {
         Ok(a) => a,
         Err(code) => return code,
     };

@@ -1,0 +1,62 @@
+//! `cellc prism`: the PRISM model and properties file of a cell.
+
+use std::io::Write;
+use std::path::Path;
+
+use codespan_reporting::term::termcolor::WriteColor;
+
+use crate::diagnostics;
+use crate::lower::prism::{self, ModelType, PrismOptions};
+use crate::pipeline::{compile_spec, usage_error};
+
+pub fn run(
+    path: &Path,
+    output: Option<&Path>,
+    props: Option<&Path>,
+    model: ModelType,
+    interrupt: Option<f64>,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let (sources, cell, spec) = match compile_spec(path, interrupt, stderr) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let opts = PrismOptions {
+        model,
+        shield: true,
+        source_name: path.display().to_string(),
+    };
+    let out = match prism::emit(&spec, &cell, &sources, &opts) {
+        Ok(out) => out,
+        Err(diags) => {
+            let _ = diagnostics::emit(stderr, &sources, &diags);
+            return 1;
+        }
+    };
+    let write_file = |p: &Path, text: &str, stderr: &mut dyn WriteColor| -> bool {
+        match std::fs::write(p, text) {
+            Ok(()) => true,
+            Err(e) => {
+                usage_error(stderr, &format!("cannot write `{}`: {e}", p.display()));
+                false
+            }
+        }
+    };
+    match output {
+        Some(p) => {
+            if !write_file(p, &out.model, stderr) {
+                return 2;
+            }
+        }
+        None => {
+            let _ = write!(stdout, "{}", out.model);
+        }
+    }
+    if let Some(p) = props {
+        if !write_file(p, &out.props, stderr) {
+            return 2;
+        }
+    }
+    0
+}

@@ -1,0 +1,37 @@
+//! `cellc show`: the checked and derived model as text or JSON.
+
+use std::io::Write;
+use std::path::Path;
+
+use codespan_reporting::term::termcolor::WriteColor;
+
+use crate::pipeline::{load, report_compiled, usage_error};
+use crate::source::Sources;
+
+pub fn run(path: &Path, json: bool, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    let mut sources = Sources::new();
+    let id = match load(&mut sources, path) {
+        Ok(id) => id,
+        Err(msg) => return usage_error(stderr, &msg),
+    };
+    let compiled = crate::pipeline::compile(&mut sources, id);
+    if report_compiled(stderr, &sources, path, &compiled) > 0 {
+        return 1;
+    }
+    let (Some(cell), Some(layout)) = (&compiled.cell, &compiled.layout) else {
+        return usage_error(
+            stderr,
+            &format!("`{}` holds no cell (a library?)", path.display()),
+        );
+    };
+    if json {
+        let _ = serde_json::to_writer_pretty(
+            &mut *stdout,
+            &crate::geometry::show::to_json(cell, layout),
+        );
+        let _ = writeln!(stdout);
+    } else {
+        let _ = write!(stdout, "{}", crate::geometry::show::report(cell, layout));
+    }
+    0
+}
