@@ -109,6 +109,31 @@ impl fmt::Display for SpecError {
 impl std::error::Error for SpecError {}
 
 impl CellSpec {
+    /// A digest of the cell's structure: its name, each robot's name and reach set,
+    /// each task's name and dependencies, in order. Timings, interruption rates and
+    /// conflicts are left out on purpose, so that a journal stays valid for a cell whose
+    /// parameters were re-estimated or whose geometry was edited, and is refused for a
+    /// cell whose robots or tasks differ. Sixteen hex digits of 64-bit FNV-1a over a
+    /// canonical byte string (written here: a dozen lines, and no hashing crate offers a
+    /// digest that is stable across versions and platforms by contract).
+    pub fn structure_digest(&self) -> String {
+        let mut h = Fnv::default();
+        h.text(&self.name);
+        h.count(self.robots.len());
+        for r in &self.robots {
+            h.text(&r.name);
+            h.count(r.reach.len());
+            r.reach.iter().for_each(|&t| h.count(t));
+        }
+        h.count(self.tasks.len());
+        for t in &self.tasks {
+            h.text(&t.name);
+            h.count(t.after.len());
+            t.after.iter().for_each(|&a| h.count(a));
+        }
+        format!("{:016x}", h.0)
+    }
+
     /// The tasks in dependency order (Kahn's algorithm, ready tasks in index order);
     /// a cyclic remainder, which the compiler rejects, goes last in index order.
     pub fn topo_order(&self) -> Vec<usize> {
@@ -202,5 +227,71 @@ impl CellSpec {
             }
         }
         Ok(())
+    }
+}
+
+/// 64-bit FNV-1a, for [`CellSpec::structure_digest`].
+struct Fnv(u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    fn bytes(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    fn count(&mut self, n: usize) {
+        self.bytes(&(n as u64).to_le_bytes());
+    }
+    fn text(&mut self, text: &str) {
+        self.count(text.len());
+        self.bytes(text.as_bytes());
+    }
+}
+
+#[cfg(test)]
+mod digest_tests {
+    use super::*;
+
+    fn cell() -> CellSpec {
+        CellSpec {
+            name: "c".into(),
+            tick_s: 0.1,
+            robots: vec![RobotSpec {
+                name: "R0".into(),
+                reach: vec![0, 1],
+                move_ticks: vec![0, 1, 1, 1, 0, 1, 1, 1, 0],
+                work_ticks: vec![3, 4],
+                interrupt: 0.0,
+                repair_ticks: 10,
+            }],
+            tasks: vec![
+                TaskSpec { name: "t0".into(), after: vec![] },
+                TaskSpec { name: "t1".into(), after: vec![0] },
+            ],
+            conflicts: vec![],
+        }
+    }
+
+    #[test]
+    fn digest_ignores_timings_and_sees_structure() {
+        let a = cell();
+        let d = a.structure_digest();
+        assert_eq!(d.len(), 16);
+        let mut timed = a.clone();
+        timed.robots[0].work_ticks = vec![30, 40];
+        timed.robots[0].interrupt = 0.5;
+        assert_eq!(timed.structure_digest(), d);
+        let mut renamed = a.clone();
+        renamed.tasks[1].name = "t2".into();
+        assert_ne!(renamed.structure_digest(), d);
+        let mut reordered = a.clone();
+        reordered.tasks[1].after.clear();
+        assert_ne!(reordered.structure_digest(), d);
     }
 }
