@@ -115,6 +115,37 @@ impl State {
     pub(crate) fn set_robot_for_test(&mut self, r: usize, rs: RobotState) {
         self.robots[r] = rs;
     }
+
+    /// Set robot `r`'s part, for a state that is observed rather than simulated (the
+    /// executor, [`crate::executor`]). The caller keeps it a state of the automaton:
+    /// `loc` and `tgt` local locations of robot `r`, `tgt` as [`Automaton::apply`] and
+    /// `advance` leave it in each phase. Returns false (and changes nothing) when there
+    /// is no robot `r`.
+    pub fn set_robot(&mut self, r: usize, rs: RobotState) -> bool {
+        match self.robots.get_mut(r) {
+            Some(x) => {
+                *x = rs;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Mark task `task` done or not (see [`State::set_robot`]). Returns false (and
+    /// changes nothing) when there is no such task word.
+    pub fn set_done(&mut self, task: usize, done: bool) -> bool {
+        match self.done.get_mut(task / 64) {
+            Some(w) => {
+                if done {
+                    *w |= 1 << (task % 64);
+                } else {
+                    *w &= !(1 << (task % 64));
+                }
+                true
+            }
+            None => false,
+        }
+    }
 }
 
 /// An action of the scheduler or the environment (SEMANTICS.md, "Actions").
@@ -878,6 +909,12 @@ impl Automaton {
     }
 
     /// The shield: the actions allowed in `s`, written into `out` (cleared first).
+    ///
+    /// It reads each robot's phase, location and target and the done set, never the
+    /// ticks left (`rt`): the guards of SEMANTICS.md speak of phases and current motions
+    /// only. So it is also the shield of a state observed from a real cell, where a
+    /// motion lasts until the cell reports its end and no clock is known
+    /// ([`crate::executor`]); `shield_ignores_ticks_left` tests this.
     pub fn allowed(&self, s: &State, out: &mut Vec<Action>) {
         out.clear();
         self.for_each_allowed(s, |a| {
@@ -1446,6 +1483,50 @@ pub(crate) mod tests {
         assert!(s.is_done(1));
         assert_eq!(s.robot(1).unwrap().phase, Phase::Idle);
         assert_eq!(s.robot(1).unwrap().loc, 1);
+    }
+
+    /// The shield does not read the ticks left: on random walks through dense cells,
+    /// every state allows the same actions as the same state with other `rt` values
+    /// (zero, one, or random), which is what the executor's observed states rely on.
+    #[test]
+    fn shield_ignores_ticks_left() {
+        for spec in [two_robots(), dense_cell(5, 4, 12, 0.44), dense_cell(6, 3, 70, 0.02)] {
+            let a = Automaton::new(&spec).unwrap();
+            let mut general = a.clone();
+            general.force_general_shield = true;
+            let mut rng = rand_pcg::Pcg64::new(13, 14);
+            let (mut s, mut x, mut y) = (a.initial(), vec![], vec![]);
+            let mut busy_seen = 0;
+            for _ in 0..5_000 {
+                a.allowed(&s, &mut x);
+                for variant in 0..3 {
+                    let mut t = s.clone();
+                    for r in 0..t.robots().len() {
+                        let mut rs = t.robots()[r];
+                        if rs.phase.is_busy() {
+                            busy_seen += 1;
+                            rs.rt = match variant {
+                                0 => 0,
+                                1 => 1,
+                                _ => rng.random_range(0..1000),
+                            };
+                        }
+                        assert!(t.set_robot(r, rs));
+                    }
+                    for aut in [&a, &general] {
+                        aut.allowed(&t, &mut y);
+                        assert_eq!(x, y, "{}: {s:?} vs {t:?}", spec.name);
+                    }
+                }
+                if a.cycle_completed(&s) || x.is_empty() {
+                    a.reset(&mut s);
+                    continue;
+                }
+                let act = x[rng.random_range(0..x.len())];
+                a.step(&mut s, act, &mut rng);
+            }
+            assert!(busy_seen > 1000, "{}: {busy_seen}", spec.name);
+        }
     }
 
     /// A random cell with dense conflicts (about `density` of the motion pairs of

@@ -1,0 +1,250 @@
+//! The executor's journal: JSON Lines, a header line and then one record per applied
+//! event (`"dir":"in"`) or sent command or cycle message (`"dir":"out"`), numbered by
+//! `seq` from 0. This module writes and reads the lines; the files are the caller's
+//! (`cellc serve --journal`, `cellc learn`).
+//!
+//! ```text
+//! {"type":"journal","version":1,"protocol":1,"cell":"underbody","cell_hash":"…","seed":0}
+//! {"seq":0,"dir":"out","msg":{"type":"command","id":0,"robot":"R00","to":"t0"}}
+//! {"seq":1,"dir":"in","msg":{"type":"arrived","robot":"R00","at":"t0","time":0.9}}
+//! ```
+//!
+//! A command carries no cell time: it starts at the time of the latest event applied
+//! before it (0 at the start). Readers ignore unknown fields. A reader stops at the
+//! last whole line: a cut-off last line (a crash in the middle of a write) is ignored
+//! and reported in [`Journal::cut_off`].
+
+use super::protocol::{Event, Outgoing, PROTOCOL};
+use crate::spec::CellSpec;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::fmt;
+
+/// The journal format's version.
+pub const VERSION: u64 = 1;
+
+/// The first line of a journal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Always `"journal"`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub version: u64,
+    pub protocol: u64,
+    /// The cell's name.
+    pub cell: String,
+    /// [`CellSpec::structure_digest`] of the cell.
+    pub cell_hash: String,
+    /// The executor's `--seed`.
+    pub seed: u64,
+}
+
+impl Header {
+    pub fn new(spec: &CellSpec, seed: u64) -> Header {
+        Header {
+            kind: "journal".into(),
+            version: VERSION,
+            protocol: PROTOCOL,
+            cell: spec.name.clone(),
+            cell_hash: spec.structure_digest(),
+            seed,
+        }
+    }
+
+    pub fn to_line(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+/// What a record holds.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Logged {
+    /// An applied event (or `reject`), `"dir":"in"`.
+    In(Event),
+    /// A command or cycle message as sent, `"dir":"out"`.
+    Out(Outgoing),
+    /// A record of a kind this version does not know (kept, not interpreted).
+    Other(Value),
+}
+
+/// One record after the header.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Record {
+    pub seq: u64,
+    pub msg: Logged,
+}
+
+impl Record {
+    /// The JSON line of the record (without the newline).
+    pub fn to_line(&self) -> String {
+        let (dir, msg) = match &self.msg {
+            Logged::In(e) => ("in", serde_json::to_value(e).unwrap_or(Value::Null)),
+            Logged::Out(o) => ("out", serde_json::to_value(o).unwrap_or(Value::Null)),
+            Logged::Other(v) => return v.to_string(),
+        };
+        serde_json::json!({"seq": self.seq, "dir": dir, "msg": msg}).to_string()
+    }
+}
+
+/// A journal as read.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Journal {
+    pub header: Header,
+    pub records: Vec<Record>,
+    /// Bytes at the end that were not a whole line (ignored), if any.
+    pub cut_off: Option<usize>,
+    /// Length in bytes of the whole lines read (where an appending writer must go on,
+    /// after cutting off the rest).
+    pub valid_len: usize,
+}
+
+/// Why a journal cannot be used.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JournalError(pub String);
+
+impl fmt::Display for JournalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for JournalError {}
+
+/// Read a journal from its bytes, up to its last whole line.
+pub fn read(bytes: &[u8]) -> Result<Journal, JournalError> {
+    let err = |m: String| Err(JournalError(m));
+    let valid_len = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let cut_off = (valid_len < bytes.len()).then(|| bytes.len() - valid_len);
+    let Ok(text) = std::str::from_utf8(&bytes[..valid_len]) else {
+        return err("the journal is not UTF-8 text".into());
+    };
+    let mut lines = text.lines().enumerate();
+    let Some((_, first)) = lines.next() else {
+        return err("the journal has no header line".into());
+    };
+    let header: Header = match serde_json::from_str(first) {
+        Ok(h) => h,
+        Err(e) => return err(format!("line 1 is not a journal header: {e}")),
+    };
+    if header.kind != "journal" {
+        return err(format!("line 1 is of type `{}`, not a journal header", header.kind));
+    }
+    if header.version != VERSION {
+        return err(format!(
+            "journal version {} (this reader knows version {VERSION})",
+            header.version
+        ));
+    }
+    let mut records = Vec::new();
+    for (i, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let n = i + 1;
+        let v: Value = match serde_json::from_str(line) {
+            Ok(v) => v,
+            Err(e) => return err(format!("line {n} is not JSON: {e}")),
+        };
+        let Some(seq) = v.get("seq").and_then(Value::as_u64) else {
+            return err(format!("line {n} has no `seq`"));
+        };
+        let msg = v.get("msg").cloned().unwrap_or(Value::Null);
+        let logged = match v.get("dir").and_then(Value::as_str) {
+            Some("in") => match serde_json::from_value::<Event>(msg) {
+                Ok(e) => Logged::In(e),
+                Err(e) => return err(format!("line {n}: not an event: {e}")),
+            },
+            Some("out") => match serde_json::from_value::<Outgoing>(msg.clone()) {
+                Ok(o) => Logged::Out(o),
+                Err(_) => Logged::Other(v.clone()),
+            },
+            _ => Logged::Other(v.clone()),
+        };
+        records.push(Record { seq, msg: logged });
+    }
+    Ok(Journal { header, records, cut_off, valid_len })
+}
+
+impl Journal {
+    /// Refuse a journal written for another cell: its name or structure digest differs.
+    pub fn check_cell(&self, spec: &CellSpec) -> Result<(), JournalError> {
+        if self.header.cell != spec.name {
+            return Err(JournalError(format!(
+                "the journal was written for cell `{}`, not `{}`",
+                self.header.cell, spec.name
+            )));
+        }
+        let hash = spec.structure_digest();
+        if self.header.cell_hash != hash {
+            return Err(JournalError(format!(
+                "the journal was written for another version of cell `{}` (its robots, reach \
+                 sets, tasks or dependencies differ: digest {} here, {} in the journal)",
+                spec.name, hash, self.header.cell_hash
+            )));
+        }
+        Ok(())
+    }
+
+    /// The sequence number the next record gets.
+    pub fn next_seq(&self) -> u64 {
+        self.records.last().map_or(0, |r| r.seq + 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> CellSpec {
+        super::super::tests::cell()
+    }
+
+    #[test]
+    fn roundtrip_and_cut_off_line() {
+        let s = spec();
+        let h = Header::new(&s, 7);
+        let recs = vec![
+            Record {
+                seq: 0,
+                msg: Logged::Out(Outgoing::Command { id: 0, robot: "A".into(), to: "t0".into() }),
+            },
+            Record {
+                seq: 1,
+                msg: Logged::In(Event::Arrived { robot: "A".into(), at: "t0".into(), time: 1.5 }),
+            },
+        ];
+        let mut text = h.to_line() + "\n";
+        for r in &recs {
+            text += &r.to_line();
+            text += "\n";
+        }
+        let j = read(text.as_bytes()).unwrap();
+        assert_eq!(j.header, h);
+        assert_eq!(j.records, recs);
+        assert_eq!(j.cut_off, None);
+        assert_eq!(j.next_seq(), 2);
+        j.check_cell(&s).unwrap();
+        let whole = text.len();
+        text += "{\"seq\":2,\"dir\":\"in\",\"msg\":{\"type\":\"do";
+        let j = read(text.as_bytes()).unwrap();
+        assert_eq!(j.records, recs);
+        assert_eq!(j.cut_off, Some(text.len() - whole));
+        assert_eq!(j.valid_len, whole);
+    }
+
+    #[test]
+    fn another_cell_is_refused() {
+        let s = spec();
+        let text = Header::new(&s, 0).to_line() + "\n";
+        let j = read(text.as_bytes()).unwrap();
+        let mut other = s.clone();
+        other.name = "other".into();
+        assert!(j.check_cell(&other).unwrap_err().0.contains("`conflicting`, not `other`"));
+        let mut changed = s.clone();
+        changed.tasks[1].after = vec![0];
+        assert!(j.check_cell(&changed).unwrap_err().0.contains("another version"));
+        assert!(read(b"").is_err());
+        assert!(read(b"{\"type\":\"journal\"}\n").is_err());
+        assert!(read(b"not json\n").is_err());
+    }
+}

@@ -1,0 +1,261 @@
+//! The messages of the cell protocol, version 1 (`docs/PROTOCOL.md`), as types, and
+//! their JSON Lines form. Parsing gives a message that names what is wrong with a line;
+//! nothing here does I/O.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// The protocol version this executor speaks.
+pub const PROTOCOL: u64 = 1;
+
+/// What the cell reports (and `reject`): the messages that change the executor's
+/// state, and what the journal records as `in`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum Event {
+    /// The commanded motion of `robot` ended at `at` (a task or `home`).
+    Arrived { robot: String, at: String, time: f64 },
+    /// `robot` arrived at task `at` and is interrupted instead of working (or was
+    /// interrupted while working there).
+    Interrupted { robot: String, at: String, time: f64 },
+    /// Work on `task` finished; the robot stands at it, idle.
+    Done { robot: String, task: String, time: f64 },
+    /// The repair of `robot` finished; it is idle at home.
+    Repaired { robot: String, time: f64 },
+    /// The cell did not start command `id`. `time` is an addition of this project
+    /// (optional; the cell's clock when it refused).
+    Reject {
+        id: u64,
+        #[serde(default)]
+        reason: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        time: Option<f64>,
+    },
+}
+
+impl Event {
+    /// The message type (`"arrived"`, …).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Event::Arrived { .. } => "arrived",
+            Event::Interrupted { .. } => "interrupted",
+            Event::Done { .. } => "done",
+            Event::Repaired { .. } => "repaired",
+            Event::Reject { .. } => "reject",
+        }
+    }
+
+    /// The robot it names (`None` for `reject`, which names a command).
+    pub fn robot(&self) -> Option<&str> {
+        match self {
+            Event::Arrived { robot, .. }
+            | Event::Interrupted { robot, .. }
+            | Event::Done { robot, .. }
+            | Event::Repaired { robot, .. } => Some(robot),
+            Event::Reject { .. } => None,
+        }
+    }
+
+    /// The cell's clock, in seconds (`reject` may leave it out).
+    pub fn time(&self) -> Option<f64> {
+        match self {
+            Event::Arrived { time, .. }
+            | Event::Interrupted { time, .. }
+            | Event::Done { time, .. }
+            | Event::Repaired { time, .. } => Some(*time),
+            Event::Reject { time, .. } => *time,
+        }
+    }
+
+    /// The JSON line of the event (without the newline).
+    pub fn to_line(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+/// Who is on the other end of a connection.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// The running cell: it reports events and receives commands (one at a time).
+    Cell,
+    /// Anyone else: it may query, and in advise mode `choose`; it sees the commands.
+    Observer,
+}
+
+/// A parsed message from a connection.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Incoming {
+    Hello {
+        protocol: u64,
+        role: Role,
+        cell: Option<String>,
+    },
+    Event(Event),
+    /// `what` is `state` or `actions`.
+    Query {
+        what: String,
+    },
+    /// Advise mode: take this action (named as in `actions`, e.g. `assign(R01, t5)`).
+    Choose {
+        action: String,
+    },
+    Bye,
+}
+
+/// The messages the executor sends.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum Outgoing {
+    /// The answer to a `hello`. `time`, `events` and `mode` are additions: the
+    /// executor's clock (the latest event's time), the number of events it has
+    /// applied in its life, and `control` or `advise`.
+    Welcome {
+        protocol: u64,
+        cell: String,
+        robots: Vec<String>,
+        tasks: Vec<String>,
+        cycle: u64,
+        resumed: bool,
+        #[serde(default)]
+        time: f64,
+        #[serde(default)]
+        events: u64,
+        #[serde(default)]
+        mode: String,
+    },
+    /// Start the motion of `robot` from where it stands to `to` (a task or `home`).
+    Command { id: u64, robot: String, to: String },
+    /// Cycle number `cycle` (counted from 1) completed, taking `time_s` on the cell's
+    /// clock.
+    Cycle { cycle: u64, time_s: f64 },
+    /// The input was not applied.
+    Error { message: String, input: String },
+    /// A message was applied (`duplicate`, an addition: it was an exact repeat of the
+    /// event applied last and changed nothing).
+    Ack {
+        of: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        robot: Option<String>,
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        duplicate: bool,
+    },
+    /// The answer to `{"type":"query","what":"state"}`.
+    State { cycle: u64, time: f64, mode: String, robots: Vec<RobotReport>, done: Vec<String> },
+    /// The shield's allowed actions with the controller's evaluations.
+    Actions { actions: Vec<ActionInfo> },
+}
+
+impl Outgoing {
+    /// The JSON line of the message (without the newline).
+    pub fn to_line(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+/// One robot in a `state` reply.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotReport {
+    pub robot: String,
+    /// `idle`, `moving`, `working`, `broken`, `returning` or `repairing`.
+    pub phase: String,
+    /// The last location reached (a task or `home`).
+    pub at: String,
+    /// The target of the current job, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<String>,
+    /// The unanswered command of a moving or returning robot.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<u64>,
+}
+
+/// One allowed action in an `actions` message.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ActionInfo {
+    /// `assign(R01, t5)`, `home(R01)`, `recover(R01)` or `advance` (wait for events).
+    pub action: String,
+    /// Admissible lower bound on the rest of the cycle after the action, seconds.
+    pub lower_bound_s: f64,
+    /// The greedy rollout's rest of the cycle after it (interruptions off), seconds;
+    /// `null` when the rollout does not complete.
+    pub rollout_s: Option<f64>,
+}
+
+fn field<'a>(
+    obj: &'a serde_json::Map<String, Value>,
+    kind: &str,
+    name: &str,
+) -> Result<&'a Value, String> {
+    obj.get(name).ok_or_else(|| format!("`{kind}` needs the field `{name}`"))
+}
+
+fn text(obj: &serde_json::Map<String, Value>, kind: &str, name: &str) -> Result<String, String> {
+    match field(obj, kind, name)? {
+        Value::String(s) => Ok(s.clone()),
+        other => Err(format!("`{kind}`: field `{name}` must be a string, not {other}")),
+    }
+}
+
+/// Parse one line of the protocol. The error names what is wrong (not JSON, no type,
+/// an unknown type, a missing or mistyped field).
+pub fn parse(line: &str) -> Result<Incoming, String> {
+    let line = line.trim_end_matches(['\n', '\r']);
+    let v: Value = serde_json::from_str(line).map_err(|e| format!("not JSON: {e}"))?;
+    let Value::Object(obj) = &v else {
+        return Err("a message must be a JSON object".into());
+    };
+    let kind = match obj.get("type") {
+        Some(Value::String(s)) => s.as_str(),
+        Some(other) => return Err(format!("`type` must be a string, not {other}")),
+        None => return Err("a message needs a `type`".into()),
+    };
+    match kind {
+        "hello" => {
+            let protocol = match field(obj, kind, "protocol")? {
+                Value::Number(n) if n.as_u64().is_some() => n.as_u64().unwrap_or(0),
+                other => {
+                    return Err(format!(
+                        "`hello`: `protocol` must be a version number, not {other}"
+                    ));
+                }
+            };
+            let role = match obj.get("role") {
+                None => Role::Cell,
+                Some(Value::String(r)) if r == "cell" => Role::Cell,
+                Some(Value::String(r)) if r == "observer" => Role::Observer,
+                Some(other) => {
+                    return Err(format!(
+                        "`hello`: `role` must be \"cell\" or \"observer\", not {other}"
+                    ));
+                }
+            };
+            let cell = match obj.get("cell") {
+                None | Some(Value::Null) => None,
+                Some(Value::String(c)) => Some(c.clone()),
+                Some(other) => {
+                    return Err(format!("`hello`: `cell` must be a string, not {other}"));
+                }
+            };
+            Ok(Incoming::Hello { protocol, role, cell })
+        }
+        "arrived" | "interrupted" | "done" | "repaired" | "reject" => {
+            let ev: Event =
+                serde_json::from_value(v.clone()).map_err(|e| format!("`{kind}`: {e}"))?;
+            Ok(Incoming::Event(ev))
+        }
+        "query" => {
+            let what = text(obj, kind, "what")?;
+            if what != "state" && what != "actions" {
+                return Err(format!(
+                    "`query`: `what` must be \"state\" or \"actions\", not \"{what}\""
+                ));
+            }
+            Ok(Incoming::Query { what })
+        }
+        "choose" => Ok(Incoming::Choose { action: text(obj, kind, "action")? }),
+        "bye" => Ok(Incoming::Bye),
+        other => Err(format!(
+            "unknown message type `{other}` (the cell sends hello, arrived, interrupted, done, \
+             repaired, reject, query, choose, bye)"
+        )),
+    }
+}
