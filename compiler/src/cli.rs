@@ -103,6 +103,16 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Format .cell files in the canonical layout (in place; `-` reads standard input
+    /// and writes standard output)
+    Fmt {
+        /// The files to format, or `-`
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Change nothing: list the files that would change and exit 1 if any would
+        #[arg(long)]
+        check: bool,
+    },
     /// Explain a diagnostic code, e.g. `cellc explain E0303`
     Explain {
         /// The code (E0001 … or W0302 …); `all` lists every code
@@ -335,6 +345,7 @@ where
             json,
         } => commands::evaluate::run(&file, &after, interrupt, json, stdout, stderr),
         Command::Check { files, json } => commands::check::run(&files, json, stdout, stderr),
+        Command::Fmt { files, check } => commands::fmt::run(&files, check, stdout, stderr),
         Command::Explain { code } => commands::explain::run(&code, stdout, stderr),
         Command::Gen {
             robots,

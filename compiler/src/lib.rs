@@ -8,6 +8,7 @@ pub mod check;
 pub mod cli;
 pub mod commands;
 pub mod diagnostics;
+pub mod format;
 pub mod generate;
 pub mod geometry;
 pub mod lower;

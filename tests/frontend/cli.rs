@@ -121,7 +121,7 @@ fn json_output() {
         .expect("the duplicate task");
     assert_eq!(task["code"], "E0108");
     assert_eq!(task["file"], dup);
-    let (line, col) = locate(&text, "task t;                 ", "t;");
+    let (line, col) = locate(&text, "task t; // <- E0108", "t;");
     assert_eq!(
         (
             task["line"].as_u64().unwrap(),

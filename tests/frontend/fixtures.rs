@@ -144,11 +144,13 @@ cell underbody {
 fn language_example_completed() {
     let path = fixtures().join("ok/language_example.cell");
     let text = std::fs::read_to_string(&path).unwrap();
-    // Every line of the abridged example, in order.
+    // Every line of the abridged example, in order (the fixture is in `cellc fmt`'s
+    // layout, so the spaces between tokens may differ).
+    let words = |l: &str| l.split_whitespace().collect::<Vec<_>>().join(" ");
     let mut lines = text.lines();
     for want in LANGUAGE_EXAMPLE.lines() {
         assert!(
-            lines.any(|l| l == want),
+            lines.any(|l| words(l) == words(want)),
             "the fixture lacks (or reorders) the example's line {want:?}"
         );
     }

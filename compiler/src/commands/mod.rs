@@ -7,6 +7,7 @@ pub mod compare;
 pub mod evaluate;
 pub mod explain;
 pub mod explore;
+pub mod fmt;
 pub mod generate;
 pub mod optimal;
 pub mod plot;
