@@ -252,6 +252,77 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The model at run time: run the cell under the shield, driven by events from a
+    /// running cell (docs/PROTOCOL.md), on standard input and output or over TCP
+    Serve {
+        /// The cell file
+        file: PathBuf,
+        /// Accept TCP connections on HOST:PORT (one cell, any number of observers)
+        #[arg(long)]
+        listen: Option<String>,
+        /// random, greedy, mcts, ql-paper, ql or optimal (learned ones are trained first)
+        #[arg(long, default_value = "greedy")]
+        scheduler: String,
+        /// Training episodes of the learned schedulers
+        #[arg(long)]
+        episodes: Option<u64>,
+        /// Seed of every random choice
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// control: the scheduler commands; advise: push the allowed actions and wait
+        /// for `choose`
+        #[arg(long, value_enum, default_value_t = ServeMode::Control)]
+        mode: ServeMode,
+        /// Journal every applied event and command here (synced before the next
+        /// message is read), and resume from it if it holds one
+        #[arg(long)]
+        journal: Option<PathBuf>,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+    },
+    /// The digital twin: play the cell in (scaled) real time against `cellc serve`,
+    /// check independently that no conflicting motions overlap, exit 1 on a violation
+    Twin {
+        /// The cell file
+        file: PathBuf,
+        /// Connect to the executor at HOST:PORT
+        #[arg(long, conflicts_with = "stdio", required_unless_present = "stdio")]
+        connect: Option<String>,
+        /// Speak the protocol on standard input and output (the summary goes to stderr)
+        #[arg(long)]
+        stdio: bool,
+        /// How many times faster than real time the cell runs
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Every duration is the model's times a random factor within 1 ± NOISE
+        #[arg(long, default_value_t = 0.0)]
+        noise: f64,
+        /// Seed of every random choice
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Override every robot's interruption probability, in [0, 1]
+        #[arg(long)]
+        interrupt: Option<f64>,
+        /// Faults to inject: drop=N,dup=P,delay=P,reject=P,malformed=P or all
+        #[arg(long, value_parser = commands::twin::parse_faults)]
+        faults: Option<commands::twin::Faults>,
+        /// Stop after this many completed cycles
+        #[arg(long, default_value_t = 10)]
+        cycles: u64,
+        /// Wall seconds without an answer or progress before giving up (a violation)
+        #[arg(long, default_value_t = 10.0)]
+        timeout: f64,
+        /// Print the summary as JSON
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum ServeMode {
+    Control,
+    Advise,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -273,6 +344,25 @@ enum PrismModel {
 }
 
 /// Run the command line on `args` (including the program name).
+/// The whole program, as the `cellc` binary runs it: the process's arguments and
+/// streams, colour on standard error when it is a terminal (and `NO_COLOR` is unset).
+/// Returns the exit code. (The test suite builds a copy of the binary from this.)
+pub fn main() -> i32 {
+    use codespan_reporting::term::termcolor::{ColorChoice, StandardStream};
+    use std::io::IsTerminal;
+    let color = if std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty())
+        || !std::io::stderr().is_terminal()
+    {
+        ColorChoice::Never
+    } else {
+        ColorChoice::Auto
+    };
+    let mut stderr = StandardStream::stderr(color);
+    let stdout = std::io::stdout();
+    let mut stdout = std::io::BufWriter::new(stdout.lock());
+    run(std::env::args_os(), &mut stdout, &mut stderr)
+}
+
 pub fn run<I, T>(args: I, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
 where
     I: IntoIterator<Item = T>,
@@ -424,6 +514,60 @@ where
             };
             verify::run(&file, &opts, stdout, stderr)
         }
+        Command::Serve {
+            file,
+            listen,
+            scheduler,
+            episodes,
+            seed,
+            mode,
+            journal,
+            interrupt,
+        } => commands::serve::run(
+            &file,
+            &commands::serve::ServeOptions {
+                listen: listen.as_deref(),
+                scheduler: &scheduler,
+                episodes,
+                seed,
+                mode: match mode {
+                    ServeMode::Control => cell_runtime::executor::Mode::Control,
+                    ServeMode::Advise => cell_runtime::executor::Mode::Advise,
+                },
+                journal: journal.as_deref(),
+                interrupt,
+            },
+            stdout,
+            stderr,
+        ),
+        Command::Twin {
+            file,
+            connect,
+            stdio: _,
+            speed,
+            noise,
+            seed,
+            interrupt,
+            faults,
+            cycles,
+            timeout,
+            json,
+        } => commands::twin::run(
+            &file,
+            &commands::twin::TwinOptions {
+                connect: connect.as_deref(),
+                speed,
+                noise,
+                seed,
+                interrupt,
+                faults: faults.unwrap_or_default(),
+                cycles,
+                json,
+                timeout_s: timeout,
+            },
+            stdout,
+            stderr,
+        ),
         Command::Prism {
             file,
             output,

@@ -13,5 +13,7 @@ pub mod optimal;
 pub mod plot;
 pub mod prism;
 pub mod run;
+pub mod serve;
 pub mod show;
+pub mod twin;
 pub mod verify;

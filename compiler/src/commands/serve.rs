@@ -1,0 +1,434 @@
+//! `cellc serve`: the model at run time. It compiles the cell, builds (and trains)
+//! the scheduler, restores the state from `--journal` if the file holds one, and then
+//! runs the executor core ([`cell_runtime::executor`]) behind a transport: standard
+//! input and output, or TCP with `--listen` (one cell connection at a time, any number
+//! of observers). The protocol is `docs/PROTOCOL.md`.
+//!
+//! Every batch of lines read is handled by the core; its journal records are written
+//! and synced to disk before any message it produced is sent and before the next line
+//! is read, so that a crash at any moment loses nothing the cell has seen.
+//!
+//! Threads: one per TCP connection reads lines and passes them, a batch at a time
+//! (the lines that arrived together), to the one thread that owns the executor and
+//! writes every reply. std threads and channels are enough for a handful of
+//! connections; an async runtime would add a dependency and nothing the cell needs.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{Shutdown, TcpListener, TcpStream};
+use std::path::Path;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use cell_runtime::executor::journal::{self, Record};
+use cell_runtime::executor::protocol::Role;
+use cell_runtime::executor::{Config, Executor, Mode, Out, Session};
+use codespan_reporting::term::termcolor::WriteColor;
+
+use crate::pipeline::usage_error;
+
+pub struct ServeOptions<'a> {
+    pub listen: Option<&'a str>,
+    pub scheduler: &'a str,
+    pub episodes: Option<u64>,
+    pub seed: u64,
+    pub mode: Mode,
+    pub journal: Option<&'a Path>,
+    pub interrupt: Option<f64>,
+}
+
+/// A line longer than this is refused (and the rest of it skipped).
+pub const MAX_LINE: usize = 1 << 20;
+
+/// Read the lines that are available together: one line (blocking), then every whole
+/// line already buffered. `None` at the end of the input. Lines are returned without
+/// their newline; bytes that are not UTF-8 are replaced (and then fail to parse or
+/// name nothing known). A line over [`MAX_LINE`] bytes becomes a short placeholder
+/// that the core refuses as not JSON.
+pub fn read_batch<R: Read>(rd: &mut BufReader<R>) -> std::io::Result<Option<Vec<String>>> {
+    let mut batch = Vec::new();
+    loop {
+        let mut buf = Vec::new();
+        let n = rd
+            .by_ref()
+            .take(MAX_LINE as u64 + 1)
+            .read_until(b'\n', &mut buf)?;
+        if n == 0 {
+            return Ok(if batch.is_empty() { None } else { Some(batch) });
+        }
+        if buf.len() > MAX_LINE && buf.last() != Some(&b'\n') {
+            // Skip the rest of the over-long line.
+            let mut rest = Vec::new();
+            rd.read_until(b'\n', &mut rest)?;
+            batch.push(format!("<a line of more than {MAX_LINE} bytes>"));
+        } else {
+            while matches!(buf.last(), Some(b'\n' | b'\r')) {
+                buf.pop();
+            }
+            if !buf.is_empty() {
+                batch.push(String::from_utf8_lossy(&buf).into_owned());
+            }
+        }
+        if !rd.buffer().contains(&b'\n') {
+            if batch.is_empty() {
+                continue;
+            }
+            return Ok(Some(batch));
+        }
+    }
+}
+
+/// The journal file, appended to and synced after every batch.
+struct JournalFile {
+    file: File,
+}
+
+impl JournalFile {
+    fn append(&mut self, records: &[Record]) -> std::io::Result<()> {
+        if records.is_empty() {
+            return Ok(());
+        }
+        let mut text = String::new();
+        for r in records {
+            text.push_str(&r.to_line());
+            text.push('\n');
+        }
+        self.file.write_all(text.as_bytes())?;
+        self.file.sync_data()
+    }
+}
+
+fn log(stderr: &mut dyn WriteColor, msg: &str) {
+    let _ = writeln!(stderr, "serve: {msg}");
+    let _ = stderr.flush();
+}
+
+pub fn run(
+    path: &Path,
+    o: &ServeOptions,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let (aut, ev) = match super::run::prepare(path, o.interrupt, stderr) {
+        Ok(x) => x,
+        Err(c) => return c,
+    };
+    // The journal first: a journal of another cell is refused before any training.
+    let mut old = None;
+    if let Some(p) = o.journal {
+        match std::fs::read(p) {
+            Ok(bytes) if !bytes.is_empty() => match journal::read(&bytes) {
+                Ok(j) => {
+                    if let Err(e) = j.check_cell(aut.spec()) {
+                        let _ = writeln!(stderr, "error: journal `{}`: {e}", p.display());
+                        return 1;
+                    }
+                    old = Some(j);
+                }
+                Err(e) => {
+                    let _ = writeln!(stderr, "error: journal `{}`: {e}", p.display());
+                    return 1;
+                }
+            },
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return usage_error(stderr, &format!("cannot read `{}`: {e}", p.display())),
+        }
+    }
+    let t0 = Instant::now();
+    let built = match super::run::build(o.scheduler, &aut, &ev, o.episodes, o.seed) {
+        Ok(b) => b,
+        Err(e) => return usage_error(stderr, &e),
+    };
+    log(
+        stderr,
+        &format!(
+            "cell `{}`: scheduler {} ready in {:.3} s (training {:.3} s), {} mode",
+            aut.spec().name,
+            o.scheduler,
+            t0.elapsed().as_secs_f64(),
+            built.train_s,
+            o.mode.name()
+        ),
+    );
+    let cfg = Config {
+        mode: o.mode,
+        seed: o.seed,
+    };
+    let exec = match &old {
+        Some(j) => match Executor::resume(aut.clone(), ev.clone(), built.sched, cfg, j) {
+            Ok(x) => {
+                log(
+                    stderr,
+                    &format!(
+                        "resumed from the journal: {} records, {} cycles done, time {}{}",
+                        j.records.len(),
+                        x.cycles(),
+                        x.now(),
+                        match j.cut_off {
+                            Some(n) => format!(" (a cut-off last line of {n} bytes ignored)"),
+                            None => String::new(),
+                        }
+                    ),
+                );
+                x
+            }
+            Err(e) => {
+                let _ = writeln!(
+                    stderr,
+                    "error: journal `{}`: {e}",
+                    o.journal
+                        .map(|p| p.display().to_string())
+                        .unwrap_or_default()
+                );
+                return 1;
+            }
+        },
+        None => Executor::new(aut.clone(), ev.clone(), built.sched, cfg),
+    };
+    let journal = match o.journal {
+        None => None,
+        Some(p) => match open_journal(p, &exec, old.as_ref()) {
+            Ok(f) => Some(f),
+            Err(e) => {
+                return usage_error(stderr, &format!("cannot write `{}`: {e}", p.display()));
+            }
+        },
+    };
+    let mut server = Server { exec, journal };
+    match o.listen {
+        None => server.stdio(stdout, stderr),
+        Some(addr) => server.tcp(addr, stderr),
+    }
+}
+
+/// Open the journal for appending: a new file gets the header; a resumed one is cut
+/// back to its last whole line.
+fn open_journal(
+    p: &Path,
+    exec: &Executor,
+    old: Option<&journal::Journal>,
+) -> std::io::Result<JournalFile> {
+    match old {
+        Some(j) => {
+            let file = std::fs::OpenOptions::new().append(true).open(p)?;
+            if j.cut_off.is_some() {
+                file.set_len(j.valid_len as u64)?;
+                file.sync_data()?;
+            }
+            Ok(JournalFile { file })
+        }
+        None => {
+            let mut file = File::create(p)?;
+            file.write_all((exec.header().to_line() + "\n").as_bytes())?;
+            file.sync_all()?;
+            Ok(JournalFile { file })
+        }
+    }
+}
+
+struct Server {
+    exec: Executor,
+    journal: Option<JournalFile>,
+}
+
+/// What the reader threads tell the executor's thread.
+enum Msg {
+    Open(u64, TcpStream),
+    Lines(u64, Vec<String>),
+    Closed(u64),
+}
+
+struct Conn {
+    stream: TcpStream,
+    session: Session,
+}
+
+impl Server {
+    /// Handle one batch: the core, then the journal on disk, then the log. The
+    /// messages are returned for sending. `Err`: the journal cannot be written.
+    fn batch(
+        &mut self,
+        session: &mut Session,
+        lines: &[String],
+        stderr: &mut dyn WriteColor,
+    ) -> Result<Vec<Out>, i32> {
+        let refs: Vec<&str> = lines.iter().map(String::as_str).collect();
+        let out = self.exec.handle_batch(session, &refs);
+        let recs = self.exec.take_journal();
+        if let Some(j) = &mut self.journal {
+            if let Err(e) = j.append(&recs) {
+                let _ = writeln!(stderr, "error: cannot write the journal: {e}");
+                return Err(2);
+            }
+        }
+        for l in self.exec.take_log() {
+            log(stderr, &l);
+        }
+        for o in &out {
+            if let Out::Cell(cell_runtime::executor::protocol::Outgoing::Cycle { cycle, time_s }) =
+                o
+            {
+                log(stderr, &format!("cycle {cycle}: {time_s:.3} s"));
+            }
+        }
+        Ok(out)
+    }
+
+    fn stdio(&mut self, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+        log(
+            stderr,
+            "speaking the cell protocol on standard input and output",
+        );
+        let stdin = std::io::stdin();
+        let mut rd = BufReader::new(stdin.lock());
+        let mut session = Session::default();
+        loop {
+            let lines = match read_batch(&mut rd) {
+                Ok(Some(l)) => l,
+                Ok(None) => break,
+                Err(e) => {
+                    log(stderr, &format!("standard input: {e}"));
+                    break;
+                }
+            };
+            let out = match self.batch(&mut session, &lines, stderr) {
+                Ok(o) => o,
+                Err(c) => return c,
+            };
+            for o in &out {
+                let _ = writeln!(stdout, "{}", o.msg().to_line());
+            }
+            let _ = stdout.flush();
+            if session.close {
+                // `bye`, or a refused hello: this connection is over.
+                return if session.role.is_some() { 0 } else { 1 };
+            }
+        }
+        0
+    }
+
+    fn tcp(&mut self, addr: &str, stderr: &mut dyn WriteColor) -> i32 {
+        let listener = match TcpListener::bind(addr) {
+            Ok(l) => l,
+            Err(e) => return usage_error(stderr, &format!("cannot listen on {addr}: {e}")),
+        };
+        match listener.local_addr() {
+            Ok(a) => log(stderr, &format!("listening on {a}")),
+            Err(_) => log(stderr, &format!("listening on {addr}")),
+        }
+        let (tx, rx) = mpsc::channel::<Msg>();
+        std::thread::spawn(move || accept(listener, tx));
+        let mut conns: BTreeMap<u64, Conn> = BTreeMap::new();
+        let mut cell: Option<u64> = None;
+        for msg in rx {
+            match msg {
+                Msg::Open(id, stream) => {
+                    let _ = stream.set_write_timeout(Some(Duration::from_secs(10)));
+                    let _ = stream.set_nodelay(true);
+                    conns.insert(
+                        id,
+                        Conn {
+                            stream,
+                            session: Session::default(),
+                        },
+                    );
+                }
+                Msg::Closed(id) => {
+                    if conns.remove(&id).is_some() && cell == Some(id) {
+                        cell = None;
+                        log(
+                            stderr,
+                            "the cell disconnected; state kept for a reconnection",
+                        );
+                    }
+                }
+                Msg::Lines(id, lines) => {
+                    let Some(conn) = conns.get_mut(&id) else {
+                        continue;
+                    };
+                    let mut session = std::mem::take(&mut conn.session);
+                    session.other_cell = cell.is_some_and(|c| c != id);
+                    let was = session.role;
+                    let out = match self.batch(&mut session, &lines, stderr) {
+                        Ok(o) => o,
+                        Err(c) => return c,
+                    };
+                    if session.role == Some(Role::Cell) && was.is_none() {
+                        cell = Some(id);
+                        log(stderr, &format!("cell connected (connection {id})"));
+                    }
+                    let close = session.close;
+                    if let Some(c) = conns.get_mut(&id) {
+                        c.session = session;
+                    }
+                    let mut dead = Vec::new();
+                    for o in &out {
+                        let line = o.msg().to_line() + "\n";
+                        let targets: Vec<u64> = match o {
+                            Out::Reply(_) => vec![id],
+                            Out::Cell(_) => conns
+                                .iter()
+                                .filter(|(k, c)| {
+                                    Some(**k) == cell || c.session.role == Some(Role::Observer)
+                                })
+                                .map(|(k, _)| *k)
+                                .collect(),
+                            Out::Observers(_) => conns
+                                .iter()
+                                .filter(|(_, c)| c.session.role == Some(Role::Observer))
+                                .map(|(k, _)| *k)
+                                .collect(),
+                        };
+                        for k in targets {
+                            if let Some(c) = conns.get_mut(&k) {
+                                if c.stream.write_all(line.as_bytes()).is_err() {
+                                    dead.push(k);
+                                }
+                            }
+                        }
+                    }
+                    if close {
+                        dead.push(id);
+                    }
+                    for k in dead {
+                        if let Some(c) = conns.remove(&k) {
+                            let _ = c.stream.shutdown(Shutdown::Both);
+                            if cell == Some(k) {
+                                cell = None;
+                                log(stderr, "the cell left; state kept for a reconnection");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        0
+    }
+}
+
+fn accept(listener: TcpListener, tx: mpsc::Sender<Msg>) {
+    let mut next = 0u64;
+    for stream in listener.incoming() {
+        let Ok(stream) = stream else { continue };
+        next += 1;
+        let id = next;
+        let Ok(writer) = stream.try_clone() else {
+            continue;
+        };
+        if tx.send(Msg::Open(id, writer)).is_err() {
+            return;
+        }
+        let tx = tx.clone();
+        std::thread::spawn(move || {
+            let mut rd = BufReader::new(stream);
+            while let Ok(Some(lines)) = read_batch(&mut rd) {
+                if tx.send(Msg::Lines(id, lines)).is_err() {
+                    return;
+                }
+            }
+            let _ = tx.send(Msg::Closed(id));
+        });
+    }
+}

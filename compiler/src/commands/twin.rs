@@ -1,0 +1,908 @@
+//! `cellc twin`: the digital twin. It plays the cell against an executor (`cellc
+//! serve`, or anything that speaks `docs/PROTOCOL.md`): it starts the commanded
+//! motions, lets them take the model's time times a random factor within `--noise`,
+//! draws interruptions and repairs as the cell declares them, and reports the events.
+//!
+//! Its clock is the cell's: a discrete-event clock in seconds that moves from one
+//! robot's end of phase to the next, paced against the wall clock by `--speed` (events
+//! are sent when they are due, `speed` times faster than real time). Commands start at
+//! the time of the events they answer, so a run is reproducible from its `--seed`; a
+//! command that arrives unasked (advise mode) starts at the wall clock's cell time.
+//!
+//! It keeps its own ground truth, independently of the executor's shield: every arm's
+//! current motion (moving from one location to another, or standing where it stopped)
+//! over continuous time, and it checks with the compiled conflict relation (a set of
+//! motion pairs read from the cell, not the automaton's tables) that no two
+//! conflicting motions are ever current at once. Every motion is checked when it
+//! becomes current against those current then; two intervals overlap exactly when one
+//! begins while the other is current, so this sees every overlap. It also checks that
+//! each task is done once per cycle, that every command is for a robot that can take
+//! it, and that the executor's cycle times agree with its own. It exits 1 on any
+//! violation.
+//!
+//! Faults (`--faults drop=N,dup=P,delay=P,reject=P,malformed=P`, or `all`): drop the
+//! connection every N events and reconnect; send an event twice; hold a batch of
+//! events back for a while; reject a command; send a malformed line first.
+
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::io::{BufReader, Write};
+use std::net::TcpStream;
+use std::path::Path;
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
+use std::time::{Duration, Instant};
+
+use cell_runtime::executor::protocol::{Event, Outgoing, PROTOCOL};
+use cell_runtime::sim::{PathRng, seeded_rng};
+use cell_runtime::spec::{CellSpec, HOME, LocalLoc, Motion};
+use codespan_reporting::term::termcolor::WriteColor;
+use rand::Rng;
+use serde::Serialize;
+
+use crate::pipeline::usage_error;
+
+/// The faults to inject.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Faults {
+    /// Drop the connection after every this many events, and reconnect.
+    pub drop_every: Option<u64>,
+    /// Probability of sending an event twice.
+    pub dup: f64,
+    /// Probability of holding a batch of events back (for up to 20 ms of wall time).
+    pub delay: f64,
+    /// Probability of rejecting a command.
+    pub reject: f64,
+    /// Probability of sending a malformed line before a batch.
+    pub malformed: f64,
+}
+
+/// Parse `--faults`: comma-separated `drop=N`, `dup=P`, `delay=P`, `reject=P`,
+/// `malformed=P`, or `all` (drop=25, each probability 0.05).
+pub fn parse_faults(s: &str) -> Result<Faults, String> {
+    let mut f = Faults::default();
+    for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        if part == "all" {
+            f = Faults {
+                drop_every: Some(25),
+                dup: 0.05,
+                delay: 0.05,
+                reject: 0.05,
+                malformed: 0.05,
+            };
+            continue;
+        }
+        let Some((k, v)) = part.split_once('=') else {
+            return Err(format!("fault `{part}` is not NAME=VALUE (or `all`)"));
+        };
+        let p = || -> Result<f64, String> {
+            match v.parse::<f64>() {
+                Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
+                _ => Err(format!(
+                    "fault `{k}` needs a probability in [0, 1], not `{v}`"
+                )),
+            }
+        };
+        match k {
+            "drop" => match v.parse::<u64>() {
+                Ok(n) if n > 0 => f.drop_every = Some(n),
+                _ => {
+                    return Err(format!(
+                        "fault `drop` needs a positive number of events, not `{v}`"
+                    ));
+                }
+            },
+            "dup" => f.dup = p()?,
+            "delay" => f.delay = p()?,
+            "reject" => f.reject = p()?,
+            "malformed" => f.malformed = p()?,
+            other => {
+                return Err(format!(
+                    "unknown fault `{other}` (drop, dup, delay, reject, malformed, all)"
+                ));
+            }
+        }
+    }
+    Ok(f)
+}
+
+pub struct TwinOptions<'a> {
+    pub connect: Option<&'a str>,
+    pub speed: f64,
+    pub noise: f64,
+    pub seed: u64,
+    pub interrupt: Option<f64>,
+    pub faults: Faults,
+    pub cycles: u64,
+    pub json: bool,
+    /// Wall seconds without progress before the twin gives up (a stall is a violation).
+    pub timeout_s: f64,
+}
+
+/// What an arm is doing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Body {
+    Idle,
+    Moving {
+        to: LocalLoc,
+        recover: bool,
+        end: f64,
+    },
+    Working {
+        end: f64,
+    },
+    Broken,
+    Repairing {
+        end: f64,
+    },
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Arm {
+    loc: LocalLoc,
+    body: Body,
+}
+
+impl Arm {
+    fn motion(&self, r: usize) -> Motion {
+        let to = match self.body {
+            Body::Moving { to, .. } => to,
+            _ => self.loc,
+        };
+        Motion {
+            robot: r,
+            from: self.loc,
+            to,
+        }
+    }
+
+    fn end(&self) -> Option<f64> {
+        match self.body {
+            Body::Moving { end, .. } | Body::Working { end } | Body::Repairing { end } => Some(end),
+            Body::Idle | Body::Broken => None,
+        }
+    }
+}
+
+/// The summary the twin prints.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Summary {
+    pub cell: String,
+    pub cycles: u64,
+    pub mean_cycle_s: f64,
+    /// The mean of the cycle times the executor reported (those received).
+    pub executor_mean_cycle_s: f64,
+    pub executor_cycles_seen: u64,
+    pub violations: u64,
+    pub first_violations: Vec<String>,
+    pub events: u64,
+    pub commands: u64,
+    pub interruptions: u64,
+    pub rejected: u64,
+    pub duplicates: u64,
+    pub malformed: u64,
+    pub delayed: u64,
+    pub reconnects: u64,
+    pub wall_s: f64,
+}
+
+enum Line {
+    Text(String),
+    Eof,
+}
+
+/// A connection to the executor.
+struct Link {
+    writer: Box<dyn Write>,
+    rx: Receiver<Line>,
+}
+
+fn spawn_reader<R: std::io::Read + Send + 'static>(r: R) -> Receiver<Line> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut rd = BufReader::new(r);
+        while let Ok(Some(lines)) = super::serve::read_batch(&mut rd) {
+            for l in lines {
+                if tx.send(Line::Text(l)).is_err() {
+                    return;
+                }
+            }
+        }
+        let _ = tx.send(Line::Eof);
+    });
+    rx
+}
+
+/// What a reply line was expected for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Expect {
+    Malformed,
+    /// Event `i` of the batch (first send).
+    Event(usize),
+    /// The duplicate of event `i`.
+    Dup(usize),
+}
+
+struct Twin<'a> {
+    spec: &'a CellSpec,
+    o: &'a TwinOptions<'a>,
+    conflicts: HashSet<(Motion, Motion)>,
+    robot_ix: HashMap<&'a str, usize>,
+    task_ix: HashMap<&'a str, usize>,
+    arms: Vec<Arm>,
+    now: f64,
+    /// Cell time at the wall-clock instant `wall0`.
+    t0: f64,
+    wall0: Instant,
+    rng: PathRng,
+    fault_rng: PathRng,
+    outbox: VecDeque<Event>,
+    seen_cmds: HashSet<u64>,
+    /// The executor's applied-event count as far as this twin knows.
+    applied: u64,
+    connected_once: bool,
+    done_count: Vec<u32>,
+    cycle_start: f64,
+    cycle_times: Vec<f64>,
+    /// The executor's cycle number at the twin's first welcome.
+    cycle_base: u64,
+    exec_cycles: Vec<(u64, f64)>,
+    events_since_drop: u64,
+    sum: Summary,
+}
+
+impl<'a> Twin<'a> {
+    fn violation(&mut self, msg: String) {
+        self.sum.violations += 1;
+        if self.sum.first_violations.len() < 20 {
+            self.sum.first_violations.push(msg);
+        }
+    }
+
+    fn rname(&self, r: usize) -> &str {
+        &self.spec.robots[r].name
+    }
+
+    fn lname(&self, r: usize, l: LocalLoc) -> String {
+        match self.spec.robots[r].task_at(l) {
+            Some(t) => self.spec.tasks[t].name.clone(),
+            None => "home".into(),
+        }
+    }
+
+    fn factor(&mut self) -> f64 {
+        if self.o.noise > 0.0 {
+            1.0 + self.rng.random_range(-self.o.noise..=self.o.noise)
+        } else {
+            1.0
+        }
+    }
+
+    fn ticks(&mut self, t: u32) -> f64 {
+        t as f64 * self.spec.tick_s * self.factor()
+    }
+
+    /// Check robot `r`'s motion, which has just become current, against every other
+    /// robot's current motion.
+    fn check(&mut self, r: usize) {
+        let m = self.arms[r].motion(r);
+        for o in 0..self.arms.len() {
+            if o == r {
+                continue;
+            }
+            let n = self.arms[o].motion(o);
+            if self.conflicts.contains(&(m, n)) {
+                let msg = format!(
+                    "at {:.3} s: {} {}->{} overlaps {} {}->{} (conflicting motions)",
+                    self.now,
+                    self.rname(r),
+                    self.lname(r, m.from),
+                    self.lname(r, m.to),
+                    self.rname(o),
+                    self.lname(o, n.from),
+                    self.lname(o, n.to)
+                );
+                self.violation(msg);
+            }
+        }
+    }
+
+    /// The cell time of the wall clock now.
+    fn wall_time(&self) -> f64 {
+        self.t0 + self.wall0.elapsed().as_secs_f64() * self.o.speed
+    }
+
+    fn wall_at(&self, t: f64) -> Instant {
+        self.wall0 + Duration::from_secs_f64(((t - self.t0) / self.o.speed).max(0.0))
+    }
+
+    /// Start command `id` at `self.now` (or reject it).
+    fn command(&mut self, id: u64, robot: &str, to: &str) {
+        if !self.seen_cmds.insert(id) {
+            return; // re-sent after a reconnection: already running or done
+        }
+        self.sum.commands += 1;
+        let Some(&r) = self.robot_ix.get(robot) else {
+            self.violation(format!("command {id} names an unknown robot `{robot}`"));
+            return;
+        };
+        let l = if to == "home" {
+            Some(HOME)
+        } else {
+            self.task_ix
+                .get(to)
+                .and_then(|&t| self.spec.robots[r].local(t))
+        };
+        let Some(l) = l else {
+            self.violation(format!(
+                "command {id}: `{to}` is no location of robot `{robot}`"
+            ));
+            return;
+        };
+        let time = Some(self.now);
+        if self.o.faults.reject > 0.0 && self.fault_rng.random::<f64>() < self.o.faults.reject {
+            self.sum.rejected += 1;
+            self.outbox.push_back(Event::Reject {
+                id,
+                reason: "fault injected by the twin".into(),
+                time,
+            });
+            return;
+        }
+        let arm = self.arms[r];
+        let recover = match arm.body {
+            Body::Idle => false,
+            Body::Broken if l == HOME => true,
+            _ => {
+                let msg = format!(
+                    "at {:.3} s: command {id} sends {robot} to {to} while it is {:?}",
+                    self.now, arm.body
+                );
+                self.violation(msg);
+                self.outbox.push_back(Event::Reject {
+                    id,
+                    reason: "the robot is busy".into(),
+                    time,
+                });
+                return;
+            }
+        };
+        let ticks = self.spec.robots[r].move_time(arm.loc, l);
+        let end = self.now + self.ticks(ticks);
+        self.arms[r].body = Body::Moving {
+            to: l,
+            recover,
+            end,
+        };
+        self.check(r);
+    }
+
+    /// Finish every phase that ends at `self.now`, queueing the events.
+    fn finish_due(&mut self) {
+        let now = self.now;
+        for r in 0..self.arms.len() {
+            if self.arms[r].end() != Some(now) {
+                continue;
+            }
+            let name = self.rname(r).to_string();
+            let arm = self.arms[r];
+            match arm.body {
+                Body::Moving { to, recover, .. } => {
+                    self.arms[r].loc = to;
+                    let at = self.lname(r, to);
+                    if to == HOME {
+                        self.arms[r].body = if recover {
+                            let end = now + self.ticks(self.spec.robots[r].repair_ticks);
+                            Body::Repairing { end }
+                        } else {
+                            Body::Idle
+                        };
+                        self.outbox.push_back(Event::Arrived {
+                            robot: name,
+                            at,
+                            time: now,
+                        });
+                    } else {
+                        let p = self.spec.robots[r].interrupt;
+                        let hit = p > 0.0 && self.rng.random::<f64>() < p;
+                        if hit {
+                            self.sum.interruptions += 1;
+                            self.arms[r].body = Body::Broken;
+                            self.outbox.push_back(Event::Interrupted {
+                                robot: name,
+                                at,
+                                time: now,
+                            });
+                        } else {
+                            let work = self.spec.robots[r].work_ticks[to as usize - 1];
+                            let end = now + self.ticks(work);
+                            self.arms[r].body = Body::Working { end };
+                            self.outbox.push_back(Event::Arrived {
+                                robot: name,
+                                at,
+                                time: now,
+                            });
+                        }
+                    }
+                    self.check(r);
+                }
+                Body::Working { .. } => {
+                    self.arms[r].body = Body::Idle;
+                    if let Some(t) = self.spec.robots[r].task_at(arm.loc) {
+                        self.done_count[t] += 1;
+                        let task = self.spec.tasks[t].name.clone();
+                        self.outbox.push_back(Event::Done {
+                            robot: name,
+                            task,
+                            time: now,
+                        });
+                    }
+                }
+                Body::Repairing { .. } => {
+                    self.arms[r].body = Body::Idle;
+                    self.outbox.push_back(Event::Repaired {
+                        robot: name,
+                        time: now,
+                    });
+                }
+                Body::Idle | Body::Broken => {}
+            }
+        }
+        // Zero-length phases that began just now end now too.
+        if self.arms.iter().any(|a| a.end() == Some(now)) {
+            self.finish_due();
+            return;
+        }
+        let complete = self.done_count.iter().all(|&c| c >= 1)
+            && self
+                .arms
+                .iter()
+                .all(|a| a.body == Body::Idle && a.loc == HOME);
+        if complete {
+            let c = self.cycle_times.len() as u64 + 1;
+            for t in 0..self.done_count.len() {
+                if self.done_count[t] != 1 {
+                    let msg = format!(
+                        "cycle {c}: task {} was done {} times",
+                        self.spec.tasks[t].name, self.done_count[t]
+                    );
+                    self.violation(msg);
+                }
+            }
+            self.done_count.iter_mut().for_each(|c| *c = 0);
+            self.cycle_times.push(now - self.cycle_start);
+            self.cycle_start = now;
+        }
+    }
+
+    fn connect(&mut self) -> Result<Link, String> {
+        match self.o.connect {
+            None => Ok(Link {
+                writer: Box::new(std::io::stdout()),
+                rx: spawn_reader(std::io::stdin()),
+            }),
+            Some(addr) => {
+                let start = Instant::now();
+                loop {
+                    match TcpStream::connect(addr) {
+                        Ok(s) => {
+                            let _ = s.set_nodelay(true);
+                            let r = s.try_clone().map_err(|e| e.to_string())?;
+                            return Ok(Link {
+                                writer: Box::new(s),
+                                rx: spawn_reader(r),
+                            });
+                        }
+                        Err(e) if start.elapsed().as_secs_f64() > self.o.timeout_s => {
+                            return Err(format!("cannot connect to {addr}: {e}"));
+                        }
+                        Err(_) => std::thread::sleep(Duration::from_millis(50)),
+                    }
+                }
+            }
+        }
+    }
+
+    /// Read one reply line (`None`: the connection ended or nothing came in time).
+    fn recv(&mut self, link: &Link, until: Instant) -> Result<Option<String>, ()> {
+        let wait = until.saturating_duration_since(Instant::now());
+        match link.rx.recv_timeout(wait) {
+            Ok(Line::Text(t)) => Ok(Some(t)),
+            Ok(Line::Eof) | Err(RecvTimeoutError::Disconnected) => Err(()),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+        }
+    }
+
+    /// Handle a message that is not a reply to one of the twin's lines.
+    fn unsolicited(&mut self, msg: &Outgoing) {
+        match msg {
+            Outgoing::Command { id, robot, to } => self.command(*id, robot, to),
+            Outgoing::Cycle { cycle, time_s } => self.exec_cycles.push((*cycle, *time_s)),
+            _ => {}
+        }
+    }
+
+    /// Say hello and read up to its ack. `Err(fatal message)` when refused.
+    fn hello(&mut self, link: &mut Link) -> Result<bool, String> {
+        let hello = format!(
+            "{{\"type\":\"hello\",\"protocol\":{PROTOCOL},\"role\":\"cell\",\"cell\":{}}}\n",
+            serde_json::to_string(&self.spec.name).unwrap_or_default()
+        );
+        if link
+            .writer
+            .write_all(hello.as_bytes())
+            .and_then(|_| link.writer.flush())
+            .is_err()
+        {
+            return Ok(false);
+        }
+        let until = Instant::now() + Duration::from_secs_f64(self.o.timeout_s);
+        loop {
+            let Ok(line) = self.recv(link, until) else {
+                return Ok(false);
+            };
+            let Some(line) = line else {
+                return Err("no answer to hello".into());
+            };
+            let Ok(msg) = serde_json::from_str::<Outgoing>(&line) else {
+                continue;
+            };
+            match msg {
+                Outgoing::Welcome {
+                    time,
+                    events,
+                    cycle,
+                    ..
+                } => {
+                    if !self.connected_once {
+                        self.connected_once = true;
+                        self.t0 = time;
+                        self.now = time;
+                        self.cycle_start = time;
+                        self.applied = events;
+                        self.cycle_base = cycle;
+                        self.wall0 = Instant::now();
+                    } else {
+                        // Events of the outbox the executor applied before the break.
+                        let skip = events.saturating_sub(self.applied) as usize;
+                        for _ in 0..skip.min(self.outbox.len()) {
+                            self.outbox.pop_front();
+                        }
+                        self.applied = events;
+                    }
+                }
+                Outgoing::Error { message, .. } => return Err(format!("hello refused: {message}")),
+                Outgoing::Ack { of, .. } if of == "hello" => return Ok(true),
+                other => self.unsolicited(&other),
+            }
+        }
+    }
+
+    /// Send the outbox as one batch (with faults) and read the replies. `Ok(false)`:
+    /// the connection broke (the outbox keeps what was not acknowledged).
+    fn send_outbox(&mut self, link: &mut Link) -> Result<bool, String> {
+        let f = self.o.faults;
+        let mut text = String::new();
+        let mut expect = VecDeque::new();
+        if f.malformed > 0.0 && self.fault_rng.random::<f64>() < f.malformed {
+            self.sum.malformed += 1;
+            text.push_str("{\"type\":\"arrived\",\"robot\":\n");
+            expect.push_back(Expect::Malformed);
+        }
+        for (i, e) in self.outbox.iter().enumerate() {
+            let line = e.to_line() + "\n";
+            text.push_str(&line);
+            expect.push_back(Expect::Event(i));
+            if f.dup > 0.0 && self.fault_rng.random::<f64>() < f.dup {
+                self.sum.duplicates += 1;
+                text.push_str(&line);
+                expect.push_back(Expect::Dup(i));
+            }
+        }
+        if f.delay > 0.0 && self.fault_rng.random::<f64>() < f.delay {
+            self.sum.delayed += 1;
+            let ms = self.fault_rng.random_range(1..=20);
+            std::thread::sleep(Duration::from_millis(ms));
+        }
+        if link
+            .writer
+            .write_all(text.as_bytes())
+            .and_then(|_| link.writer.flush())
+            .is_err()
+        {
+            return Ok(false);
+        }
+        let n = self.outbox.len();
+        let mut acked = vec![false; n];
+        let until = Instant::now() + Duration::from_secs_f64(self.o.timeout_s);
+        let mut ok = true;
+        while let Some(&next) = expect.front() {
+            let line = match self.recv(link, until) {
+                Err(()) => {
+                    ok = false;
+                    break;
+                }
+                Ok(None) => return Err("the executor did not answer in time".into()),
+                Ok(Some(l)) => l,
+            };
+            let msg = match serde_json::from_str::<Outgoing>(&line) {
+                Ok(m) => m,
+                Err(_) => continue, // a message this twin does not know
+            };
+            match msg {
+                Outgoing::Ack { duplicate, .. } => {
+                    expect.pop_front();
+                    match next {
+                        Expect::Event(i) => {
+                            acked[i] = true;
+                            if !duplicate {
+                                self.applied += 1;
+                            }
+                        }
+                        Expect::Dup(_) => {
+                            if !duplicate {
+                                self.violation("a duplicate event was applied twice".into());
+                            }
+                        }
+                        Expect::Malformed => {
+                            self.violation("a malformed line was acknowledged".into());
+                        }
+                    }
+                }
+                Outgoing::Error { message, input } => {
+                    expect.pop_front();
+                    match next {
+                        Expect::Malformed => {}
+                        Expect::Event(i) | Expect::Dup(i) => {
+                            acked[i] = true;
+                            self.violation(format!("the executor refused {input}: {message}"));
+                        }
+                    }
+                }
+                other => self.unsolicited(&other),
+            }
+        }
+        let mut i = 0;
+        self.outbox.retain(|_| {
+            i += 1;
+            !acked[i - 1]
+        });
+        let sent = acked.iter().filter(|&&a| a).count() as u64;
+        self.sum.events += sent;
+        self.events_since_drop += sent;
+        Ok(ok)
+    }
+
+    fn run(&mut self) -> Result<(), String> {
+        let mut link = self.connect()?;
+        if !self.hello(&mut link)? {
+            return Err("the executor closed the connection at hello".into());
+        }
+        let mut last_progress = Instant::now();
+        loop {
+            if !self.outbox.is_empty() {
+                let ok = self.send_outbox(&mut link)?;
+                let drop_now = self
+                    .o
+                    .faults
+                    .drop_every
+                    .is_some_and(|n| self.events_since_drop >= n);
+                if !ok || (drop_now && self.o.connect.is_some()) {
+                    if drop_now {
+                        self.events_since_drop = 0;
+                    }
+                    drop(link);
+                    self.sum.reconnects += 1;
+                    if self.o.connect.is_none() {
+                        return Err("the executor closed standard input".into());
+                    }
+                    link = self.connect()?;
+                    while !self.hello(&mut link)? {
+                        link = self.connect()?;
+                    }
+                }
+                last_progress = Instant::now();
+                continue;
+            }
+            if self.cycle_times.len() as u64 >= self.o.cycles {
+                let _ = link.writer.write_all(b"{\"type\":\"bye\"}\n");
+                let _ = link.writer.flush();
+                return Ok(());
+            }
+            let next = self
+                .arms
+                .iter()
+                .filter_map(Arm::end)
+                .fold(f64::INFINITY, f64::min);
+            let deadline = if next.is_finite() {
+                self.wall_at(next)
+            } else {
+                last_progress + Duration::from_secs_f64(self.o.timeout_s)
+            };
+            // Wait until the next end of phase; take unasked commands meanwhile.
+            let mut broke = false;
+            while Instant::now() < deadline && self.outbox.is_empty() {
+                match self.recv(&link, deadline) {
+                    Err(()) => {
+                        broke = true;
+                        break;
+                    }
+                    Ok(None) => break,
+                    Ok(Some(line)) => {
+                        if let Ok(msg) = serde_json::from_str::<Outgoing>(&line) {
+                            if matches!(msg, Outgoing::Command { .. }) {
+                                // Asked for by someone else (advise mode): it starts now.
+                                self.now = self.wall_time().clamp(self.now, next);
+                                last_progress = Instant::now();
+                            }
+                            self.unsolicited(&msg);
+                        }
+                    }
+                }
+            }
+            if broke {
+                self.sum.reconnects += 1;
+                if self.o.connect.is_none() {
+                    return Err("the executor closed standard input".into());
+                }
+                link = self.connect()?;
+                while !self.hello(&mut link)? {
+                    link = self.connect()?;
+                }
+                continue;
+            }
+            if !self.outbox.is_empty() {
+                continue;
+            }
+            if next.is_finite() {
+                self.now = next;
+                self.finish_due();
+            } else if Instant::now() >= deadline {
+                return Err(format!(
+                    "stalled: no robot is busy and no command came for {} s (cycle {} of {})",
+                    self.o.timeout_s,
+                    self.cycle_times.len() + 1,
+                    self.o.cycles
+                ));
+            }
+        }
+    }
+}
+
+pub fn run(
+    path: &Path,
+    o: &TwinOptions,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    if !(o.speed > 0.0 && o.speed.is_finite()) {
+        return usage_error(
+            stderr,
+            &format!("--speed must be positive, not {}", o.speed),
+        );
+    }
+    if !(0.0..1.0).contains(&o.noise) {
+        return usage_error(
+            stderr,
+            &format!("--noise must be in [0, 1), not {}", o.noise),
+        );
+    }
+    let (_sources, _cell, spec) = match crate::pipeline::compile_spec(path, o.interrupt, stderr) {
+        Ok(x) => x,
+        Err(c) => return c,
+    };
+    if let Err(c) = crate::pipeline::automaton_of(&spec, stderr) {
+        return c;
+    }
+    let mut conflicts = HashSet::new();
+    for &(a, b) in &spec.conflicts {
+        conflicts.insert((a, b));
+        conflicts.insert((b, a));
+    }
+    let wall = Instant::now();
+    let mut twin = Twin {
+        spec: &spec,
+        o,
+        conflicts,
+        robot_ix: spec
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, r)| (r.name.as_str(), i))
+            .collect(),
+        task_ix: spec
+            .tasks
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (t.name.as_str(), i))
+            .collect(),
+        arms: vec![
+            Arm {
+                loc: HOME,
+                body: Body::Idle
+            };
+            spec.robots.len()
+        ],
+        now: 0.0,
+        t0: 0.0,
+        wall0: Instant::now(),
+        rng: seeded_rng(o.seed),
+        fault_rng: seeded_rng(o.seed ^ 0x6661_756c_7473),
+        outbox: VecDeque::new(),
+        seen_cmds: HashSet::new(),
+        applied: 0,
+        connected_once: false,
+        done_count: vec![0; spec.tasks.len()],
+        cycle_start: 0.0,
+        cycle_times: Vec::new(),
+        cycle_base: 0,
+        exec_cycles: Vec::new(),
+        events_since_drop: 0,
+        sum: Summary {
+            cell: spec.name.clone(),
+            ..Default::default()
+        },
+    };
+    let result = twin.run();
+    if let Err(e) = &result {
+        twin.violation(e.clone());
+    }
+    // The executor's cycle times against the twin's own.
+    let mut exec_sum = 0.0;
+    for &(c, t) in &twin.exec_cycles.clone() {
+        exec_sum += t;
+        let k = c.saturating_sub(twin.cycle_base + 1) as usize;
+        match twin.cycle_times.get(k) {
+            Some(&mine) if (mine - t).abs() <= 1e-5 * mine.max(1.0) => {}
+            Some(&mine) => twin.violation(format!(
+                "cycle {c}: the executor says {t} s, the twin {mine} s"
+            )),
+            None => twin.violation(format!(
+                "cycle {c}: reported by the executor, not seen here"
+            )),
+        }
+    }
+    let s = &mut twin.sum;
+    s.cycles = twin.cycle_times.len() as u64;
+    s.mean_cycle_s = twin.cycle_times.iter().sum::<f64>() / s.cycles.max(1) as f64;
+    s.executor_cycles_seen = twin.exec_cycles.len() as u64;
+    s.executor_mean_cycle_s = exec_sum / s.executor_cycles_seen.max(1) as f64;
+    s.wall_s = wall.elapsed().as_secs_f64();
+    let s = &twin.sum;
+    // On --stdio the protocol owns standard output: the summary goes to stderr.
+    let mut text = String::new();
+    if o.json {
+        text = serde_json::to_string_pretty(s).unwrap_or_default() + "\n";
+    } else {
+        text += &format!("twin of cell `{}`: {} cycles\n", s.cell, s.cycles);
+        text += &format!(
+            "  mean cycle   {:.3} s (executor: {:.3} s over {} cycles)\n",
+            s.mean_cycle_s, s.executor_mean_cycle_s, s.executor_cycles_seen
+        );
+        text += &format!("  violations   {}\n", s.violations);
+        for v in &s.first_violations {
+            text += &format!("    {v}\n");
+        }
+        text += &format!(
+            "  events {}, commands {}, interruptions {}, rejected {}, duplicates {}, \
+             malformed {}, delayed {}, reconnects {}, wall {:.2} s\n",
+            s.events,
+            s.commands,
+            s.interruptions,
+            s.rejected,
+            s.duplicates,
+            s.malformed,
+            s.delayed,
+            s.reconnects,
+            s.wall_s
+        );
+    }
+    if o.connect.is_some() {
+        let _ = write!(stdout, "{text}");
+    } else {
+        let _ = write!(stderr, "{text}");
+    }
+    if s.violations > 0 || s.cycles < o.cycles {
+        1
+    } else {
+        0
+    }
+}

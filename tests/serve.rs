@@ -1,0 +1,292 @@
+//! End-to-end tests of the model at run time: `cellc serve` and `cellc twin` as real
+//! processes over TCP on 127.0.0.1, and the protocol of `docs/PROTOCOL.md` spoken to a
+//! real `cellc serve` by hand. The twin checks, independently of the executor's shield,
+//! that no two conflicting motions ever overlap, that every task is done once per
+//! cycle and that the executor's cycle times are its own; the tests read its summary.
+
+use std::io::{BufRead, BufReader, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const CELLC: &str = env!("CARGO_BIN_EXE_cellc-e2e");
+
+fn underbody() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/underbody.cell")
+}
+
+/// A running `cellc serve --listen`, with the lines of its standard error.
+struct Serve {
+    child: Child,
+    addr: String,
+    log: Arc<Mutex<Vec<String>>>,
+}
+
+impl Serve {
+    /// Start `cellc serve underbody.cell --listen ADDR ARGS…` and wait until it listens.
+    /// `127.0.0.1:0` lets the system choose a free port; `addr` is then the real one.
+    fn start(listen: &str, args: &[&str]) -> Serve {
+        let mut child = Command::new(CELLC)
+            .arg("serve")
+            .arg(underbody())
+            .args(["--listen", listen])
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start cellc serve");
+        let mut rd = BufReader::new(child.stderr.take().unwrap());
+        let mut log = Vec::new();
+        let addr = loop {
+            let mut line = String::new();
+            if rd.read_line(&mut line).unwrap_or(0) == 0 {
+                let _ = child.wait();
+                panic!("cellc serve ended before listening:\n{}", log.join(""));
+            }
+            log.push(line.clone());
+            if let Some(a) = line.trim().strip_prefix("serve: listening on ") {
+                break a.to_string();
+            }
+        };
+        let log = Arc::new(Mutex::new(
+            log.into_iter()
+                .map(|l| l.trim_end().to_string())
+                .collect::<Vec<_>>(),
+        ));
+        let sink = log.clone();
+        std::thread::spawn(move || {
+            for line in rd.lines() {
+                let Ok(line) = line else { break };
+                sink.lock().unwrap().push(line);
+            }
+        });
+        Serve { child, addr, log }
+    }
+
+    fn log(&self) -> Vec<String> {
+        self.log.lock().unwrap().clone()
+    }
+
+    /// The cycle times the executor logged (`serve: cycle N: T s`).
+    fn cycle_times(&self) -> Vec<f64> {
+        self.log()
+            .iter()
+            .filter_map(|l| {
+                let rest = l.strip_prefix("serve: cycle ")?;
+                let (_, t) = rest.split_once(": ")?;
+                t.strip_suffix(" s")?.parse().ok()
+            })
+            .collect()
+    }
+
+    /// `kill -9`.
+    fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Serve {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Start `cellc twin underbody.cell --connect ADDR --json ARGS…`.
+fn twin(addr: &str, args: &[&str]) -> Child {
+    Command::new(CELLC)
+        .arg("twin")
+        .arg(underbody())
+        .args(["--connect", addr, "--json"])
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start cellc twin")
+}
+
+/// Wait for the twin; its exit code and JSON summary.
+fn summary(child: Child) -> (i32, Value) {
+    let out = child.wait_with_output().expect("wait for cellc twin");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: Value = serde_json::from_str(&text).unwrap_or_else(|e| {
+        panic!(
+            "twin summary is not JSON ({e}):\n{text}\nstderr:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    (out.status.code().unwrap_or(-1), v)
+}
+
+fn num(v: &Value, k: &str) -> f64 {
+    v[k].as_f64()
+        .unwrap_or_else(|| panic!("summary has no number `{k}`: {v}"))
+}
+
+/// The twin's summary says: every cycle ran, nothing overlapped, the executor's cycle
+/// times are the twin's (and those the executor logged).
+fn assert_clean(code: i32, s: &Value, cycles: u64, serve_cycles: &[f64]) {
+    assert_eq!(s["violations"], 0, "violations: {s}");
+    assert_eq!(code, 0, "{s}");
+    assert_eq!(num(s, "cycles"), cycles as f64, "{s}");
+    let mean = num(s, "mean_cycle_s");
+    assert!(mean > 0.0, "{s}");
+    let seen = num(s, "executor_cycles_seen");
+    assert!(seen >= 1.0, "{s}");
+    if seen == cycles as f64 {
+        assert!(
+            (num(s, "executor_mean_cycle_s") - mean).abs() < 1e-6 * mean,
+            "{s}"
+        );
+    }
+    if serve_cycles.len() as u64 == cycles {
+        let m = serve_cycles.iter().sum::<f64>() / serve_cycles.len() as f64;
+        assert!(
+            (m - mean).abs() < 1e-5 * mean,
+            "executor logged mean {m}, twin {mean}"
+        );
+    }
+}
+
+#[test]
+fn two_hundred_cycles_with_noise_and_interruptions() {
+    let serve = Serve::start("127.0.0.1:0", &["--interrupt", "0.05"]);
+    let t = twin(
+        &serve.addr,
+        &[
+            "--speed",
+            "20000",
+            "--noise",
+            "0.5",
+            "--interrupt",
+            "0.05",
+            "--cycles",
+            "200",
+        ],
+    );
+    let (code, s) = summary(t);
+    assert_clean(code, &s, 200, &serve.cycle_times());
+    assert_eq!(num(&s, "executor_cycles_seen"), 200.0, "{s}");
+    assert_eq!(serve.cycle_times().len(), 200, "{:?}", serve.log());
+    assert!(num(&s, "interruptions") > 0.0, "{s}");
+    assert_eq!(num(&s, "reconnects"), 0.0, "{s}");
+}
+
+#[test]
+fn the_twin_exits_1_when_the_cell_is_another() {
+    // A twin of another cell talks to the underbody executor: the hello is refused.
+    let serve = Serve::start("127.0.0.1:0", &[]);
+    let other = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/small_glue.cell");
+    let out = Command::new(CELLC)
+        .arg("twin")
+        .arg(other)
+        .args(["--connect", &serve.addr, "--json", "--timeout", "3"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let s: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = s["first_violations"].to_string();
+    assert!(v.contains("hello refused") && v.contains("not `"), "{s}");
+}
+
+/// A connection speaking the protocol by hand.
+struct Client {
+    rd: BufReader<TcpStream>,
+    wr: TcpStream,
+}
+
+impl Client {
+    fn connect(addr: &str) -> Client {
+        let s = TcpStream::connect(addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        Client {
+            rd: BufReader::new(s.try_clone().unwrap()),
+            wr: s,
+        }
+    }
+
+    fn send(&mut self, line: &str) {
+        self.wr.write_all(format!("{line}\n").as_bytes()).unwrap();
+    }
+
+    fn recv(&mut self) -> Value {
+        let mut line = String::new();
+        let n = self
+            .rd
+            .read_line(&mut line)
+            .expect("a line from the executor in time");
+        assert!(n > 0, "the executor closed the connection");
+        serde_json::from_str(&line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"))
+    }
+
+    /// Read until a message of type `kind`; everything read, in order.
+    fn until(&mut self, kind: &str) -> Vec<Value> {
+        let mut got = Vec::new();
+        loop {
+            let v = self.recv();
+            let done = v["type"] == kind;
+            got.push(v);
+            if done {
+                return got;
+            }
+        }
+    }
+}
+
+#[test]
+fn a_second_cell_connection_is_refused_and_observers_see_the_commands() {
+    let serve = Serve::start("127.0.0.1:0", &[]);
+    let mut cell = Client::connect(&serve.addr);
+    cell.send(r#"{"type":"hello","protocol":1,"role":"cell","cell":"underbody"}"#);
+    let got = cell.until("ack");
+    assert_eq!(got[0]["type"], "welcome", "{got:?}");
+    assert_eq!(got[0]["resumed"], false);
+    let cmds: Vec<&Value> = got.iter().filter(|v| v["type"] == "command").collect();
+    assert!(!cmds.is_empty(), "{got:?}");
+    let mut second = Client::connect(&serve.addr);
+    second.send(r#"{"type":"hello","protocol":1,"role":"cell"}"#);
+    let e = second.recv();
+    assert_eq!(e["type"], "error", "{e}");
+    assert!(
+        e["message"]
+            .as_str()
+            .unwrap()
+            .contains("another cell is connected"),
+        "{e}"
+    );
+    let mut obs = Client::connect(&serve.addr);
+    obs.send(r#"{"type":"hello","protocol":1,"role":"observer"}"#);
+    assert_eq!(obs.until("ack")[0]["type"], "welcome");
+    // The cell's event is answered to the cell; its commands reach the observer too.
+    let c = cmds[0];
+    let (robot, to) = (c["robot"].as_str().unwrap(), c["to"].as_str().unwrap());
+    cell.send(&format!(
+        r#"{{"type":"arrived","robot":"{robot}","at":"{to}","time":1.0}}"#
+    ));
+    let got = cell.until("ack");
+    assert_eq!(got.last().unwrap()["of"], "arrived", "{got:?}");
+    obs.send(r#"{"type":"query","what":"state"}"#);
+    let st = obs.until("state");
+    let st = st.last().unwrap();
+    let r = st["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["robot"] == robot)
+        .unwrap();
+    assert_eq!(r["phase"], "working", "{st}");
+    assert_eq!(r["at"], to, "{st}");
+    // An observer may not report events.
+    obs.send(&format!(
+        r#"{{"type":"done","robot":"{robot}","task":"{to}","time":2.0}}"#
+    ));
+    let e = obs.recv();
+    assert_eq!(e["type"], "error", "{e}");
+    let _ = Instant::now();
+}
