@@ -251,6 +251,20 @@ enum Command {
         /// Print the results as JSON on stdout
         #[arg(long)]
         json: bool,
+        /// Simulate only paths A..B and print their partial statistics as JSON, for
+        /// `cellc merge` (sharded runs: Slurm or Kubernetes array jobs)
+        #[arg(long, value_name = "A..B", value_parser = commands::merge::parse_range, requires = "json")]
+        paths: Option<(u64, u64)>,
+    },
+    /// Merge the parts written by `cellc verify --paths A..B --json` into the report of
+    /// the unsharded `cellc verify` (the same numbers, path for path)
+    Merge {
+        /// The parts (JSON files), in any order
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        /// Print the results as JSON on stdout
+        #[arg(long)]
+        json: bool,
     },
     /// The model at run time: run the cell under the shield, driven by events from a
     /// running cell (docs/PROTOCOL.md), on standard input and output or over TCP
@@ -493,6 +507,7 @@ where
             interrupt,
             check,
             json,
+            paths,
         } => {
             use commands::verify::{self, Method, VerifyOptions};
             let opts = VerifyOptions {
@@ -511,6 +526,7 @@ where
                 interrupt,
                 check,
                 json,
+                paths,
             };
             verify::run(&file, &opts, stdout, stderr)
         }
@@ -568,6 +584,7 @@ where
             stdout,
             stderr,
         ),
+        Command::Merge { parts, json } => commands::merge::run(&parts, json, stdout, stderr),
         Command::Prism {
             file,
             output,

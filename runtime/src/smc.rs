@@ -185,44 +185,101 @@ pub fn sprt<S: Scheduler + Clone + Send + Sync>(
     params: &SprtParams,
     opts: &SmcOptions,
 ) -> Result<SprtResult, SmcError> {
-    prob_param("p", p, false)?;
-    prob_param("alpha", params.alpha, true)?;
-    prob_param("beta", params.beta, true)?;
-    if !(params.delta > 0.0 && params.delta < 1.0) {
-        return Err(SmcError::BadParameter(format!("delta = {} is outside (0, 1)", params.delta)));
-    }
-    let p0 = (p + params.delta).min(1.0);
-    let p1 = (p - params.delta).max(0.0);
-    let on_success = (p1 / p0).ln();
-    let on_failure = ((1.0 - p1) / (1.0 - p0)).ln();
-    let accept_h0 = (params.beta / (1.0 - params.alpha)).ln();
-    let accept_h1 = ((1.0 - params.beta) / params.alpha).ln();
+    let mut test = Sprt::new(cmp, p, params)?;
     let f = check_path::<S>(aut, formula);
-    let (mut llr, mut n, mut k) = (0f64, 0u64, 0u64);
     let mut batch = 64u64;
-    while n < opts.max_samples {
+    while test.samples() < opts.max_samples {
+        let n = test.samples();
         let end = (n + batch).min(opts.max_samples);
         let results = sample(aut, sched, opts, n..end, &f);
         for v in results {
             let Some(v) = v else {
-                return Err(SmcError::Undecided { paths: 1, of: n + 1 });
+                return Err(SmcError::Undecided { paths: 1, of: test.samples() + 1 });
             };
-            n += 1;
-            if v {
-                k += 1;
-                llr += on_success;
-            } else {
-                llr += on_failure;
-            }
-            let h0 = llr <= accept_h0;
-            if h0 || llr >= accept_h1 {
-                let holds = matches!(cmp, Comparison::Ge | Comparison::Gt) == h0;
-                return Ok(SprtResult { holds, samples: n, successes: k });
+            if let Some(r) = test.feed(v) {
+                return Ok(r);
             }
         }
-        batch = next_batch(n, k, llr, on_success, on_failure, accept_h0, accept_h1);
+        batch = test.next_batch();
     }
-    Err(SmcError::NoDecision { samples: n })
+    Err(SmcError::NoDecision { samples: test.samples() })
+}
+
+/// The state of Wald's test (see [`sprt`]) as path outcomes are fed to it in path
+/// order: whoever simulated the paths (this process, other threads, other machines),
+/// the same outcomes in the same order give the same decision at the same sample.
+#[derive(Clone, Debug)]
+pub struct Sprt {
+    cmp: Comparison,
+    on_success: f64,
+    on_failure: f64,
+    accept_h0: f64,
+    accept_h1: f64,
+    llr: f64,
+    n: u64,
+    k: u64,
+}
+
+impl Sprt {
+    pub fn new(cmp: Comparison, p: f64, params: &SprtParams) -> Result<Sprt, SmcError> {
+        prob_param("p", p, false)?;
+        prob_param("alpha", params.alpha, true)?;
+        prob_param("beta", params.beta, true)?;
+        if !(params.delta > 0.0 && params.delta < 1.0) {
+            return Err(SmcError::BadParameter(format!(
+                "delta = {} is outside (0, 1)",
+                params.delta
+            )));
+        }
+        let p0 = (p + params.delta).min(1.0);
+        let p1 = (p - params.delta).max(0.0);
+        Ok(Sprt {
+            cmp,
+            on_success: (p1 / p0).ln(),
+            on_failure: ((1.0 - p1) / (1.0 - p0)).ln(),
+            accept_h0: (params.beta / (1.0 - params.alpha)).ln(),
+            accept_h1: ((1.0 - params.beta) / params.alpha).ln(),
+            llr: 0.0,
+            n: 0,
+            k: 0,
+        })
+    }
+
+    /// Samples fed so far.
+    pub fn samples(&self) -> u64 {
+        self.n
+    }
+
+    /// Feed the next path's outcome; the decision once the ratio crosses a boundary.
+    pub fn feed(&mut self, success: bool) -> Option<SprtResult> {
+        self.n += 1;
+        if success {
+            self.k += 1;
+            self.llr += self.on_success;
+        } else {
+            self.llr += self.on_failure;
+        }
+        let h0 = self.llr <= self.accept_h0;
+        (h0 || self.llr >= self.accept_h1).then_some(SprtResult {
+            holds: matches!(self.cmp, Comparison::Ge | Comparison::Gt) == h0,
+            samples: self.n,
+            successes: self.k,
+        })
+    }
+
+    /// How many more samples are worth simulating before the next look (see
+    /// [`next_batch`]).
+    pub fn next_batch(&self) -> u64 {
+        next_batch(
+            self.n,
+            self.k,
+            self.llr,
+            self.on_success,
+            self.on_failure,
+            self.accept_h0,
+            self.accept_h1,
+        )
+    }
 }
 
 /// The size of the SPRT's next batch: the number of samples the log-likelihood ratio
@@ -286,12 +343,28 @@ pub fn estimate_probability_apmc<S: Scheduler + Clone + Send + Sync>(
     let n = apmc_samples(half_width, confidence)?;
     let v = sample(aut, sched, opts, 0..n, &check_path::<S>(aut, formula));
     count_undecided(&v)?;
-    let xs: Vec<f64> = v.into_iter().map(|x| x == Some(true)).map(|b| b as u8 as f64).collect();
-    let mut e = mean_ci(&xs, confidence);
+    let k = v.iter().filter(|x| **x == Some(true)).count() as u64;
+    Ok(apmc_estimate(k, n, half_width, confidence))
+}
+
+/// The Chernoff-Hoeffding estimate from `successes` of `n` paths (as
+/// [`estimate_probability_apmc`] gives it): the sample mean, the interval `mean ±
+/// half_width` clamped to `[0, 1]`, and the sample standard deviation.
+pub fn apmc_estimate(successes: u64, n: u64, half_width: f64, confidence: f64) -> Estimate {
+    let mut e = Moments::of_bools(successes, n).estimate(1.0, confidence);
     e.half_width = half_width;
     e.lo = (e.mean - half_width).max(0.0);
     e.hi = (e.mean + half_width).min(1.0);
-    Ok(e)
+    e
+}
+
+/// The Student-t estimate from `successes` of `n` paths (as [`estimate_probability`]
+/// gives it), its interval clamped to `[0, 1]`.
+pub fn ci_estimate(successes: u64, n: u64, confidence: f64) -> Estimate {
+    let mut e = Moments::of_bools(successes, n).estimate(1.0, confidence);
+    e.lo = e.lo.max(0.0);
+    e.hi = e.hi.min(1.0);
+    e
 }
 
 /// `P=? [formula]` from `samples` paths with a Student-t confidence interval.
@@ -306,11 +379,8 @@ pub fn estimate_probability<S: Scheduler + Clone + Send + Sync>(
     estimate_params(samples, confidence)?;
     let v = sample(aut, sched, opts, 0..samples, &check_path::<S>(aut, formula));
     count_undecided(&v)?;
-    let xs: Vec<f64> = v.into_iter().map(|x| (x == Some(true)) as u8 as f64).collect();
-    let mut e = mean_ci(&xs, confidence);
-    e.lo = e.lo.max(0.0);
-    e.hi = e.hi.min(1.0);
-    Ok(e)
+    let k = v.iter().filter(|x| **x == Some(true)).count() as u64;
+    Ok(ci_estimate(k, samples, confidence))
 }
 
 /// `R=? [F target]` with the time reward, in **seconds**, from `samples` paths with a
@@ -332,35 +402,73 @@ pub fn estimate_reward<S: Scheduler + Clone + Send + Sync>(
     };
     let v = sample(aut, sched, opts, 0..samples, &f);
     count_undecided(&v)?;
-    let tick = aut.tick_s();
-    let xs: Vec<f64> = v
-        .into_iter()
-        .flatten()
-        .map(|t| if t == u64::MAX { f64::INFINITY } else { t as f64 * tick })
-        .collect();
-    Ok(mean_ci(&xs, confidence))
+    let mut m = Moments::default();
+    for t in v.into_iter().flatten() {
+        m.add(t);
+    }
+    Ok(m.estimate(aut.tick_s(), confidence))
 }
 
-/// Sample mean and the Student-t interval at `confidence`.
-fn mean_ci(xs: &[f64], confidence: f64) -> Estimate {
-    let n = xs.len() as f64;
-    let mean = xs.iter().sum::<f64>() / n;
-    let var = if mean.is_finite() {
-        xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0)
-    } else {
-        f64::NAN
-    };
-    let sd = var.sqrt();
-    let half = student_t_quantile(0.5 + confidence / 2.0, n - 1.0) * sd / n.sqrt();
-    let half = if mean.is_finite() { half } else { f64::INFINITY };
-    Estimate {
-        mean,
-        lo: mean - half,
-        hi: mean + half,
-        half_width: half,
-        std_dev: sd,
-        samples: xs.len() as u64,
-        confidence,
+/// The sufficient statistics of a sample of non-negative integers (successes as 1,
+/// failures as 0; or times in ticks, `u64::MAX` for an infinite one): count, sum, sum
+/// of squares, all exact, so that samples of disjoint path ranges merge into exactly
+/// the statistics of the whole range whatever the order, and every estimate of the
+/// whole is the same number however it was split.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Moments {
+    pub n: u64,
+    pub sum: u128,
+    pub sum_sq: u128,
+    /// Values that were infinite (`u64::MAX`), not in the sums.
+    pub infinite: u64,
+}
+
+impl Moments {
+    /// `successes` ones among `n` values of 0 or 1.
+    pub fn of_bools(successes: u64, n: u64) -> Moments {
+        Moments { n, sum: successes as u128, sum_sq: successes as u128, infinite: 0 }
+    }
+
+    pub fn add(&mut self, x: u64) {
+        self.n += 1;
+        if x == u64::MAX {
+            self.infinite += 1;
+        } else {
+            self.sum += x as u128;
+            self.sum_sq += x as u128 * x as u128;
+        }
+    }
+
+    pub fn merge(&mut self, o: &Moments) {
+        self.n += o.n;
+        self.sum += o.sum;
+        self.sum_sq += o.sum_sq;
+        self.infinite += o.infinite;
+    }
+
+    /// Sample mean of the values times `scale`, and the Student-t interval at
+    /// `confidence` (infinite when a value is). The variance comes from the exact
+    /// integer sums (`n Σx² - (Σx)²`), not from floating-point accumulation.
+    pub fn estimate(&self, scale: f64, confidence: f64) -> Estimate {
+        let n = self.n as f64;
+        let (mean, var) = if self.infinite > 0 {
+            (f64::INFINITY, f64::NAN)
+        } else {
+            let num = (self.n as u128 * self.sum_sq).saturating_sub(self.sum * self.sum);
+            (self.sum as f64 * scale / n, num as f64 / (n * (n - 1.0)) * scale * scale)
+        };
+        let sd = var.sqrt();
+        let half = student_t_quantile(0.5 + confidence / 2.0, n - 1.0) * sd / n.sqrt();
+        let half = if mean.is_finite() { half } else { f64::INFINITY };
+        Estimate {
+            mean,
+            lo: mean - half,
+            hi: mean + half,
+            half_width: half,
+            std_dev: sd,
+            samples: self.n,
+            confidence,
+        }
     }
 }
 

@@ -8,8 +8,9 @@ use serde::Serialize;
 
 use crate::pipeline::{automaton_of, compile_spec};
 
+/// The report of `cellc explore --json` (also the Python package's `Cell.explore()`).
 #[derive(Serialize)]
-struct ExploreJson {
+pub struct ExploreJson {
     states: u64,
     transitions: u64,
     choices: u64,
@@ -20,6 +21,37 @@ struct ExploreJson {
     explore_seconds: f64,
     solve_seconds: f64,
     model_bytes: u64,
+    /// Whether value iteration converged everywhere (not in the JSON).
+    #[serde(skip)]
+    pub converged: bool,
+}
+
+/// Explore `aut` and solve it: the report of `cellc explore`.
+pub fn analyse(
+    aut: &cell_runtime::automaton::Automaton,
+    max_states: usize,
+) -> Result<ExploreJson, cell_runtime::explore::ExploreError> {
+    use cell_runtime::explore::{ExploreOptions, explore};
+    let space = explore(aut, &ExploreOptions { max_states })?;
+    let t0 = std::time::Instant::now();
+    let optimal = space.min_expected_time();
+    let random = space.random_expected_time();
+    let collision = space.max_collision_probability();
+    let solve_seconds = t0.elapsed().as_secs_f64();
+    let st = *space.stats();
+    Ok(ExploreJson {
+        states: st.states,
+        transitions: st.transitions,
+        choices: st.choices,
+        deadlocks: st.deadlocks,
+        optimal_cycle_s: finite(optimal.initial_seconds()),
+        random_cycle_s: finite(random.initial_seconds()),
+        max_collision_probability: collision.initial(),
+        explore_seconds: st.seconds,
+        solve_seconds,
+        model_bytes: st.bytes,
+        converged: optimal.converged && random.converged,
+    })
 }
 
 /// A finite number, or `None` for an infinite expectation (JSON has no infinity).
@@ -35,7 +67,6 @@ pub fn run(
     stdout: &mut dyn Write,
     stderr: &mut dyn WriteColor,
 ) -> i32 {
-    use cell_runtime::explore::{ExploreOptions, explore};
     let (_sources, _cell, spec) = match compile_spec(path, interrupt, stderr) {
         Ok(x) => x,
         Err(code) => return code,
@@ -44,7 +75,7 @@ pub fn run(
         Ok(a) => a,
         Err(code) => return code,
     };
-    let space = match explore(&aut, &ExploreOptions { max_states }) {
+    let out = match analyse(&aut, max_states) {
         Ok(s) => s,
         Err(e) => {
             let _ = writeln!(
@@ -53,24 +84,6 @@ pub fn run(
             );
             return 1;
         }
-    };
-    let t0 = std::time::Instant::now();
-    let optimal = space.min_expected_time();
-    let random = space.random_expected_time();
-    let collision = space.max_collision_probability();
-    let solve_seconds = t0.elapsed().as_secs_f64();
-    let st = *space.stats();
-    let out = ExploreJson {
-        states: st.states,
-        transitions: st.transitions,
-        choices: st.choices,
-        deadlocks: st.deadlocks,
-        optimal_cycle_s: finite(optimal.initial_seconds()),
-        random_cycle_s: finite(random.initial_seconds()),
-        max_collision_probability: collision.initial(),
-        explore_seconds: st.seconds,
-        solve_seconds,
-        model_bytes: st.bytes,
     };
     if json {
         let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
@@ -107,7 +120,7 @@ pub fn run(
             out.solve_seconds,
             out.model_bytes as f64 / 1e6
         );
-        if !(optimal.converged && random.converged) {
+        if !out.converged {
             let _ = writeln!(
                 stdout,
                 "  warning: value iteration did not converge everywhere"

@@ -40,7 +40,13 @@ pub enum Method {
 }
 
 impl Method {
-    fn name(self) -> &'static str {
+    pub fn from_name(s: &str) -> Option<Method> {
+        [Method::Sprt, Method::Ci, Method::Apmc]
+            .into_iter()
+            .find(|m| m.name() == s)
+    }
+
+    pub fn name(self) -> &'static str {
         match self {
             Method::Sprt => "sprt",
             Method::Ci => "ci",
@@ -63,6 +69,8 @@ pub struct VerifyOptions {
     pub interrupt: Option<f64>,
     pub check: bool,
     pub json: bool,
+    /// `--paths A..B`: only these paths, written as a part for `cellc merge`.
+    pub paths: Option<(u64, u64)>,
 }
 
 impl Default for VerifyOptions {
@@ -79,6 +87,7 @@ impl Default for VerifyOptions {
             interrupt: None,
             check: false,
             json: false,
+            paths: None,
         }
     }
 }
@@ -421,6 +430,10 @@ pub fn run(
         Ok(a) => a,
         Err(code) => return code,
     };
+    if let Some((a, b)) = o.paths {
+        let part = super::merge::part(&aut, &Random, &cell, o, a..b, None);
+        return super::merge::write_part(&part, stdout);
+    }
     let reports: Vec<PropertyReport> = cell
         .properties
         .iter()
@@ -429,19 +442,35 @@ pub fn run(
             verify_property(&aut, &p.name, &p.text, &q, &p.query, o)
         })
         .collect();
-    if o.json {
+    let code = report(&cell.name, &reports, o, o.json, stdout, stderr);
+    if cell.properties.is_empty() {
+        let _ = writeln!(stderr, "warning: cell `{}` has no properties", cell.name);
+    }
+    code
+}
+
+/// Print the reports (a table, or JSON) and the errors and warnings; the exit code.
+pub fn report(
+    cell: &str,
+    reports: &[PropertyReport],
+    o: &VerifyOptions,
+    json: bool,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    if json {
         let out = VerifyJson {
-            cell: &cell.name,
+            cell,
             seed: o.seed,
-            properties: &reports,
+            properties: reports,
         };
         let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
         let _ = writeln!(stdout);
     } else {
-        print_table(&cell.name, &reports, o, stdout);
+        print_table(cell, reports, o, stdout);
     }
     let mut code = 0;
-    for r in &reports {
+    for r in reports {
         if let Some(e) = &r.error {
             let _ = writeln!(stderr, "error: property `{}`: {e}", r.name);
             code = 1;
@@ -466,9 +495,6 @@ pub fn run(
             );
             code = 1;
         }
-    }
-    if cell.properties.is_empty() {
-        let _ = writeln!(stderr, "warning: cell `{}` has no properties", cell.name);
     }
     code
 }
