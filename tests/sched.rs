@@ -280,25 +280,20 @@ fn a_cell_without_robots_is_a_clear_error_for_every_runtime_command() {
 
 #[test]
 fn when_no_cycle_can_complete_compare_and_optimal_say_so() {
-    // Every arrival interrupted: no task is ever done.
-    let args = ["--interrupt", "1", "--cycles", "5"];
-    let (rows, v) = compare_rows("small_glue.cell", &args);
-    assert!(v["lower_bound_s"].is_null(), "{v}");
-    assert!(
-        v["rows"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .all(|r| r["avg_s"].is_null())
-    );
-    assert_eq!(rows.len(), SCHEDULERS.len());
+    // Every arrival interrupted: no task is ever done. The structural analysis says so
+    // before anything runs (exit 1, nothing on stdout, not even JSON with empty rows).
     let path = example("small_glue.cell");
-    let (_, text) = cellc(&["compare", &path, "--interrupt", "1", "--cycles", "5"]);
-    assert!(text.contains("no cycle can complete"), "{text}");
-    let (code, text) = cellc(&["optimal", &path, "--interrupt", "1"]);
-    assert_eq!(code, 1);
-    assert!(
-        text.contains("no complete schedule exists (proven)"),
-        "{text}"
-    );
+    for cmd in ["compare", "optimal"] {
+        let mut out = Vec::new();
+        let mut err = NoColor::new(Vec::new());
+        let argv = ["cellc", cmd, path.as_str(), "--interrupt", "1", "--json"];
+        let code = cellc::cli::run(argv, &mut out, &mut err);
+        let err = String::from_utf8(err.into_inner()).unwrap();
+        assert_eq!(code, 1, "{cmd}: {err}");
+        assert!(out.is_empty(), "{cmd}");
+        assert!(
+            err.contains("no cycle of cell `small_glue` can complete"),
+            "{cmd}: {err}"
+        );
+    }
 }

@@ -21,6 +21,9 @@ use crate::lower::prism::ModelType;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Print the cell's errors only, not its warnings (`cellc check` shows them all)
+    #[arg(long, short, global = true)]
+    quiet: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -33,8 +36,8 @@ enum Command {
         /// random, greedy, mcts, ql-paper, ql or optimal
         #[arg(long, default_value = "ql")]
         scheduler: String,
-        /// Number of cycles
-        #[arg(long, default_value_t = 2000)]
+        /// Number of cycles (at least 1)
+        #[arg(long, default_value_t = 2000, value_parser = at_least_one)]
         cycles: u64,
         /// Override every robot's interruption probability, in [0, 1]
         #[arg(long)]
@@ -63,8 +66,8 @@ enum Command {
     Compare {
         /// The cell file
         file: PathBuf,
-        /// Number of cycles per scheduler
-        #[arg(long, default_value_t = 2000)]
+        /// Number of cycles per scheduler (at least 1)
+        #[arg(long, default_value_t = 2000, value_parser = at_least_one)]
         cycles: u64,
         /// Override every robot's interruption probability, in [0, 1]
         #[arg(long)]
@@ -140,6 +143,10 @@ enum Command {
         /// Print the model as JSON on stdout
         #[arg(long)]
         json: bool,
+        /// In the JSON: `pairs` lists every conflicting pair, `counts` only the counts
+        /// per robot pair (compact on big cells)
+        #[arg(long, value_enum, default_value_t = ShowConflicts::Pairs)]
+        conflicts: ShowConflicts,
     },
     /// Draw the cell from above and from the side as SVG: robots, tasks, obstacles,
     /// tool paths and conflicting motions
@@ -172,8 +179,9 @@ enum Command {
     Explore {
         /// The cell file
         file: PathBuf,
-        /// Stop with a clear message beyond this many states (bounds the memory used:
-        /// roughly 100 bytes a state)
+        /// Stop with a clear message beyond this many states (bounds the memory of the
+        /// state space: roughly 100 bytes a state, on top of the compiled cell's fixed
+        /// cost, which is printed when it exceeds 100 MB)
         #[arg(long, default_value_t = 20_000_000)]
         max_states: usize,
         /// Override every robot's interruption probability, in [0, 1]
@@ -352,9 +360,24 @@ enum VerifyMethod {
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum ShowConflicts {
+    Pairs,
+    Counts,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 enum PrismModel {
     Mdp,
     Dtmc,
+}
+
+/// A count that must be at least 1 (`--cycles`).
+fn at_least_one(s: &str) -> Result<u64, String> {
+    match s.trim().parse::<u64>() {
+        Ok(0) => Err("at least 1 is needed: no cycles would be run".into()),
+        Ok(n) => Ok(n),
+        Err(_) => Err(format!("`{s}` is not a whole number of 1 or more")),
+    }
 }
 
 /// Run the command line on `args` (including the program name).
@@ -382,9 +405,24 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    let cli = match Cli::try_parse_from(args) {
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    let cli = match Cli::try_parse_from(&args) {
         Ok(c) => c,
         Err(e) => {
+            // clap takes `-5` for a flag and advises `-- -5`, which is wrong here: no
+            // option takes a negative number.
+            if e.kind() == clap::error::ErrorKind::UnknownArgument {
+                if let Some(neg) = args.iter().skip(1).filter_map(|a| a.to_str()).find(|a| {
+                    a.strip_prefix('-')
+                        .is_some_and(|r| r.starts_with(|c: char| c.is_ascii_digit() || c == '.'))
+                }) {
+                    let _ = writeln!(
+                        stderr,
+                        "error: `{neg}` is negative, and no option of cellc takes a negative number (probabilities lie in [0, 1]; counts, seeds and budgets are 0 or more)\n\nFor more information, try '--help'."
+                    );
+                    return 2;
+                }
+            }
             let code = if e.use_stderr() { 2 } else { 0 };
             let text = e.render().to_string();
             if e.use_stderr() {
@@ -395,7 +433,14 @@ where
             return code;
         }
     };
-    let result = match cli.command {
+    let result = crate::pipeline::quiet_scope(cli.quiet, || dispatch(cli.command, stdout, stderr));
+    let _ = stdout.flush();
+    let _ = stderr.flush();
+    result
+}
+
+fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    match command {
         Command::Run {
             file,
             scheduler,
@@ -466,7 +511,17 @@ where
             stdout,
             stderr,
         ),
-        Command::Show { file, json } => commands::show::run(&file, json, stdout, stderr),
+        Command::Show {
+            file,
+            json,
+            conflicts,
+        } => commands::show::run(
+            &file,
+            json,
+            conflicts == ShowConflicts::Pairs,
+            stdout,
+            stderr,
+        ),
         Command::Plot { file, output } => commands::plot::run(&file, &output, stdout, stderr),
         Command::Explore {
             file,
@@ -603,8 +658,5 @@ where
             stdout,
             stderr,
         ),
-    };
-    let _ = stdout.flush();
-    let _ = stderr.flush();
-    result
+    }
 }

@@ -20,6 +20,7 @@ pub enum Code {
     E0003,
     E0004,
     E0005,
+    E0006,
     // Names.
     E0101,
     E0102,
@@ -37,6 +38,8 @@ pub enum Code {
     E0202,
     E0203,
     E0204,
+    E0205,
+    E0206,
     // Robots, tasks, dependencies, moves.
     E0301,
     W0302,
@@ -61,6 +64,8 @@ pub enum Code {
     // Other warnings.
     W0601,
     W0602,
+    W0603,
+    W0604,
     // Lowering.
     E0701,
 }
@@ -79,6 +84,7 @@ impl Code {
         Code::E0003,
         Code::E0004,
         Code::E0005,
+        Code::E0006,
         Code::E0101,
         Code::E0102,
         Code::E0103,
@@ -94,6 +100,8 @@ impl Code {
         Code::E0202,
         Code::E0203,
         Code::E0204,
+        Code::E0205,
+        Code::E0206,
         Code::E0301,
         Code::W0302,
         Code::E0303,
@@ -114,6 +122,8 @@ impl Code {
         Code::W0505,
         Code::W0601,
         Code::W0602,
+        Code::W0603,
+        Code::W0604,
         Code::E0701,
     ];
 
@@ -161,6 +171,10 @@ impl Code {
             Code::E0005 => (
                 "number out of range",
                 "A number is too large to be represented (it overflows a 64-bit float). Write it with a smaller exponent or a larger unit.",
+            ),
+            Code::E0006 => (
+                "file cannot be read",
+                "A file named on the command line does not exist, cannot be opened, or is not UTF-8 text. `cellc check --json` reports it as this diagnostic (with the file's name and no position) so that the diagnostics of the other files are still printed; in text mode it is an error message. Check the path, the permissions, and the file's encoding.",
             ),
             Code::E0101 => (
                 "unknown robot",
@@ -221,6 +235,14 @@ impl Code {
             Code::E0204 => (
                 "tick must be positive",
                 "The cell's `tick`, the time resolution of every back end, must be a positive duration such as `100 ms`.",
+            ),
+            Code::E0205 => (
+                "time too long for the tick",
+                "Both back ends count time in whole ticks (the cell's `tick`), and a single duration, move time or repair time must come to at most 1073741823 ticks (a quarter of the 32-bit range, which keeps sums of them exact). This one is longer: it would be cut to the limit without a word and every result would be wrong. Use a coarser `tick` or a shorter time.",
+            ),
+            Code::E0206 => (
+                "cycle too long for the tick",
+                "Each time of the cell fits in ticks, but a cycle done one task at a time (every task with its slowest robot: the move there, the work and one repair, and every robot's move home) could take more than 1073741823 ticks, beyond what the schedulers' bounds and tour tables count exactly. Use a coarser `tick` or shorter times; the message gives the bound.",
             ),
             Code::E0301 => (
                 "task no robot can reach",
@@ -297,6 +319,14 @@ impl Code {
             Code::W0601 => (
                 "duration rounded up to whole ticks",
                 "Both back ends count time in whole ticks (the cell's `tick`, 100 ms by default). A duration that is not a whole number of ticks is rounded up. Use a finer tick, or a duration that is a multiple of it, to silence the warning.",
+            ),
+            Code::W0603 => (
+                "file declares nothing",
+                "The file holds no cell and no kind (it is empty, or holds only comments and imports), so there is nothing to check or run. This is a warning, not an error; if the file should be a library, declare kinds in it; if it should be a cell, declare `cell NAME { … }`.",
+            ),
+            Code::W0604 => (
+                "time bound of zero ticks",
+                "A property's time bound (`F <= T`) is counted in whole ticks, rounding down, and this one is shorter than one tick: the property then only looks at the initial state, which is rarely what was meant. Use a bound of at least one tick, or a finer `tick`.",
             ),
             Code::E0701 => (
                 "zero-duration task in PRISM",

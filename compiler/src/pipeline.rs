@@ -51,8 +51,13 @@ fn finish(
     };
     let (layout, more) = derive(&cell);
     diags.extend(more);
+    // A cycle too long to count in ticks (E0206) stops the pipeline like any error.
+    let too_long = layout
+        .as_ref()
+        .and_then(|l| check::cycle::cycle_bound(&cell, l));
+    let ok = layout.is_some() && too_long.is_none();
+    diags.extend(too_long);
     diagnostics::sort(&mut diags);
-    let ok = layout.is_some();
     Compiled {
         cell: ok.then_some(cell),
         layout,
@@ -81,7 +86,23 @@ pub fn load(sources: &mut Sources, path: &Path) -> Result<crate::source::FileId,
     Ok(sources.add(path.display().to_string(), text, Origin::Disk(canonical)))
 }
 
-/// Report the diagnostics of a compile like `check` does; the number of errors.
+thread_local! {
+    /// `--quiet`: [`report_compiled`] prints errors only. Set for one command line by
+    /// [`quiet_scope`] (thread-local, so that in-process tests running side by side do
+    /// not silence each other).
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Run `f` with warnings of [`report_compiled`] silenced when `quiet` (restored after).
+pub fn quiet_scope<R>(quiet: bool, f: impl FnOnce() -> R) -> R {
+    let before = QUIET.with(|q| q.replace(quiet));
+    let r = f();
+    QUIET.with(|q| q.set(before));
+    r
+}
+
+/// Report the diagnostics of a compile like `check` does; the number of errors. Under
+/// `--quiet` ([`quiet_scope`]) warnings are left out.
 pub fn report_compiled(
     stderr: &mut dyn WriteColor,
     sources: &Sources,
@@ -89,15 +110,32 @@ pub fn report_compiled(
     compiled: &crate::pipeline::Compiled,
 ) -> usize {
     let errors = compiled.diagnostics.iter().filter(|d| d.is_error()).count();
+    if QUIET.with(|q| q.get()) {
+        let errs: Vec<Diagnostic> = compiled
+            .diagnostics
+            .iter()
+            .filter(|d| d.is_error())
+            .cloned()
+            .collect();
+        let _ = diagnostics::emit(stderr, sources, &errs);
+        if errors > 0 {
+            let _ = writeln!(
+                stderr,
+                "{}: {}",
+                path.display(),
+                count(errors as u64, "error")
+            );
+        }
+        return errors;
+    }
     let warnings = compiled.diagnostics.len() - errors;
     let _ = diagnostics::emit(stderr, sources, &compiled.diagnostics);
     if errors > 0 {
         let _ = writeln!(
             stderr,
-            "{}: {} error{}{}",
+            "{}: {}{}",
             path.display(),
-            errors,
-            if errors == 1 { "" } else { "s" },
+            count(errors as u64, "error"),
             plural_warnings(warnings)
         );
     } else if warnings > 0 {
@@ -109,6 +147,25 @@ pub fn report_compiled(
         );
     }
     errors
+}
+
+/// `n` and `word`, plural unless `n` is 1: "1 tick", "3 ticks", "0 robots". Words
+/// whose plural is not `word + s` pass it with a `|`: `count(2, "property|properties")`.
+pub fn count(n: u64, word: &str) -> String {
+    let (one, many) = match word.split_once('|') {
+        Some((a, b)) => (a.to_string(), b.to_string()),
+        None => (word.to_string(), format!("{word}s")),
+    };
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
+/// `wrote PATH`, with the size when it is large enough to matter (1 MB or more).
+pub fn wrote(path: &Path, bytes: usize) -> String {
+    if bytes >= 1_000_000 {
+        format!("wrote {} ({:.1} MB)", path.display(), bytes as f64 / 1e6)
+    } else {
+        format!("wrote {}", path.display())
+    }
 }
 
 pub fn plural_warnings(n: usize) -> String {
@@ -143,7 +200,10 @@ pub fn compile_spec(
     let (Some(cell), Some(layout)) = (compiled.cell, compiled.layout) else {
         return Err(usage_error(
             stderr,
-            &format!("`{}` holds no cell (a library?)", path.display()),
+            &format!(
+                "`{}` holds no cell to run (it is a library, or declares nothing)",
+                path.display()
+            ),
         ));
     };
     let mut spec = crate::lower::automaton::spec(&cell, &layout);
@@ -164,4 +224,93 @@ pub fn automaton_of(
         let _ = writeln!(stderr, "error: cell `{}` cannot run: {}", spec.name, e.0);
         1
     })
+}
+
+/// [`automaton_of`] for the commands that run cycles (`run`, `compare`, `optimal`,
+/// `verify`): first exit 1 with the reason when a cheap structural analysis proves
+/// that no cycle can complete ([`cell_runtime::spec::CellSpec::never_done`]), instead
+/// of simulating or searching for nothing.
+pub fn runnable_automaton(
+    spec: &cell_runtime::spec::CellSpec,
+    interrupt: Option<f64>,
+    stderr: &mut dyn WriteColor,
+) -> Result<cell_runtime::automaton::Automaton, i32> {
+    let never = spec.never_done();
+    if let Some(&t) = never.first() {
+        let robots: Vec<&str> = spec
+            .robots
+            .iter()
+            .filter(|r| r.reach.contains(&t))
+            .map(|r| r.name.as_str())
+            .collect();
+        let who = match robots.as_slice() {
+            [one] => format!("{one}, which is"),
+            many => format!("{}, each", many.join(" and ")),
+        };
+        let more = match never.len() {
+            1 => String::new(),
+            n => format!(
+                "; neither can {} of the cell's {}",
+                count(n as u64 - 1, "other task"),
+                spec.tasks.len()
+            ),
+        };
+        let _ = writeln!(
+            stderr,
+            "error: no cycle of cell `{}` can complete: task `{}` is reached only by {who} interrupted on every arrival (interrupt 1), so it is never done{more}",
+            spec.name, spec.tasks[t].name,
+        );
+        let why = if interrupt.is_some() {
+            "`--interrupt` sets every robot's probability: use one below 1"
+        } else {
+            "give one of those robots an `interrupt` below 1"
+        };
+        let _ = writeln!(stderr, "  = help: {why}");
+        return Err(1);
+    }
+    automaton_of(spec, stderr)
+}
+
+/// A duration on the command line: a number and any duration unit of the cell language
+/// (`ms`, `s`, `min`, `h`, with or without a space), or a plain number of seconds.
+pub fn parse_duration(s: &str) -> Result<std::time::Duration, String> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| c.is_ascii_alphabetic() && c != 'e' && c != 'E')
+        .unwrap_or(t.len());
+    let (num, unit) = (t[..split].trim(), t[split..].trim());
+    let scale = if unit.is_empty() {
+        Some(1.0)
+    } else {
+        check::units::UNITS
+            .iter()
+            .find(|(u, d, _)| *u == unit && *d == check::units::Dim::Duration)
+            .map(|(_, _, f)| *f)
+    };
+    let units = "ms, s, min or h";
+    let Some(scale) = scale else {
+        let why = if unit == "m" {
+            " (`m` is metres in the cell language; minutes are `min`)".to_string()
+        } else {
+            format!(" (a duration takes {units})")
+        };
+        return Err(format!("`{s}`: unknown unit `{unit}`{why}"));
+    };
+    match num.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 && v * scale < 1e9 => {
+            Ok(std::time::Duration::from_secs_f64(v * scale))
+        }
+        _ => Err(format!(
+            "`{s}` is not a duration such as 10s, 500ms or 10min ({units})"
+        )),
+    }
+}
+
+/// The memory this process holds now, in bytes (`VmRSS` of `/proc/self/status`; `None`
+/// where there is no such file).
+pub fn resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }

@@ -15,6 +15,12 @@ pub type LocalLoc = u16;
 
 pub const HOME: LocalLoc = 0;
 
+/// The longest time, in ticks, that a cell may hold: each move, work and repair time,
+/// and also the time of a cycle done one task at a time. Below this, the sums the
+/// schedulers and bounds form (in `u32` tour tables whose infinity is this value) are
+/// exact; the compiler rejects a cell beyond it (E0205, E0206).
+pub const MAX_TICKS: u32 = u32::MAX / 4;
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct CellSpec {
     pub name: String,
@@ -164,6 +170,25 @@ impl CellSpec {
         topo
     }
 
+    /// The tasks that can never be done, so that no cycle can complete, found by a
+    /// cheap structural analysis: every robot that reaches the task is interrupted on
+    /// every arrival (interrupt 1), so none ever works there. Empty when every task has
+    /// a robot that can do it (which does not prove that a cycle completes: the shield
+    /// may still deadlock, which exploration finds).
+    /// A task that no robot reaches at all is left out: that is a different error,
+    /// which [`CellSpec::validate`] reports.
+    pub fn never_done(&self) -> Vec<usize> {
+        let mut reached = vec![false; self.tasks.len()];
+        let mut doable = vec![false; self.tasks.len()];
+        for r in &self.robots {
+            for &t in r.reach.iter().filter(|&&t| t < self.tasks.len()) {
+                reached[t] = true;
+                doable[t] |= r.interrupt < 1.0;
+            }
+        }
+        (0..self.tasks.len()).filter(|&t| reached[t] && !doable[t]).collect()
+    }
+
     /// Override every robot's interruption probability (`--interrupt P`).
     pub fn set_interrupt(&mut self, p: f64) {
         for r in &mut self.robots {
@@ -276,6 +301,28 @@ mod digest_tests {
             ],
             conflicts: vec![],
         }
+    }
+
+    #[test]
+    fn never_done_names_the_tasks_only_always_interrupted_robots_reach() {
+        let mut spec = cell();
+        spec.robots.push(RobotSpec {
+            name: "B".into(),
+            reach: vec![1],
+            move_ticks: vec![0, 1, 1, 0],
+            work_ticks: vec![2],
+            interrupt: 0.0,
+            repair_ticks: 10,
+        });
+        assert_eq!(spec.validate(), Ok(()));
+        assert!(spec.never_done().is_empty());
+        spec.robots[0].interrupt = 1.0;
+        // t1 is still done by B, t0 by nobody.
+        assert_eq!(spec.never_done(), vec![0]);
+        spec.robots[0].interrupt = 0.99;
+        assert!(spec.never_done().is_empty());
+        spec.set_interrupt(1.0);
+        assert_eq!(spec.never_done(), vec![0, 1]);
     }
 
     #[test]

@@ -248,9 +248,10 @@ const GEOMETRY: &[Code] = &[
     Code::W0505,
 ];
 
-/// Codes of the back ends, which `cellc check` never reports (E07…: lowering to PRISM).
-/// Named by text so that this test does not depend on when they were added.
-const LATER_STAGES: &[&str] = &["E0701"];
+/// Codes that no source file can raise: the back ends' (E07…: lowering to PRISM), which
+/// `cellc check` never reports, and E0006, a file that cannot be read (tested in
+/// `edges.rs`). Named by text so that this test does not depend on when they were added.
+const LATER_STAGES: &[&str] = &["E0701", "E0006"];
 
 #[test]
 fn every_code_has_a_fixture() {

@@ -5,6 +5,7 @@
 //! diagnostic claims it is missing. When any file has syntax errors, only those are
 //! reported (a tree rebuilt after error recovery would give misleading follow-ups).
 
+pub mod cycle;
 pub mod fields;
 pub mod load;
 pub mod units;
@@ -37,6 +38,20 @@ pub fn check(sources: &mut Sources, main: FileId) -> Checked {
     let mut cell = None;
     if !loaded.syntax_errors {
         let kinds = collect_kinds(&loaded, &mut diags);
+        if let Some(ast::File {
+            body: ast::Body::Kinds(ks),
+            ..
+        }) = loaded.get(main)
+        {
+            if ks.is_empty() {
+                let span = Span::new(main, 0, 0);
+                diags.push(
+                    Diagnostic::new(Code::W0603, "the file declares nothing")
+                        .primary(span, "no cell and no kind in this file")
+                        .help("declare `cell NAME { … }`, or kinds for a library"),
+                );
+            }
+        }
         if let Some(ast::File {
             body: ast::Body::Cell(c),
             ..
@@ -146,15 +161,41 @@ impl<'a, 's> Checker<'a, 's> {
     }
 
     /// Seconds to ticks, warning (once per span) when the value is rounded up.
+    /// A time beyond [`units::MAX_TICKS`] is an error (E0205), reported once per span.
     fn ticks(&mut self, seconds: f64, span: Span, what: &str) -> u32 {
+        if seconds / self.tick_s > f64::from(units::MAX_TICKS) {
+            if self.rounded.insert(span) {
+                self.diags.push(
+                    Diagnostic::new(
+                        Code::E0205,
+                        format!(
+                            "{what} {} s is too long for the {} s tick",
+                            fmt_num(seconds),
+                            fmt_num(self.tick_s)
+                        ),
+                    )
+                    .primary(
+                        span,
+                        format!(
+                            "{:.3e} ticks, more than the {} a time may take",
+                            seconds / self.tick_s,
+                            units::MAX_TICKS
+                        ),
+                    )
+                    .help("use a coarser `tick` or a shorter time"),
+                );
+            }
+            return units::MAX_TICKS;
+        }
         let (t, rounded) = units::ticks(seconds, self.tick_s);
         if rounded && self.rounded.insert(span) {
             self.diags.push(
                 Diagnostic::new(
                     Code::W0601,
                     format!(
-                        "{what} {} s is rounded up to {t} ticks ({} s)",
+                        "{what} {} s is rounded up to {} ({} s)",
                         fmt_num(seconds),
+                        crate::pipeline::count(u64::from(t), "tick"),
                         fmt_num(t as f64 * self.tick_s)
                     ),
                 )
@@ -1004,13 +1045,31 @@ impl<'a, 's> Checker<'a, 's> {
                 let b = bound.as_ref().map(|(n, u)| {
                     let dim = units::unit(u, self.diags);
                     match dim {
-                        Some((units::Dim::Duration, f)) => Some(TimeBound {
-                            seconds: n.value * f,
-                            ticks: (n.value * f / self.tick_s + 1e-9)
+                        Some((units::Dim::Duration, f)) => {
+                            let ticks = (n.value * f / self.tick_s + 1e-9)
                                 .floor()
                                 .clamp(0.0, u32::MAX as f64)
-                                as u32,
-                        }),
+                                as u32;
+                            if ticks == 0 && n.value > 0.0 {
+                                self.diags.push(
+                                    Diagnostic::new(
+                                        Code::W0604,
+                                        format!(
+                                            "the time bound {} s is less than one {} s tick",
+                                            fmt_num(n.value * f),
+                                            fmt_num(self.tick_s)
+                                        ),
+                                    )
+                                    .primary(n.span.to(u.span), "rounds down to 0 ticks")
+                                    .note("the property then looks at the initial state only")
+                                    .help("use a bound of at least one tick, or a finer `tick`"),
+                                );
+                            }
+                            Some(TimeBound {
+                                seconds: n.value * f,
+                                ticks,
+                            })
+                        }
                         Some((d, _)) => {
                             self.diags.push(
                                 Diagnostic::new(
@@ -1196,6 +1255,9 @@ fn loc_text(l: Loc, names: &[&str]) -> String {
 
 /// A number without trailing zeros.
 pub fn fmt_num(x: f64) -> String {
+    if x.abs() >= 1e12 {
+        return format!("{x:e}");
+    }
     let s = format!("{x:.6}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" { "0".into() } else { s.to_string() }

@@ -1,4 +1,8 @@
 //! `cellc check`: the language checks and geometry of each file, as text or JSON.
+//!
+//! Every file is checked, also after one that cannot be read: that one is an I/O
+//! problem (exit 2) in text mode, and an E0006 diagnostic in the JSON, so that the JSON
+//! stays valid and holds the other files' diagnostics.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -6,8 +10,8 @@ use std::path::PathBuf;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 
-use crate::diagnostics;
-use crate::pipeline::{load, plural_warnings, usage_error};
+use crate::diagnostics::{self, Code, Severity};
+use crate::pipeline::{count, load, plural_warnings, usage_error};
 use crate::source::Sources;
 
 #[derive(Serialize)]
@@ -22,13 +26,30 @@ pub fn run(
     stderr: &mut dyn WriteColor,
 ) -> i32 {
     let mut any_error = false;
+    let mut unreadable = false;
     let mut all_json = Vec::new();
     for path in files {
         let mut sources = Sources::new();
         // The whole front of the compiler: the language checks, then geometry.
         let checked = match load(&mut sources, path) {
             Ok(id) => crate::pipeline::compile(&mut sources, id),
-            Err(msg) => return usage_error(stderr, &msg),
+            Err(msg) => {
+                unreadable = true;
+                if json {
+                    all_json.push(diagnostics::JsonDiagnostic {
+                        code: Code::E0006.as_str(),
+                        severity: Severity::Error,
+                        message: msg,
+                        file: path.display().to_string(),
+                        line: 0,
+                        column: 0,
+                        labels: Vec::new(),
+                    });
+                } else {
+                    usage_error(stderr, &msg);
+                }
+                continue;
+            }
         };
         let errors = checked.diagnostics.iter().filter(|d| d.is_error()).count();
         let warnings = checked.diagnostics.len() - errors;
@@ -43,14 +64,20 @@ pub fn run(
             continue;
         }
         let _ = diagnostics::emit(stderr, &sources, &checked.diagnostics);
+        let empty = checked.diagnostics.iter().any(|d| d.code == Code::W0603);
         let summary = match (&checked.cell, errors) {
             (Some(c), 0) => format!(
-                "ok: {} (cell `{}`: {} robots, {} tasks, {} properties{})",
+                "ok: {} (cell `{}`: {}, {}, {}{})",
                 path.display(),
                 c.name,
-                c.robots.len(),
-                c.tasks.len(),
-                c.properties.len(),
+                count(c.robots.len() as u64, "robot"),
+                count(c.tasks.len() as u64, "task"),
+                count(c.properties.len() as u64, "property|properties"),
+                plural_warnings(warnings)
+            ),
+            (None, 0) if empty => format!(
+                "ok: {} (declares nothing{})",
+                path.display(),
                 plural_warnings(warnings)
             ),
             (None, 0) => format!(
@@ -59,10 +86,9 @@ pub fn run(
                 plural_warnings(warnings)
             ),
             _ => format!(
-                "{}: {} error{}{}",
+                "{}: {}{}",
                 path.display(),
-                errors,
-                if errors == 1 { "" } else { "s" },
+                count(errors as u64, "error"),
                 plural_warnings(warnings)
             ),
         };
@@ -75,5 +101,5 @@ pub fn run(
         let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
         let _ = writeln!(stdout);
     }
-    i32::from(any_error)
+    if unreadable { 2 } else { i32::from(any_error) }
 }

@@ -16,10 +16,15 @@ pub struct CompareRow {
     pub interrupt: f64,
     pub overall_s: f64,
     pub avg_s: f64,
+    /// Half width of the 95 % confidence interval of `avg_s`.
+    pub ci95_s: f64,
     pub min_s: f64,
     pub max_s: f64,
     pub improvement_pct: f64,
     pub gap_pct: f64,
+    /// The gap lies within the average's confidence interval: no evidence of a
+    /// difference from the reference (the optimum, or the best bound).
+    pub gap_within_noise: bool,
     pub train_s: f64,
     pub run_s: f64,
 }
@@ -28,7 +33,10 @@ pub struct CompareRow {
 pub struct CompareJson {
     pub rows: Vec<CompareRow>,
     pub optimal_cycle_s: Option<f64>,
+    /// The best bound known on every scheduler's mean: the optimum when it is known.
     pub lower_bound_s: f64,
+    /// Each robot's interruption probability, in robot order.
+    pub interrupt_per_robot: Vec<(String, f64)>,
 }
 
 pub struct CompareOptions<'a> {
@@ -92,6 +100,10 @@ pub fn run(
         .iter()
         .find(|s| s.0 == "random")
         .map_or(f64::NAN, |s| s.1.avg_s);
+    // The optimum, when known, is itself the best bound on every scheduler's mean.
+    if let Some(x) = optimal_cycle_s {
+        lower_bound_s = lower_bound_s.max(x);
+    }
     let reference = optimal_cycle_s.unwrap_or(lower_bound_s);
     let rows: Vec<CompareRow> = stats
         .iter()
@@ -100,14 +112,17 @@ pub fn run(
             interrupt,
             overall_s: st.overall_s,
             avg_s: st.avg_s,
+            ci95_s: st.ci95_s,
             min_s: st.min_s,
             max_s: st.max_s,
             improvement_pct: 100.0 * (random_avg - st.avg_s) / random_avg,
             gap_pct: 100.0 * (st.avg_s - reference) / reference,
+            gap_within_noise: (st.avg_s - reference).abs() <= st.ci95_s,
             train_s: *train_s,
             run_s: st.run_s,
         })
         .collect();
+    let mut wrote = None;
     if let Some(g) = o.gantt {
         let title = format!(
             "{}: best cycle ({}, {:.1} s)",
@@ -115,31 +130,43 @@ pub fn run(
             best_events.1,
             best_events.0
         );
-        if let Err(e) = write_gantt(&aut, &title, &best_events.2, g) {
-            let _ = writeln!(stderr, "error: {e}");
-            return 2;
+        match write_gantt(&aut, &title, &best_events.2, g) {
+            Ok(n) => wrote = Some(crate::pipeline::wrote(g, n)),
+            Err(e) => {
+                let _ = writeln!(stderr, "error: {e}");
+                return 2;
+            }
         }
     }
     let out = CompareJson {
         rows,
         optimal_cycle_s,
         lower_bound_s,
+        interrupt_per_robot: aut
+            .spec()
+            .robots
+            .iter()
+            .map(|r| (r.name.clone(), r.interrupt))
+            .collect(),
     };
     if o.json {
         let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
         let _ = writeln!(stdout);
+        if let Some(w) = &wrote {
+            let _ = writeln!(stderr, "{w}");
+        }
         return 0;
     }
     let _ = writeln!(
         stdout,
-        "cell `{}`, {} cycles, interruption probability {:.2} %",
+        "cell `{}`, {}, {}",
         aut.spec().name,
-        o.cycles,
-        100.0 * interrupt
+        crate::pipeline::count(o.cycles, "cycle"),
+        interrupt_header(&out.interrupt_per_robot)
     );
     let _ = writeln!(
         stdout,
-        "| scheduler | overall (s) | average (s) | min (s) | max (s) | vs random | gap to {} | train (s) | run (s) |",
+        "| scheduler | overall (s) | average ± 95 % (s) | min (s) | max (s) | vs random | gap to {} | train (s) | run (s) |",
         if optimal_cycle_s.is_some() {
             "optimum"
         } else {
@@ -163,11 +190,19 @@ pub fn run(
             "| {} | {:.1} | {} | {} | {} | {} | {} | {:.3} | {:.3} |",
             r.scheduler,
             r.overall_s,
-            num(r.avg_s, 3, "", false),
+            if r.ci95_s.is_finite() {
+                format!("{} ± {:.3}", num(r.avg_s, 3, "", false), r.ci95_s)
+            } else {
+                num(r.avg_s, 3, "", false)
+            },
             num(r.min_s, 1, "", false),
             num(r.max_s, 1, "", false),
             num(r.improvement_pct, 1, " %", true),
-            num(r.gap_pct, 2, " %", true),
+            if r.gap_within_noise {
+                format!("{} (within noise)", num(r.gap_pct, 2, " %", true))
+            } else {
+                num(r.gap_pct, 2, " %", true)
+            },
             r.train_s,
             r.run_s
         );
@@ -175,9 +210,45 @@ pub fn run(
     if lower_bound_s.is_infinite() {
         let _ = writeln!(stdout, "no cycle can complete (the search proves it)");
     } else if let Some(x) = optimal_cycle_s {
-        let _ = writeln!(stdout, "optimum {x:.3} s; lower bound {lower_bound_s:.3} s");
+        let _ = writeln!(
+            stdout,
+            "optimum {x:.3} s (exact), the best bound on every scheduler's mean"
+        );
     } else {
-        let _ = writeln!(stdout, "optimum unknown; lower bound {lower_bound_s:.3} s");
+        let _ = writeln!(
+            stdout,
+            "optimum unknown; best lower bound known {lower_bound_s:.3} s"
+        );
+    }
+    let _ = writeln!(
+        stdout,
+        "(± : 95 % confidence interval of the average; within noise: the gap is inside it)"
+    );
+    if let Some(w) = &wrote {
+        let _ = writeln!(stdout, "{w}");
     }
     0
+}
+
+/// "interruption probability 1.25 %" when every robot has the same, else the rates per
+/// robot (a range when there are many robots).
+fn interrupt_header(rates: &[(String, f64)]) -> String {
+    let lo = rates.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
+    let hi = rates.iter().map(|r| r.1).fold(0.0, f64::max);
+    if rates.is_empty() || lo == hi {
+        return format!("interruption probability {:.2} %", 100.0 * hi);
+    }
+    if rates.len() <= 6 {
+        let each: Vec<String> = rates
+            .iter()
+            .map(|(n, p)| format!("{n} {:.2} %", 100.0 * p))
+            .collect();
+        format!("interruption probability per robot: {}", each.join(", "))
+    } else {
+        format!(
+            "interruption probability per robot from {:.2} % to {:.2} % (`cellc show` lists them)",
+            100.0 * lo,
+            100.0 * hi
+        )
+    }
 }

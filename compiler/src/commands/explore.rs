@@ -75,6 +75,16 @@ pub fn run(
         Ok(a) => a,
         Err(code) => return code,
     };
+    // The fixed cost (the compiled cell, its conflict tables and the automaton) comes
+    // before any state; on big cells it dwarfs `--max-states`' 100 bytes a state.
+    if let Some(b) = crate::pipeline::resident_bytes().filter(|&b| b >= 100_000_000) {
+        let _ = writeln!(
+            stderr,
+            "note: the compiled cell already takes {:.0} MB ({} conflicting motion pairs); the states come on top, about 100 bytes each",
+            b as f64 / 1e6,
+            spec.conflicts.len()
+        );
+    }
     let out = match analyse(&aut, max_states) {
         Ok(s) => s,
         Err(e) => {

@@ -69,26 +69,10 @@ struct OptimalJson {
     best_case_s: Option<f64>,
 }
 
-/// Parse a budget such as `10s`, `1.5s`, `500ms`, `2m` or a plain number of seconds.
+/// Parse a budget: a number and any duration unit of the cell language (`ms`, `s`,
+/// `min`, `h`; `10s`, `1.5 s`, `500ms`, `10min`), or a plain number of seconds.
 pub fn parse_budget(s: &str) -> Result<Duration, String> {
-    let t = s.trim();
-    let (num, scale) = if let Some(x) = t.strip_suffix("ms") {
-        (x, 1e-3)
-    } else if let Some(x) = t.strip_suffix('s') {
-        (x, 1.0)
-    } else if let Some(x) = t.strip_suffix('m') {
-        (x, 60.0)
-    } else {
-        (t, 1.0)
-    };
-    match num.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v >= 0.0 && v * scale < 1e9 => {
-            Ok(Duration::from_secs_f64(v * scale))
-        }
-        _ => Err(format!(
-            "budget `{s}` is not a duration such as 10s or 500ms"
-        )),
-    }
+    crate::pipeline::parse_duration(s).map_err(|e| format!("budget {e}"))
 }
 
 fn error(stderr: &mut dyn WriteColor, msg: &str) -> i32 {
@@ -107,7 +91,7 @@ pub fn run(
         Ok(x) => x,
         Err(code) => return code,
     };
-    let aut = match crate::pipeline::automaton_of(&spec, stderr) {
+    let aut = match crate::pipeline::runnable_automaton(&spec, opts.interrupt, stderr) {
         Ok(a) => a,
         Err(code) => return code,
     };
@@ -260,12 +244,17 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
         .max()
         .unwrap_or(4)
         .max(4);
-    let _ = writeln!(w, "cell `{name}`: schedule without interruptions");
-    let _ = writeln!(
-        w,
-        "  {:wr$}  {:wt$}  {:>9}  {:>9}",
-        "robot", "task", "start [s]", "end [s]"
-    );
+    if out.schedule_cycle_s.is_none() {
+        // No schedule to show: say so first, not under a schedule heading.
+        let _ = writeln!(w, "cell `{name}`:");
+    } else {
+        let _ = writeln!(w, "cell `{name}`: schedule without interruptions");
+        let _ = writeln!(
+            w,
+            "  {:wr$}  {:wt$}  {:>9}  {:>9}",
+            "robot", "task", "start [s]", "end [s]"
+        );
+    }
     for r in &out.schedule {
         let _ = writeln!(
             w,

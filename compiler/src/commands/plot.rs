@@ -22,7 +22,10 @@ pub fn run(path: &Path, output: &Path, stdout: &mut dyn Write, stderr: &mut dyn 
         } else {
             usage_error(
                 stderr,
-                &format!("`{}` holds no cell (a library?)", path.display()),
+                &format!(
+                    "`{}` holds no cell to run (it is a library, or declares nothing)",
+                    path.display()
+                ),
             )
         };
     };

@@ -43,19 +43,38 @@ pub fn run(
             }
         }
     };
+    // What was written goes to stdout when the model does not (as `plot` does), to
+    // stderr otherwise; a large model on stdout gets its size said on stderr.
+    let mut written = Vec::new();
     match output {
         Some(p) => {
             if !write_file(p, &out.model, stderr) {
                 return 2;
             }
+            written.push(crate::pipeline::wrote(p, out.model.len()));
         }
         None => {
             let _ = write!(stdout, "{}", out.model);
+            if out.model.len() >= 1_000_000 {
+                let _ = writeln!(
+                    stderr,
+                    "note: the model is {:.1} MB",
+                    out.model.len() as f64 / 1e6
+                );
+            }
         }
     }
     if let Some(p) = props {
         if !write_file(p, &out.props, stderr) {
             return 2;
+        }
+        written.push(crate::pipeline::wrote(p, out.props.len()));
+    }
+    for w in &written {
+        if output.is_some() {
+            let _ = writeln!(stdout, "{w}");
+        } else {
+            let _ = writeln!(stderr, "{w}");
         }
     }
     0

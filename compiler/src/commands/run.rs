@@ -269,6 +269,9 @@ pub struct RunStats {
     pub avg_s: f64,
     pub min_s: f64,
     pub max_s: f64,
+    /// Half width of the 95 % confidence interval of `avg_s` (normal approximation;
+    /// NaN below two completed cycles).
+    pub ci95_s: f64,
     pub violations: u64,
     pub decisions: u64,
     pub run_s: f64,
@@ -297,6 +300,7 @@ pub fn run_cycles(
     };
     let mut best = u64::MAX;
     let mut total = 0u64;
+    let mut sum_sq = 0.0f64;
     let pb = progress_bar(n, "running");
     for i in 0..n {
         let mut rng = path_rng(seed, i);
@@ -321,6 +325,7 @@ pub fn run_cycles(
         if res.end == PathEnd::Completed {
             st.completed += 1;
             total += res.ticks;
+            sum_sq += res.seconds(aut).powi(2);
             st.min_s = st.min_s.min(res.seconds(aut));
             st.max_s = st.max_s.max(res.seconds(aut));
             if res.ticks < best {
@@ -340,6 +345,13 @@ pub fn run_cycles(
     st.overall_s = total as f64 * aut.tick_s();
     st.avg_s = if st.completed > 0 {
         st.overall_s / st.completed as f64
+    } else {
+        f64::NAN
+    };
+    st.ci95_s = if st.completed >= 2 {
+        let k = st.completed as f64;
+        let var = ((sum_sq - k * st.avg_s * st.avg_s) / (k - 1.0)).max(0.0);
+        1.96 * (var / k).sqrt()
     } else {
         f64::NAN
     };
@@ -385,12 +397,13 @@ pub fn write_gantt(
     title: &str,
     events: &[TraceEvent],
     out: &Path,
-) -> Result<(), String> {
+) -> Result<usize, String> {
     let spec = aut.spec();
     let robots: Vec<String> = spec.robots.iter().map(|r| r.name.clone()).collect();
     let tasks: Vec<String> = spec.tasks.iter().map(|t| t.name.clone()).collect();
     let svg = crate::report::gantt::gantt_svg(title, &robots, &tasks, events, aut.tick_s());
-    std::fs::write(out, svg).map_err(|e| format!("cannot write `{}`: {e}", out.display()))
+    std::fs::write(out, &svg).map_err(|e| format!("cannot write `{}`: {e}", out.display()))?;
+    Ok(svg.len())
 }
 
 fn error(stderr: &mut dyn WriteColor, msg: &str) -> i32 {
@@ -405,7 +418,7 @@ pub fn prepare(
     stderr: &mut dyn WriteColor,
 ) -> Result<(Arc<Automaton>, Arc<Evaluator>), i32> {
     let (_sources, _cell, spec) = crate::pipeline::compile_spec(path, interrupt, stderr)?;
-    let aut = crate::pipeline::automaton_of(&spec, stderr)?;
+    let aut = crate::pipeline::runnable_automaton(&spec, interrupt, stderr)?;
     let ev = Arc::new(Evaluator::new(&aut));
     Ok((Arc::new(aut), ev))
 }
@@ -426,10 +439,23 @@ pub fn run(
     stdout: &mut dyn Write,
     stderr: &mut dyn WriteColor,
 ) -> i32 {
+    if o.curve.is_some()
+        && !matches!(o.scheduler, "ql" | "ql-paper")
+        && SCHEDULERS.contains(&o.scheduler)
+    {
+        return error(
+            stderr,
+            &format!(
+                "--curve: scheduler {} does not learn, so it has no learning curve (ql and ql-paper do)",
+                o.scheduler
+            ),
+        );
+    }
     let (aut, ev) = match prepare(path, o.interrupt, stderr) {
         Ok(x) => x,
         Err(c) => return c,
     };
+    let mut written = Vec::new();
     let mut built = match build(o.scheduler, &aut, &ev, o.train_episodes, o.seed) {
         Ok(b) => b,
         Err(e) => return error(stderr, &e),
@@ -443,8 +469,9 @@ pub fn run(
             o.scheduler,
             st.min_s
         );
-        if let Err(e) = write_gantt(&aut, &title, &st.best_events, g) {
-            return error(stderr, &e);
+        match write_gantt(&aut, &title, &st.best_events, g) {
+            Ok(n) => written.push(crate::pipeline::wrote(g, n)),
+            Err(e) => return error(stderr, &e),
         }
     }
     if let Some(c) = o.curve {
@@ -452,9 +479,10 @@ pub fn run(
             &format!("{}: {} training", aut.spec().name, o.scheduler),
             &built.curve,
         );
-        if let Err(e) = std::fs::write(c, svg) {
+        if let Err(e) = std::fs::write(c, &svg) {
             return error(stderr, &format!("cannot write `{}`: {e}", c.display()));
         }
+        written.push(crate::pipeline::wrote(c, svg.len()));
     }
     if o.json {
         let out = RunJson {
@@ -492,7 +520,11 @@ pub fn run(
             built.train_s, st.run_s
         );
         if o.check {
-            let _ = writeln!(stdout, "  monitor     {} violations", st.violations);
+            let _ = writeln!(
+                stdout,
+                "  monitor     {}",
+                crate::pipeline::count(st.violations, "violation")
+            );
         }
         if st.completed > 0 {
             let _ = writeln!(stdout, "best cycle ({:.1} s):", st.min_s);
@@ -508,6 +540,13 @@ pub fn run(
                     r.robot, r.task, r.start_s, r.end_s
                 );
             }
+        }
+    }
+    for w in &written {
+        if o.json {
+            let _ = writeln!(stderr, "{w}");
+        } else {
+            let _ = writeln!(stdout, "{w}");
         }
     }
     if o.check && st.violations > 0 {

@@ -8,7 +8,15 @@ use codespan_reporting::term::termcolor::WriteColor;
 use crate::pipeline::{load, report_compiled, usage_error};
 use crate::source::Sources;
 
-pub fn run(path: &Path, json: bool, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+/// `pairs`: the JSON lists every conflicting pair (`--conflicts pairs`, the default),
+/// not only the counts per robot pair.
+pub fn run(
+    path: &Path,
+    json: bool,
+    pairs: bool,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
     let mut sources = Sources::new();
     let id = match load(&mut sources, path) {
         Ok(id) => id,
@@ -21,15 +29,23 @@ pub fn run(path: &Path, json: bool, stdout: &mut dyn Write, stderr: &mut dyn Wri
     let (Some(cell), Some(layout)) = (&compiled.cell, &compiled.layout) else {
         return usage_error(
             stderr,
-            &format!("`{}` holds no cell (a library?)", path.display()),
+            &format!(
+                "`{}` holds no cell to run (it is a library, or declares nothing)",
+                path.display()
+            ),
         );
     };
     if json {
-        let _ = serde_json::to_writer_pretty(
-            &mut *stdout,
-            &crate::geometry::show::to_json(cell, layout),
-        );
+        let shown = crate::geometry::show::to_json(cell, layout, pairs);
+        let _ = serde_json::to_writer_pretty(&mut *stdout, &shown);
         let _ = writeln!(stdout);
+        let n = layout.stats.conflicts;
+        if pairs && n >= 100_000 {
+            let _ = writeln!(
+                stderr,
+                "note: {n} conflicting pairs listed; `--conflicts counts` gives only the counts per robot pair"
+            );
+        }
     } else {
         let _ = write!(stdout, "{}", crate::geometry::show::report(cell, layout));
     }

@@ -426,7 +426,7 @@ pub fn run(
         Ok(x) => x,
         Err(code) => return code,
     };
-    let aut = match crate::pipeline::automaton_of(&spec, stderr) {
+    let aut = match crate::pipeline::runnable_automaton(&spec, o.interrupt, stderr) {
         Ok(a) => a,
         Err(code) => return code,
     };

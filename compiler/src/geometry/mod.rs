@@ -313,19 +313,28 @@ impl Layout {
     /// Every conflicting pair once, sorted by robot pair, then by the motions' table
     /// indices (home first, then reach order).
     pub fn conflicts(&self) -> impl Iterator<Item = ConflictPair> + '_ {
-        self.blocks.iter().flat_map(move |blk| {
-            let ra = &self.robots[blk.a];
-            let rb = &self.robots[blk.b];
-            (0..blk.derived.rows()).flat_map(move |ma| {
-                blk.derived
-                    .row_union(&blk.declared, ma)
-                    .map(move |mb| ConflictPair {
-                        a: ra.motion(blk.a, ma),
-                        b: rb.motion(blk.b, mb),
-                        derived: blk.derived.get(ma, mb),
-                        declared: blk.declared.get(ma, mb),
-                    })
-            })
+        self.blocks
+            .iter()
+            .flat_map(move |blk| self.block_conflicts(blk))
+    }
+
+    /// The conflicting pairs of one robot pair's block, in the order of [`Self::conflicts`]
+    /// (a report per robot pair reads its own block, not every pair of the cell).
+    pub fn block_conflicts<'a>(
+        &'a self,
+        blk: &'a ConflictBlock,
+    ) -> impl Iterator<Item = ConflictPair> + 'a {
+        let ra = &self.robots[blk.a];
+        let rb = &self.robots[blk.b];
+        (0..blk.derived.rows()).flat_map(move |ma| {
+            blk.derived
+                .row_union(&blk.declared, ma)
+                .map(move |mb| ConflictPair {
+                    a: ra.motion(blk.a, ma),
+                    b: rb.motion(blk.b, mb),
+                    derived: blk.derived.get(ma, mb),
+                    declared: blk.declared.get(ma, mb),
+                })
         })
     }
 }

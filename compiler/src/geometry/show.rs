@@ -14,7 +14,21 @@ pub struct ShowJson {
     pub robots: Vec<RobotJson>,
     pub tasks: Vec<TaskJson>,
     pub moves: Vec<MoveJson>,
-    pub conflicts: Vec<ConflictJson>,
+    /// Per robot pair: how many motion pairs conflict (always given; small).
+    pub conflict_counts: Vec<ConflictCountJson>,
+    /// Every conflicting pair; left out by `cellc show --json --conflicts counts`
+    /// (millions of pairs on big cells).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub conflicts: Option<Vec<ConflictJson>>,
+}
+
+#[derive(Serialize)]
+pub struct ConflictCountJson {
+    pub a: String,
+    pub b: String,
+    pub pairs: u64,
+    pub derived: u64,
+    pub declared: u64,
 }
 
 #[derive(Serialize)]
@@ -63,8 +77,8 @@ fn motion_json(cell: &Cell, m: Motion) -> MotionJson {
     }
 }
 
-/// The JSON form of `cellc show --json`.
-pub fn to_json(cell: &Cell, layout: &Layout) -> ShowJson {
+/// The JSON form of `cellc show --json`; every conflicting pair only with `pairs`.
+pub fn to_json(cell: &Cell, layout: &Layout, pairs: bool) -> ShowJson {
     let robots = cell
         .robots
         .iter()
@@ -113,12 +127,33 @@ pub fn to_json(cell: &Cell, layout: &Layout) -> ShowJson {
             }
         }
     }
-    let conflicts = layout
-        .conflicts()
-        .map(|p| ConflictJson {
-            a: motion_json(cell, p.a),
-            b: motion_json(cell, p.b),
-            source: p.source().as_str(),
+    let conflicts = pairs.then(|| {
+        layout
+            .conflicts()
+            .map(|p| ConflictJson {
+                a: motion_json(cell, p.a),
+                b: motion_json(cell, p.b),
+                source: p.source().as_str(),
+            })
+            .collect()
+    });
+    let conflict_counts = layout
+        .blocks
+        .iter()
+        .map(|blk| {
+            let (mut n, mut derived, mut declared) = (0, 0, 0);
+            for p in layout.block_conflicts(blk) {
+                n += 1;
+                derived += u64::from(p.derived);
+                declared += u64::from(p.declared);
+            }
+            ConflictCountJson {
+                a: cell.robots[blk.a].name.clone(),
+                b: cell.robots[blk.b].name.clone(),
+                pairs: n,
+                derived,
+                declared,
+            }
         })
         .collect();
     ShowJson {
@@ -126,6 +161,7 @@ pub fn to_json(cell: &Cell, layout: &Layout) -> ShowJson {
         robots,
         tasks,
         moves,
+        conflict_counts,
         conflicts,
     }
 }
@@ -176,9 +212,9 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
         }
         let _ = writeln!(
             s,
-            "\n  interrupt {}, repair {} ticks",
+            "\n  interrupt {}, repair {}",
             fmt_num(r.interrupt),
-            r.repair_ticks
+            count(r.repair_ticks as usize, "tick")
         );
         let how = match r.reach_source {
             ReachSource::Explicit(_) => "explicit".to_string(),
@@ -196,7 +232,22 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
         let _ = writeln!(s, "  reach ({how}): {}", names.join(", "));
         // The move-time table.
         let labels: Vec<&str> = rl.locations.iter().map(|&l| cell.loc_name(l)).collect();
-        let w = labels.iter().map(|l| l.len()).max().unwrap_or(4).max(4) + 1;
+        // Wide enough for the longest label and the longest entry (ticks and a mark),
+        // with a space between columns.
+        let widest_ticks = rl
+            .move_ticks
+            .iter()
+            .max()
+            .map_or(1, |t| t.to_string().len())
+            + 1;
+        let w = labels
+            .iter()
+            .map(|l| l.len())
+            .max()
+            .unwrap_or(4)
+            .max(4)
+            .max(widest_ticks)
+            + 1;
         let _ = writeln!(
             s,
             "  move ticks (row: from, column: to; d = declared move, * = detour, m = move_time):"
@@ -284,10 +335,7 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
     );
     for blk in &layout.blocks {
         let (ra, rb) = (&cell.robots[blk.a], &cell.robots[blk.b]);
-        let pairs: Vec<_> = layout
-            .conflicts()
-            .filter(|p| p.a.robot == blk.a && p.b.robot == blk.b)
-            .collect();
+        let pairs: Vec<_> = layout.block_conflicts(blk).collect();
         let derived = pairs.iter().filter(|p| p.derived).count();
         let declared = pairs.iter().filter(|p| p.declared).count();
         let _ = writeln!(
@@ -333,7 +381,7 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
     }
     let _ = writeln!(
         s,
-        "\n(`cellc show --json` lists every conflicting pair; time per tick {} s)",
+        "\n(`cellc show --json` lists every conflicting pair, `--json --conflicts counts` only the counts; time per tick {} s)",
         ticks_s(cell, 1)
     );
     let _ = Loc::Home;
