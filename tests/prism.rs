@@ -26,6 +26,7 @@ fn emit_file(rel: &str, model: ModelType) -> PrismOutput {
         model,
         shield: true,
         source_name: rel.to_string(),
+        ..PrismOptions::default()
     };
     prism::emit(&spec, cell, &sources, &opts).expect("emits")
 }

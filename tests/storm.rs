@@ -61,6 +61,7 @@ fn try_emit(path: &Path, model: ModelType, shield: bool) -> Option<(CellSpec, Pr
         model,
         shield,
         source_name: name.clone(),
+        ..PrismOptions::default()
     };
     match prism::emit(&spec, cell, &sources, &opts) {
         Ok(out) => Some((spec, out)),

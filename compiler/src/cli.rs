@@ -14,7 +14,7 @@ use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::commands;
 use crate::generate::GenOptions;
-use crate::lower::prism::ModelType;
+use crate::lower::prism::{Cycles, ModelType};
 
 #[derive(Parser, Debug)]
 #[command(name = "cellc", version, about = "Compiler and runtime for multi-robot production cells", long_about = None)]
@@ -170,6 +170,11 @@ enum Command {
         /// mdp: the scheduler's choices stay open; dtmc: resolved uniformly (the random policy)
         #[arg(long, value_enum, default_value_t = PrismModel::Mdp)]
         model: PrismModel,
+        /// one: the model ends with the cycle (cycle_completed absorbing), as every
+        /// property reads it; repeat: a reset starts the next cycle, and the properties
+        /// are translated to speak of the first
+        #[arg(long, value_enum, default_value_t = PrismCycles::One)]
+        cycles: PrismCycles,
         /// Override every robot's interruption probability, in [0, 1]
         #[arg(long)]
         interrupt: Option<f64>,
@@ -221,9 +226,13 @@ enum Command {
     Verify {
         /// The cell file
         file: PathBuf,
-        /// The scheduler whose paths are sampled
+        /// The scheduler whose paths are sampled: random (the PRISM dtmc), or the one you
+        /// deploy, built (and trained) as `cellc run` builds it
         #[arg(long, value_enum, default_value_t = VerifyScheduler::Random)]
         scheduler: VerifyScheduler,
+        /// Training episodes of ql and ql-paper (default: as `cellc run`)
+        #[arg(long)]
+        episodes: Option<u64>,
         /// For `P >= p`: sprt (default), or an estimate compared to the bound (ci:
         /// Student-t, apmc: Chernoff-Hoeffding); for `P =?`: apmc (default) or ci
         #[arg(long, value_enum)]
@@ -350,6 +359,11 @@ enum ServeMode {
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 enum VerifyScheduler {
     Random,
+    Greedy,
+    Mcts,
+    QlPaper,
+    Ql,
+    Optimal,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -378,6 +392,12 @@ fn at_least_one(s: &str) -> Result<u64, String> {
         Ok(n) => Ok(n),
         Err(_) => Err(format!("`{s}` is not a whole number of 1 or more")),
     }
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum PrismCycles {
+    One,
+    Repeat,
 }
 
 /// Run the command line on `args` (including the program name).
@@ -550,7 +570,8 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
         ),
         Command::Verify {
             file,
-            scheduler: VerifyScheduler::Random,
+            scheduler,
+            episodes,
             method,
             alpha,
             beta,
@@ -582,6 +603,9 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
                 check,
                 json,
                 paths,
+                scheduler: clap::ValueEnum::to_possible_value(&scheduler)
+                    .map_or("random".into(), |v| v.get_name().to_string()),
+                episodes,
             };
             verify::run(&file, &opts, stdout, stderr)
         }
@@ -645,15 +669,22 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             output,
             props,
             model,
+            cycles,
             interrupt,
         } => commands::prism::run(
             &file,
             output.as_deref(),
             props.as_deref(),
-            match model {
-                PrismModel::Mdp => ModelType::Mdp,
-                PrismModel::Dtmc => ModelType::Dtmc,
-            },
+            (
+                match model {
+                    PrismModel::Mdp => ModelType::Mdp,
+                    PrismModel::Dtmc => ModelType::Dtmc,
+                },
+                match cycles {
+                    PrismCycles::One => Cycles::One,
+                    PrismCycles::Repeat => Cycles::Repeat,
+                },
+            ),
             interrupt,
             stdout,
             stderr,

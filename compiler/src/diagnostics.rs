@@ -68,6 +68,8 @@ pub enum Code {
     W0604,
     // Lowering.
     E0701,
+    W0702,
+    W0703,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -125,6 +127,8 @@ impl Code {
         Code::W0603,
         Code::W0604,
         Code::E0701,
+        Code::W0702,
+        Code::W0703,
     ];
 
     pub fn as_str(self) -> String {
@@ -331,6 +335,14 @@ impl Code {
             Code::E0701 => (
                 "zero-duration task in PRISM",
                 "PRISM cannot express a task that takes no time: the task would have to be marked done in the same synchronised step as the interruption draw of the robot arriving there, and the two live in different modules. The runtime back end (simulation, verification, scheduling) accepts such tasks as they are. For the PRISM output, give the task a duration of at least one tick.",
+            ),
+            Code::W0702 => (
+                "time-bounded property in PRISM",
+                "PRISM's time bounds count steps, and one step of the cell's model lets a varying amount of time pass, so PRISM cannot check `F <= T`. The properties file keeps such a property in Storm's reward-bounded form (`F{\"ticks\"}<=N`, the bound in ticks), commented out so that PRISM can read the rest of the file; Storm checks it when the line is uncommented. `cellc explore` (exact, on small cells) and `cellc verify` (sampling) check it as written.",
+            ),
+            Code::W0703 => (
+                "property the cyclic PRISM model cannot express",
+                "With `cellc prism --cycles repeat` the model starts the next cycle after each completed one, and the properties file translates every path formula so that it still speaks of the first cycle. An expected time `R =? [ F s ]` until a state `s` other than `cycle_completed` has no such translation (PRISM's reward operators have no `U`), so the property is left out of that file. The default model (without `--cycles repeat`) ends with the cycle and expresses it as written.",
             ),
             Code::W0602 => (
                 "cell without robots or tasks",

@@ -5,9 +5,9 @@
 //! indices (hashbrown's `HashTable`, hashing the key bytes with foldhash), and the
 //! transitions in compressed rows: per state a range of choices, per choice an action id
 //! and a range of branches, per branch a target index and the id of its probability in a
-//! small table of distinct probabilities. `cycle_completed` states are the targets and
-//! get no choices here (the PRISM model's `reset` leaves them; it changes no
-//! reachability or `R=? [F ...]` value).
+//! small table of distinct probabilities. `cycle_completed` states end the cycle and get
+//! no choices here (in the PRISM model their only transition is the self-loop
+//! `[cycle_end]`: every property speaks of one cycle).
 //!
 //! # Memory
 //! The hash table is needed to find states again only while the graph is built; it is
@@ -21,10 +21,11 @@
 //! # What is counted
 //! Counts follow Storm's for the PRISM model of the same cell:
 //! - `states`: reachable states;
-//! - `choices`: one per allowed action of each state, plus one for the `reset` of each
-//!   `cycle_completed` state and one self-loop Storm adds to each deadlock state;
+//! - `choices`: one per allowed action of each state, plus one for the `[cycle_end]`
+//!   self-loop of each `cycle_completed` state and one self-loop Storm adds to each
+//!   deadlock state;
 //! - `transitions` (MDP): one per (state, choice, successor), i.e. the non-zero entries
-//!   of Storm's MDP matrix, including the resets and deadlock self-loops;
+//!   of Storm's MDP matrix, including those self-loops;
 //! - `dtmc_transitions`: the same for the `dtmc` reading, where all the choices of a
 //!   state are merged into one row (distinct successors per state).
 //!
@@ -382,11 +383,11 @@ impl StateSpace {
         bit(&self.collision, i)
     }
 
-    fn choices(&self, s: usize) -> std::ops::Range<usize> {
+    pub(crate) fn choices(&self, s: usize) -> std::ops::Range<usize> {
         self.choice_start[s] as usize..self.choice_start[s + 1] as usize
     }
 
-    fn branches(&self, c: usize) -> std::ops::Range<usize> {
+    pub(crate) fn branches(&self, c: usize) -> std::ops::Range<usize> {
         self.branch_start[c] as usize..self.branch_start[c + 1] as usize
     }
 
@@ -396,8 +397,26 @@ impl StateSpace {
         &self.target[self.branch_start[c.start] as usize..self.branch_start[c.end] as usize]
     }
 
-    fn reward(&self, s: usize, c: usize) -> f64 {
+    /// The ticks that pass on choice `c` of state `s` (its `advance`; 0 otherwise).
+    pub(crate) fn reward(&self, s: usize, c: usize) -> f64 {
         if self.choice_action[c] == 0 { self.advance_dt[s] as f64 } else { 0.0 }
+    }
+
+    /// Branch `b`: its target state and probability.
+    #[inline]
+    pub(crate) fn branch(&self, b: usize) -> (usize, f64) {
+        (self.target[b] as usize, self.probs[self.prob_id[b] as usize])
+    }
+
+    /// The action id of choice `c` (0 is `advance`).
+    pub(crate) fn choice_action(&self, c: usize) -> u32 {
+        u32::from(self.choice_action[c])
+    }
+
+    /// The strongly connected components in reverse topological order (a component
+    /// after every component it can reach), computed on first use.
+    pub(crate) fn components(&self) -> impl Iterator<Item = &[u32]> + '_ {
+        self.sccs.get_or_init(|| self.sccs()).components()
     }
 
     /// Strongly connected components in reverse topological order (a component comes
@@ -691,10 +710,8 @@ impl StateSpace {
         self.solve(Kind::RandomTime)
     }
 
-    /// `Pmax=? [F "collision"]` within one cycle (`cycle_completed` absorbing). When it
-    /// is 0, as the shield guarantees, it equals the value on the PRISM model with its
-    /// `reset`; otherwise it is a lower bound of that value (a scheduler may retry in
-    /// later cycles).
+    /// `Pmax=? [F "collision"]` within one cycle (`cycle_completed` absorbing, as in the
+    /// PRISM model).
     pub fn max_collision_probability(&self) -> Solution {
         self.solve(Kind::MaxCollision)
     }

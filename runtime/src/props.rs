@@ -4,20 +4,19 @@
 //! indices). [`PathFormula`] is a path property checked on one simulated cycle.
 //!
 //! # Paths of one cycle
-//! A simulated path is `s0 s1 … sn`, where `sn` is `cycle_completed`, a deadlock, or
-//! the state where the path was cut off. Time `t(si)` is the ticks elapsed on reaching
-//! `si`. The PRISM model's `reset` goes from a completed state back to `s0`, so a
-//! completed path is read as the infinite repetition `(s0 … sn)^ω`; a deadlock as
-//! `s0 … sn sn sn …` (the self-loop Storm adds). Then, on a path that ended:
+//! A property speaks of one cycle (docs/SEMANTICS.md). A simulated path is
+//! `s0 s1 … sn`, where `sn` is `cycle_completed`, a deadlock, or the state where the
+//! path was cut off. Time `t(si)` is the ticks elapsed on reaching `si`. A path that
+//! ended (completed or deadlocked) is read as `s0 … sn sn sn …`: the last state repeats
+//! for ever, as in the PRISM model, where `cycle_completed` is absorbing and Storm adds a
+//! self-loop to a deadlock. Then, on a path that ended:
 //! - `X φ`: `φ(s1)` (`φ(s0)` if `n = 0`);
-//! - `φ U ψ` and `F ψ = true U ψ`: some `si` has `ψ`, every earlier one `φ`; the
-//!   repetition adds nothing the first round did not decide;
+//! - `φ U ψ` and `F ψ = true U ψ`: some `si` has `ψ`, every earlier one `φ`;
 //! - `F<=T ψ`, `φ U<=T ψ`: the same over states with `t(si) <= T`, where `T` is in
 //!   **ticks of time** (not steps, unlike PRISM's discrete-time bounds);
 //! - `G φ`, `G<=T φ`: every `si` (with `t(si) <= T`) has `φ`;
-//! - `G F φ`: on a completed path, some `si` has `φ` (it then recurs every cycle); on
-//!   a deadlocked one, `φ(sn)`;
-//! - `F G φ`: on a completed path, every `si` has `φ`; on a deadlocked one, `φ(sn)`.
+//! - `G F φ` and `F G φ`: `φ(sn)`, the state the cycle ends in (`G F cycle_completed`:
+//!   the cycle completes).
 //!
 //! A path cut off before the formula is decided is *undecided*.
 
@@ -127,8 +126,6 @@ pub struct PathChecker<'a> {
     formula: &'a PathFormula,
     verdict: Option<bool>,
     steps: u64,
-    /// Some state had the operand (`G F`), or all had it (`F G`).
-    acc: bool,
     /// The operand in the last state seen.
     last: bool,
     first: Option<bool>,
@@ -136,7 +133,7 @@ pub struct PathChecker<'a> {
 
 impl<'a> PathChecker<'a> {
     pub fn new(aut: &'a Automaton, formula: &'a PathFormula) -> PathChecker<'a> {
-        PathChecker { aut, formula, verdict: None, steps: 0, acc: false, last: false, first: None }
+        PathChecker { aut, formula, verdict: None, steps: 0, last: false, first: None }
     }
 
     fn see(&mut self, s: &State, ticks: u64) -> bool {
@@ -166,13 +163,8 @@ impl<'a> PathChecker<'a> {
                     self.verdict = Some(false);
                 }
             }
-            PathFormula::GloballyEventually(e) => {
+            PathFormula::GloballyEventually(e) | PathFormula::EventuallyGlobally(e) => {
                 self.last = e.eval(aut, s);
-                self.acc |= self.last;
-            }
-            PathFormula::EventuallyGlobally(e) => {
-                self.last = e.eval(aut, s);
-                self.acc = (self.steps == 0 || self.acc) && self.last;
             }
         }
         self.steps += 1;
@@ -188,19 +180,13 @@ impl<'a> PathChecker<'a> {
         if !ended {
             return None;
         }
-        let deadlock = r.end == PathEnd::Deadlock;
         Some(match self.formula {
             // The path ended in its first state: the next state is that state again.
             PathFormula::Next(_) => self.first.unwrap_or(false),
             PathFormula::Until { .. } => false,
             PathFormula::Globally { .. } => true,
-            PathFormula::GloballyEventually(_) | PathFormula::EventuallyGlobally(_) => {
-                if deadlock {
-                    self.last
-                } else {
-                    self.acc
-                }
-            }
+            // The last state repeats for ever.
+            PathFormula::GloballyEventually(_) | PathFormula::EventuallyGlobally(_) => self.last,
         })
     }
 }
@@ -209,7 +195,6 @@ impl Observer for PathChecker<'_> {
     fn start(&mut self, s: &State) -> bool {
         self.verdict = None;
         self.steps = 0;
-        self.acc = false;
         self.first = None;
         self.see(s, 0)
     }

@@ -87,8 +87,11 @@ fn path_operators_on_one_cycle() {
     assert_eq!(prob(PathFormula::globally(!StateExpr::Collision)), 1.0);
     assert_eq!(prob(PathFormula::GloballyEventually(StateExpr::CycleCompleted)), 1.0);
     assert_eq!(prob(PathFormula::GloballyEventually(done.clone())), 1.0);
-    assert_eq!(prob(PathFormula::EventuallyGlobally(done.clone())), 0.0);
+    // One cycle: G F and F G read the state the cycle ends in, which repeats for ever.
+    assert_eq!(prob(PathFormula::EventuallyGlobally(done.clone())), 1.0);
     assert_eq!(prob(PathFormula::EventuallyGlobally(!StateExpr::Interrupted(0))), 1.0);
+    assert_eq!(prob(PathFormula::GloballyEventually(StateExpr::Busy(0))), 0.0);
+    assert_eq!(prob(PathFormula::EventuallyGlobally(!home.clone())), 0.0);
     // After the first action the robot is moving (busy), not yet done.
     assert_eq!(prob(PathFormula::Next(StateExpr::Busy(0))), 1.0);
     assert_eq!(prob(PathFormula::Next(done.clone())), 0.0);

@@ -248,10 +248,10 @@ const GEOMETRY: &[Code] = &[
     Code::W0505,
 ];
 
-/// Codes that no source file can raise: the back ends' (E07…: lowering to PRISM), which
+/// Codes that no source file can raise: the back ends' (E07… and W07…: lowering to PRISM), which
 /// `cellc check` never reports, and E0006, a file that cannot be read (tested in
 /// `edges.rs`). Named by text so that this test does not depend on when they were added.
-const LATER_STAGES: &[&str] = &["E0701", "E0006"];
+const LATER_STAGES: &[&str] = &["E0701", "W0702", "W0703", "E0006"];
 
 #[test]
 fn every_code_has_a_fixture() {

@@ -1,4 +1,8 @@
-//! `cellc explore`: exact analysis by explicit state-space exploration.
+//! `cellc explore`: exact analysis by explicit state-space exploration, and the exact
+//! value of every property of the cell over one cycle (the in-house twin of Storm:
+//! `P =?` as the minimum and maximum over schedulers and under the random scheduler,
+//! `P >= p` decided for every scheduler, `R =?` likewise; see
+//! [`cell_runtime::exact`]).
 
 use std::io::Write;
 use std::path::Path;
@@ -6,7 +10,74 @@ use std::path::Path;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 
+use crate::lower::props::{RtQuery, query};
+use crate::model::{Cmp, Query};
 use crate::pipeline::{automaton_of, compile_spec};
+
+/// The exact answer to one property.
+#[derive(Serialize, Clone, Debug, PartialEq)]
+pub struct PropertyJson {
+    pub name: String,
+    pub query: String,
+    /// Over all schedulers (probabilities; expected times in seconds, `null` when
+    /// infinite or when there is no exact value, see `error`).
+    pub min: Option<f64>,
+    pub max: Option<f64>,
+    /// Under the uniform random scheduler (the PRISM dtmc).
+    pub random: Option<f64>,
+    /// For `P ⋈ p`: whether the bound holds for every scheduler; `null` otherwise.
+    pub holds: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// Whether `P ⋈ p` holds for every scheduler, given the least and greatest value.
+fn holds_for_all(c: Cmp, p: f64, min: f64, max: f64) -> bool {
+    match c {
+        Cmp::Ge | Cmp::Gt => c.holds(min, p),
+        Cmp::Le | Cmp::Lt => c.holds(max, p),
+    }
+}
+
+/// The exact values of every property of `cell` on the explored `space`.
+pub fn exact_properties(
+    aut: &cell_runtime::Automaton,
+    space: &cell_runtime::explore::StateSpace,
+    cell: &crate::model::Cell,
+    spec: &cell_runtime::spec::CellSpec,
+) -> Vec<PropertyJson> {
+    let ex = cell_runtime::exact::Exact::new(aut, space);
+    cell.properties
+        .iter()
+        .map(|p| {
+            let mut out = PropertyJson {
+                name: p.name.clone(),
+                query: p.text.split_whitespace().collect::<Vec<_>>().join(" "),
+                min: None,
+                max: None,
+                random: None,
+                holds: None,
+                error: None,
+            };
+            let values = match query(spec, &p.query) {
+                RtQuery::Bound(_, _, f) | RtQuery::Prob(f) => ex.probability(&f),
+                RtQuery::Reward(t) => Ok(ex.expected_time(&t)),
+            };
+            match values {
+                Ok(v) => {
+                    out.min = finite(v.min);
+                    out.max = finite(v.max);
+                    out.random = finite(v.random);
+                    if let Query::ProbBound(c, b, _) = &p.query {
+                        out.holds = Some(holds_for_all(*c, *b, v.min, v.max));
+                    }
+                }
+                Err(e) => out.error = Some(e.to_string()),
+            }
+            out
+        })
+        .collect()
+}
 
 /// The report of `cellc explore --json` (also the Python package's `Cell.explore()`).
 #[derive(Serialize)]
@@ -21,15 +92,27 @@ pub struct ExploreJson {
     explore_seconds: f64,
     solve_seconds: f64,
     model_bytes: u64,
+    /// The exact value of every property of the cell (one cycle).
+    properties: Vec<PropertyJson>,
     /// Whether value iteration converged everywhere (not in the JSON).
     #[serde(skip)]
     pub converged: bool,
 }
 
-/// Explore `aut` and solve it: the report of `cellc explore`.
+/// Explore `aut` and solve it: the report of `cellc explore`, without properties.
 pub fn analyse(
     aut: &cell_runtime::automaton::Automaton,
     max_states: usize,
+) -> Result<ExploreJson, cell_runtime::explore::ExploreError> {
+    analyse_with_properties(aut, max_states, None)
+}
+
+/// Explore `aut` and solve it, with the exact value of every property of `cell` (whose
+/// runtime spec is `spec`) when given: the report of `cellc explore`.
+pub fn analyse_with_properties(
+    aut: &cell_runtime::automaton::Automaton,
+    max_states: usize,
+    cell: Option<(&crate::model::Cell, &cell_runtime::spec::CellSpec)>,
 ) -> Result<ExploreJson, cell_runtime::explore::ExploreError> {
     use cell_runtime::explore::{ExploreOptions, explore};
     let space = explore(aut, &ExploreOptions { max_states })?;
@@ -37,6 +120,9 @@ pub fn analyse(
     let optimal = space.min_expected_time();
     let random = space.random_expected_time();
     let collision = space.max_collision_probability();
+    let properties = cell.map_or_else(Vec::new, |(cell, spec)| {
+        exact_properties(aut, &space, cell, spec)
+    });
     let solve_seconds = t0.elapsed().as_secs_f64();
     let st = *space.stats();
     Ok(ExploreJson {
@@ -50,6 +136,7 @@ pub fn analyse(
         explore_seconds: st.seconds,
         solve_seconds,
         model_bytes: st.bytes,
+        properties,
         converged: optimal.converged && random.converged,
     })
 }
@@ -67,7 +154,7 @@ pub fn run(
     stdout: &mut dyn Write,
     stderr: &mut dyn WriteColor,
 ) -> i32 {
-    let (_sources, _cell, spec) = match compile_spec(path, interrupt, stderr) {
+    let (_sources, cell, spec) = match compile_spec(path, interrupt, stderr) {
         Ok(x) => x,
         Err(code) => return code,
     };
@@ -85,7 +172,7 @@ pub fn run(
             spec.conflicts.len()
         );
     }
-    let out = match analyse(&aut, max_states) {
+    let out = match analyse_with_properties(&aut, max_states, Some((&cell, &spec))) {
         Ok(s) => s,
         Err(e) => {
             let _ = writeln!(
@@ -130,6 +217,9 @@ pub fn run(
             out.solve_seconds,
             out.model_bytes as f64 / 1e6
         );
+        if !out.properties.is_empty() {
+            print_properties(&out.properties, stdout);
+        }
         if !out.converged {
             let _ = writeln!(
                 stdout,
@@ -138,4 +228,60 @@ pub fn run(
         }
     }
     i32::from(out.deadlocks > 0)
+}
+
+/// The properties as a table: min and max over schedulers, random, and the verdict.
+fn print_properties(props: &[PropertyJson], out: &mut dyn Write) {
+    let num = |x: Option<f64>, err: bool| match (x, err) {
+        (_, true) => "-".to_string(),
+        (Some(v), _) => format!("{v:.6}"),
+        (None, _) => "infinite".to_string(),
+    };
+    let rows: Vec<[String; 5]> = props
+        .iter()
+        .map(|p| {
+            let err = p.error.is_some();
+            [
+                format!("{} = {}", p.name, p.query),
+                num(p.min, err),
+                num(p.max, err),
+                num(p.random, err),
+                match (&p.error, p.holds) {
+                    (Some(e), _) => format!("no exact value: {e}"),
+                    (None, Some(h)) => h.to_string(),
+                    (None, None) => String::new(),
+                },
+            ]
+        })
+        .collect();
+    let head = ["property (one cycle)", "min", "max", "random", "holds"];
+    let mut w: Vec<usize> = head.iter().map(|h| h.chars().count()).collect();
+    for row in &rows {
+        for (i, c) in row.iter().enumerate() {
+            w[i] = w[i].max(c.chars().count());
+        }
+    }
+    let line = |cells: &[&str], out: &mut dyn Write| {
+        let mut s = String::from("  ");
+        for (i, c) in cells.iter().enumerate() {
+            let pad = " ".repeat(w[i] - c.chars().count());
+            if (1..4).contains(&i) {
+                s.push_str(&pad);
+                s.push_str(c);
+            } else {
+                s.push_str(c);
+                s.push_str(&pad);
+            }
+            s.push_str("  ");
+        }
+        let _ = writeln!(out, "{}", s.trim_end());
+    };
+    let _ = writeln!(
+        out,
+        "  properties (exact; min and max over all schedulers, random = the PRISM dtmc):"
+    );
+    line(&head, out);
+    for r in rows {
+        line(&r.iter().map(String::as_str).collect::<Vec<_>>(), out);
+    }
 }

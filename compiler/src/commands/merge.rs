@@ -51,6 +51,16 @@ pub struct PartOptions {
     pub seed: u64,
     pub interrupt: Option<f64>,
     pub check: bool,
+    /// The scheduler the paths were sampled under (`cellc verify --scheduler`) and its
+    /// training episodes.
+    #[serde(default = "random_name")]
+    pub scheduler: String,
+    #[serde(default)]
+    pub episodes: Option<u64>,
+}
+
+fn random_name() -> String {
+    "random".into()
 }
 
 impl PartOptions {
@@ -66,6 +76,8 @@ impl PartOptions {
             seed: o.seed,
             interrupt: o.interrupt,
             check: o.check,
+            scheduler: o.scheduler.clone(),
+            episodes: o.episodes,
         }
     }
 
@@ -81,6 +93,8 @@ impl PartOptions {
             seed: self.seed,
             interrupt: self.interrupt,
             check: self.check,
+            scheduler: self.scheduler.clone(),
+            episodes: self.episodes,
             ..VerifyOptions::default()
         }
     }
@@ -734,7 +748,7 @@ pub fn merge(parts: &[Part]) -> Result<Merge, String> {
         }
         if p.options != first.options {
             return Err(format!(
-                "parts of cell `{}` were simulated with different options (seed, method, widths, --max-path, --check or --interrupt)",
+                "parts of cell `{}` were simulated with different options (seed, method, widths, --max-path, --check, --interrupt, --scheduler or --episodes)",
                 p.cell
             ));
         }
@@ -813,7 +827,8 @@ pub fn run(
             }
         }
     }
-    super::verify::report(&m.cell, &reports, &m.options, json, stdout, stderr)
+    let options = VerifyOptions { json, ..m.options };
+    super::verify::report(&m.cell, &reports, &options, 0.0, stdout, stderr)
 }
 
 /// Parse `A..B` (`A < B`) for `--paths`.

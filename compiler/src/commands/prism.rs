@@ -6,14 +6,14 @@ use std::path::Path;
 use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::diagnostics;
-use crate::lower::prism::{self, ModelType, PrismOptions};
+use crate::lower::prism::{self, Cycles, ModelType, PrismOptions};
 use crate::pipeline::{compile_spec, usage_error};
 
 pub fn run(
     path: &Path,
     output: Option<&Path>,
     props: Option<&Path>,
-    model: ModelType,
+    (model, cycles): (ModelType, Cycles),
     interrupt: Option<f64>,
     stdout: &mut dyn Write,
     stderr: &mut dyn WriteColor,
@@ -24,6 +24,7 @@ pub fn run(
     };
     let opts = PrismOptions {
         model,
+        cycles,
         shield: true,
         source_name: path.display().to_string(),
     };
@@ -34,6 +35,9 @@ pub fn run(
             return 1;
         }
     };
+    if !out.warnings.is_empty() {
+        let _ = diagnostics::emit(stderr, &sources, &out.warnings);
+    }
     let write_file = |p: &Path, text: &str, stderr: &mut dyn WriteColor| -> bool {
         match std::fs::write(p, text) {
             Ok(()) => true,

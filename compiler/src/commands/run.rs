@@ -40,7 +40,45 @@ pub struct RunOptions<'a> {
     pub json: bool,
 }
 
+/// A scheduler that can be copied for each batch of paths sampled in parallel
+/// (`cellc verify --scheduler`): every scheduler `build` makes is one.
+pub trait Deployable: Scheduler + Send + Sync {
+    fn clone_box(&self) -> Box<dyn Deployable>;
+}
+
+impl<T: Scheduler + Clone + Send + Sync + 'static> Deployable for T {
+    fn clone_box(&self) -> Box<dyn Deployable> {
+        Box::new(self.clone())
+    }
+}
+
+/// A built scheduler as a `Clone` value (each clone an independent copy).
+pub struct Deployed(pub Box<dyn Deployable>);
+
+impl Clone for Deployed {
+    fn clone(&self) -> Self {
+        Deployed(self.0.clone_box())
+    }
+}
+
+impl Scheduler for Deployed {
+    fn choose(&mut self, s: &State, allowed: &[Action], rng: &mut PathRng) -> usize {
+        self.0.choose(s, allowed, rng)
+    }
+}
+
+/// A trained Q-table shared by every copy (the policy only reads it).
+#[derive(Clone)]
+struct SharedQl(Arc<QLearning>);
+
+impl Scheduler for SharedQl {
+    fn choose(&mut self, s: &State, allowed: &[Action], _: &mut PathRng) -> usize {
+        self.0.decide(s, allowed)
+    }
+}
+
 /// The exact optimal policy of an explored MDP, owning what it reads.
+#[derive(Clone)]
 struct ExactPolicy {
     aut: Arc<Automaton>,
     space: Arc<StateSpace>,
@@ -64,6 +102,7 @@ impl Scheduler for ExactPolicy {
 
 /// A fixed schedule (the proven optimum of a deterministic cell) as a policy: the
 /// action planned in each state on its path; off the path, re-planning.
+#[derive(Clone)]
 struct PlanFollower {
     aut: Arc<Automaton>,
     plan: std::collections::HashMap<Vec<u8>, Action>,
@@ -95,7 +134,7 @@ pub struct OptimumInfo {
 
 /// A trained (or ready) scheduler with its training time and learning curve.
 pub struct Built {
-    pub sched: Box<dyn Scheduler>,
+    pub sched: Box<dyn Deployable>,
     pub train_s: f64,
     pub curve: Vec<f64>,
     pub optimum: OptimumInfo,
@@ -122,7 +161,7 @@ pub fn build(
     seed: u64,
 ) -> Result<Built, String> {
     let t0 = Instant::now();
-    let plain = |sched: Box<dyn Scheduler>| Built {
+    let plain = |sched: Box<dyn Deployable>| Built {
         sched,
         train_s: 0.0,
         curve: Vec::new(),
@@ -159,7 +198,7 @@ pub fn build(
             }
             let curve = q.curve().to_vec();
             Built {
-                sched: Box::new(q),
+                sched: Box::new(SharedQl(Arc::new(q))),
                 train_s: t0.elapsed().as_secs_f64(),
                 curve,
                 optimum: OptimumInfo::default(),

@@ -8,6 +8,14 @@
 //! - `R =? [F ψ]`: the mean time in seconds with a Student-t interval, from the same
 //!   number of paths.
 //!
+//! Paths are sampled under `--scheduler` (random by default, so that the estimates agree
+//! with the PRISM dtmc); `greedy`, `mcts`, `ql-paper`, `ql` and `optimal` are built
+//! (and the learned ones trained, with `--episodes` and `--seed`) exactly as `cellc
+//! run` builds them, so that the answer is about the schedule that is deployed. Each
+//! batch of paths gets its own copy of the scheduler (a trained Q-table is shared), and
+//! batches are fixed ranges of path numbers, so the answers stay independent of the
+//! number of threads.
+//!
 //! Path `i` of every property is drawn from stream `i` of `--seed`, in parallel, so the
 //! answers do not depend on the number of threads. The path lengths of the report come
 //! from a second, identical pass over the same paths (each path stops exactly where the
@@ -23,7 +31,7 @@ use std::time::Instant;
 use cell_runtime::automaton::Automaton;
 use cell_runtime::monitor::Monitor;
 use cell_runtime::props::{PathChecker, PathFormula, RewardChecker, StateExpr};
-use cell_runtime::sim::{PathEnd, Random, Simulator, path_rng};
+use cell_runtime::sim::{PathEnd, Random, Scheduler, Simulator, path_rng};
 use cell_runtime::smc::{self, Estimate, SmcError, SmcOptions, SprtParams};
 use codespan_reporting::term::termcolor::WriteColor;
 use rayon::prelude::*;
@@ -71,6 +79,11 @@ pub struct VerifyOptions {
     pub json: bool,
     /// `--paths A..B`: only these paths, written as a part for `cellc merge`.
     pub paths: Option<(u64, u64)>,
+    /// The scheduler whose paths are sampled (`random`, `greedy`, `mcts`, `ql-paper`,
+    /// `ql`, `optimal`).
+    pub scheduler: String,
+    /// Training episodes of a learned scheduler (`None`: as `cellc run`).
+    pub episodes: Option<u64>,
 }
 
 impl Default for VerifyOptions {
@@ -88,6 +101,8 @@ impl Default for VerifyOptions {
             check: false,
             json: false,
             paths: None,
+            scheduler: "random".into(),
+            episodes: None,
         }
     }
 }
@@ -133,6 +148,9 @@ pub struct PropertyReport {
 #[derive(Serialize)]
 struct VerifyJson<'a> {
     cell: &'a str,
+    scheduler: &'a str,
+    /// Seconds spent building (training) the scheduler before sampling.
+    train_s: f64,
     seed: u64,
     properties: &'a [PropertyReport],
 }
@@ -189,8 +207,10 @@ impl PathStats {
 
 /// Simulate paths `0..n` again exactly as the checking pass did, collecting their
 /// lengths, the undecided cut-offs and (with `monitor`) the invariant violations.
-fn path_stats(
+#[allow(clippy::too_many_arguments)]
+fn path_stats<S: Scheduler + Clone + Send + Sync>(
     aut: &Automaton,
+    sched: &S,
     check: &Check,
     n: u64,
     seed: u64,
@@ -202,6 +222,7 @@ fn path_stats(
         .into_par_iter()
         .map(|c| {
             let mut sim = Simulator::new(aut).with_max_steps(max_steps);
+            let mut sched = sched.clone();
             let mut mon = monitor.then(|| Monitor::new(aut.spec(), max_steps));
             let mut st = PathStats::default();
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
@@ -210,16 +231,16 @@ fn path_stats(
                     Check::Path(f) => {
                         let mut pc = PathChecker::new(aut, f);
                         let r = match mon.as_mut() {
-                            Some(m) => sim.run(&mut Random, &mut rng, &mut (&mut pc, m)),
-                            None => sim.run(&mut Random, &mut rng, &mut pc),
+                            Some(m) => sim.run(&mut sched, &mut rng, &mut (&mut pc, m)),
+                            None => sim.run(&mut sched, &mut rng, &mut pc),
                         };
                         (r, pc.finish(&r).is_some())
                     }
                     Check::Reward(t) => {
                         let mut rc = RewardChecker::new(aut, t);
                         let r = match mon.as_mut() {
-                            Some(m) => sim.run(&mut Random, &mut rng, &mut (&mut rc, m)),
-                            None => sim.run(&mut Random, &mut rng, &mut rc),
+                            Some(m) => sim.run(&mut sched, &mut rng, &mut (&mut rc, m)),
+                            None => sim.run(&mut sched, &mut rng, &mut rc),
                         };
                         (r, rc.finish(&r).is_some())
                     }
@@ -246,9 +267,24 @@ fn number(x: f64) -> serde_json::Value {
     serde_json::Number::from_f64(x).map_or(serde_json::Value::Null, serde_json::Value::Number)
 }
 
-/// Check one property of `aut` (the whole of `cellc verify` for one line of its table).
+/// Check one property of `aut` under the random scheduler (the whole of `cellc verify`
+/// for one line of its table).
 pub fn verify_property(
     aut: &Automaton,
+    name: &str,
+    text: &str,
+    q: &RtQuery,
+    model_query: &Query,
+    o: &VerifyOptions,
+) -> PropertyReport {
+    verify_property_with(aut, &Random, name, text, q, model_query, o)
+}
+
+/// Check one property of `aut` on paths sampled under `sched` (each batch of paths
+/// starts from its own copy of it).
+pub fn verify_property_with<S: Scheduler + Clone + Send + Sync>(
+    aut: &Automaton,
+    sched: &S,
     name: &str,
     text: &str,
     q: &RtQuery,
@@ -279,8 +315,8 @@ pub fn verify_property(
     let estimate = |f: &PathFormula, m: Method| -> Result<Estimate, SmcError> {
         let n = smc::apmc_samples(o.width, o.confidence)?;
         match m {
-            Method::Ci => smc::estimate_probability(aut, &Random, f, n, o.confidence, &smc_opts),
-            _ => smc::estimate_probability_apmc(aut, &Random, f, o.width, o.confidence, &smc_opts),
+            Method::Ci => smc::estimate_probability(aut, sched, f, n, o.confidence, &smc_opts),
+            _ => smc::estimate_probability_apmc(aut, sched, f, o.width, o.confidence, &smc_opts),
         }
     };
     let t0 = Instant::now();
@@ -293,7 +329,7 @@ pub fn verify_property(
                     alpha: o.alpha,
                     beta: o.beta,
                 };
-                smc::sprt(aut, &Random, f, *cmp, *p, &params, &smc_opts).map(|r| {
+                smc::sprt(aut, sched, f, *cmp, *p, &params, &smc_opts).map(|r| {
                     rep.result = serde_json::Value::Bool(r.holds);
                     rep.failed = !r.holds;
                     // A wrong "false" has probability at most alpha, a wrong "true"
@@ -333,7 +369,7 @@ pub fn verify_property(
         RtQuery::Reward(t) => {
             rep.method = "ci";
             smc::apmc_samples(o.width, o.confidence)
-                .and_then(|n| smc::estimate_reward(aut, &Random, t, n, o.confidence, &smc_opts))
+                .and_then(|n| smc::estimate_reward(aut, sched, t, n, o.confidence, &smc_opts))
                 .map(|e| {
                     rep.result = number(e.mean);
                     rep.confidence = e.confidence;
@@ -359,7 +395,7 @@ pub fn verify_property(
         RtQuery::Bound(_, _, f) | RtQuery::Prob(f) => Check::Path(f),
         RtQuery::Reward(t) => Check::Reward(t),
     };
-    let st = path_stats(aut, &check, n, o.seed, o.max_path, o.check);
+    let st = path_stats(aut, sched, &check, n, o.seed, o.max_path, o.check);
     rep.iterations = st.paths;
     rep.path_length = st.length();
     rep.cut_off = st.cut_off;
@@ -427,11 +463,21 @@ pub fn run(
         Err(code) => return code,
     };
     let aut = match crate::pipeline::runnable_automaton(&spec, o.interrupt, stderr) {
-        Ok(a) => a,
+        Ok(a) => std::sync::Arc::new(a),
         Err(code) => return code,
     };
+    // The scheduler is built (trained) once, as `cellc run` builds it.
+    let ev = std::sync::Arc::new(cell_runtime::sched::Evaluator::new(&aut));
+    let built = match super::run::build(&o.scheduler, &aut, &ev, o.episodes, o.seed) {
+        Ok(b) => b,
+        Err(e) => {
+            let _ = writeln!(stderr, "error: {e}");
+            return 2;
+        }
+    };
+    let sched = super::run::Deployed(built.sched);
     if let Some((a, b)) = o.paths {
-        let part = super::merge::part(&aut, &Random, &cell, o, a..b, None);
+        let part = super::merge::part(&aut, &sched, &cell, o, a..b, None);
         return super::merge::write_part(&part, stdout);
     }
     let reports: Vec<PropertyReport> = cell
@@ -439,35 +485,38 @@ pub fn run(
         .iter()
         .map(|p| {
             let q = query(&spec, &p.query);
-            verify_property(&aut, &p.name, &p.text, &q, &p.query, o)
+            verify_property_with(&aut, &sched, &p.name, &p.text, &q, &p.query, o)
         })
         .collect();
-    let code = report(&cell.name, &reports, o, o.json, stdout, stderr);
+    let code = report(&cell.name, &reports, o, built.train_s, stdout, stderr);
     if cell.properties.is_empty() {
         let _ = writeln!(stderr, "warning: cell `{}` has no properties", cell.name);
     }
     code
 }
 
-/// Print the reports (a table, or JSON) and the errors and warnings; the exit code.
+/// Print the reports (a table, or JSON, as `o.json` says) and the errors and warnings;
+/// the exit code. `train_s`: the seconds spent building the scheduler.
 pub fn report(
     cell: &str,
     reports: &[PropertyReport],
     o: &VerifyOptions,
-    json: bool,
+    train_s: f64,
     stdout: &mut dyn Write,
     stderr: &mut dyn WriteColor,
 ) -> i32 {
-    if json {
+    if o.json {
         let out = VerifyJson {
             cell,
+            scheduler: &o.scheduler,
+            train_s,
             seed: o.seed,
             properties: reports,
         };
         let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
         let _ = writeln!(stdout);
     } else {
-        print_table(cell, reports, o, stdout);
+        print_table(cell, reports, o, train_s, stdout);
     }
     let mut code = 0;
     for r in reports {
@@ -499,10 +548,22 @@ pub fn report(
     code
 }
 
-fn print_table(cell: &str, reports: &[PropertyReport], o: &VerifyOptions, out: &mut dyn Write) {
+fn print_table(
+    cell: &str,
+    reports: &[PropertyReport],
+    o: &VerifyOptions,
+    train_s: f64,
+    out: &mut dyn Write,
+) {
+    let trained = if train_s >= 0.0005 {
+        format!(" (built in {train_s:.2} s)")
+    } else {
+        String::new()
+    };
     let _ = writeln!(
         out,
-        "cell `{cell}`: statistical model checking, random scheduler, seed {}{}",
+        "cell `{cell}`: statistical model checking, {} scheduler{trained}, seed {}{}",
+        o.scheduler,
         o.seed,
         if o.check {
             ", invariant monitor on"

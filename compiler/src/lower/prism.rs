@@ -1,9 +1,18 @@
 //! PRISM source for external checking with PRISM or Storm, exactly SEMANTICS.md's
 //! automaton ("In PRISM"): one module per robot (`loc`, `tgt`, `ph`, `rt`) and per task
 //! (`done`), one command per `assign`, `home` and `recover` action, `advance` as one
-//! action synchronised over every module, a `reset` from `cycle_completed` back to the
-//! initial state, a label for every atom of the property language, and the reward
-//! structure `"time"` in seconds.
+//! action synchronised over every module, a label for every atom of the property
+//! language, and the reward structure `"time"` in seconds.
+//!
+//! One cycle. Every property speaks of one cycle (docs/SEMANTICS.md, "What a property
+//! means"), so by default ([`Cycles::One`]) a `cycle_completed` state is absorbing: its
+//! only command is a self-loop `[cycle_end]`, and PRISM and Storm read every path
+//! formula of the properties file as written, over the one cycle. [`Cycles::Repeat`]
+//! keeps the older cyclic model, where a `[reset]` from `cycle_completed` starts the
+//! next cycle; its properties file then translates each path formula so that it still
+//! speaks of the first cycle (`F b` becomes `!"cycle_completed" U b`, and so on, see
+//! [`Emitter::path`]), because on the cyclic model `F b` of any event that is possible
+//! in some cycle has probability 1.
 //!
 //! The text is generated from the same [`CellSpec`] as the runtime automaton; the
 //! checked model only supplies names and source lines for comments. Output is
@@ -47,9 +56,19 @@ impl ModelType {
     }
 }
 
+/// What happens after a completed cycle (see the module documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cycles {
+    /// `cycle_completed` is absorbing: the model is one cycle (the default).
+    One,
+    /// A `reset` starts the next cycle; the properties are translated to the first.
+    Repeat,
+}
+
 #[derive(Clone, Debug)]
 pub struct PrismOptions {
     pub model: ModelType,
+    pub cycles: Cycles,
     /// Guard every action by the conflict relation (the shield). Only tests turn this
     /// off, to see Storm find the collisions the shield otherwise prevents.
     pub shield: bool,
@@ -61,6 +80,7 @@ impl Default for PrismOptions {
     fn default() -> Self {
         PrismOptions {
             model: ModelType::Mdp,
+            cycles: Cycles::One,
             shield: true,
             source_name: String::new(),
         }
@@ -72,6 +92,8 @@ impl Default for PrismOptions {
 pub struct PrismOutput {
     pub model: String,
     pub props: String,
+    /// Properties the properties file cannot give PRISM as written (W0702).
+    pub warnings: Vec<Diagnostic>,
 }
 
 const PHASES: [&str; 6] = [
@@ -154,10 +176,56 @@ pub fn emit(
         opts,
         blockers,
     };
+    let mut warnings = Vec::new();
+    for p in &cell.properties {
+        if let Some(b) = time_bound(&p.query) {
+            warnings.push(
+                Diagnostic::new(
+                    Code::W0702,
+                    format!(
+                        "property `{}` has a time bound ({} s), which PRISM cannot check",
+                        p.name,
+                        crate::check::fmt_num(b)
+                    ),
+                )
+                .primary(p.span, "time-bounded")
+                .help("the properties file keeps it in Storm's reward-bounded form, commented out; check it with Storm, `cellc explore` or `cellc verify`"),
+            );
+        }
+        if opts.cycles == Cycles::Repeat && !reward_expressible(&p.query) {
+            warnings.push(
+                Diagnostic::new(
+                    Code::W0703,
+                    format!(
+                        "property `{}`: the cyclic model (--cycles repeat) cannot express an expected time until a state other than cycle_completed",
+                        p.name
+                    ),
+                )
+                .primary(p.span, "left out of the properties file")
+                .help("emit the default one-cycle model (without --cycles repeat), where `R =? [ F s ]` is the expected time until `s` within the cycle"),
+            );
+        }
+    }
     Ok(PrismOutput {
         model: e.model(),
         props: e.props(),
+        warnings,
     })
+}
+
+/// Whether the cyclic model (`--cycles repeat`) can express a query: an expected time
+/// only until `cycle_completed` (the first such state ends the first cycle).
+fn reward_expressible(q: &Query) -> bool {
+    !matches!(q, Query::Reward(s) if *s != StateExpr::CycleCompleted)
+}
+
+/// The time bound of a query in seconds, if it has one.
+fn time_bound(q: &Query) -> Option<f64> {
+    match q {
+        Query::ProbBound(_, _, Path::Eventually(Some(b), _))
+        | Query::Prob(Path::Eventually(Some(b), _)) => Some(b.seconds),
+        _ => None,
+    }
 }
 
 /// One entry of the blocking index: (robot, destination, start, other robot, id of the
@@ -246,12 +314,30 @@ impl Emitter<'_> {
         );
         let _ = writeln!(
             o,
-            "// Semantics: SEMANTICS.md of the cellc project (assign/home/recover are the scheduler's"
+            "// Semantics: docs/SEMANTICS.md of the cellc project (assign/home/recover are the"
         );
-        let _ = writeln!(
-            o,
-            "// choices, `advance` lets time pass, `reset` starts the next cycle)."
-        );
+        match self.opts.cycles {
+            Cycles::One => {
+                let _ = writeln!(
+                    o,
+                    "// scheduler's choices, `advance` lets time pass). One cycle: a cycle_completed state is"
+                );
+                let _ = writeln!(
+                    o,
+                    "// absorbing, so every property is read over the cycle, as cellc reads it."
+                );
+            }
+            Cycles::Repeat => {
+                let _ = writeln!(
+                    o,
+                    "// scheduler's choices, `advance` lets time pass). Repeated cycles (--cycles repeat):"
+                );
+                let _ = writeln!(
+                    o,
+                    "// `reset` starts the next cycle; the properties file reads the first cycle."
+                );
+            }
+        }
         if !self.opts.shield {
             let _ = writeln!(
                 o,
@@ -459,6 +545,42 @@ impl Emitter<'_> {
         }));
         let _ = writeln!(o, "\n// Every task done, every robot idle at home.");
         let _ = writeln!(o, "formula cycle_completed = {};", and_list(&cc));
+        let _ = writeln!(
+            o,
+            "\n// No action is allowed and the cycle is not complete: a deadlock. A cycle ends in a"
+        );
+        let _ = writeln!(o, "// cycle_completed or a stuck state.");
+        for (r, robot) in s.robots.iter().enumerate() {
+            let n = self.rname(r);
+            let guard = |to: LocalLoc| {
+                if self.opts.shield {
+                    format!(" & !blocked_{n}_{}", self.loc_name(r, to))
+                } else {
+                    String::new()
+                }
+            };
+            let mut assign: Vec<String> = robot
+                .reach
+                .iter()
+                .enumerate()
+                .map(|(i, &t)| format!("(ready_{}{})", s.tasks[t].name, guard(i as LocalLoc + 1)))
+                .collect();
+            assign.push(format!("(loc_{n}!=0{})", guard(0)));
+            let _ = writeln!(
+                o,
+                "formula can_{n} = (ph_{n}=IDLE & ({})) | (ph_{n}=BROKEN{});",
+                assign.join(" | "),
+                guard(0)
+            );
+        }
+        let cans: Vec<String> = (0..s.robots.len())
+            .map(|r| format!("!can_{}", self.rname(r)))
+            .collect();
+        let _ = writeln!(
+            o,
+            "formula stuck = !cycle_completed & !any_busy & {};",
+            and_list(&cans)
+        );
 
         // Robot modules.
         for r in 0..s.robots.len() {
@@ -482,13 +604,16 @@ impl Emitter<'_> {
             let _ = writeln!(o, "module task_{tn}\n  done_{tn} : bool init false;\n");
             let _ = writeln!(o, "  [advance] any_busy & fin_{tn} -> (done_{tn}'=true);");
             let _ = writeln!(o, "  [advance] any_busy & !fin_{tn} -> true;");
-            let _ = writeln!(o, "  [reset] cycle_completed -> (done_{tn}'=false);");
+            if self.opts.cycles == Cycles::Repeat {
+                let _ = writeln!(o, "  [reset] cycle_completed -> (done_{tn}'=false);");
+            }
             let _ = writeln!(o, "endmodule");
         }
 
         // Labels.
         let _ = writeln!(o, "\n// Atoms of the property language.");
         let _ = writeln!(o, "label \"cycle_completed\" = cycle_completed;");
+        let _ = writeln!(o, "label \"stuck\" = stuck;");
         // Group the pairs by the first motion: (mid_R = m & (mid_S = … | …)).
         let mut pairs: Vec<(usize, usize, usize, usize)> = s
             .conflicts
@@ -687,11 +812,24 @@ impl Emitter<'_> {
             o,
             "  [advance] ph_{n}=REPAIRING & rt_{n}=dt -> (ph_{n}'=IDLE) & (tgt_{n}'=-1) & (rt_{n}'=0);"
         );
-        let _ = writeln!(
-            o,
-            "\n  // reset: the next cycle starts (every robot is idle at home already)"
-        );
-        let _ = writeln!(o, "  [reset] cycle_completed -> true;");
+        match self.opts.cycles {
+            Cycles::Repeat => {
+                let _ = writeln!(
+                    o,
+                    "\n  // reset: the next cycle starts (every robot is idle at home already)"
+                );
+                let _ = writeln!(o, "  [reset] cycle_completed -> true;");
+            }
+            Cycles::One if r == 0 => {
+                let _ = writeln!(
+                    o,
+                    "\n  // the cycle is over: a completed cycle stays completed (one cycle, as every"
+                );
+                let _ = writeln!(o, "  // property reads it)");
+                let _ = writeln!(o, "  [cycle_end] cycle_completed -> true;");
+            }
+            Cycles::One => {}
+        }
         let _ = writeln!(o, "endmodule");
     }
 
@@ -706,6 +844,24 @@ impl Emitter<'_> {
             env!("CARGO_PKG_VERSION"),
             self.opts.source_name
         );
+        match self.opts.cycles {
+            Cycles::One => {
+                let _ = writeln!(
+                    o,
+                    "// Every property speaks of one cycle; the model ends there (cycle_completed is absorbing)."
+                );
+            }
+            Cycles::Repeat => {
+                let _ = writeln!(
+                    o,
+                    "// Every property speaks of the first cycle: on this cyclic model each path formula is"
+                );
+                let _ = writeln!(
+                    o,
+                    "// translated to stop at the first \"cycle_completed\" (or \"stuck\") state."
+                );
+            }
+        }
         if mdp {
             let _ = writeln!(
                 o,
@@ -720,12 +876,23 @@ impl Emitter<'_> {
                 p.text.split_whitespace().collect::<Vec<_>>().join(" "),
                 self.line(p.span)
             );
+            if self.opts.cycles == Cycles::Repeat && !reward_expressible(&p.query) {
+                let _ = writeln!(
+                    o,
+                    "// The expected time until a state other than cycle_completed, within the first cycle, has no"
+                );
+                let _ = writeln!(
+                    o,
+                    "// form on the cyclic model (W0703): see the default model (without --cycles repeat)."
+                );
+                continue;
+            }
             for (suffix, q) in self.query(&p.query, mdp) {
                 let line = format!("\"{}{suffix}\": {q};", p.name);
-                if q.contains("F{\"ticks\"}") {
+                if q.contains("{\"ticks\"}") {
                     let _ = writeln!(
                         o,
-                        "// PRISM has no time bound for steps of varying length; Storm's reward-bounded form:"
+                        "// PRISM has no time bound for steps of varying length (W0702); Storm's reward-bounded form:"
                     );
                     let _ = writeln!(o, "// {line}");
                 } else {
@@ -739,24 +906,26 @@ impl Emitter<'_> {
         );
         let _ = writeln!(
             o,
-            "// expected cycle time, and every cycle completes (the seed paper's property)."
+            "// expected cycle time, and the cycle completes (the seed paper's property)."
         );
-        if mdp {
-            let _ = writeln!(o, "\"std_collision\": Pmax=? [ F \"collision\" ];");
-            let _ = writeln!(o, "\"std_completion\": Pmin=? [ F \"cycle_completed\" ];");
-            let _ = writeln!(
-                o,
-                "\"std_cycle_time\": R{{\"time\"}}min=? [ F \"cycle_completed\" ];"
-            );
-        } else {
-            let _ = writeln!(o, "\"std_collision\": P=? [ F \"collision\" ];");
-            let _ = writeln!(o, "\"std_completion\": P=? [ F \"cycle_completed\" ];");
-            let _ = writeln!(
-                o,
-                "\"std_cycle_time\": R{{\"time\"}}=? [ F \"cycle_completed\" ];"
-            );
-        }
-        let _ = writeln!(o, "\"std_every_cycle\": P>=1 [ G F \"cycle_completed\" ];");
+        let std = |p: Path| Query::Prob(p);
+        let collision = Path::Eventually(None, StateExpr::Collision);
+        let completes = Path::Eventually(None, StateExpr::CycleCompleted);
+        let every = Query::ProbBound(
+            Cmp::Ge,
+            1.0,
+            Path::GloballyEventually(StateExpr::CycleCompleted),
+        );
+        let time = Query::Reward(StateExpr::CycleCompleted);
+        let pick = |q: &Query, which: &str| -> String {
+            let all = self.query(q, mdp);
+            let one = all.iter().find(|(s, _)| *s == which).unwrap_or(&all[0]);
+            one.1.clone()
+        };
+        let _ = writeln!(o, "\"std_collision\": {};", pick(&std(collision), "_max"));
+        let _ = writeln!(o, "\"std_completion\": {};", pick(&std(completes), "_min"));
+        let _ = writeln!(o, "\"std_cycle_time\": {};", pick(&time, "_min"));
+        let _ = writeln!(o, "\"std_every_cycle\": {};", pick(&every, ""));
         o
     }
 
@@ -786,17 +955,49 @@ impl Emitter<'_> {
         }
     }
 
+    /// A path formula as PRISM and Storm read it over one cycle. On the absorbing model
+    /// (the default) it is the formula as written: the path of the cycle ends in a
+    /// `cycle_completed` (or stuck) state that repeats for ever, which is exactly how
+    /// cellc reads it. On the cyclic model (`--cycles repeat`) the `reset` would let the
+    /// path go on into later cycles, so each operator is stopped at the end of the first:
+    /// `F b` is `!cc U b`, `a U b` is `(a & !cc) U b`, `G a` is `a U (end & a)`, and `G F a`
+    /// and `F G a` (which on one cycle say that `a` holds where the cycle ends) are
+    /// `!cc U (end & a)`, with `cc` = `"cycle_completed"` and `end` = `cc | "stuck"`. `X a`
+    /// is unchanged (the first cycle has at least one step).
     fn path(&self, p: &Path) -> String {
+        const CC: &str = "\"cycle_completed\"";
+        const END: &str = "(\"cycle_completed\" | \"stuck\")";
+        if self.opts.cycles == Cycles::Repeat {
+            return match p {
+                Path::Eventually(None, s) => format!("!{CC} U {}", self.state_atomic(s)),
+                Path::Eventually(Some(b), s) => {
+                    format!("!{CC} U{{\"ticks\"}}<={} {}", b.ticks, self.state_atomic(s))
+                }
+                Path::Globally(s) => {
+                    let a = self.state_atomic(s);
+                    format!("{a} U ({END} & {a})")
+                }
+                Path::GloballyEventually(s) | Path::EventuallyGlobally(s) => {
+                    format!("!{CC} U ({END} & {})", self.state_atomic(s))
+                }
+                Path::Until(a, b) => format!(
+                    "({} & !{CC}) U {}",
+                    self.state_atomic(a),
+                    self.state_atomic(b)
+                ),
+                Path::Next(s) => format!("X {}", self.state_atomic(s)),
+            };
+        }
         match p {
-            Path::Eventually(None, s) => format!("F {}", self.state(s)),
+            Path::Eventually(None, s) => format!("F {}", self.state_atomic(s)),
             Path::Eventually(Some(b), s) => {
-                format!("F{{\"ticks\"}}<={} {}", b.ticks, self.state(s))
+                format!("F{{\"ticks\"}}<={} {}", b.ticks, self.state_atomic(s))
             }
-            Path::Globally(s) => format!("G {}", self.state(s)),
-            Path::GloballyEventually(s) => format!("G F {}", self.state(s)),
-            Path::EventuallyGlobally(s) => format!("F G {}", self.state(s)),
-            Path::Until(a, b) => format!("{} U {}", self.state(a), self.state(b)),
-            Path::Next(s) => format!("X {}", self.state(s)),
+            Path::Globally(s) => format!("G {}", self.state_atomic(s)),
+            Path::GloballyEventually(s) => format!("G F {}", self.state_atomic(s)),
+            Path::EventuallyGlobally(s) => format!("F G {}", self.state_atomic(s)),
+            Path::Until(a, b) => format!("{} U {}", self.state_atomic(a), self.state_atomic(b)),
+            Path::Next(s) => format!("X {}", self.state_atomic(s)),
         }
     }
 

@@ -276,6 +276,14 @@ impl QLearning {
 
 impl Scheduler for QLearning {
     fn choose(&mut self, state: &State, allowed: &[Action], _: &mut PathRng) -> usize {
+        self.decide(state, allowed)
+    }
+}
+
+impl QLearning {
+    /// The learned policy's choice (index into `allowed`): what [`Scheduler::choose`]
+    /// returns, without mutating the learner, so one trained table can be shared.
+    pub fn decide(&self, state: &State, allowed: &[Action]) -> usize {
         let aut = self.ev.automaton();
         let key = self.key(aut, state);
         match self.index.get(&key) {
