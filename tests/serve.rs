@@ -290,3 +290,323 @@ fn a_second_cell_connection_is_refused_and_observers_see_the_commands() {
     assert_eq!(e["type"], "error", "{e}");
     let _ = Instant::now();
 }
+
+/// The twin with faults injected: the noisy, interrupted run still completes with no
+/// violation, and the executor's cycle times are the twin's.
+fn with_faults(faults: &str, cycles: u64) -> Value {
+    let serve = Serve::start("127.0.0.1:0", &["--interrupt", "0.05"]);
+    let n = cycles.to_string();
+    let t = twin(
+        &serve.addr,
+        &[
+            "--speed",
+            "1e9",
+            "--noise",
+            "0.5",
+            "--interrupt",
+            "0.05",
+            "--cycles",
+            &n,
+            "--faults",
+            faults,
+            "--seed",
+            "5",
+        ],
+    );
+    let (code, s) = summary(t);
+    assert_clean(code, &s, cycles, &serve.cycle_times());
+    s
+}
+
+#[test]
+fn fault_drop_the_connection_every_20_events() {
+    let s = with_faults("drop=20", 100);
+    assert!(num(&s, "reconnects") >= 50.0, "{s}");
+}
+
+#[test]
+fn fault_duplicate_events() {
+    let s = with_faults("dup=0.1", 100);
+    assert!(num(&s, "duplicates") > 50.0, "{s}");
+}
+
+#[test]
+fn fault_delayed_events() {
+    let s = with_faults("delay=0.05", 100);
+    assert!(num(&s, "delayed") > 20.0, "{s}");
+}
+
+#[test]
+fn fault_rejected_commands() {
+    let s = with_faults("reject=0.1", 100);
+    assert!(num(&s, "rejected") > 50.0, "{s}");
+}
+
+#[test]
+fn fault_malformed_lines() {
+    let s = with_faults("malformed=0.1", 100);
+    assert!(num(&s, "malformed") > 50.0, "{s}");
+}
+
+#[test]
+fn all_faults_at_once_200_cycles() {
+    let s = with_faults("all", 200);
+    for k in [
+        "reconnects",
+        "duplicates",
+        "delayed",
+        "rejected",
+        "malformed",
+    ] {
+        assert!(num(&s, k) > 0.0, "{k}: {s}");
+    }
+}
+
+/// Wait until the executor has logged `n` cycles (or give up after a while).
+fn wait_cycles(serve: &Serve, n: usize) {
+    let t0 = Instant::now();
+    while serve.cycle_times().len() < n {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no cycle {n}: {:?}",
+            serve.log()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn kill_9_mid_cycle_and_resume_from_the_journal() {
+    let dir = std::env::temp_dir().join(format!("cellc-serve-kill-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let jpath = dir.join("journal.jsonl");
+    let _ = std::fs::remove_file(&jpath);
+    let j = jpath.to_str().unwrap();
+    let args = ["--interrupt", "0.05", "--journal", j, "--seed", "2"];
+    let mut serve = Serve::start("127.0.0.1:0", &args);
+    let addr = serve.addr.clone();
+    let t = twin(
+        &addr,
+        &[
+            "--speed",
+            "1e9",
+            "--noise",
+            "0.5",
+            "--interrupt",
+            "0.05",
+            "--cycles",
+            "30",
+            "--seed",
+            "4",
+        ],
+    );
+    let mut before = 0;
+    for at in [6, 14] {
+        wait_cycles(&serve, at);
+        // Into the next cycle, then kill -9.
+        std::thread::sleep(Duration::from_millis(15));
+        serve.kill();
+        before += serve.cycle_times().len();
+        serve = Serve::start(&addr, &args);
+        let log = serve.log().join("\n");
+        assert!(log.contains("resumed from the journal"), "{log}");
+    }
+    let (code, s) = summary(t);
+    assert_eq!(s["violations"], 0, "{s}\n{:?}", serve.log());
+    assert_eq!(code, 0, "{s}");
+    assert_eq!(num(&s, "cycles"), 30.0, "{s}");
+    assert!(num(&s, "reconnects") >= 2.0, "{s}");
+    // The executor counted every cycle across the crashes.
+    let resumed_at = serve
+        .log()
+        .iter()
+        .find_map(|l| {
+            let rest = l.split("records, ").nth(1)?;
+            rest.split(" cycles done").next()?.parse::<usize>().ok()
+        })
+        .unwrap();
+    assert!(
+        resumed_at >= 14 && resumed_at <= before,
+        "{resumed_at} {before}"
+    );
+    assert_eq!(
+        resumed_at + serve.cycle_times().len(),
+        30,
+        "{:?}",
+        serve.log()
+    );
+    // The journal: its header, and command ids that increase by one across the crashes.
+    let text = std::fs::read_to_string(&jpath).unwrap();
+    let mut lines = text.lines();
+    let h: Value = serde_json::from_str(lines.next().unwrap()).unwrap();
+    assert_eq!(h["type"], "journal");
+    assert_eq!(h["cell"], "underbody");
+    assert_eq!(h["seed"], 2);
+    let mut ids = Vec::new();
+    let mut seqs = Vec::new();
+    for l in lines {
+        let r: Value = serde_json::from_str(l).unwrap();
+        seqs.push(r["seq"].as_u64().unwrap());
+        if r["msg"]["type"] == "command" {
+            ids.push(r["msg"]["id"].as_u64().unwrap());
+        }
+    }
+    assert!(
+        ids.windows(2).all(|w| w[1] == w[0] + 1),
+        "command ids: {ids:?}"
+    );
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "seq");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_journal_of_another_cell_or_cut_off_mid_line() {
+    let dir = std::env::temp_dir().join(format!("cellc-serve-journal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let jpath = dir.join("journal.jsonl");
+    // A journal written for another cell is refused before anything runs.
+    std::fs::write(
+        &jpath,
+        "{\"type\":\"journal\",\"version\":1,\"protocol\":1,\"cell\":\"glue\",\"cell_hash\":\"0\",\"seed\":0}\n",
+    )
+    .unwrap();
+    let out = Command::new(CELLC)
+        .arg("serve")
+        .arg(underbody())
+        .args(["--journal", jpath.to_str().unwrap()])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("written for cell `glue`, not `underbody`"),
+        "{err}"
+    );
+    // A short run over standard input, then the journal cut in the middle of its last line.
+    let _ = std::fs::remove_file(&jpath);
+    let mut child = Command::new(CELLC)
+        .arg("serve")
+        .arg(underbody())
+        .args(["--journal", jpath.to_str().unwrap()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    writeln!(stdin, "{HELLO}").unwrap();
+    drop(stdin);
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let commands = text.lines().filter(|l| l.contains("\"command\"")).count();
+    assert!(commands >= 2, "{text}");
+    let journal = std::fs::read(&jpath).unwrap();
+    let cut = journal.len() - 10;
+    std::fs::write(&jpath, &journal[..cut]).unwrap();
+    let mut child = Command::new(CELLC)
+        .arg("serve")
+        .arg(underbody())
+        .args(["--journal", jpath.to_str().unwrap()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    writeln!(stdin, "{HELLO}").unwrap();
+    drop(stdin);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("resumed from the journal") && err.contains("cut-off last line"),
+        "{err}"
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let welcome: Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    assert_eq!(welcome["resumed"], true, "{text}");
+    // The commands of the whole lines are sent again with their ids; the one cut off
+    // is decided anew.
+    let again = text.lines().filter(|l| l.contains("\"command\"")).count();
+    assert!(again >= commands - 1, "{text}");
+    // The journal was cut back to its last whole line and goes on from there.
+    let j = std::fs::read_to_string(&jpath).unwrap();
+    assert!(j.ends_with('\n'));
+    for l in j.lines() {
+        let _: Value = serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}"));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+const HELLO: &str = r#"{"type":"hello","protocol":1,"role":"cell","cell":"underbody"}"#;
+
+#[test]
+fn advise_mode_an_observer_chooses_and_an_unsafe_choose_is_refused() {
+    let serve = Serve::start("127.0.0.1:0", &["--mode", "advise"]);
+    let mut t = twin(
+        &serve.addr,
+        &["--speed", "1e9", "--noise", "0.3", "--cycles", "3"],
+    );
+    let mut obs = Client::connect(&serve.addr);
+    obs.wr
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    obs.send(r#"{"type":"hello","protocol":1,"role":"observer"}"#);
+    let mut chosen = 0;
+    let mut refused = Vec::new();
+    let mut last_choice: Option<String> = None;
+    let t0 = Instant::now();
+    loop {
+        if let Ok(Some(_)) = t.try_wait() {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the twin did not finish"
+        );
+        let mut line = String::new();
+        match obs.rd.read_line(&mut line) {
+            Ok(0) => break,
+            Ok(_) => {}
+            Err(_) => {
+                // Quiet for a while: the list last read may be stale (a choice taken
+                // from it was refused); ask for the current one.
+                obs.send(r#"{"type":"query","what":"actions"}"#);
+                continue;
+            }
+        }
+        let v: Value = serde_json::from_str(&line).unwrap();
+        match v["type"].as_str().unwrap() {
+            "actions" => {
+                let acts: Vec<String> = v["actions"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|a| a["action"].as_str().unwrap().to_string())
+                    .collect();
+                // Once: take an action twice in a row; the second is unsafe (the robot
+                // is moving already).
+                if refused.is_empty() {
+                    if let Some(prev) = &last_choice {
+                        obs.send(&format!(r#"{{"type":"choose","action":"{prev}"}}"#));
+                    }
+                }
+                if let Some(a) = acts.iter().find(|a| {
+                    a.starts_with("assign") || a.starts_with("home") || a.starts_with("recover")
+                }) {
+                    obs.send(&format!(r#"{{"type":"choose","action":"{a}"}}"#));
+                    last_choice = Some(a.clone());
+                    chosen += 1;
+                }
+            }
+            "error" => refused.push(v),
+            _ => {}
+        }
+    }
+    let (code, s) = summary(t);
+    assert_clean(code, &s, 3, &serve.cycle_times());
+    assert!(chosen > 10, "{chosen}");
+    assert!(!refused.is_empty(), "no unsafe choose was refused");
+    let m = refused[0]["message"].as_str().unwrap();
+    assert!(m.contains("is not allowed by the shield"), "{m}");
+}

@@ -193,6 +193,17 @@ enum Line {
 struct Link {
     writer: Box<dyn Write>,
     rx: Receiver<Line>,
+    /// The socket of a TCP link, shut down when the link is dropped (the reader thread
+    /// holds a clone of it, which would keep the connection open).
+    tcp: Option<TcpStream>,
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        if let Some(s) = &self.tcp {
+            let _ = s.shutdown(std::net::Shutdown::Both);
+        }
+    }
 }
 
 fn spawn_reader<R: std::io::Read + Send + 'static>(r: R) -> Receiver<Line> {
@@ -478,6 +489,7 @@ impl<'a> Twin<'a> {
             None => Ok(Link {
                 writer: Box::new(std::io::stdout()),
                 rx: spawn_reader(std::io::stdin()),
+                tcp: None,
             }),
             Some(addr) => {
                 let start = Instant::now();
@@ -486,9 +498,11 @@ impl<'a> Twin<'a> {
                         Ok(s) => {
                             let _ = s.set_nodelay(true);
                             let r = s.try_clone().map_err(|e| e.to_string())?;
+                            let tcp = s.try_clone().ok();
                             return Ok(Link {
                                 writer: Box::new(s),
                                 rx: spawn_reader(r),
+                                tcp,
                             });
                         }
                         Err(e) if start.elapsed().as_secs_f64() > self.o.timeout_s => {
@@ -576,18 +590,39 @@ impl<'a> Twin<'a> {
         }
     }
 
+    /// Connect again and say hello, until the executor takes the twin back. An executor
+    /// that has not yet seen the old connection close refuses the hello as a second
+    /// cell: the twin tries again for up to `--timeout` seconds.
+    fn reconnect(&mut self) -> Result<Link, String> {
+        let until = Instant::now() + Duration::from_secs_f64(self.o.timeout_s);
+        loop {
+            let mut link = self.connect()?;
+            match self.hello(&mut link) {
+                Ok(true) => return Ok(link),
+                Ok(false) => {}
+                Err(e) if e.contains("another cell is connected") && Instant::now() < until => {}
+                Err(e) => return Err(e),
+            }
+            drop(link);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     /// Send the outbox as one batch (with faults) and read the replies. `Ok(false)`:
     /// the connection broke (the outbox keeps what was not acknowledged).
     fn send_outbox(&mut self, link: &mut Link) -> Result<bool, String> {
         let f = self.o.faults;
         let mut text = String::new();
         let mut expect = VecDeque::new();
+        // The batch leaves the outbox: commands answered meanwhile may queue new events
+        // (rejects) there, which go in the next batch.
+        let batch: Vec<Event> = self.outbox.drain(..).collect();
         if f.malformed > 0.0 && self.fault_rng.random::<f64>() < f.malformed {
             self.sum.malformed += 1;
             text.push_str("{\"type\":\"arrived\",\"robot\":\n");
             expect.push_back(Expect::Malformed);
         }
-        for (i, e) in self.outbox.iter().enumerate() {
+        for (i, e) in batch.iter().enumerate() {
             let line = e.to_line() + "\n";
             text.push_str(&line);
             expect.push_back(Expect::Event(i));
@@ -608,9 +643,12 @@ impl<'a> Twin<'a> {
             .and_then(|_| link.writer.flush())
             .is_err()
         {
+            for e in batch.into_iter().rev() {
+                self.outbox.push_front(e);
+            }
             return Ok(false);
         }
-        let n = self.outbox.len();
+        let n = batch.len();
         let mut acked = vec![false; n];
         let until = Instant::now() + Duration::from_secs_f64(self.o.timeout_s);
         let mut ok = true;
@@ -660,11 +698,10 @@ impl<'a> Twin<'a> {
                 other => self.unsolicited(&other),
             }
         }
-        let mut i = 0;
-        self.outbox.retain(|_| {
-            i += 1;
-            !acked[i - 1]
-        });
+        // What was not answered goes again, before anything queued since.
+        for (e, _) in batch.into_iter().zip(&acked).rev().filter(|(_, a)| !**a) {
+            self.outbox.push_front(e);
+        }
         let sent = acked.iter().filter(|&&a| a).count() as u64;
         self.sum.events += sent;
         self.events_since_drop += sent;
@@ -694,10 +731,7 @@ impl<'a> Twin<'a> {
                     if self.o.connect.is_none() {
                         return Err("the executor closed standard input".into());
                     }
-                    link = self.connect()?;
-                    while !self.hello(&mut link)? {
-                        link = self.connect()?;
-                    }
+                    link = self.reconnect()?;
                 }
                 last_progress = Instant::now();
                 continue;
@@ -719,6 +753,7 @@ impl<'a> Twin<'a> {
             };
             // Wait until the next end of phase; take unasked commands meanwhile.
             let mut broke = false;
+            let mut woke = false;
             while Instant::now() < deadline && self.outbox.is_empty() {
                 match self.recv(&link, deadline) {
                     Err(()) => {
@@ -728,12 +763,18 @@ impl<'a> Twin<'a> {
                     Ok(None) => break,
                     Ok(Some(line)) => {
                         if let Ok(msg) = serde_json::from_str::<Outgoing>(&line) {
-                            if matches!(msg, Outgoing::Command { .. }) {
+                            let command = matches!(msg, Outgoing::Command { .. });
+                            if command {
                                 // Asked for by someone else (advise mode): it starts now.
-                                self.now = self.wall_time().clamp(self.now, next);
+                                self.now = self.wall_time().max(self.now).min(next);
                                 last_progress = Instant::now();
                             }
                             self.unsolicited(&msg);
+                            if command {
+                                // A new motion: the next end of phase may be sooner.
+                                woke = true;
+                                break;
+                            }
                         }
                     }
                 }
@@ -743,13 +784,10 @@ impl<'a> Twin<'a> {
                 if self.o.connect.is_none() {
                     return Err("the executor closed standard input".into());
                 }
-                link = self.connect()?;
-                while !self.hello(&mut link)? {
-                    link = self.connect()?;
-                }
+                link = self.reconnect()?;
                 continue;
             }
-            if !self.outbox.is_empty() {
+            if woke || !self.outbox.is_empty() {
                 continue;
             }
             if next.is_finite() {

@@ -77,12 +77,14 @@ pub struct Record {
 impl Record {
     /// The JSON line of the record (without the newline).
     pub fn to_line(&self) -> String {
+        // Written by hand for the documented key order (`seq`, `dir`, `msg`; the message
+        // with its `type` first, as serde writes an internally tagged enum).
         let (dir, msg) = match &self.msg {
-            Logged::In(e) => ("in", serde_json::to_value(e).unwrap_or(Value::Null)),
-            Logged::Out(o) => ("out", serde_json::to_value(o).unwrap_or(Value::Null)),
+            Logged::In(e) => ("in", e.to_line()),
+            Logged::Out(o) => ("out", o.to_line()),
             Logged::Other(v) => return v.to_string(),
         };
-        serde_json::json!({"seq": self.seq, "dir": dir, "msg": msg}).to_string()
+        format!("{{\"seq\":{},\"dir\":\"{dir}\",\"msg\":{msg}}}", self.seq)
     }
 }
 
@@ -218,6 +220,13 @@ mod tests {
             text += &r.to_line();
             text += "\n";
         }
+        assert!(
+            text.lines().nth(1).unwrap().starts_with(
+                r#"{"seq":0,"dir":"out","msg":{"type":"command","id":0,"robot":"A","to":"t0"}}"#
+            ),
+            "{text}"
+        );
+        assert!(text.starts_with(r#"{"type":"journal","version":1,"protocol":1,"cell":"#));
         let j = read(text.as_bytes()).unwrap();
         assert_eq!(j.header, h);
         assert_eq!(j.records, recs);

@@ -260,6 +260,12 @@ impl Executor {
         self.now
     }
 
+    /// The unanswered command of robot `r` (index in the cell), if it is moving or
+    /// returning on one.
+    pub fn pending_command(&self, r: usize) -> Option<u64> {
+        self.watch.get(r).and_then(|w| w.cmd)
+    }
+
     /// Whether the state was restored from a journal.
     pub fn resumed(&self) -> bool {
         self.resumed
