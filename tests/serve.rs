@@ -586,10 +586,8 @@ fn advise_mode_an_observer_chooses_and_an_unsafe_choose_is_refused() {
                     .collect();
                 // Once: take an action twice in a row; the second is unsafe (the robot
                 // is moving already).
-                if refused.is_empty() {
-                    if let Some(prev) = &last_choice {
-                        obs.send(&format!(r#"{{"type":"choose","action":"{prev}"}}"#));
-                    }
+                if let (true, Some(prev)) = (refused.is_empty(), &last_choice) {
+                    obs.send(&format!(r#"{{"type":"choose","action":"{prev}"}}"#));
                 }
                 if let Some(a) = acts.iter().find(|a| {
                     a.starts_with("assign") || a.starts_with("home") || a.starts_with("recover")
