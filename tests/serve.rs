@@ -608,3 +608,69 @@ fn advise_mode_an_observer_chooses_and_an_unsafe_choose_is_refused() {
     let m = refused[0]["message"].as_str().unwrap();
     assert!(m.contains("is not allowed by the shield"), "{m}");
 }
+
+#[test]
+fn the_protocol_over_standard_input_and_output() {
+    let mut child = Command::new(CELLC)
+        .arg("serve")
+        .arg(underbody())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let mut rd = BufReader::new(child.stdout.take().unwrap());
+    let mut recv_until = |kind: &str| -> Vec<Value> {
+        let mut got = Vec::new();
+        loop {
+            let mut line = String::new();
+            assert!(
+                rd.read_line(&mut line).unwrap() > 0,
+                "closed early: {got:?}"
+            );
+            let v: Value = serde_json::from_str(&line).unwrap();
+            let end = v["type"] == kind;
+            got.push(v);
+            if end {
+                return got;
+            }
+        }
+    };
+    writeln!(stdin, "{HELLO}").unwrap();
+    let got = recv_until("ack");
+    assert_eq!(got[0]["type"], "welcome");
+    let c = got.iter().find(|v| v["type"] == "command").unwrap().clone();
+    writeln!(stdin, "this is not json").unwrap();
+    let e = recv_until("error");
+    assert!(
+        e[0]["message"].as_str().unwrap().starts_with("not JSON"),
+        "{e:?}"
+    );
+    assert_eq!(e[0]["input"], "this is not json");
+    let (robot, to) = (c["robot"].as_str().unwrap(), c["to"].as_str().unwrap());
+    writeln!(
+        stdin,
+        r#"{{"type":"arrived","robot":"{robot}","at":"{to}","time":0.5}}"#
+    )
+    .unwrap();
+    let got = recv_until("ack");
+    assert_eq!(got.last().unwrap()["robot"], robot);
+    writeln!(stdin, r#"{{"type":"query","what":"state"}}"#).unwrap();
+    let st = recv_until("state");
+    assert_eq!(st[0]["time"], 0.5);
+    writeln!(stdin, r#"{{"type":"query","what":"actions"}}"#).unwrap();
+    let a = recv_until("actions");
+    assert!(
+        a[0]["actions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|a| a["action"] == "advance")
+    );
+    writeln!(stdin, r#"{{"type":"bye"}}"#).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(log.contains("refused: not JSON"), "{log}");
+}
