@@ -85,13 +85,39 @@ const OPTS: [Opt; 3] = [Opt::Min, Opt::Max, Opt::Uniform];
 pub struct Exact<'a> {
     aut: &'a Automaton,
     space: &'a StateSpace,
+    /// A fixed memoryless policy (an action id per state, `None`: every choice stays
+    /// open), or `None` for the values over all schedulers.
+    policy: Option<&'a [Option<u32>]>,
 }
 
 type Bits = Vec<bool>;
 
 impl<'a> Exact<'a> {
     pub fn new(aut: &'a Automaton, space: &'a StateSpace) -> Exact<'a> {
-        Exact { aut, space }
+        Exact { aut, space, policy: None }
+    }
+
+    /// Evaluation under a fixed memoryless policy: in each state with `policy[s] =
+    /// Some(id)` only the choice of action `id` is kept (as [`StateSpace::min_policy`]
+    /// gives them), so `min`, `max` and `random` are all the value of that policy where
+    /// it decides every state the path can reach.
+    pub fn with_policy(
+        aut: &'a Automaton,
+        space: &'a StateSpace,
+        policy: &'a [Option<u32>],
+    ) -> Exact<'a> {
+        Exact { aut, space, policy: Some(policy) }
+    }
+
+    /// The choices of state `s` that are kept (a range of the state space's choices).
+    fn choices(&self, s: usize) -> std::ops::Range<usize> {
+        let all = self.space.choices(s);
+        match self.policy.and_then(|p| p.get(s).copied().flatten()) {
+            Some(id) => {
+                all.clone().find(|&c| self.space.choice_action(c) == id).map_or(all, |c| c..c + 1)
+            }
+            None => all,
+        }
     }
 
     fn n(&self) -> usize {
@@ -107,7 +133,7 @@ impl<'a> Exact<'a> {
 
     /// States where a path ends (no choices: `cycle_completed` or a deadlock).
     fn ends(&self) -> Bits {
-        (0..self.n()).map(|s| self.space.choices(s).is_empty()).collect()
+        (0..self.n()).map(|s| self.choices(s).is_empty()).collect()
     }
 
     /// The probability that `f` holds on the cycle from the initial state.
@@ -180,7 +206,7 @@ impl<'a> Exact<'a> {
 
     fn next(&self, sat: &Bits) -> Values {
         let sp = self.space;
-        let cs = sp.choices(0);
+        let cs = self.choices(0);
         if cs.is_empty() {
             let v = if sat.first().copied().unwrap_or(false) { 1.0 } else { 0.0 };
             return Values { min: v, max: v, random: v };
@@ -229,7 +255,7 @@ impl<'a> Exact<'a> {
 
     /// Whether state `s` continues a `left U right` path: not yet decided, with choices.
     fn open(&self, left: &Bits, right: &Bits, s: usize) -> bool {
-        !right[s] && left[s] && !self.space.choices(s).is_empty()
+        !right[s] && left[s] && !self.choices(s).is_empty()
     }
 
     /// States from which `right` is reached through `left` with positive probability
@@ -247,7 +273,7 @@ impl<'a> Exact<'a> {
                     }
                     let hit = right[s]
                         || self.open(left, right, s)
-                            && sp.choices(s).any(|c| sp.branches(c).any(|b| yes[sp.branch(b).0]));
+                            && self.choices(s).any(|c| sp.branches(c).any(|b| yes[sp.branch(b).0]));
                     if hit {
                         yes[s] = true;
                         added = true;
@@ -281,7 +307,7 @@ impl<'a> Exact<'a> {
                     }
                     let hit = right[s]
                         || self.open(left, right, s)
-                            && sp.choices(s).all(|c| sp.branches(c).any(|b| pos[sp.branch(b).0]));
+                            && self.choices(s).all(|c| sp.branches(c).any(|b| pos[sp.branch(b).0]));
                     if hit {
                         pos[s] = true;
                         added = true;
@@ -314,7 +340,7 @@ impl<'a> Exact<'a> {
                     }
                     let hit = zero[s]
                         || self.open(left, right, s)
-                            && sp.choices(s).any(|c| sp.branches(c).any(|b| bad[sp.branch(b).0]));
+                            && self.choices(s).any(|c| sp.branches(c).any(|b| bad[sp.branch(b).0]));
                     if hit {
                         bad[s] = true;
                         added = true;
@@ -346,7 +372,7 @@ impl<'a> Exact<'a> {
                     }
                     let hit = zero[s]
                         || self.open(left, right, s)
-                            && sp.choices(s).any(|c| sp.branches(c).any(|b| bad[sp.branch(b).0]));
+                            && self.choices(s).any(|c| sp.branches(c).any(|b| bad[sp.branch(b).0]));
                     if hit {
                         bad[s] = true;
                         added = true;
@@ -379,7 +405,7 @@ impl<'a> Exact<'a> {
                         let hit = right[s]
                             || u[s]
                                 && self.open(left, right, s)
-                                && sp.choices(s).any(|c| {
+                                && self.choices(s).any(|c| {
                                     let mut any = false;
                                     for b in sp.branches(c) {
                                         let t = sp.branch(b).0;
@@ -422,7 +448,7 @@ impl<'a> Exact<'a> {
                     if fixed[s].is_some() {
                         continue;
                     }
-                    let cs = sp.choices(s);
+                    let cs = self.choices(s);
                     let k = cs.len() as f64;
                     let mut acc = match opt {
                         Opt::Min => f64::INFINITY,
@@ -467,7 +493,7 @@ impl<'a> Exact<'a> {
         // Steps of time are at most the largest dt; keep that many budgets back.
         let mut max_dt = 1u64;
         for s in 0..n {
-            for c in sp.choices(s) {
+            for c in self.choices(s) {
                 max_dt = max_dt.max(sp.reward(s, c) as u64);
             }
         }
@@ -486,10 +512,10 @@ impl<'a> Exact<'a> {
                 let s = s as usize;
                 let val = if right[s] {
                     [1.0; 3]
-                } else if !left[s] || sp.choices(s).is_empty() {
+                } else if !left[s] || self.choices(s).is_empty() {
                     [0.0; 3]
                 } else {
-                    let cs = sp.choices(s);
+                    let cs = self.choices(s);
                     let k = cs.len() as f64;
                     let mut acc = [f64::INFINITY, f64::NEG_INFINITY, 0.0];
                     for c in cs {
@@ -530,7 +556,7 @@ impl<'a> Exact<'a> {
         let mut stack: Vec<(usize, usize)> = Vec::new();
         let zero_succ = |s: usize, i: usize| -> Option<usize> {
             // The i-th zero-time successor of s, if any.
-            sp.choices(s)
+            self.choices(s)
                 .filter(|&c| sp.choice_action(c) != 0)
                 .flat_map(|c| sp.branches(c))
                 .nth(i)

@@ -1,0 +1,54 @@
+"""Run Storm (through stormpy) on several PRISM models in one process.
+
+Usage: batch.py JOB.json
+
+JOB.json is {"models": [{"path": MODEL.prism, "properties": [{"name", "formula"}]}]}.
+Each model is parsed and built once for all its properties, and every property is
+checked from the initial state. Prints one JSON object on stdout:
+{"models": [{"path", "states", "build_s", "results": {NAME: VALUE}}]}
+where VALUE is a number, "inf" for an infinite expectation, or a bool for a
+qualitative property (`P>=p [...]`). Exit code 1 with a message on stderr when a
+model or a property does not parse or cannot be checked.
+"""
+import json
+import math
+import sys
+import time
+
+import stormpy
+
+
+def check_model(job):
+    start = time.time()
+    program = stormpy.parse_prism_program(job["path"])
+    names = [p["name"] for p in job["properties"]]
+    formulas = [p["formula"] for p in job["properties"]]
+    properties = stormpy.parse_properties(";\n".join(formulas), program)
+    if len(properties) != len(formulas):
+        raise ValueError(f"{job['path']}: {len(formulas)} formulas gave {len(properties)} properties")
+    model = stormpy.build_model(program, properties)
+    build_s = time.time() - start
+    init = model.initial_states[0]
+    results = {}
+    for name, prop in zip(names, properties):
+        result = stormpy.model_checking(model, prop, only_initial_states=True)
+        if "Qualitative" in type(result).__name__:
+            results[name] = bool(result.get_truth_values_vector()[init])
+        else:
+            value = float(result.get_value(init))
+            results[name] = "inf" if math.isinf(value) else value
+    return {"path": job["path"], "states": model.nr_states, "build_s": build_s, "results": results}
+
+
+def main():
+    with open(sys.argv[1], encoding="utf-8") as f:
+        jobs = json.load(f)
+    print(json.dumps({"models": [check_model(job) for job in jobs["models"]]}))
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except Exception as e:  # report, never a traceback-only failure
+        print(f"storm batch failed: {type(e).__name__}: {e}", file=sys.stderr)
+        sys.exit(1)
