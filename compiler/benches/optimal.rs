@@ -63,8 +63,10 @@ fn main() {
             continue;
         };
         let aut = Automaton::new(&spec).expect("valid spec");
+        // The bench measures what a wall-clock budget buys: no step budget.
         let opts = SearchOptions {
             time_limit: Some(Duration::from_secs(budget)),
+            max_steps: None,
             ..Default::default()
         };
         let r = optimal(&aut, &opts).expect("deterministic");

@@ -205,10 +205,16 @@ enum Command {
         /// Override every robot's interruption probability, in [0, 1]
         #[arg(long)]
         interrupt: Option<f64>,
-        /// Time budget of the search, e.g. 10s or 500ms (the search also stops at 4 GiB of
-        /// states and says so)
-        #[arg(long, default_value = "10s", value_parser = commands::optimal::parse_budget)]
-        budget: std::time::Duration,
+        /// Time limit of the search, e.g. 10s, 500ms or 10min (none by default; given
+        /// alone, it replaces the default step budget). It cuts the anytime search off
+        /// early, and the output then says that its numbers depend on the machine's load
+        #[arg(long, value_parser = commands::optimal::parse_budget)]
+        budget: Option<std::time::Duration>,
+        /// Step budget of the search (every state generated or simulated counts one):
+        /// a result within it is the same on every machine. Default 1000000 unless
+        /// `--budget` is given. The search also stops at 2 GiB of states and says so
+        #[arg(long)]
+        steps: Option<u64>,
         /// Seed of the simulation of the re-planning policy
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -553,6 +559,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             file,
             interrupt,
             budget,
+            steps,
             seed,
             gantt,
             json,
@@ -561,6 +568,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             &commands::optimal::OptimalOptions {
                 interrupt,
                 budget,
+                steps,
                 seed,
                 gantt: gantt.as_deref(),
                 json,

@@ -14,6 +14,7 @@ pub mod geometry;
 pub mod lower;
 pub mod model;
 pub mod pipeline;
+pub mod progress;
 pub mod report;
 pub mod source;
 pub mod stdlib;

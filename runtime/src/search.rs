@@ -52,11 +52,18 @@ const NO_ACTOR: u8 = u8::MAX;
 /// How long a search may run.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SearchOptions {
-    /// Wall-clock budget (`None`: unlimited). Results within a time budget depend on
-    /// the machine; use `max_expansions` for reproducible ones.
+    /// Wall-clock budget (`None`: unlimited). It only cuts the anytime search off
+    /// early: a result it cut off depends on the machine and its load, and says so
+    /// ([`SearchResult::stopped_by`] is [`Limit::Time`]). Use `max_steps` for
+    /// reproducible results.
     pub time_limit: Option<Duration>,
     /// Budget in expanded states (`None`: unlimited).
     pub max_expansions: Option<u64>,
+    /// Budget in steps, the unit of all the search's work: every successor generated
+    /// in an expansion and every action taken or tried in a seed schedule, a dive or
+    /// a rollout counts one (`None`: unlimited). It bounds every phase, the seeds
+    /// included, so a result within it is the same on every machine.
+    pub max_steps: Option<u64>,
     /// Expand this many states between two greedy dives (0: no dives).
     pub dive_every: u64,
     /// Bound on the bytes the search holds (states, keys, hash table, queue); past it
@@ -65,14 +72,23 @@ pub struct SearchOptions {
     pub max_bytes: Option<u64>,
 }
 
-/// The default [`SearchOptions::max_bytes`]: 4 GiB.
-pub const DEFAULT_MAX_BYTES: u64 = 4 << 30;
+/// The default [`SearchOptions::max_bytes`]: 2 GiB.
+pub const DEFAULT_MAX_BYTES: u64 = 2 << 30;
+
+/// The default [`SearchOptions::max_steps`]: a few seconds on one core for cells of
+/// tens of tasks.
+pub const DEFAULT_MAX_STEPS: u64 = 1_000_000;
+
+/// Steps one dive (or the rollout seed) may take at most, so that on a large cell a
+/// costly rollout cannot eat the budget of the search it serves.
+const DIVE_MAX_STEPS: u64 = 2_000_000;
 
 impl Default for SearchOptions {
     fn default() -> Self {
         SearchOptions {
-            time_limit: Some(Duration::from_secs(10)),
+            time_limit: None,
             max_expansions: None,
+            max_steps: Some(DEFAULT_MAX_STEPS),
             dive_every: 2048,
             max_bytes: Some(DEFAULT_MAX_BYTES),
         }
@@ -99,6 +115,41 @@ impl std::fmt::Display for SearchError {
 
 impl std::error::Error for SearchError {}
 
+/// The budget that stopped a search before it proved its result.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Limit {
+    /// [`SearchOptions::max_steps`] (reproducible).
+    Steps,
+    /// [`SearchOptions::max_expansions`] (reproducible).
+    Expansions,
+    /// [`SearchOptions::time_limit`]: the result depends on the machine and its load.
+    Time,
+    /// [`SearchOptions::max_bytes`] (reproducible).
+    Memory,
+}
+
+impl Limit {
+    /// Its name in JSON reports: "steps", "expansions", "time" or "memory".
+    pub fn name(self) -> &'static str {
+        match self {
+            Limit::Steps => "steps",
+            Limit::Expansions => "expansions",
+            Limit::Time => "time",
+            Limit::Memory => "memory",
+        }
+    }
+
+    /// How a report names it: "the step budget", ...
+    pub fn describe(self) -> &'static str {
+        match self {
+            Limit::Steps => "its step budget",
+            Limit::Expansions => "its budget of expanded states",
+            Limit::Time => "its time budget (a result that depends on the machine and its load)",
+            Limit::Memory => "its memory bound",
+        }
+    }
+}
+
 /// The result of a search.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SearchResult {
@@ -123,6 +174,10 @@ pub struct SearchResult {
     pub seconds: f64,
     /// The search stopped because it reached [`SearchOptions::max_bytes`].
     pub stopped_by_memory: bool,
+    /// The budget that stopped the search (`None`: it ran to its end, so `proven`).
+    pub stopped_by: Option<Limit>,
+    /// Steps taken ([`SearchOptions::max_steps`]), seeds and dives included.
+    pub steps: u64,
     /// Bytes held by the search when it stopped (an estimate from its containers).
     pub bytes: u64,
 }
@@ -385,25 +440,86 @@ fn take(aut: &Automaton, s: &mut State, a: Action) -> u64 {
     }
 }
 
+/// The search's account of its budget: steps (reproducible) and the deadline (not).
+struct Budget {
+    t0: Instant,
+    deadline: Option<Duration>,
+    max_steps: u64,
+    steps: u64,
+    /// Steps at which the clock is read next.
+    next_clock: u64,
+    /// What ran out, once something did.
+    hit: Option<Limit>,
+}
+
+impl Budget {
+    fn new(opts: &SearchOptions) -> Budget {
+        Budget {
+            t0: Instant::now(),
+            deadline: opts.time_limit,
+            max_steps: opts.max_steps.unwrap_or(u64::MAX),
+            steps: 0,
+            next_clock: 0,
+            hit: None,
+        }
+    }
+
+    /// Steps left.
+    fn left(&self) -> u64 {
+        if self.hit.is_some() { 0 } else { self.max_steps.saturating_sub(self.steps) }
+    }
+
+    /// Spend `n` steps; `false` once the budget is gone (and [`Budget::hit`] says which).
+    fn spend(&mut self, n: u64) -> bool {
+        if self.hit.is_some() {
+            return false;
+        }
+        self.steps = self.steps.saturating_add(n);
+        if self.steps > self.max_steps {
+            self.hit = Some(Limit::Steps);
+            return false;
+        }
+        if self.steps >= self.next_clock {
+            self.next_clock = self.steps + 256;
+            if self.deadline.is_some_and(|d| self.t0.elapsed() >= d) {
+                self.hit = Some(Limit::Time);
+                return false;
+            }
+        }
+        true
+    }
+}
+
 /// Follow `pick` (`None`: give up) from `start` until `cycle_completed`; the actions
-/// and ticks. `None` if it gives up, runs into a deadlock or does not finish within
-/// `max_steps`.
+/// and ticks. `None` if it gives up, runs into a deadlock, does not finish within
+/// `max_actions`, or would take more than `cap` steps or the budget's rest. `pick`
+/// gets the steps it may take and returns its choice and the steps it took (each
+/// action taken counts one more).
 fn follow(
     aut: &Automaton,
     start: &State,
-    max_steps: usize,
-    mut pick: impl FnMut(&State, &[Action]) -> Option<Action>,
+    max_actions: usize,
+    budget: &mut Budget,
+    cap: u64,
+    mut pick: impl FnMut(&State, &[Action], u64) -> (Option<Action>, u64),
 ) -> Option<(Vec<Action>, u64)> {
     let mut s = start.clone();
     let mut acts = Vec::new();
     let mut path = Vec::new();
     let mut g = 0u64;
-    for _ in 0..max_steps {
+    let mut used = 0u64;
+    for _ in 0..max_actions {
         if aut.cycle_completed(&s) {
             return Some((path, g));
         }
         aut.allowed(&s, &mut acts);
-        let a = pick(&s, &acts)?;
+        let allowance = cap.saturating_sub(used).min(budget.left());
+        let (a, n) = pick(&s, &acts, allowance);
+        used = used.saturating_add(n + 1);
+        if !budget.spend(n + 1) || used > cap {
+            return None;
+        }
+        let a = a?;
         g += take(aut, &mut s, a);
         path.push(a);
     }
@@ -412,12 +528,15 @@ fn follow(
 
 /// A greedy schedule from `start`: per instant, take the assign with the least
 /// `g + bound` (then recover, then advance, then home, the least `g + bound` first).
-/// `None` if it runs into a deadlock or does not finish within `max_steps`.
-pub fn greedy(
+/// `None` if it runs into a deadlock, does not finish within `max_actions` or runs
+/// out of budget (each action tried counts a step).
+fn greedy(
     aut: &Automaton,
     bound: &Bound,
     start: &State,
-    max_steps: usize,
+    max_actions: usize,
+    budget: &mut Budget,
+    cap: u64,
 ) -> Option<(Vec<Action>, u64)> {
     let mut buf = Vec::new();
     let mut t = start.clone();
@@ -427,30 +546,41 @@ pub fn greedy(
         Action::Advance => 2,
         Action::Home { .. } => 3,
     };
-    follow(aut, start, max_steps, |s, acts| {
-        let best_rank = acts.iter().map(rank).min()?;
+    follow(aut, start, max_actions, budget, cap, |s, acts, _| {
+        let Some(best_rank) = acts.iter().map(rank).min() else { return (None, 0) };
         let mut best: Option<(u64, Action)> = None;
+        let mut n = 0;
         for &a in acts.iter().filter(|a| rank(a) == best_rank) {
             t.clone_from(s);
             let dt = take(aut, &mut t, a);
+            n += 1;
             let f = dt + bound.eval(aut, &t, &mut buf);
             if best.is_none_or(|(bf, _)| f < bf) {
                 best = Some((f, a));
             }
         }
-        best.map(|b| b.1)
+        (best.map(|b| b.1), n)
     })
 }
 
 /// The schedule that the controller evaluation's greedy policy follows from `start`:
-/// at each step the allowed action with the least estimated remaining time.
+/// at each step the allowed action with the least estimated remaining time (every
+/// action of its rollouts counts a step).
 fn rollout_schedule(
     aut: &Automaton,
     ev: &crate::sched::eval::Evaluator,
     start: &State,
-    max_steps: usize,
+    max_actions: usize,
+    budget: &mut Budget,
+    cap: u64,
 ) -> Option<(Vec<Action>, u64)> {
-    follow(aut, start, max_steps, |s, acts| (!acts.is_empty()).then(|| acts[ev.best(s, acts)]))
+    follow(aut, start, max_actions, budget, cap, |s, acts, left| {
+        if acts.is_empty() {
+            return (None, 0);
+        }
+        let (i, n) = ev.best_within(s, acts, left);
+        (i.map(|i| acts[i]), n)
+    })
 }
 
 struct Node {
@@ -469,6 +599,39 @@ pub fn optimal(aut: &Automaton, opts: &SearchOptions) -> Result<SearchResult, Se
     search_from(aut, &aut.initial(), opts)
 }
 
+/// Where a running search stands, for a progress display.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    pub expanded: u64,
+    pub steps: u64,
+    /// The best schedule's cycle time so far, in ticks.
+    pub incumbent_ticks: Option<u64>,
+    /// The proven lower bound so far, in ticks.
+    pub bound_ticks: u64,
+}
+
+/// [`optimal`], reporting its progress to `progress` now and then (after the seed
+/// schedules, then every few thousand expansions).
+pub fn optimal_with_progress(
+    aut: &Automaton,
+    opts: &SearchOptions,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<SearchResult, SearchError> {
+    check_deterministic(aut)?;
+    Ok(search_impl(aut, &aut.initial(), opts, false, Some(progress)))
+}
+
+/// [`best_case`], reporting its progress as [`optimal_with_progress`] does.
+pub fn best_case_with_progress(
+    aut: &Automaton,
+    opts: &SearchOptions,
+    progress: &mut dyn FnMut(&Progress),
+) -> SearchResult {
+    let mut r = search_impl(aut, &aut.initial(), opts, true, Some(progress));
+    r.actions.clear();
+    r
+}
+
 /// The minimum time from `start` to `cycle_completed` in a deterministic cell.
 pub fn search_from(
     aut: &Automaton,
@@ -476,7 +639,7 @@ pub fn search_from(
     opts: &SearchOptions,
 ) -> Result<SearchResult, SearchError> {
     check_deterministic(aut)?;
-    Ok(search_impl(aut, start, opts, false))
+    Ok(search_impl(aut, start, opts, false, None))
 }
 
 /// The best case of a stochastic cell: the least cycle time of any run, the
@@ -487,7 +650,7 @@ pub fn search_from(
 /// deterministic cell it is [`optimal`]. `actions` is left empty: a best run may
 /// contain interruptions, which no scheduler can choose.
 pub fn best_case(aut: &Automaton, opts: &SearchOptions) -> SearchResult {
-    let mut r = search_impl(aut, &aut.initial(), opts, true);
+    let mut r = search_impl(aut, &aut.initial(), opts, true, None);
     r.actions.clear();
     r
 }
@@ -533,8 +696,10 @@ fn search_impl(
     start: &State,
     opts: &SearchOptions,
     branch_outcomes: bool,
+    mut progress: Option<&mut dyn FnMut(&Progress)>,
 ) -> SearchResult {
     let t0 = Instant::now();
+    let mut budget = Budget::new(opts);
     let mut outcomes = crate::automaton::Outcomes::new();
     // Successors of one action: a pool of states reused between expansions.
     let mut pool: Vec<State> = Vec::new();
@@ -552,16 +717,19 @@ fn search_impl(
     let mut sc = RouteScratch::default();
     let ev = crate::sched::eval::Evaluator::new(aut);
     let root_h = bound.eval_strong_within(aut, start, &mut buf, &mut sc, crate::routes::ROOT_STEPS);
-    let max_steps = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
+    let max_actions = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
     // Two cheap seeds for the incumbent: the bound-greedy schedule and the schedule of
     // the controller evaluation's rollout policy (often much better where conflicts
-    // make robots wait, which the bound does not see); the better one starts.
-    let greedy_seed =
-        match (greedy(aut, &bound, start, max_steps), rollout_schedule(aut, &ev, start, max_steps))
-        {
-            (Some(a), Some(b)) => Some(if b.1 < a.1 { b } else { a }),
-            (a, b) => a.or(b),
-        };
+    // make robots wait, which the bound does not see); the better one starts. On a
+    // large cell the rollout seed costs about (actions per cycle)^2 x (actions per
+    // state) steps: it gets at most half the budget and [`DIVE_MAX_STEPS`].
+    let g_seed = greedy(aut, &bound, start, max_actions, &mut budget, u64::MAX);
+    let r_cap = (budget.left() / 2).min(DIVE_MAX_STEPS.max(budget.left() / 8));
+    let r_seed = rollout_schedule(aut, &ev, start, max_actions, &mut budget, r_cap);
+    let greedy_seed = match (g_seed, r_seed) {
+        (Some(a), Some(b)) => Some(if b.1 < a.1 { b } else { a }),
+        (a, b) => a.or(b),
+    };
     let greedy_ticks = greedy_seed.as_ref().map(|x| x.1);
     // Incumbent: ticks and how to get there (a node, then greedy actions).
     let mut inc_ticks = greedy_ticks.unwrap_or(u64::MAX);
@@ -599,6 +767,17 @@ fn search_impl(
     };
 
     let mut lb = root_h.min(inc_ticks);
+    let mut report = |expanded: u64, steps: u64, inc: u64, lb: u64| {
+        if let Some(p) = progress.as_mut() {
+            p(&Progress {
+                expanded,
+                steps,
+                incumbent_ticks: (inc != u64::MAX).then_some(inc),
+                bound_ticks: lb,
+            });
+        }
+    };
+    report(0, budget.steps, inc_ticks, lb);
     let mut expanded = 0u64;
     let mut generated = 1u64;
     let mut s = start.clone();
@@ -626,11 +805,15 @@ fn search_impl(
         {
             exhausted = false;
             stopped_by_memory = true;
+            budget.hit = Some(Limit::Memory);
             break;
         }
-        if opts.max_expansions.is_some_and(|m| expanded >= m)
-            || (expanded % 16 == 0 && opts.time_limit.is_some_and(|tl| t0.elapsed() >= tl))
-        {
+        if opts.max_expansions.is_some_and(|m| expanded >= m) {
+            exhausted = false;
+            budget.hit = budget.hit.or(Some(Limit::Expansions));
+            break;
+        }
+        if !budget.spend(1) {
             exhausted = false;
             break;
         }
@@ -653,6 +836,9 @@ fn search_impl(
             }
         }
         lb = lb.max(f);
+        if expanded % 4096 == 0 {
+            report(expanded, budget.steps, inc_ticks, lb);
+        }
         if last != NO_ACTOR {
             let p = parent as usize;
             aut.unpack(&keys[p * stride..p * stride + kl], &mut pred);
@@ -661,10 +847,11 @@ fn search_impl(
         if opts.dive_every > 0 && expanded % opts.dive_every == 0 {
             // Alternate the two dives: the bound-greedy one and the (costlier)
             // controller rollout.
+            let cap = DIVE_MAX_STEPS.min(budget.left() / 4);
             let dive = if (expanded / opts.dive_every) % 2 == 1 {
-                greedy(aut, &bound, &s, max_steps)
+                greedy(aut, &bound, &s, max_actions, &mut budget, cap)
             } else {
-                rollout_schedule(aut, &ev, &s, max_steps)
+                rollout_schedule(aut, &ev, &s, max_actions, &mut budget, cap)
             };
             if let Some((rest, dt)) = dive {
                 if g + dt < inc_ticks {
@@ -708,6 +895,7 @@ fn search_impl(
                 let dt = take(aut, &mut t, a);
                 put(&t, g + dt, &mut n_succ);
             }
+            budget.steps += n_succ as u64;
             for (t, &g2) in pool[..n_succ].iter().zip(&pool_g[..n_succ]) {
                 if aut.cycle_completed(t) {
                     if g2 < inc_ticks {
@@ -761,6 +949,8 @@ fn search_impl(
         }
     }
     let open_min = heap.peek().map(|&(Reverse(f), _, _)| f);
+    // A seed or dive that ran out of budget stops the search too.
+    exhausted &= budget.hit.is_none();
     let proven = exhausted || open_min.is_some_and(|f| f >= inc_ticks);
     if proven {
         lb = inc_ticks;
@@ -779,6 +969,8 @@ fn search_impl(
         generated,
         seconds: t0.elapsed().as_secs_f64(),
         stopped_by_memory,
+        stopped_by: if proven { None } else { budget.hit },
+        steps: budget.steps,
         bytes: held(&keys, &nodes, &table, &heap),
     }
 }

@@ -370,3 +370,55 @@ fn show_keeps_columns_apart_and_offers_compact_json() {
     assert_eq!(full["conflicts"].as_array().unwrap().len(), 16);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn search_results_are_bounded_by_steps_and_the_same_every_time() {
+    // A generated cell too big to prove in 3000 steps: the step budget stops the search
+    // (said in the JSON), it is kept to within one expansion, and the result does not
+    // depend on how fast the machine is: two runs agree on every number but the time.
+    let dir = scratch("steps");
+    let (code, cell, _) = run(&["gen", "--robots", "4", "--tasks", "12", "--seed", "1"]);
+    assert_eq!(code, 0);
+    let p = dir.join("g.cell");
+    std::fs::write(&p, cell).unwrap();
+    let p = p.display().to_string();
+    let args = [
+        "optimal",
+        &p,
+        "--interrupt",
+        "0",
+        "--steps",
+        "3000",
+        "--json",
+    ];
+    let runs: Vec<Value> = (0..2)
+        .map(|_| {
+            let (code, out, err) = run(&args);
+            assert_eq!(code, 0, "{err}");
+            serde_json::from_str(&out).unwrap()
+        })
+        .collect();
+    let v = &runs[0];
+    assert_eq!(v["stopped_by"], "steps", "{v}");
+    assert_eq!(v["proven"], false);
+    let steps = v["steps"].as_u64().unwrap();
+    assert!((3000..3000 + 200).contains(&steps), "{steps} steps");
+    for key in [
+        "cycle_s",
+        "lower_bound_s",
+        "steps",
+        "expanded_states",
+        "schedule",
+    ] {
+        assert_eq!(runs[0][key], runs[1][key], "{key} differs between two runs");
+    }
+    // A wall-clock budget may cut the search off too, and then the output says that
+    // the numbers depend on the machine.
+    // (Within 1 ms it may not even find a schedule: exit 1, and the same words.)
+    let (_, out, _) = run(&["optimal", &p, "--interrupt", "0", "--budget", "1ms"]);
+    assert!(
+        out.contains("time budget (a result that depends on the machine and its load)"),
+        "{out}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

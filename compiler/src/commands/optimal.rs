@@ -34,7 +34,11 @@ pub const REPLAN_BUDGET: u64 = 2000;
 
 pub struct OptimalOptions<'a> {
     pub interrupt: Option<f64>,
-    pub budget: Duration,
+    /// The time limit that cuts the anytime searches off (`None`: only `steps`).
+    pub budget: Option<Duration>,
+    /// The step budget of each search ([`SearchOptions::max_steps`]); `None`: the
+    /// default ([`search::DEFAULT_MAX_STEPS`]) without `budget`, no step budget with it.
+    pub steps: Option<u64>,
     pub seed: u64,
     pub gantt: Option<&'a Path>,
     pub json: bool,
@@ -59,10 +63,20 @@ struct OptimalJson {
     lower_bound_proven_best_case: Option<bool>,
     /// The search stopped at its memory bound (`search::DEFAULT_MAX_BYTES`).
     stopped_by_memory: bool,
+    /// What stopped the schedule search before it proved its result: "steps",
+    /// "expansions", "time" (then the numbers depend on the machine's load) or
+    /// "memory"; `null` when it ran to its end.
+    stopped_by: Option<&'static str>,
+    /// Steps the schedule search took (`--steps` bounds them).
+    steps: u64,
+    /// Re-planning only: what stopped the best-case search (as `stopped_by`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    best_case_stopped_by: Option<Option<&'static str>>,
     schedule: Vec<Row>,
-    /// Re-planning only: expanded states and seconds of the best-case search.
+    /// Re-planning only: the best-case search's expanded states, steps, seconds and
+    /// what stopped it.
     #[serde(skip)]
-    best_case_search: Option<(u64, f64)>,
+    best_case_search: Option<(u64, u64, f64, Option<search::Limit>)>,
     /// Re-planning only: the best case of any run (seconds), from which
     /// `lower_bound_s` follows ([`search::expected_lower_bound`]).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -73,6 +87,39 @@ struct OptimalJson {
 /// `min`, `h`; `10s`, `1.5 s`, `500ms`, `10min`), or a plain number of seconds.
 pub fn parse_budget(s: &str) -> Result<Duration, String> {
     crate::pipeline::parse_duration(s).map_err(|e| format!("budget {e}"))
+}
+
+/// The schedule search (or with `best_case` the best-case search) with a spinner on the
+/// terminal past a second: expanded states, steps, the best schedule and bound so far.
+pub fn search_with_progress(
+    aut: &Automaton,
+    opts: &SearchOptions,
+    tick: f64,
+    best_case: bool,
+) -> Result<SearchResult, search::SearchError> {
+    let what = if best_case {
+        "best-case search"
+    } else {
+        "search"
+    };
+    let phase = crate::progress::Phase::start(&format!("{what}: seed schedules"));
+    let mut show = |p: &search::Progress| {
+        phase.set_message(format!(
+            "{what}: {} expanded, {} of {} steps, best {}, bound {:.3} s",
+            p.expanded,
+            p.steps,
+            opts.max_steps
+                .map_or("unlimited".to_string(), |m| m.to_string()),
+            p.incumbent_ticks
+                .map_or("none".to_string(), |t| format!("{:.3} s", t as f64 * tick)),
+            p.bound_ticks as f64 * tick
+        ));
+    };
+    if best_case {
+        Ok(search::best_case_with_progress(aut, opts, &mut show))
+    } else {
+        search::optimal_with_progress(aut, opts, &mut show)
+    }
 }
 
 fn error(stderr: &mut dyn WriteColor, msg: &str) -> i32 {
@@ -108,10 +155,15 @@ pub fn run(
         Err(e) => return error(stderr, &format!("internal error: {e}")),
     };
     let sopts = SearchOptions {
-        time_limit: Some(opts.budget),
+        time_limit: opts.budget,
+        max_steps: match (opts.steps, opts.budget) {
+            (Some(n), _) => Some(n),
+            (None, Some(_)) => None,
+            (None, None) => Some(search::DEFAULT_MAX_STEPS),
+        },
         ..Default::default()
     };
-    let res: SearchResult = match search::optimal(&det, &sopts) {
+    let res: SearchResult = match search_with_progress(&det, &sopts, spec.tick_s, false) {
         Ok(r) => r,
         Err(e) => return error(stderr, &format!("internal error: {e}")),
     };
@@ -140,6 +192,9 @@ pub fn run(
         best_case_search: None,
         best_case_s: None,
         stopped_by_memory: res.stopped_by_memory,
+        stopped_by: res.stopped_by.map(|l| l.name()),
+        steps: res.steps,
+        best_case_stopped_by: None,
         schedule: rows,
     };
     if stochastic {
@@ -161,13 +216,23 @@ pub fn run(
                 out.expanded_states = space.n_states() as u64;
             }
             Err(_) => {
-                let best = search::best_case(&aut, &sopts);
+                // Bounded by the same steps: the bound is a result, the same on every
+                // machine unless `--budget` cuts it off (then it says so).
+                let best = match search_with_progress(&aut, &sopts, tick, true) {
+                    Ok(b) => b,
+                    Err(e) => return error(stderr, &format!("internal error: {e}")),
+                };
+                out.best_case_stopped_by = Some(best.stopped_by.map(|l| l.name()));
                 // The best case, raised by the interruptions that must happen.
                 out.lower_bound_s = best.mean_lower_bound_s(&aut);
                 out.best_case_s = Some(best.lower_bound_s(tick)).filter(|b| b.is_finite());
                 out.lower_bound_proven_best_case = Some(best.proven);
-                out.best_case_search = Some((best.expanded, best.seconds));
+                out.best_case_search =
+                    Some((best.expanded, best.steps, best.seconds, best.stopped_by));
                 let sched = Replanner::new(&aut, REPLAN_BUDGET);
+                let _phase = crate::progress::Phase::start(&format!(
+                    "simulating {REPLAN_CYCLES} cycles of the re-planning policy"
+                ));
                 let paths = cell_runtime::sim::simulate_many(
                     &aut,
                     &sched,
@@ -278,11 +343,9 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
                     "  lower bound       {:.3} s ({}; gap {})",
                     out.lower_bound_s,
                     if out.proven {
-                        "proven optimal"
-                    } else if res.stopped_by_memory {
-                        "optimum not proven: the search stopped at its memory bound"
+                        "proven optimal".to_string()
                     } else {
-                        "optimum not proven within the budget"
+                        format!("optimum not proven: {}", stop_text(res))
                     },
                     gap(c, out.lower_bound_s)
                 );
@@ -293,7 +356,8 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
                 } else {
                     let _ = writeln!(
                         w,
-                        "  no complete schedule found within the budget (lower bound {:.3} s)",
+                        "  no complete schedule found: {} (lower bound {:.3} s)",
+                        stop_text(res),
                         out.lower_bound_s
                     );
                 }
@@ -340,17 +404,18 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
                     gap(c, out.lower_bound_s)
                 ))
             );
-            if let Some((n, secs)) = out.best_case_search {
+            if let Some((n, steps, secs, stop)) = out.best_case_search {
                 let _ = writeln!(
                     w,
-                    "  best-case search  {n} expanded, {secs:.3} s (interruption outcomes branched)"
+                    "  best-case search  {n} expanded, {steps} steps, {secs:.3} s (interruption outcomes branched{})",
+                    stop.map_or(String::new(), |l| format!("; stopped at {}", l.describe()))
                 );
             }
         }
     }
     let _ = writeln!(
         w,
-        "  {}{} expanded, {} generated states, {:.3} s (bound at the start {:.3} s, greedy {})",
+        "  {}{} expanded, {} generated states, {} steps, {:.3} s (bound at the start {:.3} s, greedy {})",
         if out.method == "search" {
             "search            "
         } else {
@@ -358,6 +423,7 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
         },
         res.expanded,
         res.generated,
+        res.steps,
         res.seconds,
         res.root_bound_ticks as f64 * tick,
         res.greedy_ticks
@@ -370,5 +436,17 @@ fn print_text(w: &mut dyn Write, name: &str, out: &OptimalJson, res: &SearchResu
             res.bytes as f64 / (1u64 << 20) as f64,
             search::DEFAULT_MAX_BYTES >> 20
         );
+    }
+}
+
+/// Why a search that did not prove its result stopped, for the report.
+fn stop_text(res: &SearchResult) -> String {
+    match res.stopped_by {
+        Some(l) => format!(
+            "the search stopped at {} after {} steps",
+            l.describe(),
+            res.steps
+        ),
+        None => "the search stopped early".to_string(),
     }
 }

@@ -5,7 +5,7 @@
 use std::io::{IsTerminal, Write};
 use std::path::Path;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use cell_runtime::automaton::{Action, Automaton, State};
 use cell_runtime::explore::{ExploreOptions, StateSpace, explore};
@@ -211,11 +211,12 @@ pub fn build(
                 .iter()
                 .all(|r| r.interrupt <= 0.0 || r.interrupt >= 1.0);
             if deterministic {
-                let opts = SearchOptions {
-                    time_limit: Some(Duration::from_secs(10)),
-                    ..Default::default()
-                };
-                let res = search::optimal(aut, &opts).map_err(|e| e.to_string())?;
+                // A step budget, not a time limit: the schedule followed (and so every
+                // number `run` and `compare` report for it) is the same on every machine.
+                let opts = SearchOptions::default();
+                let res =
+                    crate::commands::optimal::search_with_progress(aut, &opts, aut.tick_s(), false)
+                        .map_err(|e| e.to_string())?;
                 let mut plan = std::collections::HashMap::new();
                 let mut s = aut.initial();
                 let mut rng = path_rng(0, 0);
@@ -269,11 +270,15 @@ pub fn build(
                     }
                     Err(_) => {
                         // The best case of any run bounds every policy's mean.
-                        let opts = SearchOptions {
-                            time_limit: Some(Duration::from_secs(10)),
-                            ..Default::default()
-                        };
-                        let best = search::best_case(aut, &opts);
+                        // Steps, not time, bound it: the bound is the same everywhere.
+                        let opts = SearchOptions::default();
+                        let best = crate::commands::optimal::search_with_progress(
+                            aut,
+                            &opts,
+                            aut.tick_s(),
+                            true,
+                        )
+                        .map_err(|e| e.to_string())?;
                         Built {
                             sched: Box::new(Replanner::new(aut, 2000)),
                             // The time of the best-case search that gives its bound.

@@ -212,21 +212,32 @@ impl Evaluator {
 
     /// [`Evaluator::rollout`] with caller buffers; `st` ends in the final state.
     pub fn rollout_in_place(&self, st: &mut State, allowed: &mut Vec<Action>) -> Option<u64> {
+        self.rollout_counted(st, allowed, ROLLOUT_MAX_STEPS).0
+    }
+
+    /// The rollout of at most `max_steps` actions; its remaining ticks (as
+    /// [`Evaluator::rollout_in_place`]) and the actions it took.
+    fn rollout_counted(
+        &self,
+        st: &mut State,
+        allowed: &mut Vec<Action>,
+        max_steps: usize,
+    ) -> (Option<u64>, u64) {
         let det = &self.det;
         let mut ticks = 0u64;
         let mut rng = NoRng;
-        for _ in 0..ROLLOUT_MAX_STEPS {
+        for i in 0..max_steps {
             if det.cycle_completed(st) {
-                return Some(ticks);
+                return (Some(ticks), i as u64);
             }
             det.allowed(st, allowed);
             if allowed.is_empty() {
-                return None;
+                return (None, i as u64);
             }
             let a = allowed[base_rule(self, st, allowed)];
             ticks += det.step(st, a, &mut rng) as u64;
         }
-        None
+        (None, max_steps as u64)
     }
 
     /// The state after `a` with interruptions off, and the ticks it let pass.
@@ -264,22 +275,45 @@ impl Evaluator {
     /// Index of the allowed action with the smallest estimate (ties: the smaller lower
     /// bound, then the first).
     pub fn best(&self, s: &State, allowed: &[Action]) -> usize {
+        self.best_within(s, allowed, u64::MAX).0.unwrap_or(0)
+    }
+
+    /// [`Evaluator::best`] within `max_steps` rollout actions in all: the index
+    /// (`None` when the rollouts would take more) and the steps taken (one per action
+    /// evaluated, plus the rollouts' actions).
+    pub fn best_within(
+        &self,
+        s: &State,
+        allowed: &[Action],
+        max_steps: u64,
+    ) -> (Option<usize>, u64) {
         let mut best = (f64::INFINITY, u64::MAX, 0usize);
+        let mut steps = 0u64;
+        let mut buf = Vec::new();
         for (i, &a) in allowed.iter().enumerate() {
             let (mut st, dt) = self.after(s, a);
+            steps += 1;
             let lb = dt + self.lower_bound(&st);
             let e = match self.mode {
                 EvalMode::LowerBound => lb as f64,
                 EvalMode::Rollout => {
-                    let mut buf = Vec::new();
-                    self.rollout_in_place(&mut st, &mut buf).map_or(1e12, |x| (x + dt) as f64)
+                    let left = max_steps.saturating_sub(steps).min(ROLLOUT_MAX_STEPS as u64);
+                    let (r, n) = self.rollout_counted(&mut st, &mut buf, left as usize);
+                    steps += n;
+                    if r.is_none() && n >= left && left < ROLLOUT_MAX_STEPS as u64 {
+                        return (None, steps); // cut off by `max_steps`
+                    }
+                    r.map_or(1e12, |x| (x + dt) as f64)
                 }
             };
             if (e, lb) < (best.0, best.1) {
                 best = (e, lb, i);
             }
         }
-        best.2
+        if steps > max_steps {
+            return (None, steps);
+        }
+        (Some(best.2), steps)
     }
 
     /// Whether robot `r` still has an undone task in reach that nobody else has taken.
