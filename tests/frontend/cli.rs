@@ -8,7 +8,7 @@ use codespan_reporting::term::termcolor::NoColor;
 use serde_json::Value;
 
 /// Run `cellc ARGS…`: (exit code, stdout, stderr).
-fn run(args: &[&str]) -> (i32, String, String) {
+pub(crate) fn run(args: &[&str]) -> (i32, String, String) {
     let mut out = Vec::new();
     let mut err = NoColor::new(Vec::new());
     let argv = std::iter::once("cellc").chain(args.iter().copied());

@@ -3,21 +3,9 @@
 //! intervals and bound, and the small things (counts, negative numbers, units of
 //! budgets, learning curves, "wrote …", plurals, `--quiet`, `show` at scale).
 
-use codespan_reporting::term::termcolor::NoColor;
 use serde_json::Value;
 
-/// Run `cellc ARGS…` in-process: (exit code, stdout, stderr).
-fn run(args: &[&str]) -> (i32, String, String) {
-    let mut out = Vec::new();
-    let mut err = NoColor::new(Vec::new());
-    let argv = std::iter::once("cellc").chain(args.iter().copied());
-    let code = cellc::cli::run(argv, &mut out, &mut err);
-    (
-        code,
-        String::from_utf8(out).expect("stdout is UTF-8"),
-        String::from_utf8(err.into_inner()).expect("stderr is UTF-8"),
-    )
-}
+use super::cli::run;
 
 const GLUE: &str = "../examples/small_glue.cell";
 
