@@ -136,6 +136,22 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         interrupt: f64,
     },
+    /// Learn the cell's parameters from journals of `cellc serve`: per robot the
+    /// interruption probability, repair time, work durations and move times, each with
+    /// its 95 % interval and count, flagged where the interval excludes the cell's value
+    Learn {
+        /// The cell file
+        file: PathBuf,
+        /// Journals written by `cellc serve --journal`, read in order
+        #[arg(required = true)]
+        journals: Vec<PathBuf>,
+        /// Print the parameters as JSON on stdout
+        #[arg(long)]
+        json: bool,
+        /// Write the cell with the learned values in place of the flagged ones here
+        #[arg(long, value_name = "OUT.cell")]
+        write: Option<PathBuf>,
+    },
     /// Show the checked and derived model: reach sets, move times, durations, conflicts
     Show {
         /// The cell file
@@ -350,6 +366,15 @@ enum Command {
         /// Wall seconds without an answer or progress before giving up (a violation)
         #[arg(long, default_value_t = 10.0)]
         timeout: f64,
+        /// The true work durations: the model's times this factor
+        #[arg(long, default_value_t = 1.0)]
+        work_factor: f64,
+        /// The true move times: the model's times this factor
+        #[arg(long, default_value_t = 1.0)]
+        move_factor: f64,
+        /// The true repair time in seconds, for every robot (default: the model's)
+        #[arg(long, value_name = "SECONDS")]
+        repair: Option<f64>,
         /// Print the summary as JSON
         #[arg(long)]
         json: bool,
@@ -537,6 +562,21 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             stdout,
             stderr,
         ),
+        Command::Learn {
+            file,
+            journals,
+            json,
+            write,
+        } => commands::learn::run(
+            &commands::learn::LearnOptions {
+                cell: &file,
+                journals: &journals,
+                json,
+                write: write.as_deref(),
+            },
+            stdout,
+            stderr,
+        ),
         Command::Show {
             file,
             json,
@@ -655,6 +695,9 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             cycles,
             timeout,
             json,
+            work_factor,
+            move_factor,
+            repair,
         } => commands::twin::run(
             &file,
             &commands::twin::TwinOptions {
@@ -667,6 +710,11 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
                 cycles,
                 json,
                 timeout_s: timeout,
+                truth: commands::twin::Truth {
+                    work_factor,
+                    move_factor,
+                    repair_s: repair,
+                },
             },
             stdout,
             stderr,

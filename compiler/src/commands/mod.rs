@@ -9,6 +9,7 @@ pub mod explain;
 pub mod explore;
 pub mod fmt;
 pub mod generate;
+pub mod learn;
 pub mod merge;
 pub mod optimal;
 pub mod plot;

@@ -115,6 +115,46 @@ pub struct TwinOptions<'a> {
     pub json: bool,
     /// Wall seconds without progress before the twin gives up (a stall is a violation).
     pub timeout_s: f64,
+    /// The true behaviour where it differs from the cell file's (for `cellc learn`).
+    pub truth: Truth,
+}
+
+/// Where the twin's robots behave otherwise than the cell file says: the truth that
+/// `cellc learn` and `serve --learn` must find. The default is the cell file's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Truth {
+    /// Every work duration is the model's times this (`--work-factor`).
+    pub work_factor: f64,
+    /// Every move time is the model's times this (`--move-factor`).
+    pub move_factor: f64,
+    /// Every repair takes this many seconds instead of the model's (`--repair`).
+    pub repair_s: Option<f64>,
+}
+
+impl Default for Truth {
+    fn default() -> Self {
+        Truth {
+            work_factor: 1.0,
+            move_factor: 1.0,
+            repair_s: None,
+        }
+    }
+}
+
+impl Truth {
+    /// Refuse factors and times that are not positive and finite.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("--work-factor", self.work_factor),
+            ("--move-factor", self.move_factor),
+            ("--repair", self.repair_s.unwrap_or(1.0)),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be a positive number, not {v}"));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// What an arm is doing.
@@ -377,7 +417,7 @@ impl<'a> Twin<'a> {
             }
         };
         let ticks = self.spec.robots[r].move_time(arm.loc, l);
-        let end = self.now + self.ticks(ticks);
+        let end = self.now + self.ticks(ticks) * self.o.truth.move_factor;
         self.arms[r].body = Body::Moving {
             to: l,
             recover,
@@ -401,7 +441,11 @@ impl<'a> Twin<'a> {
                     let at = self.lname(r, to);
                     if to == HOME {
                         self.arms[r].body = if recover {
-                            let end = now + self.ticks(self.spec.robots[r].repair_ticks);
+                            let end = now
+                                + match self.o.truth.repair_s {
+                                    Some(s) => s * self.factor(),
+                                    None => self.ticks(self.spec.robots[r].repair_ticks),
+                                };
                             Body::Repairing { end }
                         } else {
                             Body::Idle
@@ -424,7 +468,7 @@ impl<'a> Twin<'a> {
                             });
                         } else {
                             let work = self.spec.robots[r].work_ticks[to as usize - 1];
-                            let end = now + self.ticks(work);
+                            let end = now + self.ticks(work) * self.o.truth.work_factor;
                             self.arms[r].body = Body::Working { end };
                             self.outbox.push_back(Event::Arrived {
                                 robot: name,
@@ -822,6 +866,9 @@ pub fn run(
             stderr,
             &format!("--noise must be in [0, 1), not {}", o.noise),
         );
+    }
+    if let Err(m) = o.truth.validate() {
+        return usage_error(stderr, &m);
     }
     let (_sources, _cell, spec) = match crate::pipeline::compile_spec(path, o.interrupt, stderr) {
         Ok(x) => x,

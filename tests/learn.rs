@@ -1,0 +1,513 @@
+//! `cellc learn` on journals that `cellc serve --journal` writes while `cellc twin`
+//! plays the cell with known true parameters (both real processes over TCP on
+//! 127.0.0.1): the true values lie inside the learned intervals, `--write` gives a cell
+//! that checks clean with the learned values and nothing else changed, and bad
+//! journals get errors naming the file and the line.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+use serde_json::Value;
+
+const CELLC: &str = env!("CARGO_BIN_EXE_cellc-e2e");
+
+fn example(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples")
+        .join(name)
+}
+
+/// A scratch folder of this test binary.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cellc-learn-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// `cellc ARGS` as a process: (exit code, stdout, stderr).
+fn cellc(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(CELLC).args(args).output().expect("run cellc");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Run `cellc serve CELL --journal JOURNAL --seed SEED` against `cellc twin CELL
+/// --seed SEED --cycles CYCLES TWIN_ARGS…` at high speed; the twin's summary (it must
+/// report no violation). The journal then holds the whole run.
+fn play(cell: &Path, journal: &Path, seed: u64, cycles: u64, twin_args: &[&str]) -> Value {
+    let _ = std::fs::remove_file(journal);
+    let seed = seed.to_string();
+    let mut serve = Command::new(CELLC)
+        .arg("serve")
+        .arg(cell)
+        .args(["--listen", "127.0.0.1:0", "--seed", &seed, "--journal"])
+        .arg(journal)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start cellc serve");
+    let mut rd = BufReader::new(serve.stderr.take().unwrap());
+    let serve = Killed(serve);
+    let addr = loop {
+        let mut line = String::new();
+        assert!(
+            rd.read_line(&mut line).unwrap_or(0) > 0,
+            "cellc serve ended before listening"
+        );
+        if let Some(a) = line.trim().strip_prefix("serve: listening on ") {
+            break a.to_string();
+        }
+    };
+    std::thread::spawn(move || for _ in rd.lines() {});
+    let cycles = cycles.to_string();
+    let out = Command::new(CELLC)
+        .arg("twin")
+        .arg(cell)
+        .args([
+            "--connect",
+            &addr,
+            "--json",
+            "--speed",
+            "50000",
+            "--seed",
+            &seed,
+        ])
+        .args(["--cycles", &cycles])
+        .args(twin_args)
+        .output()
+        .expect("run cellc twin");
+    drop(serve);
+    let s: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "twin summary is not JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    assert_eq!(s["violations"], 0, "{s}");
+    assert_eq!(out.status.code(), Some(0), "{s}");
+    s
+}
+
+/// The issue's mis-specified cell: the file says 1.25 % interruptions and 8 s repairs;
+/// the twin interrupts 5 % of arrivals, repairs take 12 s, work takes 1.2 times the
+/// model's time; ±20 % noise on every time.
+const TRUTH: [&str; 10] = [
+    "--interrupt",
+    "0.05",
+    "--repair",
+    "12",
+    "--work-factor",
+    "1.2",
+    "--move-factor",
+    "1.0",
+    "--noise",
+    "0.2",
+];
+const TRUE_INTERRUPT: f64 = 0.05;
+const TRUE_REPAIR: f64 = 12.0;
+const TRUE_WORK: f64 = 1.2;
+
+fn learn_json(cell: &Path, journals: &[&Path]) -> Value {
+    let mut args = vec![
+        "learn".to_string(),
+        cell.display().to_string(),
+        "--json".into(),
+    ];
+    args.extend(journals.iter().map(|j| j.display().to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (code, out, err) = cellc(&args);
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str(&out).unwrap()
+}
+
+fn show_json(cell: &Path) -> Value {
+    let (code, out, err) = cellc(&["show", "--json", &cell.display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str(&out).unwrap()
+}
+
+/// The true value of a learned parameter: the declared one times the truth's factor
+/// (moves and durations), or the truth's own value.
+fn true_value(p: &Value) -> f64 {
+    let declared = p["declared"].as_f64().unwrap();
+    match p["kind"].as_str().unwrap() {
+        "interrupt" => TRUE_INTERRUPT,
+        "repair" => TRUE_REPAIR,
+        "duration" => declared * TRUE_WORK,
+        "move" => declared,
+        k => panic!("kind {k}"),
+    }
+}
+
+/// Per kind: (intervals holding the true value, intervals); and those that miss it.
+fn coverage(learned: &Value) -> (Vec<(String, usize, usize)>, Vec<String>) {
+    let mut per: Vec<(String, usize, usize)> = Vec::new();
+    let mut outside = Vec::new();
+    for p in learned["parameters"].as_array().unwrap() {
+        let (Some(low), Some(high)) = (p["low"].as_f64(), p["high"].as_f64()) else {
+            continue;
+        };
+        let kind = p["kind"].as_str().unwrap().to_string();
+        let v = true_value(p);
+        // A millionth of tolerance: times are sums of floating-point seconds.
+        let inside = low - 1e-6 <= v && v <= high + 1e-6;
+        if !inside {
+            outside.push(format!("{p} (true {v})"));
+        }
+        match per.iter_mut().find(|k| k.0 == kind) {
+            Some(k) => {
+                k.1 += usize::from(inside);
+                k.2 += 1;
+            }
+            None => per.push((kind, usize::from(inside), 1)),
+        }
+    }
+    (per, outside)
+}
+
+fn arrivals(learned: &Value) -> u64 {
+    learned["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["kind"] == "interrupt")
+        .map(|p| p["count"].as_u64().unwrap())
+        .sum()
+}
+
+#[test]
+fn true_values_lie_inside_the_learned_intervals_over_5000_arrivals() {
+    let cell = example("underbody.cell");
+    let dir = scratch("coverage");
+    let journal = dir.join("run.journal");
+    play(&cell, &journal, 3, 420, &TRUTH);
+    let learned = learn_json(&cell, &[&journal]);
+    let n = arrivals(&learned);
+    assert!(n >= 5000, "{n} arrivals");
+    let (per, outside) = coverage(&learned);
+    eprintln!("{n} arrivals; coverage per kind (inside, of): {per:?}");
+    let params = learned["parameters"].as_array().unwrap();
+    // Every robot's interruption probability and repair time: the true value is inside
+    // its interval, and the cell's value is flagged as wrong.
+    for kind in ["interrupt", "repair"] {
+        let of_kind: Vec<&Value> = params.iter().filter(|p| p["kind"] == kind).collect();
+        assert_eq!(of_kind.len(), 4, "{kind}: one per robot");
+        for p in of_kind {
+            let v = true_value(p);
+            assert!(
+                p["low"].as_f64().unwrap() <= v && v <= p["high"].as_f64().unwrap(),
+                "{p}, true {v}"
+            );
+            assert_eq!(p["flagged"], true, "the cell's value is wrong: {p}");
+        }
+    }
+    // Durations and moves: dozens of intervals at 95 % each, so one may miss by
+    // chance; at least 90 % of each kind hold the true value, and every duration's
+    // declared value (a fifth too short) is flagged where there is an estimate.
+    for (kind, inside, of) in &per {
+        assert!(
+            *inside as f64 >= 0.9 * *of as f64,
+            "{kind}: {inside} of {of}; outside: {outside:#?}"
+        );
+    }
+    let durations: Vec<&Value> = params
+        .iter()
+        .filter(|p| p["kind"] == "duration" && p["estimate"].is_number())
+        .collect();
+    assert!(durations.len() >= 20, "{}", durations.len());
+    for p in durations {
+        assert_eq!(p["flagged"], true, "{p}");
+    }
+    // The text report says the same, with the 95 % interval header.
+    let (code, text, err) = cellc(&[
+        "learn",
+        &cell.display().to_string(),
+        &journal.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        text.contains("95 % interval") && text.contains("interrupt R00"),
+        "{text}"
+    );
+}
+
+/// The coverage rate over many seeds: each kind's intervals hold the true value about
+/// 95 % of the time.
+#[test]
+#[ignore = "slow: 30 runs of the twin; run with --ignored"]
+fn coverage_rate_over_many_seeds_is_95_percent() {
+    let cell = example("small_glue.cell");
+    let dir = scratch("rate");
+    let mut total: Vec<(String, usize, usize)> = Vec::new();
+    for seed in 0..30 {
+        let journal = dir.join(format!("run{seed}.journal"));
+        play(&cell, &journal, 100 + seed, 200, &TRUTH);
+        let (per, _) = coverage(&learn_json(&cell, &[&journal]));
+        for (kind, inside, of) in per {
+            match total.iter_mut().find(|k| k.0 == kind) {
+                Some(k) => {
+                    k.1 += inside;
+                    k.2 += of;
+                }
+                None => total.push((kind, inside, of)),
+            }
+        }
+    }
+    eprintln!("coverage over 30 seeds (inside, of): {total:?}");
+    for (kind, inside, of) in total {
+        let rate = inside as f64 / of as f64;
+        // 95 % within 4 standard deviations of a binomial rate over `of` intervals.
+        let sd = (0.95 * 0.05 / of as f64).sqrt();
+        assert!(
+            (rate - 0.95).abs() < 4.0 * sd + 0.01,
+            "{kind}: {inside} of {of} = {rate}"
+        );
+    }
+}
+
+#[test]
+fn write_gives_a_clean_cell_with_the_learned_values_and_nothing_else_changed() {
+    let cell = example("underbody.cell");
+    let dir = scratch("write");
+    let journal = dir.join("run.journal");
+    play(&cell, &journal, 2, 150, &TRUTH);
+    let learned = learn_json(&cell, &[&journal]);
+    // Written next to the examples' folder layout: the import of the standard library
+    // resolves the same way from anywhere.
+    let out = dir.join("learned.cell");
+    let (code, _, err) = cellc(&[
+        "learn",
+        &cell.display().to_string(),
+        &journal.display().to_string(),
+        "--write",
+        &out.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, check_err) = cellc(&["check", &out.display().to_string()]);
+    assert_eq!(code, 0, "the written cell checks clean: {check_err}");
+    assert!(!check_err.contains("error"), "{check_err}");
+    let shown = show_json(&out);
+    let old = show_json(&cell);
+    let tick = shown["tick_s"].as_f64().unwrap();
+    let ticks = |s: f64| (s / tick).round() as u64;
+    let params = learned["parameters"].as_array().unwrap();
+    // Every flagged repair and duration is now its estimate rounded to ticks; every
+    // flagged interruption probability is its estimate to a hundredth of a percent.
+    let mut changed = 0;
+    for p in params.iter().filter(|p| p["flagged"] == true) {
+        let robot = p["robot"].as_str().unwrap();
+        let est = p["estimate"].as_f64().unwrap();
+        let r = shown["robots"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["name"] == robot)
+            .unwrap();
+        match p["kind"].as_str().unwrap() {
+            "interrupt" => {
+                let v = r["interrupt"].as_f64().unwrap();
+                assert!((v - est).abs() <= 0.00005 + 1e-12, "{p}: written {v}");
+                changed += 1;
+            }
+            "repair" => {
+                assert_eq!(r["repair_ticks"].as_u64().unwrap(), ticks(est), "{p}");
+                changed += 1;
+            }
+            "duration" => {
+                let task = p["task"].as_str().unwrap();
+                let t = shown["tasks"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|t| t["name"] == task)
+                    .unwrap();
+                let written = t["duration_ticks"][robot].as_u64().unwrap();
+                // A task has one duration for all its robots: the rewrite writes their
+                // estimates pooled by count, when each robot's interval (give or take
+                // half a tick) holds it, and says why not otherwise.
+                let of_task = params
+                    .iter()
+                    .filter(|q| q["kind"] == "duration" && q["task"] == task);
+                let (sum, n) = of_task.fold((0.0, 0.0), |(s, n), q| match q["estimate"].as_f64() {
+                    Some(e) => {
+                        let c = q["count"].as_f64().unwrap();
+                        (s + e * c, n + c)
+                    }
+                    None => (s, n),
+                });
+                if written == ticks(sum / n) {
+                    changed += 1;
+                } else {
+                    assert!(
+                        err.contains(&format!("duration of {task}:")),
+                        "{p}: written {written} ticks, not {}; {err}",
+                        ticks(sum / n)
+                    );
+                }
+            }
+            _ => {}
+        }
+    }
+    assert!(changed >= 8 + 6, "{changed} values written; {err}");
+    // Reach sets, tasks and conflicts are the cell's.
+    assert_eq!(shown["conflict_counts"], old["conflict_counts"]);
+    assert_eq!(shown["tasks"].as_array().unwrap().len(), 12);
+    // The written file, layout and comments as they were except at the learned values
+    // (each with its comment): read every line of this snapshot. The figures come from
+    // a run with fixed seeds.
+    let text = std::fs::read_to_string(&out).unwrap();
+    let original = std::fs::read_to_string(&cell).unwrap();
+    let kept: Vec<&str> = original.lines().filter(|l| text.contains(l)).collect();
+    let changed_lines = original.lines().count() - kept.len();
+    assert!(
+        changed_lines > 0 && changed_lines <= 12 + 8,
+        "{changed_lines}"
+    );
+    insta::assert_snapshot!("learned_underbody", text);
+}
+
+fn error_of(cell: &Path, journal: &Path) -> String {
+    let (code, out, err) = cellc(&[
+        "learn",
+        &cell.display().to_string(),
+        &journal.display().to_string(),
+    ]);
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
+
+#[test]
+fn bad_journals_get_errors_naming_the_file_and_the_line() {
+    let cell = example("underbody.cell");
+    let dir = scratch("bad");
+    let journal = dir.join("run.journal");
+    play(&cell, &journal, 3, 3, &[]);
+    let good = std::fs::read_to_string(&journal).unwrap();
+    let lines: Vec<&str> = good.lines().collect();
+    let file = |name: &str, lines: &[String]| {
+        let p = dir.join(name);
+        std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+        p
+    };
+    let owned: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+
+    // A journal of another cell.
+    let err = error_of(&example("small_glue.cell"), &journal);
+    assert!(
+        err.contains("run.journal:1:") && err.contains("not `"),
+        "{err}"
+    );
+
+    // A corrupt line in the middle.
+    let mut corrupt = owned.clone();
+    corrupt[5] = "{\"seq\":4,\"dir\":\"in\",\"msg\":{\"type\":".into();
+    let p = file("corrupt.journal", &corrupt);
+    let err = error_of(&cell, &p);
+    assert!(
+        err.contains("corrupt.journal") && err.contains("line 6"),
+        "{err}"
+    );
+
+    // An event that makes no sense: the first `done` becomes a `repaired` of a robot
+    // that is working, not under repair.
+    let done = owned
+        .iter()
+        .position(|l| l.contains("\"type\":\"done\""))
+        .unwrap();
+    let mut nonsense = owned.clone();
+    let mut record: Value = serde_json::from_str(&nonsense[done]).unwrap();
+    let robot = record["msg"]["robot"].clone();
+    let time = record["msg"]["time"].clone();
+    record["msg"] = serde_json::json!({"type": "repaired", "robot": robot, "time": time});
+    nonsense[done] = record.to_string();
+    let p = file("nonsense.journal", &nonsense);
+    let err = error_of(&cell, &p);
+    assert!(
+        err.contains(&format!("nonsense.journal:{}:", done + 1))
+            && err.contains("makes no sense")
+            && err.contains("repaired, but it is working"),
+        "{err}"
+    );
+
+    // An unknown robot.
+    let mut unknown = owned.clone();
+    unknown[2] = unknown[2].replace("\"R0", "\"X0");
+    let p = file("unknown.journal", &unknown);
+    let err = error_of(&cell, &p);
+    assert!(
+        err.contains("unknown.journal:3:") && err.contains("unknown robot"),
+        "{err}"
+    );
+
+    // Not a journal at all, and an empty file.
+    let p = file("notes.journal", &["hello".to_string()]);
+    assert!(error_of(&cell, &p).contains("notes.journal"));
+    let p = dir.join("empty.journal");
+    std::fs::write(&p, "").unwrap();
+    assert!(error_of(&cell, &p).contains("empty.journal"));
+
+    // A cut-off last line is ignored and said; the rest is read.
+    let p = dir.join("cut.journal");
+    std::fs::write(
+        &p,
+        good.clone() + "{\"seq\":999,\"dir\":\"in\",\"msg\":{\"ty",
+    )
+    .unwrap();
+    let (code, out, err) = cellc(&[
+        "learn",
+        &cell.display().to_string(),
+        &p.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("cut off"), "{err}");
+    assert!(out.contains("cell underbody"), "{out}");
+}
+
+#[test]
+fn too_few_observations_give_not_enough_data_with_the_count() {
+    let cell = example("underbody.cell");
+    let dir = scratch("few");
+    let journal = dir.join("run.journal");
+    play(&cell, &journal, 4, 1, &[]);
+    let (code, out, err) = cellc(&[
+        "learn",
+        &cell.display().to_string(),
+        &journal.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    // One cycle: three or so arrivals per robot, not the 20 an interruption
+    // probability needs.
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("interrupt R00"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(line.contains("not enough data"), "{line}");
+    let learned = learn_json(&cell, &[&journal]);
+    let p = learned["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["kind"] == "interrupt" && p["robot"] == "R00")
+        .unwrap()
+        .clone();
+    let count = p["count"].as_u64().unwrap();
+    assert!(count > 0 && count < 20, "{p}");
+    assert!(line.contains(&format!("{count} of the 20")), "{line}");
+    assert!(p["estimate"].is_null() && p["low"].is_null(), "{p}");
+    assert_eq!(p["flagged"], false);
+}
