@@ -122,3 +122,45 @@ fn zero_duration_task_is_a_diagnostic() {
     let rendered = cellc::diagnostics::render_plain(&sources, &err);
     assert!(rendered.contains("z.cell:3:8"), "{rendered}");
 }
+
+/// `--cycles repeat`: the model keeps a `reset` after each completed cycle, and the
+/// properties file translates every path formula to the first cycle; an expected time
+/// until another state than `cycle_completed` has no such form and is left out with
+/// W0703, never given a different meaning. The one-cycle model (the default) has no
+/// `reset`, and only the time bound gets a warning (W0702).
+#[test]
+fn cyclic_model_translates_or_refuses_each_property() {
+    use cellc::lower::prism::Cycles;
+    let rel = "tests/fixtures/ok/properties.cell";
+    let text = std::fs::read_to_string(root().join(rel)).unwrap();
+    let mut sources = Sources::new();
+    let compiled = pipeline::compile_text(&mut sources, rel, &text);
+    let (Some(cell), Some(layout)) = (&compiled.cell, &compiled.layout) else {
+        panic!("{rel} does not compile");
+    };
+    let spec = cellc::lower::automaton::spec(cell, layout);
+    let emit = |cycles: Cycles| {
+        let opts = PrismOptions {
+            model: ModelType::Mdp,
+            cycles,
+            shield: true,
+            source_name: rel.to_string(),
+        };
+        prism::emit(&spec, cell, &sources, &opts).expect("emits")
+    };
+    let one = emit(Cycles::One);
+    assert!(!one.model.contains("[reset]"));
+    assert!(one.model.contains("[cycle_end] cycle_completed -> true;"));
+    let codes = |o: &PrismOutput| {
+        let mut c: Vec<String> = o.warnings.iter().map(|d| d.code.as_str()).collect();
+        c.sort();
+        c
+    };
+    assert_eq!(codes(&one), ["W0702"], "f_bounded only");
+    let repeat = emit(Cycles::Repeat);
+    assert!(repeat.model.contains("[reset] cycle_completed -> true;"));
+    assert!(!repeat.model.contains("[cycle_end]"));
+    assert_eq!(codes(&repeat), ["W0702", "W0703"], "f_bounded, r_done");
+    assert!(!repeat.props.contains("\"r_done_min\""), "left out");
+    insta::assert_snapshot!("properties_repeat.props", repeat.props);
+}
