@@ -674,3 +674,40 @@ fn the_protocol_over_standard_input_and_output() {
     let log = String::from_utf8_lossy(&out.stderr);
     assert!(log.contains("refused: not JSON"), "{log}");
 }
+
+#[test]
+fn usage_errors_of_serve_and_twin() {
+    let run = |args: &[&str]| {
+        let out = Command::new(CELLC)
+            .args(args)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let cell = underbody();
+    let cell = cell.to_str().unwrap();
+    let (code, err) = run(&["serve", cell, "--scheduler", "greedy", "--decision-ms", "1"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("--decision-ms is for --scheduler mcts"),
+        "{err}"
+    );
+    let (code, err) = run(&["serve", cell, "--scheduler", "nosuch"]);
+    assert_ne!(code, Some(0), "{err}");
+    let (code, err) = run(&["serve", cell, "--listen", "not-an-address"]);
+    assert_ne!(code, Some(0), "{err}");
+    assert!(err.contains("cannot listen on not-an-address"), "{err}");
+    let (code, err) = run(&["twin", cell, "--stdio", "--faults", "drop=0"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("positive number of events"), "{err}");
+    let (code, err) = run(&["twin", cell, "--stdio", "--faults", "wobble=0.1"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("unknown fault `wobble`"), "{err}");
+    let (code, err) = run(&["twin", cell, "--stdio", "--noise", "1.5"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--noise must be in [0, 1)"), "{err}");
+}

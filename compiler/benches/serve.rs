@@ -2,7 +2,8 @@
 //!
 //! - decision latency: the time from an event line handed to the executor to the
 //!   commands it answers with (the shield, the ticks-left estimate, the scheduler's
-//!   choices, the journal records), p50 and p99, for greedy, ql and mcts, on the
+//!   choices, the journal records), p50 and p99, for greedy, ql and mcts (its 400
+//!   iterations, and `--decision-ms 1`: at most 1 ms per decision), on the
 //!   underbody cell and on a generated cell of 10 robots and 40 tasks
 //!   (`cellc gen --robots 10 --tasks 40`);
 //! - throughput on replayed events: a journal of a greedy run replayed by
@@ -16,13 +17,14 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use cell_runtime::automaton::{Automaton, Phase};
 use cell_runtime::executor::journal::{self, Header};
 use cell_runtime::executor::protocol::Event;
 use cell_runtime::executor::{Config, Executor, Mode, Session};
 use cell_runtime::sched::Evaluator;
+use cell_runtime::sched::mcts::{Mcts, MctsConfig};
 use cell_runtime::sim::seeded_rng;
 use cell_runtime::spec::HOME;
 use cellc::commands::run::{build, prepare};
@@ -126,12 +128,26 @@ fn play(
     events: usize,
 ) -> (Vec<f64>, Vec<String>, String, f64, u64) {
     let t0 = Instant::now();
-    let built = build(sched, aut, ev, None, 0).expect("known scheduler");
+    let built: Box<dyn cell_runtime::sim::Scheduler> = match sched {
+        // `cellc serve --scheduler mcts --decision-ms 1`
+        "mcts 1 ms" => Box::new(Mcts::new(
+            ev.clone(),
+            MctsConfig {
+                time: Some(Duration::from_millis(1)),
+                ..Default::default()
+            },
+        )),
+        _ => {
+            build(sched, aut, ev, None, 0)
+                .expect("known scheduler")
+                .sched
+        }
+    };
     let train_s = t0.elapsed().as_secs_f64();
     let mut x = Executor::new(
         aut.clone(),
         ev.clone(),
-        built.sched,
+        built,
         Config {
             mode: Mode::Control,
             seed: 0,
@@ -203,8 +219,12 @@ fn main() {
                 String::from_utf8_lossy(err.get_ref())
             );
         };
-        for sched in ["greedy", "ql", "mcts"] {
-            let n = if sched == "mcts" { 1_000 } else { 10_000 };
+        for sched in ["greedy", "ql", "mcts", "mcts 1 ms"] {
+            let n = if sched.starts_with("mcts") {
+                1_000
+            } else {
+                10_000
+            };
             let (mut lat, _, _, train_s, cycles) = play(&aut, &ev, sched, n);
             lat.sort_by(f64::total_cmp);
             println!(
@@ -230,7 +250,15 @@ fn main() {
     let (_, lines, text, _, _) = play(&aut, &ev, "greedy", 100_000);
     let t = Instant::now();
     let j = journal::read(text.as_bytes()).expect("the journal reads back");
+    let read_s = t.elapsed().as_secs_f64();
+    println!(
+        "{:>44} {:>10} {:>14.0}",
+        "read the journal (JSON to records)",
+        lines.len(),
+        lines.len() as f64 / read_s
+    );
     let built = build("greedy", &aut, &ev, None, 0).expect("greedy");
+    let t1 = Instant::now();
     let x = Executor::resume(
         aut.clone(),
         ev.clone(),
@@ -242,13 +270,19 @@ fn main() {
         &j,
     )
     .expect("the journal replays");
-    let s = t.elapsed().as_secs_f64();
+    let apply_s = t1.elapsed().as_secs_f64();
     std::hint::black_box(x.cycles());
+    println!(
+        "{:>44} {:>10} {:>14.0}",
+        "resume: apply the records (events, commands)",
+        lines.len(),
+        lines.len() as f64 / apply_s
+    );
     println!(
         "{:>44} {:>10} {:>14.0}",
         "resume from the journal (read + apply)",
         lines.len(),
-        lines.len() as f64 / s
+        lines.len() as f64 / (read_s + apply_s)
     );
     // The same events, one line at a time, deciding after each (greedy).
     let built = build("greedy", &aut, &ev, None, 0).expect("greedy");

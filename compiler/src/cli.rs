@@ -333,6 +333,10 @@ enum Command {
         /// Override every robot's interruption probability, in [0, 1]
         #[arg(long)]
         interrupt: Option<f64>,
+        /// mcts only: stop each decision's search after this many milliseconds (or its
+        /// usual iterations, if sooner); decisions then depend on the machine's speed
+        #[arg(long)]
+        decision_ms: Option<f64>,
     },
     /// The digital twin: play the cell in (scaled) real time against `cellc serve`,
     /// check independently that no conflicting motions overlap, exit 1 on a violation
@@ -666,6 +670,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             mode,
             journal,
             interrupt,
+            decision_ms,
         } => commands::serve::run(
             &file,
             &commands::serve::ServeOptions {
@@ -679,6 +684,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
                 },
                 journal: journal.as_deref(),
                 interrupt,
+                decision_ms,
             },
             stdout,
             stderr,

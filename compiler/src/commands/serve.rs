@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 use cell_runtime::executor::journal::{self, Record};
 use cell_runtime::executor::protocol::Role;
 use cell_runtime::executor::{Config, Executor, Mode, Out, Session};
+use cell_runtime::sched::mcts::{Mcts, MctsConfig};
 use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::pipeline::usage_error;
@@ -36,6 +37,9 @@ pub struct ServeOptions<'a> {
     pub mode: Mode,
     pub journal: Option<&'a Path>,
     pub interrupt: Option<f64>,
+    /// mcts: a wall-clock budget per decision (ms); the search stops at the budget or
+    /// after its usual iterations, whichever comes first.
+    pub decision_ms: Option<f64>,
 }
 
 /// A line longer than this is refused (and the rest of it skipped).
@@ -136,11 +140,29 @@ pub fn run(
             Err(e) => return usage_error(stderr, &format!("cannot read `{}`: {e}", p.display())),
         }
     }
+    if let Some(ms) = o.decision_ms {
+        if o.scheduler != "mcts" {
+            return usage_error(stderr, "--decision-ms is for --scheduler mcts");
+        }
+        if !(ms > 0.0 && ms.is_finite()) {
+            return usage_error(stderr, &format!("--decision-ms must be positive, not {ms}"));
+        }
+    }
     let t0 = Instant::now();
-    let built = match super::run::build(o.scheduler, &aut, &ev, o.episodes, o.seed) {
+    let mut built = match super::run::build(o.scheduler, &aut, &ev, o.episodes, o.seed) {
         Ok(b) => b,
         Err(e) => return usage_error(stderr, &e),
     };
+    if let Some(ms) = o.decision_ms {
+        built.sched = Box::new(Mcts::new(
+            ev.clone(),
+            MctsConfig {
+                seed: o.seed,
+                time: Some(Duration::from_secs_f64(ms / 1000.0)),
+                ..Default::default()
+            },
+        ));
+    }
     log(
         stderr,
         &format!(

@@ -112,6 +112,16 @@ impl fmt::Display for JournalError {
 
 impl std::error::Error for JournalError {}
 
+/// A record line as read: the envelope, and the message as raw JSON text.
+#[derive(Deserialize)]
+struct Raw<'a> {
+    seq: Option<u64>,
+    #[serde(borrow)]
+    dir: Option<std::borrow::Cow<'a, str>>,
+    #[serde(borrow)]
+    msg: Option<&'a serde_json::value::RawValue>,
+}
+
 /// Read a journal from its bytes, up to its last whole line.
 pub fn read(bytes: &[u8]) -> Result<Journal, JournalError> {
     let err = |m: String| Err(JournalError(m));
@@ -143,24 +153,32 @@ pub fn read(bytes: &[u8]) -> Result<Journal, JournalError> {
             continue;
         }
         let n = i + 1;
-        let v: Value = match serde_json::from_str(line) {
-            Ok(v) => v,
-            Err(e) => return err(format!("line {n} is not JSON: {e}")),
+        // One pass over the line: the envelope is parsed in place and the message,
+        // kept as raw text, straight into its type (a restart replays every record).
+        let raw: Raw = match serde_json::from_str(line) {
+            Ok(r) => r,
+            Err(e) => {
+                return err(match serde_json::from_str::<Value>(line) {
+                    Err(e) => format!("line {n} is not JSON: {e}"),
+                    Ok(_) => format!("line {n} is not a record: {e}"),
+                });
+            }
         };
-        let Some(seq) = v.get("seq").and_then(Value::as_u64) else {
+        let Some(seq) = raw.seq else {
             return err(format!("line {n} has no `seq`"));
         };
-        let msg = v.get("msg").cloned().unwrap_or(Value::Null);
-        let logged = match v.get("dir").and_then(Value::as_str) {
-            Some("in") => match serde_json::from_value::<Event>(msg) {
+        let other = || Logged::Other(serde_json::from_str(line).unwrap_or(Value::Null));
+        let logged = match (raw.dir.as_deref(), raw.msg) {
+            (Some("in"), Some(m)) => match serde_json::from_str::<Event>(m.get()) {
                 Ok(e) => Logged::In(e),
                 Err(e) => return err(format!("line {n}: not an event: {e}")),
             },
-            Some("out") => match serde_json::from_value::<Outgoing>(msg.clone()) {
+            (Some("in"), None) => return err(format!("line {n}: an `in` record needs a `msg`")),
+            (Some("out"), Some(m)) => match serde_json::from_str::<Outgoing>(m.get()) {
                 Ok(o) => Logged::Out(o),
-                Err(_) => Logged::Other(v.clone()),
+                Err(_) => other(),
             },
-            _ => Logged::Other(v.clone()),
+            _ => other(),
         };
         records.push(Record { seq, msg: logged });
     }
