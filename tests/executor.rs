@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use cell_runtime::automaton::{Automaton, Phase};
 use cell_runtime::executor::journal::{self, Header};
-use cell_runtime::executor::protocol::{Event, Outgoing};
+use cell_runtime::executor::protocol::{Event, Outgoing, parse};
 use cell_runtime::executor::{Config, Executor, Mode, Out, Session};
 use cell_runtime::monitor::Monitor;
 use cell_runtime::sched::Evaluator;
@@ -564,7 +564,7 @@ proptest! {
                     continue;
                 }
             };
-            if !valid && line == last {
+            if !valid && parse(&line) == parse(&last) {
                 continue; // an exact repeat of the last event is a duplicate, not bad input
             }
             let out = x.handle_line(&mut cell, &line);
