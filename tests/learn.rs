@@ -4,7 +4,8 @@
 //! that checks clean with the learned values and nothing else changed, and bad
 //! journals get errors naming the file and the line.
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Write};
+use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
@@ -48,6 +49,19 @@ impl Drop for Killed {
 /// --seed SEED --cycles CYCLES TWIN_ARGS…` at high speed; the twin's summary (it must
 /// report no violation). The journal then holds the whole run.
 fn play(cell: &Path, journal: &Path, seed: u64, cycles: u64, twin_args: &[&str]) -> Value {
+    play_with(cell, journal, seed, cycles, &[], twin_args).0
+}
+
+/// [`play`] with more arguments for `cellc serve`, and an observer connected before
+/// the twin; also the executor's log and the lines the observer received.
+fn play_with(
+    cell: &Path,
+    journal: &Path,
+    seed: u64,
+    cycles: u64,
+    serve_args: &[&str],
+    twin_args: &[&str],
+) -> (Value, Vec<String>, Vec<String>) {
     let _ = std::fs::remove_file(journal);
     let seed = seed.to_string();
     let mut serve = Command::new(CELLC)
@@ -55,6 +69,7 @@ fn play(cell: &Path, journal: &Path, seed: u64, cycles: u64, twin_args: &[&str])
         .arg(cell)
         .args(["--listen", "127.0.0.1:0", "--seed", &seed, "--journal"])
         .arg(journal)
+        .args(serve_args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -72,7 +87,12 @@ fn play(cell: &Path, journal: &Path, seed: u64, cycles: u64, twin_args: &[&str])
             break a.to_string();
         }
     };
-    std::thread::spawn(move || for _ in rd.lines() {});
+    let log = std::thread::spawn(move || rd.lines().map_while(Result::ok).collect::<Vec<_>>());
+    let mut obs = TcpStream::connect(&addr).expect("connect an observer");
+    obs.write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"observer\"}\n")
+        .unwrap();
+    let obs_rd = BufReader::new(obs.try_clone().unwrap());
+    let seen = std::thread::spawn(move || obs_rd.lines().map_while(Result::ok).collect::<Vec<_>>());
     let cycles = cycles.to_string();
     let out = Command::new(CELLC)
         .arg("twin")
@@ -91,6 +111,9 @@ fn play(cell: &Path, journal: &Path, seed: u64, cycles: u64, twin_args: &[&str])
         .output()
         .expect("run cellc twin");
     drop(serve);
+    let _ = obs.shutdown(std::net::Shutdown::Both);
+    let log = log.join().unwrap();
+    let seen = seen.join().unwrap();
     let s: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
         panic!(
             "twin summary is not JSON ({e}): {}",
@@ -99,7 +122,7 @@ fn play(cell: &Path, journal: &Path, seed: u64, cycles: u64, twin_args: &[&str])
     });
     assert_eq!(s["violations"], 0, "{s}");
     assert_eq!(out.status.code(), Some(0), "{s}");
-    s
+    (s, log, seen)
 }
 
 /// The mis-specified cell: the file says 1.25 % interruptions and 8 s repairs;
@@ -510,4 +533,82 @@ fn too_few_observations_give_not_enough_data_with_the_count() {
     assert!(line.contains(&format!("{count} of the 20")), "{line}");
     assert!(p["estimate"].is_null() && p["low"].is_null(), "{p}");
     assert_eq!(p["flagged"], false);
+}
+
+#[test]
+fn serve_learn_detects_a_rise_of_the_interruption_rate_and_replans() {
+    // R00 is interrupted at 1 % for its first 400 arrivals, then at 10 %; the others
+    // stay at 1 % throughout (the file says 1.25 %).
+    let cell = example("underbody.cell");
+    let dir = scratch("change");
+    let journal = dir.join("run.journal");
+    let (_, log, seen) = play_with(
+        &cell,
+        &journal,
+        5,
+        300,
+        &["--learn"],
+        &[
+            "--interrupt",
+            "0.01",
+            "--interrupt-change",
+            "400:0.10:R00",
+            "--noise",
+            "0.2",
+        ],
+    );
+    let changes: Vec<&String> = log
+        .iter()
+        .filter(|l| l.contains("learn: change:"))
+        .collect();
+    eprintln!("{changes:#?}");
+    assert!(
+        changes.iter().all(|l| l.contains("robot R00")),
+        "only R00 changed: {changes:#?}"
+    );
+    let first = changes
+        .first()
+        .unwrap_or_else(|| panic!("no change found: {log:#?}"));
+    assert!(first.contains("up from"), "{first}");
+    // The alarm comes after the change and, at an expected delay of about 110
+    // arrivals (the detector's tests), well within 400 more.
+    let arrival: u64 = first
+        .split("its arrival ")
+        .nth(1)
+        .and_then(|r| r.split(';').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{first}"));
+    assert!(arrival > 400 && arrival < 800, "{first}");
+    // The observer got the same as a `change` message.
+    let msg: Value = seen
+        .iter()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .find(|v| v["type"] == "change")
+        .unwrap_or_else(|| panic!("no change message among {} lines", seen.len()));
+    assert_eq!(msg["robot"], "R00");
+    assert_eq!(msg["parameter"], "interrupt");
+    assert_eq!(msg["direction"], "up");
+    assert_eq!(msg["arrival"].as_u64(), Some(arrival));
+    assert!(msg["after"].as_f64().unwrap() > msg["before"].as_f64().unwrap());
+    // Re-plans happened while the cell ran (at cycle boundaries), and the twin saw no
+    // violation (checked by `play_with`).
+    assert!(
+        log.iter()
+            .any(|l| l.contains("learn: re-planned on the learned cell")),
+        "{log:#?}"
+    );
+    // `cellc learn` on the journal finds the same change, and R00's estimate after it
+    // is near 10 %.
+    let learned = learn_json(&cell, &[&journal]);
+    let c = &learned["changes"][0];
+    assert_eq!(c["robot"], "R00");
+    assert_eq!(c["arrival"].as_u64(), Some(arrival));
+    let p = learned["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["kind"] == "interrupt" && p["robot"] == "R00")
+        .unwrap();
+    let (low, high) = (p["low"].as_f64().unwrap(), p["high"].as_f64().unwrap());
+    assert!(low < 0.10 && 0.10 < high, "{p}");
 }

@@ -337,6 +337,16 @@ enum Command {
         /// usual iterations, if sooner); decisions then depend on the machine's speed
         #[arg(long)]
         decision_ms: Option<f64>,
+        /// Learn durations, moves, repairs and interruption rates from the events, report
+        /// changes of behaviour, and re-plan the scheduler on what was learned
+        #[arg(long)]
+        learn: bool,
+        /// With --learn: re-plan every N applied events (default: at each cycle boundary)
+        #[arg(long, value_name = "N", requires = "learn", value_parser = at_least_one)]
+        learn_every: Option<u64>,
+        /// With --learn: a re-plan that takes longer is dropped (the old scheduler stays)
+        #[arg(long, value_name = "DURATION", default_value = "1s", value_parser = crate::pipeline::parse_duration)]
+        replan_budget: std::time::Duration,
     },
     /// The digital twin: play the cell in (scaled) real time against `cellc serve`,
     /// check independently that no conflicting motions overlap, exit 1 on a violation
@@ -379,6 +389,10 @@ enum Command {
         /// The true repair time in seconds, for every robot (default: the model's)
         #[arg(long, value_name = "SECONDS")]
         repair: Option<f64>,
+        /// From each robot's N-th arrival on (or ROBOT's only), interrupt with
+        /// probability P: a change of behaviour for `serve --learn` to detect
+        #[arg(long, value_name = "N:P[:ROBOT]", value_parser = commands::twin::parse_interrupt_change)]
+        interrupt_change: Option<commands::twin::InterruptChange>,
         /// Print the summary as JSON
         #[arg(long)]
         json: bool,
@@ -671,6 +685,9 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             journal,
             interrupt,
             decision_ms,
+            learn,
+            learn_every,
+            replan_budget,
         } => commands::serve::run(
             &file,
             &commands::serve::ServeOptions {
@@ -685,6 +702,10 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
                 journal: journal.as_deref(),
                 interrupt,
                 decision_ms,
+                learn: learn.then_some(commands::learning::LearnOptions {
+                    every: learn_every,
+                    budget: replan_budget,
+                }),
             },
             stdout,
             stderr,
@@ -704,6 +725,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             work_factor,
             move_factor,
             repair,
+            interrupt_change,
         } => commands::twin::run(
             &file,
             &commands::twin::TwinOptions {
@@ -720,6 +742,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
                     work_factor,
                     move_factor,
                     repair_s: repair,
+                    interrupt_change,
                 },
             },
             stdout,

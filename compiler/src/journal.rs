@@ -55,29 +55,40 @@ pub struct JournalSummary {
 }
 
 /// The cell's names, for mapping a journal's records onto the spec.
-pub struct Names<'a> {
-    spec: &'a CellSpec,
-    robots: HashMap<&'a str, usize>,
-    tasks: HashMap<&'a str, usize>,
+pub struct Names {
+    spec: CellSpec,
+    robots: HashMap<String, usize>,
+    tasks: HashMap<String, usize>,
 }
 
-impl<'a> Names<'a> {
-    pub fn new(spec: &'a CellSpec) -> Names<'a> {
+impl Names {
+    pub fn new(spec: &CellSpec) -> Names {
         Names {
-            spec,
+            spec: spec.clone(),
             robots: spec
                 .robots
                 .iter()
                 .enumerate()
-                .map(|(i, r)| (r.name.as_str(), i))
+                .map(|(i, r)| (r.name.clone(), i))
                 .collect(),
             tasks: spec
                 .tasks
                 .iter()
                 .enumerate()
-                .map(|(i, t)| (t.name.as_str(), i))
+                .map(|(i, t)| (t.name.clone(), i))
                 .collect(),
         }
+    }
+
+    /// Apply one journal record to `learner`: `Ok(None)` for a record the learner has
+    /// no use for, else what [`Learner::apply`] found.
+    pub fn apply(&self, learner: &mut Learner, msg: &Logged) -> Result<Option<Change>, String> {
+        let event = match msg {
+            Logged::In(e) => self.event(e)?,
+            Logged::Out(Outgoing::Command { id, robot, to }) => self.command(*id, robot, to)?,
+            Logged::Out(_) | Logged::Other(_) => return Ok(None),
+        };
+        learner.apply(&event).map_err(|e| e.0)
     }
 
     fn robot(&self, name: &str) -> Result<usize, String> {

@@ -10,6 +10,7 @@ pub mod explore;
 pub mod fmt;
 pub mod generate;
 pub mod learn;
+pub mod learning;
 pub mod merge;
 pub mod optimal;
 pub mod plot;

@@ -40,6 +40,8 @@ pub struct ServeOptions<'a> {
     /// mcts: a wall-clock budget per decision (ms); the search stops at the budget or
     /// after its usual iterations, whichever comes first.
     pub decision_ms: Option<f64>,
+    /// `--learn`: learn from the events and re-plan on what was learned.
+    pub learn: Option<super::learning::LearnOptions>,
 }
 
 /// A line longer than this is refused (and the rest of it skipped).
@@ -218,7 +220,25 @@ pub fn run(
             }
         },
     };
-    let mut server = Server { exec, journal };
+    let live = o.learn.clone().map(|l| {
+        log(
+            stderr,
+            &format!(
+                "learning from the events; re-planning {} within {:.3} s",
+                match l.every {
+                    Some(n) => format!("every {n} events"),
+                    None => "at each cycle boundary".into(),
+                },
+                l.budget.as_secs_f64()
+            ),
+        );
+        super::learning::Live::new(aut.spec(), l, o.scheduler, o.episodes, o.seed)
+    });
+    let mut server = Server {
+        exec,
+        journal,
+        live,
+    };
     match o.listen {
         None => server.stdio(stdout, stderr),
         Some(addr) => server.tcp(addr, stderr),
@@ -253,6 +273,7 @@ fn open_journal(
 struct Server {
     exec: Executor,
     journal: Option<JournalFile>,
+    live: Option<super::learning::Live>,
 }
 
 /// What the reader threads tell the executor's thread.
@@ -277,13 +298,20 @@ impl Server {
         stderr: &mut dyn WriteColor,
     ) -> Result<Vec<Out>, i32> {
         let refs: Vec<&str> = lines.iter().map(String::as_str).collect();
-        let out = self.exec.handle_batch(session, &refs);
+        let mut out = self.exec.handle_batch(session, &refs);
         let recs = self.exec.take_journal();
         if let Some(j) = &mut self.journal {
             if let Err(e) = j.append(&recs) {
                 let _ = writeln!(stderr, "error: cannot write the journal: {e}");
                 return Err(2);
             }
+        }
+        if let Some(live) = &mut self.live {
+            let (lines, msgs) = live.observe(&mut self.exec, &recs);
+            for l in lines {
+                log(stderr, &l);
+            }
+            out.extend(msgs);
         }
         for l in self.exec.take_log() {
             log(stderr, &l);

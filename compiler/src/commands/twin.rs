@@ -121,7 +121,7 @@ pub struct TwinOptions<'a> {
 
 /// Where the twin's robots behave otherwise than the cell file says: the truth that
 /// `cellc learn` and `serve --learn` must find. The default is the cell file's.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Truth {
     /// Every work duration is the model's times this (`--work-factor`).
     pub work_factor: f64,
@@ -129,6 +129,35 @@ pub struct Truth {
     pub move_factor: f64,
     /// Every repair takes this many seconds instead of the model's (`--repair`).
     pub repair_s: Option<f64>,
+    /// A change of behaviour while running (`--interrupt-change`).
+    pub interrupt_change: Option<InterruptChange>,
+}
+
+/// From its `after`-th arrival at a task on, a robot (`robot`, or every robot) is
+/// interrupted with probability `p`: the change that `serve --learn` must detect.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InterruptChange {
+    pub after: u64,
+    pub p: f64,
+    pub robot: Option<String>,
+}
+
+/// Parse `--interrupt-change N:P[:ROBOT]`.
+pub fn parse_interrupt_change(s: &str) -> Result<InterruptChange, String> {
+    let parts: Vec<&str> = s.split(':').map(str::trim).collect();
+    let (n, p, robot) = match parts.as_slice() {
+        [n, p] => (n, p, None),
+        [n, p, r] if !r.is_empty() => (n, p, Some(r.to_string())),
+        _ => return Err(format!("`{s}` is not ARRIVALS:PROBABILITY[:ROBOT]")),
+    };
+    let after = n
+        .parse::<u64>()
+        .map_err(|_| format!("`{n}` is not a whole number of arrivals"))?;
+    let p = match p.parse::<f64>() {
+        Ok(p) if (0.0..1.0).contains(&p) => p,
+        _ => return Err(format!("`{p}` is not a probability in [0, 1)")),
+    };
+    Ok(InterruptChange { after, p, robot })
 }
 
 impl Default for Truth {
@@ -137,6 +166,7 @@ impl Default for Truth {
             work_factor: 1.0,
             move_factor: 1.0,
             repair_s: None,
+            interrupt_change: None,
         }
     }
 }
@@ -179,6 +209,8 @@ enum Body {
 struct Arm {
     loc: LocalLoc,
     body: Body,
+    /// Arrivals at tasks so far (for `--interrupt-change`).
+    arrivals: u64,
 }
 
 impl Arm {
@@ -456,7 +488,16 @@ impl<'a> Twin<'a> {
                             time: now,
                         });
                     } else {
-                        let p = self.spec.robots[r].interrupt;
+                        self.arms[r].arrivals += 1;
+                        let p = match &self.o.truth.interrupt_change {
+                            Some(c)
+                                if self.arms[r].arrivals > c.after
+                                    && c.robot.as_ref().is_none_or(|n| *n == name) =>
+                            {
+                                c.p
+                            }
+                            _ => self.spec.robots[r].interrupt,
+                        };
                         let hit = p > 0.0 && self.rng.random::<f64>() < p;
                         if hit {
                             self.sum.interruptions += 1;
@@ -877,6 +918,14 @@ pub fn run(
     if let Err(c) = crate::pipeline::automaton_of(&spec, stderr) {
         return c;
     }
+    if let Some(InterruptChange { robot: Some(r), .. }) = &o.truth.interrupt_change {
+        if !spec.robots.iter().any(|x| x.name == *r) {
+            return usage_error(
+                stderr,
+                &format!("--interrupt-change: the cell has no robot `{r}`"),
+            );
+        }
+    }
     let mut conflicts = HashSet::new();
     for &(a, b) in &spec.conflicts {
         conflicts.insert((a, b));
@@ -902,7 +951,8 @@ pub fn run(
         arms: vec![
             Arm {
                 loc: HOME,
-                body: Body::Idle
+                body: Body::Idle,
+                arrivals: 0,
             };
             spec.robots.len()
         ],

@@ -231,6 +231,12 @@ impl Executor {
         Ok(x)
     }
 
+    /// Let `sched` decide from the next decision on (re-planning on learned values:
+    /// the shield stays the compiled automaton's, whatever the scheduler was built on).
+    pub fn replace_scheduler(&mut self, sched: Box<dyn Scheduler>) {
+        self.sched = sched;
+    }
+
     /// The journal header for this executor's cell and seed.
     pub fn header(&self) -> Header {
         Header::new(self.aut.spec(), self.cfg.seed)

@@ -143,6 +143,22 @@ pub enum Outgoing {
     State { cycle: u64, time: f64, mode: String, robots: Vec<RobotReport>, done: Vec<String> },
     /// The shield's allowed actions with the controller's evaluations.
     Actions { actions: Vec<ActionInfo> },
+    /// An addition of this project (`cellc serve --learn`, sent to observers): the
+    /// change detector found that `robot`'s interruption probability moved
+    /// (`direction` `up` or `down`) from `before` to `after` (posterior means); the
+    /// estimate restarts from the `since` arrivals after the estimated change point.
+    /// `arrival` counts the robot's arrivals, the alarming one included; `time` is the
+    /// cell's clock at it.
+    Change {
+        robot: String,
+        parameter: String,
+        direction: String,
+        before: f64,
+        after: f64,
+        arrival: u64,
+        since: u64,
+        time: f64,
+    },
 }
 
 impl Outgoing {

@@ -101,6 +101,15 @@ impl BetaEstimate {
         self.interrupted = 0;
     }
 
+    /// Forget the observations and the cell's value: after a detected change the
+    /// file's figure describes the robot before it, so the estimate starts again from
+    /// Jeffreys' Beta(½, ½) alone.
+    pub fn restart_uninformed(&mut self) {
+        self.restart();
+        self.prior_a = 0.5;
+        self.prior_b = 0.5;
+    }
+
     pub fn arrivals(&self) -> u64 {
         self.arrivals
     }

@@ -17,7 +17,8 @@
 //! ([`estimate::BetaEstimate`]); times are robust means with Student-t intervals
 //! ([`estimate::TimeEstimate`]). Each robot's arrivals also feed a change detector
 //! ([`change::ChangeDetector`]): on a change its interruption estimate restarts from the
-//! estimated change point.
+//! estimated change point, without the cell's value as a prior (it described the robot
+//! before the change).
 //!
 //! The learner never touches the shield: what it learns changes timings and
 //! probabilities ([`Learner::learned_spec`]), never conflicts or reach sets.
@@ -408,7 +409,7 @@ impl Learner {
         r.interrupt.observe(interrupted);
         r.arrivals += 1;
         let alarm = r.detector.observe(before, interrupted)?;
-        r.interrupt.restart();
+        r.interrupt.restart_uninformed();
         for i in 0..alarm.arrivals {
             r.interrupt.observe(i < alarm.interrupted);
         }
