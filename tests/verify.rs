@@ -177,6 +177,86 @@ fn verify_json_shape() {
     }
 }
 
+/// `--scheduler`: the report names the scheduler the paths were sampled under, the
+/// greedy scheduler's cycle (deterministic choices) is faster than the random one's, and
+/// an unknown name is a usage error.
+#[test]
+fn verify_under_a_deployed_scheduler() {
+    let file = example("small_glue");
+    let cycle = |sched: &str| -> (String, f64) {
+        let mut out = Vec::new();
+        let mut err = NoColor::new(Vec::new());
+        let argv = [
+            "cellc",
+            "verify",
+            file.to_str().unwrap(),
+            "--json",
+            "--scheduler",
+            sched,
+            "--width",
+            "0.05",
+        ];
+        let code = cellc::cli::run(argv, &mut out, &mut err);
+        assert_eq!(code, 0, "{}", String::from_utf8_lossy(err.get_ref()));
+        let v: Value = serde_json::from_slice(&out).unwrap();
+        let p = v["properties"].as_array().unwrap();
+        let c = p.iter().find(|p| p["name"] == "cycle").unwrap();
+        (
+            v["scheduler"].as_str().unwrap().to_string(),
+            c["result"].as_f64().unwrap(),
+        )
+    };
+    let (name, random) = cycle("random");
+    assert_eq!(name, "random");
+    let (name, greedy) = cycle("greedy");
+    assert_eq!(name, "greedy");
+    assert!(
+        greedy < random - 1.0,
+        "greedy {greedy} s, random {random} s"
+    );
+    let mut out = Vec::new();
+    let mut err = NoColor::new(Vec::new());
+    let argv = [
+        "cellc",
+        "verify",
+        file.to_str().unwrap(),
+        "--scheduler",
+        "fastest",
+    ];
+    assert_eq!(cellc::cli::run(argv, &mut out, &mut err), 2);
+}
+
+/// `cellc explore --json` gives every property's exact min, max and random value, and
+/// for a bound whether it holds for every scheduler.
+#[test]
+fn explore_json_has_every_property() {
+    let file = example("small_glue");
+    let mut out = Vec::new();
+    let mut err = NoColor::new(Vec::new());
+    let argv = ["cellc", "explore", file.to_str().unwrap(), "--json"];
+    assert_eq!(cellc::cli::run(argv, &mut out, &mut err), 0);
+    let v: Value = serde_json::from_slice(&out).unwrap();
+    let props = v["properties"].as_array().unwrap();
+    let names: Vec<&str> = props.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["completes", "safe", "quick", "cycle", "g1_first"]);
+    for p in props {
+        for key in ["name", "query", "min", "max", "random", "holds"] {
+            assert!(p.get(key).is_some(), "missing {key} in {p}");
+        }
+        let (lo, hi, r) = (
+            p["min"].as_f64().unwrap(),
+            p["max"].as_f64().unwrap(),
+            p["random"].as_f64().unwrap(),
+        );
+        assert!(lo <= r + 1e-12 && r <= hi + 1e-12, "{p}");
+    }
+    assert_eq!(props[0]["holds"], Value::Bool(true));
+    assert_eq!(props[2]["holds"], Value::Null);
+    // The expected cycle time: Rmin and the random scheduler's, as explore prints them.
+    assert_eq!(props[3]["min"], v["optimal_cycle_s"]);
+    assert_eq!(props[3]["random"], v["random_cycle_s"]);
+}
+
 #[test]
 fn verify_rejects_bad_parameters_without_panicking() {
     let file = example("small_glue");
