@@ -147,8 +147,9 @@ fn assert_clean(code: i32, s: &Value, cycles: u64, serve_cycles: &[f64]) {
     }
     if serve_cycles.len() as u64 == cycles {
         let m = serve_cycles.iter().sum::<f64>() / serve_cycles.len() as f64;
+        // The log shows each cycle to the millisecond.
         assert!(
-            (m - mean).abs() < 1e-5 * mean,
+            (m - mean).abs() <= 5e-4 + 1e-9,
             "executor logged mean {m}, twin {mean}"
         );
     }
@@ -710,4 +711,60 @@ fn usage_errors_of_serve_and_twin() {
     let (code, err) = run(&["twin", cell, "--stdio", "--noise", "1.5"]);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("--noise must be in [0, 1)"), "{err}");
+}
+
+#[test]
+fn serve_and_twin_over_pipes() {
+    // `cellc serve` on standard input and output, `cellc twin --stdio` on the other
+    // end of the pipes: the twin's summary goes to its standard error.
+    let mut serve = Command::new(CELLC)
+        .arg("serve")
+        .arg(underbody())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let to_serve = serve.stdin.take().unwrap();
+    let from_serve = serve.stdout.take().unwrap();
+    let twin = Command::new(CELLC)
+        .arg("twin")
+        .arg(underbody())
+        .args([
+            "--stdio", "--json", "--speed", "1e9", "--noise", "0.5", "--cycles", "20",
+        ])
+        .stdin(Stdio::from(from_serve))
+        .stdout(Stdio::from(to_serve))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = twin.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    let json = &err[err
+        .find("{\n")
+        .unwrap_or_else(|| panic!("no summary: {err}"))..];
+    let s: Value = serde_json::from_str(json).unwrap_or_else(|e| panic!("{e}: {err}"));
+    assert_clean(out.status.code().unwrap_or(-1), &s, 20, &[]);
+    // The twin said bye: the executor ends.
+    assert_eq!(serve.wait().unwrap().code(), Some(0));
+}
+
+#[test]
+fn a_learned_scheduler_is_trained_before_the_first_command() {
+    let serve = Serve::start("127.0.0.1:0", &["--scheduler", "ql", "--episodes", "300"]);
+    // The log line that says it is ready comes before the listening line.
+    let log = serve.log();
+    let ready = log
+        .iter()
+        .position(|l| l.contains("scheduler ql ready in"))
+        .expect("ready line");
+    let listening = log.iter().position(|l| l.contains("listening on")).unwrap();
+    assert!(ready < listening, "{log:?}");
+    assert!(log[ready].contains("training"), "{}", log[ready]);
+    let t = twin(
+        &serve.addr,
+        &["--speed", "1e9", "--noise", "0.5", "--cycles", "20"],
+    );
+    let (code, s) = summary(t);
+    assert_clean(code, &s, 20, &serve.cycle_times());
 }
