@@ -172,6 +172,8 @@ fn two_hundred_cycles_with_noise_and_interruptions() {
         ],
     );
     let (code, s) = summary(t);
+    // The executor's log is read by a thread of this test: let it catch up.
+    wait_cycles(&serve, 200);
     assert_clean(code, &s, 200, &serve.cycle_times());
     assert_eq!(num(&s, "executor_cycles_seen"), 200.0, "{s}");
     assert_eq!(serve.cycle_times().len(), 200, "{:?}", serve.log());
@@ -401,13 +403,11 @@ fn kill_9_mid_cycle_and_resume_from_the_journal() {
             "4",
         ],
     );
-    let mut before = 0;
     for at in [6, 14] {
         wait_cycles(&serve, at);
         // Into the next cycle, then kill -9.
         std::thread::sleep(Duration::from_millis(15));
         serve.kill();
-        before += serve.cycle_times().len();
         serve = Serve::start(&addr, &args);
         let log = serve.log().join("\n");
         assert!(log.contains("resumed from the journal"), "{log}");
@@ -426,10 +426,10 @@ fn kill_9_mid_cycle_and_resume_from_the_journal() {
             rest.split(" cycles done").next()?.parse::<usize>().ok()
         })
         .unwrap();
-    assert!(
-        resumed_at >= 14 && resumed_at <= before,
-        "{resumed_at} {before}"
-    );
+    // (The second executor logged 14 cycles of its own after the first crash; a cycle
+    // journaled just before a crash is not logged by the process that made it.)
+    assert!(resumed_at >= 14 + 6 - 1, "{resumed_at}");
+    wait_cycles(&serve, 30 - resumed_at);
     assert_eq!(
         resumed_at + serve.cycle_times().len(),
         30,
