@@ -196,6 +196,8 @@ fn the_twin_exits_1_when_the_cell_is_another() {
     let s: Value = serde_json::from_slice(&out.stdout).unwrap();
     let v = s["first_violations"].to_string();
     assert!(v.contains("hello refused") && v.contains("not `"), "{s}");
+    assert_eq!(s["cycles"], 0);
+    assert_eq!(s["mean_cycle_s"].to_string(), "0.0", "{s}");
 }
 
 /// A connection speaking the protocol by hand.

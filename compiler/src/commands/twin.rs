@@ -997,7 +997,7 @@ pub fn run(
     }
     let s = &mut twin.sum;
     s.cycles = twin.cycle_times.len() as u64;
-    s.mean_cycle_s = twin.cycle_times.iter().sum::<f64>() / s.cycles.max(1) as f64;
+    s.mean_cycle_s = twin.cycle_times.iter().fold(0.0, |a, b| a + b) / s.cycles.max(1) as f64;
     s.executor_cycles_seen = twin.exec_cycles.len() as u64;
     s.executor_mean_cycle_s = exec_sum / s.executor_cycles_seen.max(1) as f64;
     s.wall_s = wall.elapsed().as_secs_f64();
