@@ -8,6 +8,7 @@ pub mod automaton;
 pub mod exact;
 pub mod executor;
 pub mod explore;
+pub mod gym;
 pub mod learn;
 pub mod monitor;
 pub mod props;
