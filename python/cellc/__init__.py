@@ -178,12 +178,17 @@ class Cell:
         max_path: int = 10_000,
         seed: int = 0,
         check: bool = False,
+        scheduler: str = "random",
+        episodes: Optional[int] = None,
     ) -> Dict[str, Any]:
         """Statistical model checking of every property: the dict of
-        ``cellc verify --json`` (``cell``, ``seed``, ``properties``: one report per
+        ``cellc verify --json`` (``cell``, ``seed``, ``scheduler``, ``train_s``,
+        ``properties``: one report per
         property with ``name``, ``query``, ``method``, ``result``, ``confidence``,
         ``iterations``, ``path_length``, ``seconds``, ``interval``, ``cut_off``,
-        ``error``, ``violations``). Path ``i`` uses stream ``i`` of ``seed``.
+        ``error``, ``violations``). Path ``i`` uses stream ``i`` of ``seed``. Paths
+        are sampled under ``scheduler`` (``random``, ``greedy``, ``mcts``, ``ql``,
+        ``ql-paper``, ``optimal``; a learned one is trained first, for ``episodes``).
         """
         return json.loads(
             self._c.verify(
@@ -196,6 +201,8 @@ class Cell:
                 max_path=max_path,
                 seed=seed,
                 check=check,
+                scheduler=scheduler,
+                episodes=episodes,
             )
         )
 

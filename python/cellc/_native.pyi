@@ -56,6 +56,8 @@ class Cell:
         max_path: int = 10000,
         seed: int = 0,
         check: bool = False,
+        scheduler: str = "random",
+        episodes: Optional[int] = None,
     ) -> str: ...
     def part(
         self,
@@ -71,6 +73,8 @@ class Cell:
         max_path: int = 10000,
         seed: int = 0,
         check: bool = False,
+        scheduler: str = "random",
+        episodes: Optional[int] = None,
     ) -> str: ...
     def explore(self, max_states: int = 10000000) -> str: ...
     def simulate(

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import time
 from typing import TYPE_CHECKING, Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence
 
 from . import _native
@@ -33,9 +34,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from . import Cell
 
 __all__ = ["verify", "sweep", "shard_ranges"]
-
-_OPTIONS = ("method", "alpha", "beta", "delta", "confidence", "width", "max_path", "seed", "check")
-
 
 def _ray():
     try:
@@ -86,6 +84,8 @@ def verify(
     max_path: int = 10_000,
     seed: int = 0,
     check: bool = False,
+    scheduler: str = "random",
+    episodes: Optional[int] = None,
 ) -> Dict[str, Any]:
     """:meth:`cellc.Cell.verify` on a Ray cluster: the same dict, the same numbers.
 
@@ -108,10 +108,15 @@ def verify(
         max_path=max_path,
         seed=seed,
         check=check,
+        scheduler=scheduler,
+        episodes=episodes,
     )
     # Bad options are refused here, before any task runs; the empty part also tells
     # which properties are estimates and how many paths they need.
+    t0 = time.perf_counter()
     probe = json.loads(cell.native.part(0, 0, **opts))
+    # The probe built (and trained) the scheduler once, as `Cell.verify` does.
+    train_s = time.perf_counter() - t0
     names = [p["name"] for p in probe["properties"]]
     remote_part = ray.remote(_part)
     cell_ref = ray.put(cell)
@@ -154,6 +159,8 @@ def verify(
     return {
         "cell": cell.name,
         "seed": seed,
+        "scheduler": scheduler,
+        "train_s": train_s,
         "properties": [reports[i] for i in range(len(names))],
         "rounds": rounds,
         "tasks": tasks,

@@ -14,10 +14,10 @@ use std::sync::Arc;
 use cell_runtime::automaton::Automaton;
 use cell_runtime::gym::{self, StepError};
 use cell_runtime::sched::eval::Evaluator;
-use cell_runtime::sim::Random;
 use cell_runtime::spec::CellSpec;
 use cellc::commands::merge::{self, Merged, Part};
-use cellc::commands::verify::{Method, VerifyOptions, verify_property};
+use cellc::commands::run::{Deployed, build};
+use cellc::commands::verify::{Method, VerifyOptions, verify_property_with};
 use cellc::source::Sources;
 use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
@@ -198,6 +198,8 @@ fn verify_options(
     seed: u64,
     check: bool,
     interrupt: Option<f64>,
+    scheduler: &str,
+    episodes: Option<u64>,
 ) -> PyResult<VerifyOptions> {
     let method = match method {
         None => None,
@@ -231,6 +233,8 @@ fn verify_options(
         seed,
         interrupt,
         check,
+        scheduler: scheduler.to_string(),
+        episodes,
         ..VerifyOptions::default()
     })
 }
@@ -350,9 +354,10 @@ impl Cell {
         }
     }
 
-    /// `cellc verify --json` as JSON text.
+    /// `cellc verify --json` as JSON text: paths sampled under `scheduler` (built,
+    /// and trained for `episodes` if it learns, as `cellc verify --scheduler` does).
     #[pyo3(signature = (method=None, alpha=0.01, beta=0.01, delta=0.01, confidence=0.99,
-        width=0.01, max_path=10_000, seed=0, check=false))]
+        width=0.01, max_path=10_000, seed=0, check=false, scheduler="random", episodes=None))]
     #[allow(clippy::too_many_arguments)]
     fn verify(
         &self,
@@ -366,6 +371,8 @@ impl Cell {
         max_path: u64,
         seed: u64,
         check: bool,
+        scheduler: &str,
+        episodes: Option<u64>,
     ) -> PyResult<String> {
         let o = verify_options(
             method,
@@ -378,24 +385,38 @@ impl Cell {
             seed,
             check,
             self.overrides.interrupt,
+            scheduler,
+            episodes,
         )?;
-        let reports = py.detach(|| {
-            self.model
-                .properties
-                .iter()
-                .map(|p| {
-                    let q = cellc::lower::props::query(&self.spec, &p.query);
-                    verify_property(&self.aut, &p.name, &p.text, &q, &p.query, &o)
-                })
-                .collect::<Vec<_>>()
-        });
-        json(&serde_json::json!({ "cell": self.spec.name, "seed": seed, "properties": reports }))
+        let (reports, train_s) = py
+            .detach(|| {
+                let (sched, train_s) = self.scheduler(&o)?;
+                let reports = self
+                    .model
+                    .properties
+                    .iter()
+                    .map(|p| {
+                        let q = cellc::lower::props::query(&self.spec, &p.query);
+                        verify_property_with(&self.aut, &sched, &p.name, &p.text, &q, &p.query, &o)
+                    })
+                    .collect::<Vec<_>>();
+                Ok::<_, String>((reports, train_s))
+            })
+            .map_err(value_error)?;
+        json(&serde_json::json!({
+            "cell": self.spec.name,
+            "seed": seed,
+            "scheduler": scheduler,
+            "train_s": train_s,
+            "properties": reports,
+        }))
     }
 
     /// The part of paths `start..end` (JSON text, as `cellc verify --paths`), of the
     /// properties `only` (indices; all when `None`).
     #[pyo3(signature = (start, end, only=None, method=None, alpha=0.01, beta=0.01,
-        delta=0.01, confidence=0.99, width=0.01, max_path=10_000, seed=0, check=false))]
+        delta=0.01, confidence=0.99, width=0.01, max_path=10_000, seed=0, check=false,
+        scheduler="random", episodes=None))]
     #[allow(clippy::too_many_arguments)]
     fn part(
         &self,
@@ -412,6 +433,8 @@ impl Cell {
         max_path: u64,
         seed: u64,
         check: bool,
+        scheduler: &str,
+        episodes: Option<u64>,
     ) -> PyResult<String> {
         let o = verify_options(
             method,
@@ -424,20 +447,25 @@ impl Cell {
             seed,
             check,
             self.overrides.interrupt,
+            scheduler,
+            episodes,
         )?;
         if start > end {
             return Err(value_error(format!("the range {start}..{end} is reversed")));
         }
-        let p = py.detach(|| {
-            merge::part(
-                &self.aut,
-                &Random,
-                &self.model,
-                &o,
-                start..end,
-                only.as_deref(),
-            )
-        });
+        let p = py
+            .detach(|| {
+                let (sched, _) = self.scheduler(&o)?;
+                Ok::<_, String>(merge::part(
+                    &self.aut,
+                    &sched,
+                    &self.model,
+                    &o,
+                    start..end,
+                    only.as_deref(),
+                ))
+            })
+            .map_err(value_error)?;
         json(&p)
     }
 
@@ -462,7 +490,7 @@ impl Cell {
         train_episodes: Option<u64>,
         check: bool,
     ) -> PyResult<String> {
-        use cellc::commands::run::{build, run_cycles, schedule_table};
+        use cellc::commands::run::{run_cycles, schedule_table};
         let r = py.detach(|| {
             let ev = Arc::new(Evaluator::new(&self.aut));
             let mut built = build(scheduler, &self.aut, &ev, train_episodes, seed)?;
@@ -590,6 +618,16 @@ impl Cell {
             self.spec.tasks.len(),
             self.model.properties.len()
         )
+    }
+}
+
+impl Cell {
+    /// The scheduler of `o` (built and trained as `cellc verify` does) and the seconds
+    /// that took.
+    fn scheduler(&self, o: &VerifyOptions) -> Result<(Deployed, f64), String> {
+        let ev = Arc::new(Evaluator::new(&self.aut));
+        let built = build(&o.scheduler, &self.aut, &ev, o.episodes, o.seed)?;
+        Ok((Deployed(built.sched), built.train_s))
     }
 }
 

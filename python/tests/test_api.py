@@ -11,6 +11,7 @@ from conftest import EXAMPLES, ROOT
 
 
 def without_seconds(report):
+    assert isinstance(report.pop("train_s"), float)
     for p in report["properties"]:
         assert isinstance(p.pop("seconds"), float)
     return report

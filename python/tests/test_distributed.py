@@ -17,6 +17,7 @@ def without_seconds(report):
     [
         ("small_glue", dict(seed=3, width=0.05)),
         ("underbody", dict(seed=8, width=0.06, check=True, method="ci")),
+        ("small_glue", dict(seed=2, width=0.1, scheduler="greedy")),
     ],
 )
 def test_distributed_verify_equals_verify(ray_local, name, opts):
@@ -24,7 +25,8 @@ def test_distributed_verify_equals_verify(ray_local, name, opts):
     whole = cell.verify(**opts)
     # A small first round makes the SPRTs take several rounds.
     d = dist.verify(cell, shards=3, first_round=100, **opts)
-    assert d["cell"] == whole["cell"] and d["seed"] == whole["seed"]
+    for k in ("cell", "seed", "scheduler"):
+        assert d[k] == whole[k]
     assert without_seconds(d) == without_seconds(whole)
     assert d["tasks"] >= 3
     if opts.get("method") is None:
