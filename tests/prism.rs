@@ -164,3 +164,45 @@ fn cyclic_model_translates_or_refuses_each_property() {
     assert!(!repeat.props.contains("\"r_done_min\""), "left out");
     insta::assert_snapshot!("properties_repeat.props", repeat.props);
 }
+
+/// On the command line the time bound's W0702 is reported (and explained), and
+/// `--quiet` leaves it out like every other warning.
+#[test]
+fn prism_command_reports_what_prism_cannot_check() {
+    use codespan_reporting::term::termcolor::NoColor;
+    let file = root().join("examples/small_glue.cell");
+    let dir = std::env::temp_dir().join(format!("cellc-prism-w0702-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = dir.join("m.prism");
+    let props = dir.join("m.props");
+    let run = |quiet: bool| {
+        let mut argv = vec!["cellc".to_string()];
+        if quiet {
+            argv.push("--quiet".into());
+        }
+        for a in [
+            "prism",
+            file.to_str().unwrap(),
+            "-o",
+            model.to_str().unwrap(),
+            "--props",
+            props.to_str().unwrap(),
+        ] {
+            argv.push(a.to_string());
+        }
+        let mut out = Vec::new();
+        let mut err = NoColor::new(Vec::new());
+        let code = cellc::cli::run(argv, &mut out, &mut err);
+        (code, String::from_utf8_lossy(err.get_ref()).to_string())
+    };
+    let (code, err) = run(false);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("warning[W0702]"), "{err}");
+    assert!(err.contains("`quick`"), "{err}");
+    let (code, err) = run(true);
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("W0702"), "{err}");
+    let text = std::fs::read_to_string(&props).unwrap();
+    assert!(text.contains("// \"quick_min\": Pmin=? [ F{\"ticks\"}<=30 \"cycle_completed\" ];"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

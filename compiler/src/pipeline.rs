@@ -101,6 +101,11 @@ pub fn quiet_scope<R>(quiet: bool, f: impl FnOnce() -> R) -> R {
     r
 }
 
+/// Whether `--quiet` holds for the command line being run ([`quiet_scope`]).
+pub fn quiet() -> bool {
+    QUIET.with(|q| q.get())
+}
+
 /// Report the diagnostics of a compile like `check` does; the number of errors. Under
 /// `--quiet` ([`quiet_scope`]) warnings are left out.
 pub fn report_compiled(

@@ -35,7 +35,8 @@ pub fn run(
             return 1;
         }
     };
-    if !out.warnings.is_empty() {
+    // W0702, W0703: what the properties file cannot give PRISM as written.
+    if !out.warnings.is_empty() && !crate::pipeline::quiet() {
         let _ = diagnostics::emit(stderr, &sources, &out.warnings);
     }
     let write_file = |p: &Path, text: &str, stderr: &mut dyn WriteColor| -> bool {
