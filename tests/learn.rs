@@ -612,3 +612,134 @@ fn serve_learn_detects_a_rise_of_the_interruption_rate_and_replans() {
     let (low, high) = (p["low"].as_f64().unwrap(), p["high"].as_f64().unwrap());
     assert!(low < 0.10 && 0.10 < high, "{p}");
 }
+
+/// Send `line` on `obs` and wait for the reply to it: the next `ack` of `reload` or
+/// `error` naming it.
+fn request(obs: &mut BufReader<TcpStream>, line: &str) -> Value {
+    obs.get_mut()
+        .write_all(format!("{line}\n").as_bytes())
+        .unwrap();
+    loop {
+        let mut l = String::new();
+        assert!(
+            obs.read_line(&mut l).unwrap() > 0,
+            "the executor closed the connection"
+        );
+        let v: Value = serde_json::from_str(&l).unwrap();
+        if (v["type"] == "ack" && v["of"] == "reload")
+            || (v["type"] == "error" && v["input"] == line)
+        {
+            return v;
+        }
+    }
+}
+
+#[test]
+fn reload_during_cycles_refuses_a_broken_file_and_applies_good_ones() {
+    let dir = scratch("reload");
+    let cell = dir.join("underbody.cell");
+    let original = std::fs::read_to_string(example("underbody.cell")).unwrap();
+    std::fs::write(&cell, &original).unwrap();
+    let mut serve = Command::new(CELLC)
+        .arg("serve")
+        .arg(&cell)
+        .args(["--listen", "127.0.0.1:0", "--seed", "7"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start cellc serve");
+    let pid = serve.id().to_string();
+    let mut rd = BufReader::new(serve.stderr.take().unwrap());
+    let serve = Killed(serve);
+    let addr = loop {
+        let mut line = String::new();
+        assert!(rd.read_line(&mut line).unwrap_or(0) > 0);
+        if let Some(a) = line.trim().strip_prefix("serve: listening on ") {
+            break a.to_string();
+        }
+    };
+    let log = std::thread::spawn(move || rd.lines().map_while(Result::ok).collect::<Vec<_>>());
+    let mut obs = BufReader::new(TcpStream::connect(&addr).unwrap());
+    obs.get_mut()
+        .write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"observer\"}\n")
+        .unwrap();
+    // A slow twin (a cycle is a few wall milliseconds), so that reloads land mid-cycle.
+    let twin = Command::new(CELLC)
+        .arg("twin")
+        .arg(&cell)
+        .args([
+            "--connect",
+            &addr,
+            "--json",
+            "--speed",
+            "400",
+            "--seed",
+            "7",
+        ])
+        .args(["--cycles", "60", "--noise", "0.3", "--interrupt", "0.02"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+
+    // 1. A file with an error: refused with its diagnostics; the old cell runs on.
+    std::fs::write(
+        &cell,
+        original.replace("after = {t2, t7}", "after = {t2, t77}"),
+    )
+    .unwrap();
+    let r = request(&mut obs, r#"{"type":"reload"}"#);
+    assert_eq!(r["type"], "error", "{r}");
+    let msg = r["message"].as_str().unwrap();
+    assert!(
+        msg.contains("does not check clean") && msg.contains("t77"),
+        "{msg}"
+    );
+
+    // 2. A moved obstacle (geometry): accepted, from the next command on.
+    let moved = original.replace(
+        "center = (0.0, 0.0, 0.3) m; size = (2.4, 1.0, 0.6) m;",
+        "center = (0.1, 0.0, 0.3) m; size = (2.5, 1.0, 0.6) m;",
+    );
+    assert_ne!(moved, original);
+    std::fs::write(&cell, &moved).unwrap();
+    let r = request(&mut obs, r#"{"type":"reload"}"#);
+    assert_eq!(r["type"], "ack", "{r}");
+    std::thread::sleep(std::time::Duration::from_millis(200));
+
+    // 3. SIGHUP, with slower work on one task: accepted too.
+    std::fs::write(
+        &cell,
+        moved.replace("{ duration = 1.5 s; }", "{ duration = 1.7 s; }"),
+    )
+    .unwrap();
+    let hup = Command::new("kill").args(["-HUP", &pid]).status().unwrap();
+    assert!(hup.success());
+
+    let out = twin.wait_with_output().unwrap();
+    drop(serve);
+    let log = log.join().unwrap();
+    let s: Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+    assert_eq!(s["violations"], 0, "{s}");
+    assert_eq!(s["cycles"], 60, "{s}");
+    assert_eq!(out.status.code(), Some(0), "{s}");
+    let text = log.join("\n");
+    assert!(
+        text.contains("reload refused, the old cell keeps running"),
+        "{text}"
+    );
+    assert!(
+        text.contains("SIGHUP: reading the cell file again"),
+        "{text}"
+    );
+    assert_eq!(
+        log.iter()
+            .filter(|l| l.contains("accepted: in effect from the next command"))
+            .count(),
+        2,
+        "{text}"
+    );
+}

@@ -18,7 +18,7 @@ use std::fs::File;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
 use std::path::Path;
-use std::sync::mpsc;
+use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
 use cell_runtime::executor::journal::{self, Record};
@@ -234,10 +234,19 @@ pub fn run(
         );
         super::learning::Live::new(aut.spec(), l, o.scheduler, o.episodes, o.seed)
     });
+    let reload = ReloadCtx {
+        path: path.to_path_buf(),
+        scheduler: o.scheduler.to_string(),
+        episodes: o.episodes,
+        seed: o.seed,
+        interrupt: o.interrupt,
+        learn: o.learn.clone(),
+    };
     let mut server = Server {
         exec,
         journal,
         live,
+        reload,
     };
     match o.listen {
         None => server.stdio(stdout, stderr),
@@ -274,6 +283,24 @@ struct Server {
     exec: Executor,
     journal: Option<JournalFile>,
     live: Option<super::learning::Live>,
+    reload: ReloadCtx,
+}
+
+/// What a reload needs: the cell file, read again, and how its scheduler is built.
+struct ReloadCtx {
+    path: std::path::PathBuf,
+    scheduler: String,
+    episodes: Option<u64>,
+    seed: u64,
+    interrupt: Option<f64>,
+    learn: Option<super::learning::LearnOptions>,
+}
+
+/// A `{"type":"reload"}` line (the cell file is read again).
+fn is_reload(line: &str) -> bool {
+    serde_json::from_str::<serde_json::Value>(line)
+        .ok()
+        .is_some_and(|v| v.get("type").and_then(serde_json::Value::as_str) == Some("reload"))
 }
 
 /// What the reader threads tell the executor's thread.
@@ -281,6 +308,8 @@ enum Msg {
     Open(u64, TcpStream),
     Lines(u64, Vec<String>),
     Closed(u64),
+    /// SIGHUP: read the cell file again.
+    Reload,
 }
 
 struct Conn {
@@ -297,8 +326,31 @@ impl Server {
         lines: &[String],
         stderr: &mut dyn WriteColor,
     ) -> Result<Vec<Out>, i32> {
-        let refs: Vec<&str> = lines.iter().map(String::as_str).collect();
-        let mut out = self.exec.handle_batch(session, &refs);
+        let mut replies = Vec::new();
+        let mut refs: Vec<&str> = Vec::new();
+        for l in lines {
+            if is_reload(l) && session.role.is_some() {
+                replies.push(Out::Reply(match self.reload_file(stderr) {
+                    Ok(()) => cell_runtime::executor::protocol::Outgoing::Ack {
+                        of: "reload".into(),
+                        robot: None,
+                        duplicate: false,
+                    },
+                    Err(message) => cell_runtime::executor::protocol::Outgoing::Error {
+                        message,
+                        input: l.clone(),
+                    },
+                }));
+            } else {
+                refs.push(l);
+            }
+        }
+        let mut out = if refs.is_empty() {
+            Vec::new()
+        } else {
+            self.exec.handle_batch(session, &refs)
+        };
+        out.splice(0..0, replies);
         let recs = self.exec.take_journal();
         if let Some(j) = &mut self.journal {
             if let Err(e) = j.append(&recs) {
@@ -326,6 +378,74 @@ impl Server {
         Ok(out)
     }
 
+    /// Read the cell file again and hand it to the executor (`reload` message,
+    /// SIGHUP). Refused with the diagnostics when it does not check clean, does not
+    /// run, or does not map onto the running cell; the running cell is then unchanged.
+    fn reload_file(&mut self, stderr: &mut dyn WriteColor) -> Result<(), String> {
+        let c = &self.reload;
+        let mut diag = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
+        let compiled = crate::pipeline::compile_spec(&c.path, c.interrupt, &mut diag)
+            .map_err(|_| ())
+            .and_then(|(_, _, spec)| {
+                crate::pipeline::runnable_automaton(&spec, c.interrupt, &mut diag).map_err(|_| ())
+            });
+        let text = String::from_utf8_lossy(diag.get_ref()).trim().to_string();
+        let refuse = |why: String, stderr: &mut dyn WriteColor| {
+            log(
+                stderr,
+                &format!("reload refused, the old cell keeps running: {why}"),
+            );
+            Err(format!("reload refused: {why}"))
+        };
+        let aut = match compiled {
+            Ok(a) => Arc::new(a),
+            Err(()) => {
+                return refuse(
+                    format!("`{}` does not check clean:\n{text}", c.path.display()),
+                    stderr,
+                );
+            }
+        };
+        let ev = Arc::new(cell_runtime::sched::Evaluator::new(&aut));
+        let built = match super::run::build(&c.scheduler, &aut, &ev, c.episodes, c.seed) {
+            Ok(b) => b,
+            Err(e) => return refuse(e, stderr),
+        };
+        let same = aut.spec().structure_digest() == self.exec.automaton().spec().structure_digest();
+        let spec = aut.spec().clone();
+        match self.exec.reload(aut, ev, built.sched) {
+            Ok(when) => {
+                let what = match when {
+                    cell_runtime::executor::ReloadWhen::Now => "in effect from the next command",
+                    cell_runtime::executor::ReloadWhen::AfterConflicts => {
+                        "waiting for current motions that conflict under the new relation"
+                    }
+                    cell_runtime::executor::ReloadWhen::NextCycle => {
+                        "in effect from the next cycle"
+                    }
+                };
+                log(
+                    stderr,
+                    &format!("reload of `{}` accepted: {what}", c.path.display()),
+                );
+                if let (Some(l), false) = (&c.learn, same) {
+                    self.live = Some(super::learning::Live::new(
+                        &spec,
+                        l.clone(),
+                        &c.scheduler,
+                        c.episodes,
+                        c.seed,
+                    ));
+                }
+                for l in self.exec.take_log() {
+                    log(stderr, &l);
+                }
+                Ok(())
+            }
+            Err(e) => refuse(e, stderr),
+        }
+    }
+
     fn stdio(&mut self, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
         log(
             stderr,
@@ -334,7 +454,20 @@ impl Server {
         let stdin = std::io::stdin();
         let mut rd = BufReader::new(stdin.lock());
         let mut session = Session::default();
+        #[cfg(unix)]
+        let hup = {
+            let flag = Arc::new(std::sync::atomic::AtomicBool::new(false));
+            if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGHUP, flag.clone()) {
+                log(stderr, &format!("SIGHUP will not reload: {e}"));
+            }
+            flag
+        };
         loop {
+            #[cfg(unix)]
+            if hup.swap(false, std::sync::atomic::Ordering::SeqCst) {
+                log(stderr, "SIGHUP: reading the cell file again");
+                let _ = self.reload_file(stderr);
+            }
             let lines = match read_batch(&mut rd) {
                 Ok(Some(l)) => l,
                 Ok(None) => break,
@@ -369,6 +502,22 @@ impl Server {
             Err(_) => log(stderr, &format!("listening on {addr}")),
         }
         let (tx, rx) = mpsc::channel::<Msg>();
+        #[cfg(unix)]
+        {
+            let tx = tx.clone();
+            match signal_hook::iterator::Signals::new([signal_hook::consts::SIGHUP]) {
+                Ok(mut signals) => {
+                    std::thread::spawn(move || {
+                        for _ in signals.forever() {
+                            if tx.send(Msg::Reload).is_err() {
+                                break;
+                            }
+                        }
+                    });
+                }
+                Err(e) => log(stderr, &format!("SIGHUP will not reload: {e}")),
+            }
+        }
         std::thread::spawn(move || accept(listener, tx));
         let mut conns: BTreeMap<u64, Conn> = BTreeMap::new();
         let mut cell: Option<u64> = None;
@@ -384,6 +533,10 @@ impl Server {
                             session: Session::default(),
                         },
                     );
+                }
+                Msg::Reload => {
+                    log(stderr, "SIGHUP: reading the cell file again");
+                    let _ = self.reload_file(stderr);
                 }
                 Msg::Closed(id) => {
                     if conns.remove(&id).is_some() && cell == Some(id) {

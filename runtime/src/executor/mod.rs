@@ -35,6 +35,9 @@
 
 pub mod journal;
 pub mod protocol;
+mod reload;
+
+pub use reload::ReloadWhen;
 
 use crate::automaton::{Action, Automaton, Phase, RobotState, State};
 use crate::sched::Evaluator;
@@ -140,6 +143,8 @@ pub struct Executor {
     deadlock_reported: bool,
     cycle_times: Vec<f64>,
     log: Vec<String>,
+    /// A reload accepted and waiting for its moment (`reload.rs`).
+    pending_reload: Option<reload::PendingReload>,
 }
 
 fn phase_word(p: Phase) -> &'static str {
@@ -178,6 +183,7 @@ impl Executor {
             deadlock_reported: false,
             cycle_times: Vec::new(),
             log: Vec::new(),
+            pending_reload: None,
             aut,
             ev,
             sched,
@@ -691,14 +697,21 @@ impl Executor {
     /// until it waits; advise mode pushes the allowed actions when they changed.
     fn decide(&mut self, out: &mut Vec<Out>) {
         self.undecided = false;
+        self.try_reload();
         if self.cfg.mode == Mode::Advise {
             self.push_actions(out);
             return;
         }
         // Each command makes a waiting robot busy: at most one per robot.
         for _ in 0..=self.watch.len() {
+            // A reload that waits for current motions in conflict under its relation:
+            // meanwhile only actions both relations allow (`reload.rs`).
+            let waiting = !self.try_reload();
             self.estimate_ticks();
             self.aut.allowed(&self.state, &mut self.allowed);
+            if waiting {
+                self.keep_allowed_by_reload();
+            }
             if self.allowed.is_empty() {
                 if !self.aut.cycle_completed(&self.state) && !self.deadlock_reported {
                     self.deadlock_reported = true;
