@@ -743,3 +743,42 @@ fn reload_during_cycles_refuses_a_broken_file_and_applies_good_ones() {
         "{text}"
     );
 }
+
+#[test]
+fn serve_learn_resumed_from_a_journal_learns_from_it() {
+    let cell = example("underbody.cell");
+    let dir = scratch("resume");
+    let journal = dir.join("run.journal");
+    play(&cell, &journal, 6, 5, &[]);
+    let records = std::fs::read_to_string(&journal).unwrap().lines().count() - 1;
+    let mut serve = Command::new(CELLC)
+        .arg("serve")
+        .arg(&cell)
+        .args([
+            "--listen",
+            "127.0.0.1:0",
+            "--seed",
+            "6",
+            "--learn",
+            "--journal",
+        ])
+        .arg(&journal)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut rd = BufReader::new(serve.stderr.take().unwrap());
+    let _serve = Killed(serve);
+    let mut seen = Vec::new();
+    loop {
+        let mut line = String::new();
+        assert!(rd.read_line(&mut line).unwrap_or(0) > 0, "{seen:#?}");
+        if line.contains("listening on") {
+            break;
+        }
+        seen.push(line);
+    }
+    let want = format!("learned from the {records} records of the journal\n");
+    assert!(seen.iter().any(|l| l.ends_with(&want)), "{want}: {seen:#?}");
+}

@@ -84,6 +84,24 @@ impl Live {
         }
     }
 
+    /// Learn from records written before (a resumed journal), without re-planning;
+    /// the number of records the learner could not follow.
+    pub fn prime(&mut self, recs: &[Record]) -> usize {
+        let mut skipped = 0;
+        for rec in recs {
+            if let cell_runtime::executor::journal::Logged::In(_) = &rec.msg {
+                self.events += 1;
+            }
+            if let cell_runtime::executor::journal::Logged::Out(Outgoing::Cycle { .. }) = &rec.msg {
+                self.cycles += 1;
+            }
+            if self.names.apply(&mut self.learner, &rec.msg).is_err() {
+                skipped += 1;
+            }
+        }
+        skipped
+    }
+
     pub fn learner(&self) -> &Learner {
         &self.learner
     }

@@ -232,7 +232,24 @@ pub fn run(
                 l.budget.as_secs_f64()
             ),
         );
-        super::learning::Live::new(aut.spec(), l, o.scheduler, o.episodes, o.seed)
+        let mut live = super::learning::Live::new(aut.spec(), l, o.scheduler, o.episodes, o.seed);
+        if let Some(j) = &old {
+            // A resumed executor learns from what its journal already holds.
+            let skipped = live.prime(&j.records);
+            log(
+                stderr,
+                &format!(
+                    "learned from the {} records of the journal{}",
+                    j.records.len(),
+                    if skipped > 0 {
+                        format!(" ({skipped} not followed)")
+                    } else {
+                        String::new()
+                    }
+                ),
+            );
+        }
+        live
     });
     let reload = ReloadCtx {
         path: path.to_path_buf(),
