@@ -21,6 +21,7 @@ use cell_runtime::executor::protocol::Outgoing;
 use cell_runtime::executor::{Executor, Out};
 use cell_runtime::learn::{Change, Learner};
 use cell_runtime::sched::Evaluator;
+use cell_runtime::sched::mcts::{Mcts, MctsConfig};
 use cell_runtime::spec::CellSpec;
 
 use super::run::Deployable;
@@ -55,6 +56,8 @@ pub struct Live {
     since_replan: u64,
     cycles: u64,
     pending: Option<Pending>,
+    /// `serve --decision-ms`: the re-built mcts keeps the wall-clock budget per decision.
+    pub decision_ms: Option<f64>,
     /// Re-plans put in place, and dropped for taking longer than the budget.
     pub replans: u64,
     pub dropped: u64,
@@ -79,6 +82,7 @@ impl Live {
             since_replan: 0,
             cycles: 0,
             pending: None,
+            decision_ms: None,
             replans: 0,
             dropped: 0,
         }
@@ -176,6 +180,9 @@ impl Live {
         let spec = self.learner.learned_spec();
         let (tx, rx) = mpsc::channel();
         let (name, episodes, seed) = (self.scheduler.clone(), self.episodes, self.seed);
+        let decision = self
+            .decision_ms
+            .map(|ms| Duration::from_secs_f64(ms / 1000.0));
         std::thread::spawn(move || {
             let t0 = Instant::now();
             let built = Automaton::new(&spec)
@@ -183,7 +190,18 @@ impl Live {
                 .and_then(|aut| {
                     let aut = Arc::new(aut);
                     let ev = Arc::new(Evaluator::new(&aut));
-                    super::run::build(&name, &aut, &ev, episodes, seed).map(|b| b.sched)
+                    match decision {
+                        Some(time) if name == "mcts" => Ok(Box::new(Mcts::new(
+                            ev,
+                            MctsConfig {
+                                seed,
+                                time: Some(time),
+                                ..Default::default()
+                            },
+                        ))
+                            as Box<dyn Deployable>),
+                        _ => super::run::build(&name, &aut, &ev, episodes, seed).map(|b| b.sched),
+                    }
                 });
             let _ = tx.send((built, t0.elapsed()));
         });

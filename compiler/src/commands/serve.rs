@@ -233,6 +233,7 @@ pub fn run(
             ),
         );
         let mut live = super::learning::Live::new(aut.spec(), l, o.scheduler, o.episodes, o.seed);
+        live.decision_ms = o.decision_ms;
         if let Some(j) = &old {
             // A resumed executor learns from what its journal already holds.
             let skipped = live.prime(&j.records);
