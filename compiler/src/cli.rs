@@ -227,8 +227,9 @@ enum Command {
         #[arg(long, value_parser = commands::optimal::parse_budget)]
         budget: Option<std::time::Duration>,
         /// Step budget of the search (every state generated or simulated counts one):
-        /// a result within it is the same on every machine. Default 1000000 unless
-        /// `--budget` is given. The search also stops at 2 GiB of states and says so
+        /// a result within it is the same on every machine. Default: 4e8 over robots x
+        /// tasks, within 2e4 and 4e6, unless `--budget` is given. The search also stops
+        /// at 2 GiB of states and says so
         #[arg(long)]
         steps: Option<u64>,
         /// Seed of the simulation of the re-planning policy

@@ -75,9 +75,23 @@ pub struct SearchOptions {
 /// The default [`SearchOptions::max_bytes`]: 2 GiB.
 pub const DEFAULT_MAX_BYTES: u64 = 2 << 30;
 
-/// The default [`SearchOptions::max_steps`]: a few seconds on one core for cells of
-/// tens of tasks.
+/// The default [`SearchOptions::max_steps`] where the cell is not known; commands use
+/// [`default_steps`], which scales it to the cell.
 pub const DEFAULT_MAX_STEPS: u64 = 1_000_000;
+
+/// The work a default search may do, in steps times robots times tasks: what one step
+/// costs (bounds, successors, rollouts) grows with both, so this keeps the default
+/// search to seconds from 2 x 5 to 20 x 200 (measured on a busy 2-core machine: 1e6
+/// steps of a generated 10 x 40 cell took 8 s, 1e6 steps of a 20 x 200 cell 107 s).
+pub const DEFAULT_WORK: u64 = 400_000_000;
+
+/// The default step budget for `aut`: [`DEFAULT_WORK`] over robots x tasks, within
+/// 20 000 and 4 000 000 steps. It depends on the cell alone, never on the machine.
+pub fn default_steps(aut: &Automaton) -> u64 {
+    let spec = aut.spec();
+    let size = (spec.robots.len() * spec.tasks.len()).max(1) as u64;
+    (DEFAULT_WORK / size).clamp(20_000, 4_000_000)
+}
 
 /// Steps one dive (or the rollout seed) may take at most, so that on a large cell a
 /// costly rollout cannot eat the budget of the search it serves.

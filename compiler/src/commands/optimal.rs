@@ -37,7 +37,7 @@ pub struct OptimalOptions<'a> {
     /// The time limit that cuts the anytime searches off (`None`: only `steps`).
     pub budget: Option<Duration>,
     /// The step budget of each search ([`SearchOptions::max_steps`]); `None`: the
-    /// default ([`search::DEFAULT_MAX_STEPS`]) without `budget`, no step budget with it.
+    /// default ([`search::default_steps`]) without `budget`, no step budget with it.
     pub steps: Option<u64>,
     pub seed: u64,
     pub gantt: Option<&'a Path>,
@@ -159,7 +159,7 @@ pub fn run(
         max_steps: match (opts.steps, opts.budget) {
             (Some(n), _) => Some(n),
             (None, Some(_)) => None,
-            (None, None) => Some(search::DEFAULT_MAX_STEPS),
+            (None, None) => Some(search::default_steps(&det)),
         },
         ..Default::default()
     };

@@ -213,7 +213,10 @@ pub fn build(
             if deterministic {
                 // A step budget, not a time limit: the schedule followed (and so every
                 // number `run` and `compare` report for it) is the same on every machine.
-                let opts = SearchOptions::default();
+                let opts = SearchOptions {
+                    max_steps: Some(search::default_steps(aut)),
+                    ..Default::default()
+                };
                 let res =
                     crate::commands::optimal::search_with_progress(aut, &opts, aut.tick_s(), false)
                         .map_err(|e| e.to_string())?;
@@ -271,7 +274,10 @@ pub fn build(
                     Err(_) => {
                         // The best case of any run bounds every policy's mean.
                         // Steps, not time, bound it: the bound is the same everywhere.
-                        let opts = SearchOptions::default();
+                        let opts = SearchOptions {
+                            max_steps: Some(search::default_steps(aut)),
+                            ..Default::default()
+                        };
                         let best = crate::commands::optimal::search_with_progress(
                             aut,
                             &opts,
