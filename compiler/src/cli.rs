@@ -116,6 +116,12 @@ enum Command {
         #[arg(long)]
         check: bool,
     },
+    /// The language server, over standard input and output (for editors)
+    Lsp {
+        /// Accepted for clients that pass it; the server always speaks over stdio
+        #[arg(long)]
+        stdio: bool,
+    },
     /// Explain a diagnostic code, e.g. `cellc explain E0303`
     Explain {
         /// The code (E0001 … or W0302 …); `all` lists every code
@@ -465,8 +471,9 @@ pub fn main() -> i32 {
         ColorChoice::Auto
     };
     let mut stderr = StandardStream::stderr(color);
-    let stdout = std::io::stdout();
-    let mut stdout = std::io::BufWriter::new(stdout.lock());
+    // Not locked for the whole run: `cellc lsp` writes standard output from the
+    // protocol's own writer thread.
+    let mut stdout = std::io::BufWriter::new(std::io::stdout());
     run(std::env::args_os(), &mut stdout, &mut stderr)
 }
 
@@ -565,6 +572,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
         } => commands::evaluate::run(&file, &after, interrupt, json, stdout, stderr),
         Command::Check { files, json } => commands::check::run(&files, json, stdout, stderr),
         Command::Fmt { files, check } => commands::fmt::run(&files, check, stdout, stderr),
+        Command::Lsp { stdio: _ } => commands::lsp::run(stderr),
         Command::Explain { code } => commands::explain::run(&code, stdout, stderr),
         Command::Gen {
             robots,

@@ -33,6 +33,12 @@ pub struct Checked {
 
 /// Check the file `main`, already added to `sources`, with all its imports.
 pub fn check(sources: &mut Sources, main: FileId) -> Checked {
+    check_keeping_trees(sources, main).0
+}
+
+/// [`check`], also returning the syntax trees of every file loaded (the IDE queries
+/// walk them; a file with syntax errors has its tree as rebuilt by error recovery).
+pub fn check_keeping_trees(sources: &mut Sources, main: FileId) -> (Checked, load::Loaded) {
     let mut diags = Vec::new();
     let loaded = load::load(sources, main, &mut diags);
     let mut cell = None;
@@ -64,10 +70,13 @@ pub fn check(sources: &mut Sources, main: FileId) -> Checked {
     if crate::diagnostics::has_errors(&diags) {
         cell = None;
     }
-    Checked {
-        cell,
-        diagnostics: diags,
-    }
+    (
+        Checked {
+            cell,
+            diagnostics: diags,
+        },
+        loaded,
+    )
 }
 
 /// Check source text that is not on disk (tests, generated cells); imports resolve

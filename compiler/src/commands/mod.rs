@@ -12,6 +12,7 @@ pub mod generate;
 pub mod learn;
 pub mod learning;
 pub mod merge;
+pub mod lsp;
 pub mod optimal;
 pub mod plot;
 pub mod prism;
