@@ -501,6 +501,42 @@ fn geometry_diagnostics_after_the_change() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Geometry runs on its own thread: a request sent while it derives a large cell is
+/// answered before geometry's diagnostics arrive.
+#[test]
+fn requests_are_answered_while_geometry_runs() {
+    let text = cellc::generate::generate(&cellc::generate::GenOptions {
+        robots: 20,
+        tasks: 200,
+        seed: 1,
+        interrupt: 0.0125,
+    })
+    .unwrap();
+    let uri = "file:///tmp/cellc-lsp-big/gen.cell";
+    let mut c = Client::start();
+    c.open(uri, &text);
+    c.diagnostics(uri, |_| true);
+    // Past the delay: geometry has started (it takes seconds on this cell).
+    std::thread::sleep(Duration::from_millis(600));
+    let r = c.request("textDocument/hover", at(uri, &text, "robot ", 0, 7));
+    assert!(
+        r["contents"]["value"]
+            .as_str()
+            .unwrap()
+            .contains("**robot**"),
+        "{r}"
+    );
+    let geometry_done = c
+        .notes
+        .iter()
+        .any(|n| n["method"] == "textDocument/publishDiagnostics");
+    assert!(
+        !geometry_done,
+        "geometry finished before the hover was answered"
+    );
+    c.shutdown();
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
 

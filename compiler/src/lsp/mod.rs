@@ -11,8 +11,11 @@
 //! Checking on change is in two steps. The language checks (parse, names, units,
 //! kinds, dependencies) run as soon as no other message is waiting, and their
 //! diagnostics are published at once. Geometry (tool paths, move times, swept-volume
-//! conflicts) runs [`GEOMETRY_DELAY`] after the last change, and its diagnostics are
-//! published with the language checks' again. Requests always see the newest text.
+//! conflicts; seconds on a large cell) starts [`GEOMETRY_DELAY`] after the last change
+//! on a thread of its own, one at a time per document, so that requests are answered
+//! meanwhile; its diagnostics are published with the language checks' when it ends, if
+//! the text has not changed since (else it runs again for the newer text). Requests
+//! always see the newest text.
 //!
 //! A malformed request gets an error response; nothing a client sends ends the server
 //! but `shutdown` and `exit`.
@@ -24,7 +27,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::RecvTimeoutError;
+use crossbeam_channel::{Receiver, Sender, select};
 use lsp_server::{Connection, ErrorCode, Message, Notification, Request, RequestId, Response};
 use lsp_types::notification::{self as notif, Notification as _};
 use lsp_types::{
@@ -53,6 +56,8 @@ pub(crate) struct Doc {
     pub geometry: Option<Vec<Diagnostic>>,
     /// When geometry is due.
     pub geometry_due: Option<Instant>,
+    /// Geometry is being derived on its own thread (for some version).
+    pub geometry_running: bool,
 }
 
 impl Doc {
@@ -73,6 +78,9 @@ pub(crate) struct Server {
     pub docs: BTreeMap<Url, Doc>,
     /// Documents whose diagnostics are not yet published.
     dirty: Vec<Url>,
+    /// Geometry's results: the document, the version it was derived for, diagnostics.
+    geometry_tx: Sender<(Url, i32, Vec<Diagnostic>)>,
+    geometry_rx: Receiver<(Url, i32, Vec<Diagnostic>)>,
 }
 
 /// Run the server on standard input and output until `exit` (or until the client
@@ -117,10 +125,13 @@ pub fn serve(conn: Connection) -> Result<(), String> {
     });
     conn.initialize_finish(id, result)
         .map_err(|e| e.to_string())?;
+    let (geometry_tx, geometry_rx) = crossbeam_channel::unbounded();
     let mut server = Server {
         conn,
         docs: BTreeMap::new(),
         dirty: Vec::new(),
+        geometry_tx,
+        geometry_rx,
     };
     server.main_loop()
 }
@@ -128,11 +139,30 @@ pub fn serve(conn: Connection) -> Result<(), String> {
 impl Server {
     fn main_loop(&mut self) -> Result<(), String> {
         loop {
-            let due = self.docs.values().filter_map(|d| d.geometry_due).min();
+            let due = self
+                .docs
+                .values()
+                .filter(|d| !d.geometry_running)
+                .filter_map(|d| d.geometry_due)
+                .min();
             let wait = due.map_or(Duration::from_secs(3600), |d| {
                 d.saturating_duration_since(Instant::now())
             });
-            match self.conn.receiver.recv_timeout(wait) {
+            let (messages, geometry) = (self.conn.receiver.clone(), self.geometry_rx.clone());
+            let msg = select! {
+                recv(messages) -> m => m.map_err(|_| ()),
+                recv(geometry) -> g => {
+                    if let Ok((uri, version, diags)) = g {
+                        self.geometry_done(uri, version, diags);
+                    }
+                    continue;
+                }
+                default(wait) => {
+                    self.run_due_geometry();
+                    continue;
+                }
+            };
+            match msg {
                 Ok(Message::Request(req)) => {
                     match self.conn.handle_shutdown(&req) {
                         Ok(true) => return Ok(()),
@@ -148,8 +178,7 @@ impl Server {
                     self.notification(n);
                 }
                 Ok(Message::Response(_)) => {}
-                Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => return Ok(()),
+                Err(()) => return Ok(()),
             }
             // Coalesce a burst of changes: check only when nothing else is waiting.
             if self.conn.receiver.is_empty() {
@@ -197,6 +226,7 @@ impl Server {
                         last_good: None,
                         geometry: None,
                         geometry_due: None,
+                        geometry_running: false,
                     },
                 );
                 self.changed(uri);
@@ -260,12 +290,14 @@ impl Server {
         }
     }
 
+    /// Start geometry for the documents whose text has been still for
+    /// [`GEOMETRY_DELAY`], each on a thread of its own.
     fn run_due_geometry(&mut self) {
         let now = Instant::now();
         let due: Vec<Url> = self
             .docs
             .iter()
-            .filter(|(_, d)| d.geometry_due.is_some_and(|t| t <= now))
+            .filter(|(_, d)| !d.geometry_running && d.geometry_due.is_some_and(|t| t <= now))
             .map(|(u, _)| u.clone())
             .collect();
         for uri in due {
@@ -273,11 +305,33 @@ impl Server {
                 continue;
             };
             doc.geometry_due = None;
-            let geo = match &doc.analysis().cell {
-                Some(cell) => crate::geometry::derive(cell).1,
-                None => Vec::new(),
-            };
-            doc.geometry = Some(geo);
+            let version = doc.version;
+            match doc.analysis().cell.clone() {
+                Some(cell) => {
+                    doc.geometry_running = true;
+                    let tx = self.geometry_tx.clone();
+                    std::thread::spawn(move || {
+                        let diags = crate::geometry::derive(&cell).1;
+                        let _ = tx.send((uri, version, diags));
+                    });
+                }
+                None => {
+                    doc.geometry = Some(Vec::new());
+                    self.publish_doc(&uri);
+                }
+            }
+        }
+    }
+
+    /// Geometry's diagnostics for `version` of a document: published if the text is
+    /// still that version.
+    fn geometry_done(&mut self, uri: Url, version: i32, diags: Vec<Diagnostic>) {
+        let Some(doc) = self.docs.get_mut(&uri) else {
+            return;
+        };
+        doc.geometry_running = false;
+        if doc.version == version {
+            doc.geometry = Some(diags);
             self.publish_doc(&uri);
         }
     }
