@@ -537,6 +537,21 @@ fn requests_are_answered_while_geometry_runs() {
     c.shutdown();
 }
 
+/// A client that shuts the server down and closes the connection without `exit` (as
+/// Neovim does when it quits) ends it cleanly.
+#[test]
+fn shutdown_then_closing_the_input_is_a_clean_end() {
+    let mut c = Client::start();
+    let r = c.call("shutdown", Value::Null);
+    assert!(r.get("error").is_none(), "{r}");
+    let Client {
+        mut child, stdin, ..
+    } = c;
+    drop(stdin);
+    let status = child.wait().unwrap();
+    assert!(status.success(), "cellc lsp exited with {status}");
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
 

@@ -167,7 +167,9 @@ impl Server {
                     match self.conn.handle_shutdown(&req) {
                         Ok(true) => return Ok(()),
                         Ok(false) => {}
-                        Err(e) => return Err(e.to_string()),
+                        // Shut down as asked, then the client closed the connection
+                        // (or never sent `exit`): a clean end all the same.
+                        Err(_) => return Ok(()),
                     }
                     self.request(req);
                 }
