@@ -115,7 +115,8 @@ pub struct Part {
     pub properties: Vec<PartProperty>,
 }
 
-/// Length, cut-off and monitor statistics of a range of paths.
+/// Length, cut-off and monitor statistics of a range of paths (also what `cellc verify`
+/// collects in its second pass).
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
 pub struct Stats {
     pub paths: u64,
@@ -145,7 +146,7 @@ impl Stats {
     }
 
     /// `self` followed by `o` (in path order).
-    fn merge(&mut self, o: &Stats) {
+    pub(crate) fn merge(&mut self, o: &Stats) {
         if o.paths > 0 {
             self.min = if self.paths == 0 {
                 o.min
@@ -163,7 +164,7 @@ impl Stats {
         }
     }
 
-    fn length(&self) -> PathLength {
+    pub(crate) fn length(&self) -> PathLength {
         PathLength {
             avg: if self.paths == 0 {
                 0.0

@@ -37,6 +37,7 @@ use codespan_reporting::term::termcolor::WriteColor;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::merge::Stats;
 use crate::lower::props::{RtQuery, query};
 use crate::model::Query;
 
@@ -161,50 +162,6 @@ enum Check<'a> {
     Reward(&'a StateExpr),
 }
 
-#[derive(Default)]
-struct PathStats {
-    paths: u64,
-    steps: u64,
-    min: u64,
-    max: u64,
-    cut_off: u64,
-    violations: u64,
-    first_violation: Option<String>,
-}
-
-impl PathStats {
-    fn merge(mut self, o: PathStats) -> PathStats {
-        if o.paths > 0 {
-            self.min = if self.paths == 0 {
-                o.min
-            } else {
-                self.min.min(o.min)
-            };
-            self.max = self.max.max(o.max);
-        }
-        self.paths += o.paths;
-        self.steps += o.steps;
-        self.cut_off += o.cut_off;
-        self.violations += o.violations;
-        if self.first_violation.is_none() {
-            self.first_violation = o.first_violation;
-        }
-        self
-    }
-
-    fn length(&self) -> PathLength {
-        PathLength {
-            avg: if self.paths == 0 {
-                0.0
-            } else {
-                self.steps as f64 / self.paths as f64
-            },
-            min: self.min,
-            max: self.max,
-        }
-    }
-}
-
 /// Simulate paths `0..n` again exactly as the checking pass did, collecting their
 /// lengths, the undecided cut-offs and (with `monitor`) the invariant violations.
 #[allow(clippy::too_many_arguments)]
@@ -216,7 +173,7 @@ fn path_stats<S: Scheduler + Clone + Send + Sync>(
     seed: u64,
     max_steps: u64,
     monitor: bool,
-) -> PathStats {
+) -> Stats {
     const CHUNK: u64 = 256;
     (0..n.div_ceil(CHUNK))
         .into_par_iter()
@@ -224,7 +181,7 @@ fn path_stats<S: Scheduler + Clone + Send + Sync>(
             let mut sim = Simulator::new(aut).with_max_steps(max_steps);
             let mut sched = sched.clone();
             let mut mon = monitor.then(|| Monitor::new(aut.spec(), max_steps));
-            let mut st = PathStats::default();
+            let mut st = Stats::default();
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                 let mut rng = path_rng(seed, i);
                 let (r, decided) = match check {
@@ -245,13 +202,13 @@ fn path_stats<S: Scheduler + Clone + Send + Sync>(
                         (r, rc.finish(&r).is_some())
                     }
                 };
-                st = st.merge(PathStats {
+                st.merge(&Stats {
                     paths: 1,
                     steps: r.steps,
                     min: r.steps,
                     max: r.steps,
                     cut_off: u64::from(!decided && r.end == PathEnd::CutOff),
-                    ..PathStats::default()
+                    ..Stats::default()
                 });
             }
             if let Some(m) = mon {
@@ -260,7 +217,10 @@ fn path_stats<S: Scheduler + Clone + Send + Sync>(
             }
             st
         })
-        .reduce(PathStats::default, PathStats::merge)
+        .reduce(Stats::default, |mut a, b| {
+            a.merge(&b);
+            a
+        })
 }
 
 fn number(x: f64) -> serde_json::Value {
