@@ -218,6 +218,18 @@ pub fn compile_spec(
     Ok((sources, cell, spec))
 }
 
+/// A digest of a compilation's own text: every file read from disk or handed over
+/// (the main file and its imports, not the embedded standard library), in load order.
+/// `cellc serve` sends it with a reload and `cellc twin` checks that it read the same.
+pub fn source_digest(sources: &Sources) -> String {
+    let texts: Vec<&str> = sources
+        .ids()
+        .filter(|&id| !matches!(sources.origin(id), crate::source::Origin::Std(_)))
+        .map(|id| sources.text(id))
+        .collect();
+    cell_runtime::spec::text_digest(&texts)
+}
+
 /// The runtime automaton of a compiled cell, or exit code 1 with a clear error when
 /// the cell cannot run (the checker accepts a cell without robots with a warning, but
 /// its tasks can never be done).

@@ -255,6 +255,16 @@ impl CellSpec {
     }
 }
 
+/// Sixteen hex digits of 64-bit FNV-1a over texts, each with its length (the digest
+/// [`CellSpec::structure_digest`] uses): the compiler names a cell file's sources with
+/// it, so that two processes can tell that they read the same text.
+pub fn text_digest(texts: &[&str]) -> String {
+    let mut h = Fnv::default();
+    h.count(texts.len());
+    texts.iter().for_each(|t| h.text(t));
+    format!("{:016x}", h.0)
+}
+
 /// 64-bit FNV-1a, for [`CellSpec::structure_digest`].
 struct Fnv(u64);
 

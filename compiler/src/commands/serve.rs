@@ -348,17 +348,24 @@ impl Server {
         let mut refs: Vec<&str> = Vec::new();
         for l in lines {
             if is_reload(l) && session.role.is_some() {
-                replies.push(Out::Reply(match self.reload_file(stderr) {
-                    Ok(()) => cell_runtime::executor::protocol::Outgoing::Ack {
-                        of: "reload".into(),
-                        robot: None,
-                        duplicate: false,
-                    },
-                    Err(message) => cell_runtime::executor::protocol::Outgoing::Error {
-                        message,
-                        input: l.clone(),
-                    },
-                }));
+                match self.reload_file(stderr) {
+                    Ok(announced) => {
+                        replies.extend(announced);
+                        replies.push(Out::Reply(
+                            cell_runtime::executor::protocol::Outgoing::Ack {
+                                of: "reload".into(),
+                                robot: None,
+                                duplicate: false,
+                            },
+                        ));
+                    }
+                    Err(message) => replies.push(Out::Reply(
+                        cell_runtime::executor::protocol::Outgoing::Error {
+                            message,
+                            input: l.clone(),
+                        },
+                    )),
+                }
             } else {
                 refs.push(l);
             }
@@ -396,15 +403,34 @@ impl Server {
         Ok(out)
     }
 
+    /// SIGHUP: [`Server::reload_file`], then the journal written as after a batch.
+    /// The messages to send to the cell and the observers are returned.
+    fn reload_signal(&mut self, stderr: &mut dyn WriteColor) -> Result<Vec<Out>, i32> {
+        log(stderr, "SIGHUP: reading the cell file again");
+        let out = self.reload_file(stderr).unwrap_or_default();
+        let recs = self.exec.take_journal();
+        if let Some(j) = &mut self.journal {
+            if let Err(e) = j.append(&recs) {
+                let _ = writeln!(stderr, "error: cannot write the journal: {e}");
+                return Err(2);
+            }
+        }
+        Ok(out)
+    }
+
     /// Read the cell file again and hand it to the executor (`reload` message,
     /// SIGHUP). Refused with the diagnostics when it does not check clean, does not
     /// run, or does not map onto the running cell; the running cell is then unchanged.
-    fn reload_file(&mut self, stderr: &mut dyn WriteColor) -> Result<(), String> {
+    /// Accepted, the `reloaded` (and `switched`) messages for the cell and the
+    /// observers are returned; their journal records wait in the executor.
+    fn reload_file(&mut self, stderr: &mut dyn WriteColor) -> Result<Vec<Out>, String> {
         let c = &self.reload;
         let mut diag = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
+        let mut digest = String::new();
         let compiled = crate::pipeline::compile_spec(&c.path, c.interrupt, &mut diag)
             .map_err(|_| ())
-            .and_then(|(_, _, spec)| {
+            .and_then(|(sources, _, spec)| {
+                digest = crate::pipeline::source_digest(&sources);
                 crate::pipeline::runnable_automaton(&spec, c.interrupt, &mut diag).map_err(|_| ())
             });
         let text = String::from_utf8_lossy(diag.get_ref()).trim().to_string();
@@ -431,7 +457,7 @@ impl Server {
         };
         let same = aut.spec().structure_digest() == self.exec.automaton().spec().structure_digest();
         let spec = aut.spec().clone();
-        match self.exec.reload(aut, ev, built.sched) {
+        match self.exec.reload(aut, ev, built.sched, &digest) {
             Ok(when) => {
                 let what = match when {
                     cell_runtime::executor::ReloadWhen::Now => "in effect from the next command",
@@ -458,7 +484,12 @@ impl Server {
                 for l in self.exec.take_log() {
                     log(stderr, &l);
                 }
-                Ok(())
+                Ok(self
+                    .exec
+                    .take_announced()
+                    .into_iter()
+                    .map(Out::Cell)
+                    .collect())
             }
             Err(e) => refuse(e, stderr),
         }
@@ -483,8 +514,15 @@ impl Server {
         loop {
             #[cfg(unix)]
             if hup.swap(false, std::sync::atomic::Ordering::SeqCst) {
-                log(stderr, "SIGHUP: reading the cell file again");
-                let _ = self.reload_file(stderr);
+                match self.reload_signal(stderr) {
+                    Ok(out) => {
+                        for o in &out {
+                            let _ = writeln!(stdout, "{}", o.msg().to_line());
+                        }
+                        let _ = stdout.flush();
+                    }
+                    Err(c) => return c,
+                }
             }
             let lines = match read_batch(&mut rd) {
                 Ok(Some(l)) => l,
@@ -553,8 +591,19 @@ impl Server {
                     );
                 }
                 Msg::Reload => {
-                    log(stderr, "SIGHUP: reading the cell file again");
-                    let _ = self.reload_file(stderr);
+                    let out = match self.reload_signal(stderr) {
+                        Ok(o) => o,
+                        Err(c) => return c,
+                    };
+                    for k in send(&mut conns, cell, None, &out) {
+                        if let Some(c) = conns.remove(&k) {
+                            let _ = c.stream.shutdown(Shutdown::Both);
+                            if cell == Some(k) {
+                                cell = None;
+                                log(stderr, "the cell left; state kept for a reconnection");
+                            }
+                        }
+                    }
                 }
                 Msg::Closed(id) => {
                     if conns.remove(&id).is_some() && cell == Some(id) {
@@ -584,32 +633,7 @@ impl Server {
                     if let Some(c) = conns.get_mut(&id) {
                         c.session = session;
                     }
-                    let mut dead = Vec::new();
-                    for o in &out {
-                        let line = o.msg().to_line() + "\n";
-                        let targets: Vec<u64> = match o {
-                            Out::Reply(_) => vec![id],
-                            Out::Cell(_) => conns
-                                .iter()
-                                .filter(|(k, c)| {
-                                    Some(**k) == cell || c.session.role == Some(Role::Observer)
-                                })
-                                .map(|(k, _)| *k)
-                                .collect(),
-                            Out::Observers(_) => conns
-                                .iter()
-                                .filter(|(_, c)| c.session.role == Some(Role::Observer))
-                                .map(|(k, _)| *k)
-                                .collect(),
-                        };
-                        for k in targets {
-                            if let Some(c) = conns.get_mut(&k) {
-                                if c.stream.write_all(line.as_bytes()).is_err() {
-                                    dead.push(k);
-                                }
-                            }
-                        }
-                    }
+                    let mut dead = send(&mut conns, cell, Some(id), &out);
                     if close {
                         dead.push(id);
                     }
@@ -627,6 +651,42 @@ impl Server {
         }
         0
     }
+}
+
+/// Write `out` to the connections: replies to `from`, cell messages to the cell and
+/// every observer, observer messages to the observers. The connections that could not
+/// be written to are returned.
+fn send(
+    conns: &mut BTreeMap<u64, Conn>,
+    cell: Option<u64>,
+    from: Option<u64>,
+    out: &[Out],
+) -> Vec<u64> {
+    let mut dead = Vec::new();
+    for o in out {
+        let line = o.msg().to_line() + "\n";
+        let targets: Vec<u64> = match o {
+            Out::Reply(_) => from.into_iter().collect(),
+            Out::Cell(_) => conns
+                .iter()
+                .filter(|(k, c)| Some(**k) == cell || c.session.role == Some(Role::Observer))
+                .map(|(k, _)| *k)
+                .collect(),
+            Out::Observers(_) => conns
+                .iter()
+                .filter(|(_, c)| c.session.role == Some(Role::Observer))
+                .map(|(k, _)| *k)
+                .collect(),
+        };
+        for k in targets {
+            if let Some(c) = conns.get_mut(&k) {
+                if c.stream.write_all(line.as_bytes()).is_err() {
+                    dead.push(k);
+                }
+            }
+        }
+    }
+    dead
 }
 
 fn accept(listener: TcpListener, tx: mpsc::Sender<Msg>) {

@@ -20,6 +20,14 @@
 //! it, and that the executor's cycle times agree with its own. It exits 1 on any
 //! violation.
 //!
+//! Reloads: the twin is the physical cell, and a reload is what follows a change of
+//! it. On the executor's `reloaded` the twin reads its own cell file again (the same
+//! text: the digests must agree) and, for a change of geometry or timings, plays and
+//! checks the new cell from that moment (two motions current at the change and in
+//! conflict under the new relation are excused while they last: they were not the
+//! executor's doing); other robots or tasks are installed at the executor's
+//! `switched`, which must come between two cycles.
+//!
 //! Faults (`--faults drop=N,dup=P,delay=P,reject=P,malformed=P`, or `all`): drop the
 //! connection every N events and reconnect; send an event twice; hold a batch of
 //! events back for a while; reject a command; send a malformed line first.
@@ -211,6 +219,19 @@ struct Arm {
     body: Body,
     /// Arrivals at tasks so far (for `--interrupt-change`).
     arrivals: u64,
+    /// Commands started so far (a job lasts from one command to the next).
+    job: u64,
+}
+
+impl Arm {
+    fn at_home() -> Arm {
+        Arm {
+            loc: HOME,
+            body: Body::Idle,
+            arrivals: 0,
+            job: 0,
+        }
+    }
 }
 
 impl Arm {
@@ -253,6 +274,13 @@ pub struct Summary {
     pub malformed: u64,
     pub delayed: u64,
     pub reconnects: u64,
+    /// Reloads of the cell file that the executor accepted and the twin followed.
+    pub reloads: u64,
+    /// Of those, the ones in effect (`switched`).
+    pub switches: u64,
+    /// Conflicts under a new relation between motions that were already current when
+    /// the geometry changed (not counted as violations).
+    pub excused: u64,
     pub wall_s: f64,
 }
 
@@ -305,12 +333,24 @@ enum Expect {
 }
 
 struct Twin<'a> {
-    spec: &'a CellSpec,
+    /// The physical cell as it is now (it changes when the executor reloads the file).
+    spec: CellSpec,
+    /// The cell file, read again when the executor reloads it.
+    path: &'a Path,
     o: &'a TwinOptions<'a>,
     conflicts: HashSet<(Motion, Motion)>,
-    robot_ix: HashMap<&'a str, usize>,
-    task_ix: HashMap<&'a str, usize>,
+    robot_ix: HashMap<String, usize>,
+    task_ix: HashMap<String, usize>,
     arms: Vec<Arm>,
+    /// A reload of other robots or tasks, accepted by the executor and waiting for its
+    /// `switched` at a cycle boundary: the digest and the new cell.
+    pending: Option<(String, CellSpec)>,
+    /// The digest of the last reload followed.
+    reloaded: Option<String>,
+    /// Pairs of robots whose motions, current at a change of geometry, conflict under
+    /// the new relation, with the jobs they were on: not the executor's doing, so not
+    /// a violation while both are on those jobs.
+    excused: Vec<(usize, u64, usize, u64)>,
     now: f64,
     /// Cell time at the wall-clock instant `wall0`.
     t0: f64,
@@ -373,6 +413,13 @@ impl<'a> Twin<'a> {
             }
             let n = self.arms[o].motion(o);
             if self.conflicts.contains(&(m, n)) {
+                let (jr, jo) = (self.arms[r].job, self.arms[o].job);
+                if self.excused.iter().any(|&(a, ja, b, jb)| {
+                    (a, ja, b, jb) == (r, jr, o, jo) || (a, ja, b, jb) == (o, jo, r, jr)
+                }) {
+                    self.sum.excused += 1;
+                    continue;
+                }
                 let msg = format!(
                     "at {:.3} s: {} {}->{} overlaps {} {}->{} (conflicting motions)",
                     self.now,
@@ -450,6 +497,7 @@ impl<'a> Twin<'a> {
         };
         let ticks = self.spec.robots[r].move_time(arm.loc, l);
         let end = self.now + self.ticks(ticks) * self.o.truth.move_factor;
+        self.arms[r].job += 1;
         self.arms[r].body = Body::Moving {
             to: l,
             recover,
@@ -615,8 +663,125 @@ impl<'a> Twin<'a> {
         match msg {
             Outgoing::Command { id, robot, to } => self.command(*id, robot, to),
             Outgoing::Cycle { cycle, time_s } => self.exec_cycles.push((*cycle, *time_s)),
+            Outgoing::Reloaded {
+                digest, structure, ..
+            } => self.reloaded(digest, structure),
+            Outgoing::Switched { digest, .. } => self.switched(digest),
             _ => {}
         }
+    }
+
+    /// The executor accepted a reload of the cell file: the physical cell has changed
+    /// to what the file says (see the module documentation). The twin reads its own
+    /// copy of the file and checks that it is the text the executor read.
+    fn reloaded(&mut self, digest: &str, structure: &str) {
+        let mut sink = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
+        let new = match crate::pipeline::compile_spec(self.path, self.o.interrupt, &mut sink) {
+            Ok((sources, _, spec)) => {
+                let mine = crate::pipeline::source_digest(&sources);
+                if mine != digest {
+                    let msg = format!(
+                        "the executor reloaded a cell file with digest {digest}, and the twin's                          `{}` has digest {mine}: not the same text",
+                        self.path.display()
+                    );
+                    self.violation(msg);
+                    return;
+                }
+                spec
+            }
+            Err(_) => {
+                let msg = format!(
+                    "the executor reloaded the cell, and the twin's `{}` does not compile:\n{}",
+                    self.path.display(),
+                    String::from_utf8_lossy(sink.get_ref()).trim()
+                );
+                self.violation(msg);
+                return;
+            }
+        };
+        if new.structure_digest() != structure {
+            let msg = format!(
+                "reload {digest}: structure digest {structure} from the executor, {} here",
+                new.structure_digest()
+            );
+            self.violation(msg);
+            return;
+        }
+        self.sum.reloads += 1;
+        self.reloaded = Some(digest.to_string());
+        if new.structure_digest() == self.spec.structure_digest() {
+            // Geometry or timings only: the new cell is physical from now on.
+            self.pending = None;
+            self.adopt(new);
+            // Current motions in conflict under the new relation were not the
+            // executor's doing; what starts from now on is.
+            let n = self.arms.len();
+            for r in 0..n {
+                for o in r + 1..n {
+                    let (m, k) = (self.arms[r].motion(r), self.arms[o].motion(o));
+                    if self.conflicts.contains(&(m, k)) {
+                        self.excused
+                            .push((r, self.arms[r].job, o, self.arms[o].job));
+                    }
+                }
+            }
+        } else {
+            // Other robots or tasks: installed between two cycles, when the executor
+            // says it switches.
+            self.pending = Some((digest.to_string(), new));
+        }
+    }
+
+    /// The executor's new cell decides from here on.
+    fn switched(&mut self, digest: &str) {
+        if self.reloaded.as_deref() != Some(digest) {
+            self.violation(format!(
+                "the executor switched to reload {digest}, which it never announced"
+            ));
+            return;
+        }
+        self.sum.switches += 1;
+        let Some((d, new)) = self.pending.take() else {
+            return; // geometry only: physical since `reloaded`
+        };
+        if d != digest {
+            self.violation(format!("switched to {digest} while {d} was pending"));
+            return;
+        }
+        let at_rest = self
+            .arms
+            .iter()
+            .all(|a| a.body == Body::Idle && a.loc == HOME)
+            && self.done_count.iter().all(|&c| c == 0);
+        if !at_rest {
+            let msg = format!(
+                "at {:.3} s: the executor switched to other robots or tasks in the middle of a                  cycle",
+                self.now
+            );
+            self.violation(msg);
+        }
+        self.arms.resize(new.robots.len(), Arm::at_home());
+        self.done_count = vec![0; new.tasks.len()];
+        self.adopt(new);
+    }
+
+    /// Make `spec` the physical cell.
+    fn adopt(&mut self, spec: CellSpec) {
+        self.conflicts = conflict_set(&spec);
+        self.robot_ix = spec
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, r)| (r.name.clone(), i))
+            .collect();
+        self.task_ix = spec
+            .tasks
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (t.name.clone(), i))
+            .collect();
+        self.excused.clear();
+        self.spec = spec;
     }
 
     /// Say hello and read up to its ack. `Err(fatal message)` when refused.
@@ -890,6 +1055,16 @@ impl<'a> Twin<'a> {
     }
 }
 
+/// The conflict relation of `spec` as a set of ordered motion pairs (both orders).
+fn conflict_set(spec: &CellSpec) -> HashSet<(Motion, Motion)> {
+    let mut conflicts = HashSet::new();
+    for &(a, b) in &spec.conflicts {
+        conflicts.insert((a, b));
+        conflicts.insert((b, a));
+    }
+    conflicts
+}
+
 pub fn run(
     path: &Path,
     o: &TwinOptions,
@@ -926,36 +1101,17 @@ pub fn run(
             );
         }
     }
-    let mut conflicts = HashSet::new();
-    for &(a, b) in &spec.conflicts {
-        conflicts.insert((a, b));
-        conflicts.insert((b, a));
-    }
     let wall = Instant::now();
     let mut twin = Twin {
-        spec: &spec,
+        conflicts: HashSet::new(),
+        robot_ix: HashMap::new(),
+        task_ix: HashMap::new(),
+        arms: vec![Arm::at_home(); spec.robots.len()],
+        pending: None,
+        reloaded: None,
+        excused: Vec::new(),
+        path,
         o,
-        conflicts,
-        robot_ix: spec
-            .robots
-            .iter()
-            .enumerate()
-            .map(|(i, r)| (r.name.as_str(), i))
-            .collect(),
-        task_ix: spec
-            .tasks
-            .iter()
-            .enumerate()
-            .map(|(i, t)| (t.name.as_str(), i))
-            .collect(),
-        arms: vec![
-            Arm {
-                loc: HOME,
-                body: Body::Idle,
-                arrivals: 0,
-            };
-            spec.robots.len()
-        ],
         now: 0.0,
         t0: 0.0,
         wall0: Instant::now(),
@@ -966,6 +1122,7 @@ pub fn run(
         applied: 0,
         connected_once: false,
         done_count: vec![0; spec.tasks.len()],
+        spec: spec.clone(),
         cycle_start: 0.0,
         cycle_times: Vec::new(),
         cycle_base: 0,
@@ -976,6 +1133,7 @@ pub fn run(
             ..Default::default()
         },
     };
+    twin.adopt(spec);
     let result = twin.run();
     if let Err(e) = &result {
         twin.violation(e.clone());

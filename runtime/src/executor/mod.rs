@@ -145,6 +145,9 @@ pub struct Executor {
     log: Vec<String>,
     /// A reload accepted and waiting for its moment (`reload.rs`).
     pending_reload: Option<reload::PendingReload>,
+    /// `reloaded` and `switched` messages made outside a decision (journaled already),
+    /// for the transport to send to the cell and the observers.
+    announced: Vec<Outgoing>,
 }
 
 fn phase_word(p: Phase) -> &'static str {
@@ -184,6 +187,7 @@ impl Executor {
             cycle_times: Vec::new(),
             log: Vec::new(),
             pending_reload: None,
+            announced: Vec::new(),
             aut,
             ev,
             sched,
@@ -287,6 +291,13 @@ impl Executor {
     /// sending the messages that came with them.
     pub fn take_journal(&mut self) -> Vec<Record> {
         std::mem::take(&mut self.journal)
+    }
+
+    /// The `reloaded` and `switched` messages made since the last call outside a
+    /// decision (by [`Executor::reload`]): send them to the cell and the observers.
+    /// Those made while deciding come with the decision's messages.
+    pub fn take_announced(&mut self) -> Vec<Outgoing> {
+        std::mem::take(&mut self.announced)
     }
 
     /// Log lines (for standard error) made since the last call.
@@ -698,6 +709,7 @@ impl Executor {
     fn decide(&mut self, out: &mut Vec<Out>) {
         self.undecided = false;
         self.try_reload();
+        out.extend(self.take_announced().into_iter().map(Out::Cell));
         if self.cfg.mode == Mode::Advise {
             self.push_actions(out);
             return;
@@ -707,6 +719,7 @@ impl Executor {
             // A reload that waits for current motions in conflict under its relation:
             // meanwhile only actions both relations allow (`reload.rs`).
             let waiting = !self.try_reload();
+            out.extend(self.take_announced().into_iter().map(Out::Cell));
             self.estimate_ticks();
             self.aut.allowed(&self.state, &mut self.allowed);
             if waiting {

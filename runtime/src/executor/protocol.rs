@@ -159,6 +159,26 @@ pub enum Outgoing {
         since: u64,
         time: f64,
     },
+    /// An addition of this project (sent to the cell and to observers): a reload of
+    /// the cell file was accepted. `digest` names the file's text (every file of the
+    /// cell, imports included; `cellc twin` checks that it reads the same), `structure`
+    /// is the new cell's structure digest (the journal header's `cell_hash`), and
+    /// `applies` says when the new cell decides: `now` (from the next command),
+    /// `after_conflicts` (once no two current motions conflict under the new relation;
+    /// meanwhile only commands both relations allow) or `next_cycle` (robots or tasks
+    /// changed: at the next cycle boundary). `robots` and `tasks` are the new cell's.
+    Reloaded {
+        digest: String,
+        structure: String,
+        applies: String,
+        robots: Vec<String>,
+        tasks: Vec<String>,
+    },
+    /// An addition of this project (to the cell and to observers): the reload named by
+    /// `digest` is in effect from here on: the commands after this line are the new
+    /// cell's. `cycle` counts the cycles completed before it, `time` is the cell's
+    /// clock. A structural change is in effect only between two cycles.
+    Switched { digest: String, structure: String, cycle: u64, time: f64 },
 }
 
 impl Outgoing {

@@ -18,6 +18,8 @@
 //! Until the switch, the old automaton and scheduler decide. A second reload replaces
 //! a pending one.
 
+use super::journal::Logged;
+use super::protocol::Outgoing;
 use super::{Executor, Watch};
 use crate::automaton::{Automaton, Phase};
 use crate::sched::Evaluator;
@@ -35,6 +37,8 @@ pub struct PendingReload {
     at_cycle_end: bool,
     /// The reason last logged for waiting (logged once per reason).
     waiting: Option<String>,
+    /// What names the reloaded file (echoed in `reloaded` and `switched`).
+    digest: String,
 }
 
 /// When an accepted reload applies.
@@ -93,13 +97,16 @@ fn conflicts_under(spec: &CellSpec, motions: &[Motion], names: &CellSpec) -> Vec
 
 impl Executor {
     /// Accept a new compiled cell (its automaton, evaluator and a scheduler built on
-    /// it). Refused, with the reason, when its robots do not map onto the running
-    /// ones; the running cell is then unchanged.
+    /// it); `digest` names the file it came from. Refused, with the reason, when its
+    /// robots do not map onto the running ones; the running cell is then unchanged.
+    /// Accepted, it makes a `reloaded` message, and a `switched` one when the new cell
+    /// is in effect at once ([`Executor::take_announced`]); both are journaled.
     pub fn reload(
         &mut self,
         aut: Arc<Automaton>,
         ev: Arc<Evaluator>,
         sched: Box<dyn Scheduler>,
+        digest: &str,
     ) -> Result<ReloadWhen, String> {
         let old = self.aut.spec();
         let new = aut.spec();
@@ -119,8 +126,35 @@ impl Executor {
                 ));
             }
         }
-        self.pending_reload =
-            Some(PendingReload { aut, ev, sched, at_cycle_end: !same, waiting: None });
+        let reloaded = |applies: &str| Outgoing::Reloaded {
+            digest: digest.to_string(),
+            structure: new.structure_digest(),
+            applies: applies.into(),
+            robots: new.robots.iter().map(|r| r.name.clone()).collect(),
+            tasks: new.tasks.iter().map(|t| t.name.clone()).collect(),
+        };
+        let when = if !same {
+            ReloadWhen::NextCycle
+        } else if conflicts_under(new, &current_motions(self), old).is_empty() {
+            ReloadWhen::Now
+        } else {
+            ReloadWhen::AfterConflicts
+        };
+        let msg = reloaded(match when {
+            ReloadWhen::Now => "now",
+            ReloadWhen::AfterConflicts => "after_conflicts",
+            ReloadWhen::NextCycle => "next_cycle",
+        });
+        self.log_record(Logged::Out(msg.clone()));
+        self.announced.push(msg);
+        self.pending_reload = Some(PendingReload {
+            aut,
+            ev,
+            sched,
+            at_cycle_end: !same,
+            waiting: None,
+            digest: digest.to_string(),
+        });
         if !same {
             self.log.push(
                 "reload: robots, tasks, reach sets or dependencies changed: the new cell takes \
@@ -182,6 +216,14 @@ impl Executor {
             }
         }
         let spec = p.aut.spec();
+        let switched = Outgoing::Switched {
+            digest: p.digest.clone(),
+            structure: spec.structure_digest(),
+            cycle: self.cycle,
+            time: self.now,
+        };
+        self.log_record(Logged::Out(switched.clone()));
+        self.announced.push(switched);
         if p.at_cycle_end {
             self.state = p.aut.initial();
             self.watch = vec![Watch::default(); p.aut.n_robots()];
@@ -322,7 +364,7 @@ mod tests {
         let mut f = Fake::new(&free);
         assert_eq!(f.queue.len(), 2, "both robots commanded at once");
         let (aut, ev, sched) = parts(&strict);
-        let when = f.x.reload(aut, ev, sched).unwrap();
+        let when = f.x.reload(aut, ev, sched, "d").unwrap();
         // Greedy sends A to t1 and B to t0: in conflict under the new relation.
         assert!(!clean_under(&f.x, &strict), "{:?}", f.queue);
         assert_eq!(when, ReloadWhen::AfterConflicts);
@@ -363,7 +405,7 @@ mod tests {
         let mut f = Fake::new(&old);
         f.step();
         let (aut, ev, sched) = parts(&added);
-        assert_eq!(f.x.reload(aut, ev, sched).unwrap(), ReloadWhen::NextCycle);
+        assert_eq!(f.x.reload(aut, ev, sched, "d").unwrap(), ReloadWhen::NextCycle);
         while f.cycles < 3 {
             assert!(f.step(), "stalled: {:?}", f.x.take_log());
         }
@@ -375,7 +417,7 @@ mod tests {
         // And back: the task removed at the next cycle.
         let (aut, ev, sched) = parts(&old);
         f.step();
-        assert_eq!(f.x.reload(aut, ev, sched).unwrap(), ReloadWhen::NextCycle);
+        assert_eq!(f.x.reload(aut, ev, sched, "d").unwrap(), ReloadWhen::NextCycle);
         let at = f.cycles;
         while f.cycles < at + 2 {
             assert!(f.step(), "stalled: {:?}", f.x.take_log());
@@ -393,12 +435,12 @@ mod tests {
         let mut renamed = old.clone();
         renamed.robots[0].name = "Z".into();
         let (aut, ev, sched) = parts(&renamed);
-        let e = f.x.reload(aut, ev, sched).unwrap_err();
+        let e = f.x.reload(aut, ev, sched, "d").unwrap_err();
         assert!(e.contains("not renamed or reordered"), "{e}");
         let mut other = old.clone();
         other.name = "other".into();
         let (aut, ev, sched) = parts(&other);
-        assert!(f.x.reload(aut, ev, sched).unwrap_err().contains("cell `other`"));
+        assert!(f.x.reload(aut, ev, sched, "d").unwrap_err().contains("cell `other`"));
         assert!(!f.x.reload_pending());
         assert_eq!(f.x.state(), &before);
         while f.cycles < 2 {
