@@ -378,6 +378,10 @@ fn every_example_compiles_without_errors() {
     }
 }
 
+/// The runtime's spec holds the layout's conflict relation exactly (the same pairs in
+/// the same order, and the same answer for every pair of motions on the small cell), in
+/// bit blocks: the 10 x 60 cell's 1.1 M pairs take well under 2 MB, where a list of
+/// motion pairs took 18 MB (and 16.5 M pairs at 20 x 200 a quarter of a gigabyte per copy).
 #[test]
 fn generated_cells_compile_without_errors() {
     for (robots, tasks) in [(4, 12), (10, 60)] {
@@ -390,6 +394,41 @@ fn generated_cells_compile_without_errors() {
         .unwrap();
         let c = compile(&text);
         assert!(c.layout.is_some(), "{robots}x{tasks}");
+        let (cell, layout) = (c.cell.unwrap(), c.layout.unwrap());
+        let spec = cellc::lower::automaton::spec(&cell, &layout);
+        assert_eq!(spec.validate(), Ok(()));
+        let local = |m: Motion| cell_runtime::spec::Motion {
+            robot: m.robot,
+            from: layout.robots[m.robot].index(m.from).unwrap() as u16,
+            to: layout.robots[m.robot].index(m.to).unwrap() as u16,
+        };
+        assert_eq!(spec.conflicts.len(), layout.stats.conflicts);
+        assert!(
+            spec.conflicts
+                .pairs()
+                .eq(layout.conflicts().map(|p| (local(p.a), local(p.b))))
+        );
+        if robots == 4 {
+            let motions: Vec<Motion> = (0..cell.robots.len())
+                .flat_map(|r| {
+                    let rl = &layout.robots[r];
+                    (0..rl.len() * rl.len()).map(move |i| rl.motion(r, i))
+                })
+                .collect();
+            let mut n = 0;
+            for &x in &motions {
+                for &y in &motions {
+                    let c = spec.conflicts.contains(local(x), local(y));
+                    assert_eq!(c, layout.conflict(x, y).is_some(), "{x:?} {y:?}");
+                    n += u64::from(c);
+                }
+            }
+            assert!(n > 1000, "{n}");
+        } else {
+            assert!(spec.conflicts.len() > 1_000_000, "{}", spec.conflicts.len());
+            let bytes = spec.conflicts.heap_bytes();
+            assert!(bytes < 2_000_000, "{bytes} bytes");
+        }
     }
 }
 

@@ -7,7 +7,7 @@ use cell_runtime::explore::{ExploreOptions, explore};
 use cell_runtime::monitor::Monitor;
 use cell_runtime::routes::RouteScratch;
 use cell_runtime::search::{Bound, SearchOptions, best_case, expected_lower_bound, optimal};
-use cell_runtime::spec::{CellSpec, Motion, RobotSpec, TaskSpec};
+use cell_runtime::spec::{CellSpec, Conflicts, Motion, RobotSpec, TaskSpec};
 use codespan_reporting::term::termcolor::NoColor;
 use proptest::prelude::*;
 use std::path::Path;
@@ -247,6 +247,7 @@ fn small_cell() -> impl Strategy<Value = CellSpec> {
                 }
             }
         }
+        let conflicts = Conflicts::from_pairs(&robots, conflicts).unwrap();
         CellSpec {
             name: format!("gen{seed}"),
             tick_s: 0.1,

@@ -208,10 +208,10 @@ struct ConflictTable {
 const DENSE_CONFLICT_LIMIT_BYTES: usize = 64 << 20;
 
 impl ConflictTable {
-    fn new(motions: usize, pairs: &[(u32, u32)]) -> ConflictTable {
+    fn new<I: Iterator<Item = (u32, u32)>>(motions: usize, pairs: impl Fn() -> I) -> ConflictTable {
         let mut idx = vec![NONE; motions];
         let mut n = 0u32;
-        for &(a, b) in pairs {
+        for (a, b) in pairs() {
             for m in [a, b] {
                 if idx[m as usize] == NONE {
                     idx[m as usize] = n;
@@ -223,16 +223,15 @@ impl ConflictTable {
         let words = n.div_ceil(64);
         if n.saturating_mul(words).saturating_mul(8) <= DENSE_CONFLICT_LIMIT_BYTES {
             let mut dense = vec![0u64; n * words];
-            for &(a, b) in pairs {
+            for (a, b) in pairs() {
                 let (i, j) = (idx[a as usize] as usize, idx[b as usize] as usize);
                 dense[i * words + j / 64] |= 1 << (j % 64);
                 dense[j * words + i / 64] |= 1 << (i % 64);
             }
             ConflictTable { idx, words, dense, sparse: None }
         } else {
-            let mut sparse: Vec<u64> = pairs
-                .iter()
-                .flat_map(|&(a, b)| [(a as u64) << 32 | b as u64, (b as u64) << 32 | a as u64])
+            let mut sparse: Vec<u64> = pairs()
+                .flat_map(|(a, b)| [(a as u64) << 32 | b as u64, (b as u64) << 32 | a as u64])
                 .collect();
             sparse.sort_unstable();
             sparse.dedup();
@@ -302,13 +301,17 @@ const SMALL_ROBOTS: usize = 32;
 const BLOCKING_LIMIT_BYTES: usize = 16 << 20;
 
 impl Blocking {
-    fn new(robots: &[RobotTables], motions: usize, pairs: &[(u32, u32)]) -> Option<Blocking> {
+    fn new<I: Iterator<Item = (u32, u32)>>(
+        robots: &[RobotTables],
+        motions: usize,
+        pairs: impl Fn() -> I,
+    ) -> Option<Blocking> {
         if robots.iter().any(|t| t.locs > 64) {
             return None;
         }
         let mut row = vec![NONE; motions];
         let mut n = 0usize;
-        for &(a, b) in pairs {
+        for (a, b) in pairs() {
             for m in [a, b] {
                 if row[m as usize] == NONE {
                     row[m as usize] = n as u32;
@@ -326,7 +329,7 @@ impl Blocking {
             *r *= words as u32;
         }
         let mut bits = vec![0u64; n * words];
-        for &(a, b) in pairs {
+        for (a, b) in pairs() {
             for (m, g) in [(a, b), (b, a)] {
                 bits[row[m as usize] as usize + g as usize / 64] |= 1 << (g % 64);
             }
@@ -572,9 +575,9 @@ impl Automaton {
         let gid = |m: &Motion| {
             robots[m.robot].base + m.from as u32 * robots[m.robot].locs as u32 + m.to as u32
         };
-        let pairs: Vec<(u32, u32)> = spec.conflicts.iter().map(|(a, b)| (gid(a), gid(b))).collect();
-        let conflicts = ConflictTable::new(base as usize, &pairs);
-        let blocking = Blocking::new(&robots, base as usize, &pairs);
+        let pairs = || spec.conflicts.pairs().map(|(a, b)| (gid(&a), gid(&b)));
+        let conflicts = ConflictTable::new(base as usize, pairs);
+        let blocking = Blocking::new(&robots, base as usize, pairs);
         let bits: u64 =
             fields.iter().map(|&(a, b, c)| (a + b + c + 3) as u64).sum::<u64>() + n_tasks as u64;
         let packing = Packing { fields, key_len: bits.div_ceil(8).max(1) as usize };
@@ -1324,7 +1327,7 @@ impl Automaton {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::spec::{RobotSpec, TaskSpec};
+    use crate::spec::{Conflicts, RobotSpec, TaskSpec};
 
     /// One robot, tasks given by `work`, symmetric moves `home <-> k` = `home_ticks[k]`,
     /// between tasks the sum.
@@ -1362,7 +1365,7 @@ pub(crate) mod tests {
     }
 
     fn two_robots() -> CellSpec {
-        CellSpec {
+        let mut spec = CellSpec {
             name: "two".into(),
             tick_s: 0.1,
             robots: vec![
@@ -1374,11 +1377,14 @@ pub(crate) mod tests {
                 t[2].after = vec![0];
                 t
             },
-            conflicts: vec![(
-                Motion { robot: 0, from: 0, to: 2 },
-                Motion { robot: 1, from: 1, to: 1 },
-            )],
-        }
+            conflicts: Conflicts::new(),
+        };
+        spec.add_conflicts([(
+            Motion { robot: 0, from: 0, to: 2 },
+            Motion { robot: 1, from: 1, to: 1 },
+        )])
+        .unwrap();
+        spec
     }
 
     #[test]
@@ -1564,6 +1570,7 @@ pub(crate) mod tests {
                 }
             }
         }
+        let conflicts = Conflicts::from_pairs(&specs, conflicts).unwrap();
         CellSpec { name: "dense".into(), tick_s: 0.1, robots: specs, tasks, conflicts }
     }
 

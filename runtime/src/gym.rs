@@ -348,7 +348,7 @@ mod tests {
                 t[2].after = vec![0];
                 t
             },
-            conflicts: vec![],
+            conflicts: Default::default(),
         };
         Arc::new(Automaton::new(&spec).unwrap())
     }

@@ -1,9 +1,9 @@
 //! An invariant monitor, independent of the shield.
 //!
-//! It is written from SEMANTICS.md and the [`CellSpec`] alone: it keeps its own copy of
-//! the conflict relation ([`PairBits`], one bit per motion pair of two robots) and of
-//! the dependencies, and it
-//! reads states only through their public fields. It uses none of the automaton's
+//! It is written from the semantics and the [`CellSpec`] alone: it tests conflicts on
+//! its own copy of the spec's relation ([`Conflicts`], one bit per motion pair of two
+//! robots) and keeps its own copy of the dependencies, and it reads states only through
+//! their public fields. It uses none of the automaton's
 //! tables or guard helpers, so a bug in the shield is not repeated here. It checks,
 //! after every step of a path:
 //! - no two robots' current motions conflict (arms at rest included);
@@ -17,7 +17,7 @@
 
 use crate::automaton::{Action, Phase, RobotState, State};
 use crate::sim::Observer;
-use crate::spec::{CellSpec, HOME, LocalLoc, Motion};
+use crate::spec::{CellSpec, Conflicts, HOME, LocalLoc, Motion};
 use std::fmt;
 
 /// A broken invariant, with the step (number of actions since the cycle started) at
@@ -87,62 +87,6 @@ impl fmt::Display for Violation {
     }
 }
 
-/// A symmetric relation between the motions of different robots: for each pair of
-/// robots, one bit per pair of their motions (a motion of a robot with `L` locations is
-/// `from * L + to`). The monitor's own copy of the conflict relation, built from the
-/// spec's list of pairs. Written here rather than taken from the automaton's tables so
-/// that the monitor stays independent of the shield; bits rather than a hash set of
-/// pairs because big cells have tens of millions of pairs (16.5 M at 20 robots x 200
-/// tasks: a hash set took seconds and gigabytes, these bits take a few megabytes).
-struct PairBits {
-    /// Per robot, its number of locations (home and the reach set).
-    locs: Vec<usize>,
-    /// Per ordered robot pair `a < b` (index `a * robots + b`), the bits, row-major by
-    /// `a`'s motion; empty until a pair of theirs is inserted.
-    blocks: Vec<Vec<u64>>,
-}
-
-impl PairBits {
-    fn new(spec: &CellSpec) -> PairBits {
-        let n = spec.robots.len();
-        PairBits {
-            locs: spec.robots.iter().map(|r| r.locations()).collect(),
-            blocks: vec![Vec::new(); n * n],
-        }
-    }
-
-    /// The block and the bit of the pair, robots in order; `None` for motions of one
-    /// robot or out of range (which no conflict of a valid spec names).
-    fn locate(&self, a: Motion, b: Motion) -> Option<(usize, usize)> {
-        let (a, b) = if a.robot <= b.robot { (a, b) } else { (b, a) };
-        let (la, lb) = (*self.locs.get(a.robot)?, *self.locs.get(b.robot)?);
-        let fits = |m: Motion, l: usize| usize::from(m.from) < l && usize::from(m.to) < l;
-        if a.robot == b.robot || !fits(a, la) || !fits(b, lb) {
-            return None;
-        }
-        let ia = usize::from(a.from) * la + usize::from(a.to);
-        let ib = usize::from(b.from) * lb + usize::from(b.to);
-        Some((a.robot * self.locs.len() + b.robot, ia * lb * lb + ib))
-    }
-
-    fn insert(&mut self, a: Motion, b: Motion) {
-        let Some((blk, bit)) = self.locate(a, b) else { return };
-        let (lo, hi) = (a.robot.min(b.robot), a.robot.max(b.robot));
-        let bits = self.locs[lo].pow(2) * self.locs[hi].pow(2);
-        let words = &mut self.blocks[blk];
-        if words.is_empty() {
-            words.resize(bits.div_ceil(64), 0);
-        }
-        words[bit / 64] |= 1 << (bit % 64);
-    }
-
-    fn contains(&self, a: Motion, b: Motion) -> bool {
-        self.locate(a, b).is_some_and(|(blk, bit)| {
-            self.blocks[blk].get(bit / 64).is_some_and(|w| w & (1 << (bit % 64)) != 0)
-        })
-    }
-}
-
 /// At most this many violations are kept (all are counted).
 const KEEP: usize = 1000;
 
@@ -152,7 +96,8 @@ pub struct Monitor {
     repair_ticks: Vec<u32>,
     after: Vec<Vec<usize>>,
     n_tasks: usize,
-    conflicts: PairBits,
+    /// The spec's relation, copied (bits, a few megabytes at 20 robots x 200 tasks).
+    conflicts: Conflicts,
     step_bound: u64,
     // Per path.
     prev: Option<State>,
@@ -166,10 +111,6 @@ pub struct Monitor {
 impl Monitor {
     /// A monitor for cells of `spec`; a cycle must complete within `step_bound` actions.
     pub fn new(spec: &CellSpec, step_bound: u64) -> Monitor {
-        let mut conflicts = PairBits::new(spec);
-        for &(a, b) in &spec.conflicts {
-            conflicts.insert(a, b);
-        }
         Monitor {
             task_at: spec
                 .robots
@@ -179,7 +120,7 @@ impl Monitor {
             repair_ticks: spec.robots.iter().map(|r| r.repair_ticks).collect(),
             after: spec.tasks.iter().map(|t| t.after.clone()).collect(),
             n_tasks: spec.tasks.len(),
-            conflicts,
+            conflicts: spec.conflicts.clone(),
             step_bound,
             prev: None,
             needs_repair: vec![false; spec.robots.len()],
@@ -373,8 +314,8 @@ mod tests {
     pub(crate) fn conflicting() -> CellSpec {
         let ends =
             |r: usize, at: LocalLoc| (0..3).map(move |from| Motion { robot: r, from, to: at });
-        let conflicts = ends(0, 1).flat_map(|a| ends(1, 2).map(move |b| (a, b))).collect();
-        CellSpec {
+        let conflicts = ends(0, 1).flat_map(|a| ends(1, 2).map(move |b| (a, b)));
+        let mut spec = CellSpec {
             name: "conflicting".into(),
             tick_s: 0.5,
             robots: vec![
@@ -382,43 +323,10 @@ mod tests {
                 robot("B", vec![0, 1], &[3, 2], vec![1, 4], 0.2, 3),
             ],
             tasks: tasks(2),
-            conflicts,
-        }
-    }
-
-    #[test]
-    fn pair_bits_hold_exactly_the_listed_pairs_both_ways() {
-        // Three robots with different numbers of locations, conflicts between each pair.
-        let mut spec = conflicting();
-        spec.robots.push(robot("C", vec![0], &[1], vec![2], 0.0, 1));
-        let m = |robot: usize, from: LocalLoc, to: LocalLoc| Motion { robot, from, to };
-        spec.conflicts.push((m(2, 1, 0), m(0, 2, 2)));
-        spec.conflicts.push((m(1, 0, 0), m(2, 0, 1)));
-        let mut bits = PairBits::new(&spec);
-        for &(a, b) in &spec.conflicts {
-            bits.insert(a, b);
-        }
-        let motions: Vec<Motion> = spec
-            .robots
-            .iter()
-            .enumerate()
-            .flat_map(|(r, rs)| {
-                let l = rs.locations() as LocalLoc;
-                (0..l).flat_map(move |f| (0..l).map(move |t| m(r, f, t)))
-            })
-            .collect();
-        let listed = |a: Motion, b: Motion| {
-            spec.conflicts.iter().any(|&(x, y)| (x, y) == (a, b) || (y, x) == (a, b))
+            conflicts: Conflicts::new(),
         };
-        for &a in &motions {
-            for &b in &motions {
-                assert_eq!(bits.contains(a, b), listed(a, b), "{a:?} {b:?}");
-            }
-        }
-        // Out of range or within one robot: never a conflict, never a panic.
-        assert!(!bits.contains(m(0, 9, 0), m(1, 0, 0)));
-        assert!(!bits.contains(m(7, 0, 0), m(1, 0, 0)));
-        assert!(!bits.contains(m(0, 1, 1), m(0, 1, 1)));
+        spec.add_conflicts(conflicts).unwrap();
+        spec
     }
 
     #[test]

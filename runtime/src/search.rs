@@ -1057,7 +1057,7 @@ mod tests {
                 robot("B", vec![1, 2, 3], &[2, 6, 3], vec![1, 3, 4], 0.0, 5),
             ],
             tasks: t,
-            conflicts: vec![],
+            conflicts: Default::default(),
         }
     }
 

@@ -28,8 +28,9 @@ pub struct CellSpec {
     pub tick_s: f64,
     pub robots: Vec<RobotSpec>,
     pub tasks: Vec<TaskSpec>,
-    /// Conflicting pairs of motions of different robots, each pair listed once.
-    pub conflicts: Vec<(Motion, Motion)>,
+    /// The conflict relation between motions of different robots, one bit matrix per
+    /// robot pair (see [`Conflicts`]).
+    pub conflicts: Conflicts,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -60,6 +61,312 @@ pub struct Motion {
     pub robot: usize,
     pub from: LocalLoc,
     pub to: LocalLoc,
+}
+
+/// The conflict relation: a symmetric relation between motions of different robots,
+/// stored once per unordered robot pair `a < b` that has any conflict, as a bit matrix
+/// whose rows are the motions of `a` and whose columns are the motions of `b` (a motion
+/// of a robot with `L` locations has index `from * L + to`). This is the geometry's own
+/// layout, so lowering copies words; a big cell (20 robots x 200 tasks, 16.5 M
+/// conflicting pairs) takes a few megabytes instead of a quarter of a gigabyte as a list
+/// of pairs.
+///
+/// The form is canonical: blocks sorted by robot pair, no block without a bit, so two
+/// values are equal exactly when they hold the same relation.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Conflicts {
+    blocks: Vec<PairBlock>,
+}
+
+/// The conflicts between the motions of robots `a < b` (see [`Conflicts`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PairBlock {
+    a: usize,
+    b: usize,
+    /// Locations of `a` and of `b`: rows are `la * la` motions, columns `lb * lb`.
+    la: usize,
+    lb: usize,
+    /// Row-major, each row `words_per_row` words.
+    words_per_row: usize,
+    words: Vec<u64>,
+}
+
+impl PairBlock {
+    /// An empty block for robots `a < b` with `la` and `lb` locations.
+    fn new(a: usize, la: usize, b: usize, lb: usize) -> PairBlock {
+        let words_per_row = (lb * lb).div_ceil(64);
+        PairBlock { a, b, la, lb, words_per_row, words: vec![0; la * la * words_per_row] }
+    }
+
+    /// The lower robot of the pair.
+    pub fn a(&self) -> usize {
+        self.a
+    }
+
+    /// The higher robot of the pair.
+    pub fn b(&self) -> usize {
+        self.b
+    }
+
+    /// Motions of robot `a` (the rows).
+    pub fn rows(&self) -> usize {
+        self.la * self.la
+    }
+
+    /// Motions of robot `b` (the columns).
+    pub fn cols(&self) -> usize {
+        self.lb * self.lb
+    }
+
+    /// The motion of robot `a` with row index `i`.
+    pub fn motion_a(&self, i: usize) -> Motion {
+        Motion { robot: self.a, from: (i / self.la) as LocalLoc, to: (i % self.la) as LocalLoc }
+    }
+
+    /// The motion of robot `b` with column index `j`.
+    pub fn motion_b(&self, j: usize) -> Motion {
+        Motion { robot: self.b, from: (j / self.lb) as LocalLoc, to: (j % self.lb) as LocalLoc }
+    }
+
+    /// Whether row `i` and column `j` conflict.
+    pub fn get(&self, i: usize, j: usize) -> bool {
+        i < self.rows()
+            && j < self.cols()
+            && self.words[i * self.words_per_row + j / 64] >> (j % 64) & 1 == 1
+    }
+
+    fn set(&mut self, i: usize, j: usize) {
+        self.words[i * self.words_per_row + j / 64] |= 1 << (j % 64);
+    }
+
+    /// The words of row `i` (bit `j % 64` of word `j / 64` is column `j`).
+    pub fn row_words(&self, i: usize) -> &[u64] {
+        &self.words[i * self.words_per_row..(i + 1) * self.words_per_row]
+    }
+
+    /// The columns of row `i` that conflict with it, ascending.
+    pub fn row(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
+        ones(self.row_words(i))
+    }
+
+    /// The rows of column `j` that conflict with it, ascending (a scan of the column).
+    pub fn column(&self, j: usize) -> impl Iterator<Item = usize> + '_ {
+        (0..self.rows()).filter(move |&i| self.get(i, j))
+    }
+
+    /// Number of conflicting pairs in the block.
+    pub fn count(&self) -> u64 {
+        self.words.iter().map(|w| u64::from(w.count_ones())).sum()
+    }
+
+    /// The same relation seen from the other robot: rows are the motions of `b`,
+    /// columns those of `a` (in the result, [`PairBlock::a`] is the higher robot). For
+    /// readers that walk one robot's motions against every other robot's; not a block
+    /// of a [`Conflicts`] value.
+    pub fn transposed(&self) -> PairBlock {
+        let mut t = PairBlock::new(self.b, self.lb, self.a, self.la);
+        for i in 0..self.rows() {
+            for j in self.row(i) {
+                t.set(j, i);
+            }
+        }
+        t
+    }
+
+    /// Every conflicting pair of the block (robot `a`'s motion first), by row then column.
+    pub fn pairs(&self) -> impl Iterator<Item = (Motion, Motion)> + '_ {
+        (0..self.rows())
+            .flat_map(move |i| self.row(i).map(move |j| (self.motion_a(i), self.motion_b(j))))
+    }
+}
+
+/// The set bits of a run of words, ascending.
+fn ones(words: &[u64]) -> impl Iterator<Item = usize> + '_ {
+    words.iter().enumerate().flat_map(|(k, &w)| {
+        let mut w = w;
+        std::iter::from_fn(move || {
+            if w == 0 {
+                return None;
+            }
+            let b = w.trailing_zeros() as usize;
+            w &= w - 1;
+            Some(k * 64 + b)
+        })
+    })
+}
+
+impl Conflicts {
+    /// No conflicts.
+    pub fn new() -> Conflicts {
+        Conflicts::default()
+    }
+
+    /// The relation holding exactly `pairs` (either order, repeats allowed); every
+    /// motion must name a robot of `robots` and locations of it, and the two motions of
+    /// a pair must belong to different robots ([`Conflicts::insert`]).
+    pub fn from_pairs(
+        robots: &[RobotSpec],
+        pairs: impl IntoIterator<Item = (Motion, Motion)>,
+    ) -> Result<Conflicts, SpecError> {
+        let mut c = Conflicts::new();
+        for (a, b) in pairs {
+            c.insert(robots, a, b)?;
+        }
+        Ok(c)
+    }
+
+    /// Add the pair `a`, `b` (either order).
+    pub fn insert(&mut self, robots: &[RobotSpec], a: Motion, b: Motion) -> Result<(), SpecError> {
+        let (a, b) = if a.robot <= b.robot { (a, b) } else { (b, a) };
+        if a.robot == b.robot {
+            return Err(SpecError(format!("conflict within robot {}", a.robot)));
+        }
+        let loc = |m: Motion| -> Result<usize, SpecError> {
+            let r = robots.get(m.robot).ok_or_else(|| {
+                SpecError(format!("conflict names robot {}, of {}", m.robot, robots.len()))
+            })?;
+            let l = r.locations();
+            if usize::from(m.from) >= l || usize::from(m.to) >= l {
+                return Err(SpecError(format!(
+                    "conflict names a location outside robot {}",
+                    r.name
+                )));
+            }
+            Ok(l)
+        };
+        let (la, lb) = (loc(a)?, loc(b)?);
+        let blk = self.block_mut(a.robot, la, b.robot, lb);
+        blk.set(
+            usize::from(a.from) * la + usize::from(a.to),
+            usize::from(b.from) * lb + usize::from(b.to),
+        );
+        Ok(())
+    }
+
+    /// Add every pair of a bit matrix for robots `a < b` with `la` and `lb` locations,
+    /// laid out as a [`PairBlock`] (row-major, rows `la * la` motions of `a`, each row
+    /// `(lb * lb).div_ceil(64)` words): the geometry's own form, copied without listing
+    /// pairs. Bits beyond the last column are ignored.
+    pub fn insert_words(
+        &mut self,
+        (a, la): (usize, usize),
+        (b, lb): (usize, usize),
+        words: &[u64],
+    ) -> Result<(), SpecError> {
+        let cols = lb * lb;
+        let wpr = cols.div_ceil(64);
+        if a >= b || words.len() != la * la * wpr {
+            return Err(SpecError(format!(
+                "conflict block of robots {a} and {b}: {} words for {} x {cols} bits",
+                words.len(),
+                la * la
+            )));
+        }
+        let tail = if cols % 64 == 0 { u64::MAX } else { (1u64 << (cols % 64)) - 1 };
+        let masked = |k: usize, w: u64| if k % wpr == wpr - 1 { w & tail } else { w };
+        if words.iter().enumerate().all(|(k, &w)| masked(k, w) == 0) {
+            return Ok(());
+        }
+        let blk = self.block_mut(a, la, b, lb);
+        if blk.la != la || blk.lb != lb {
+            return Err(SpecError(format!("conflict blocks of robots {a} and {b} differ in size")));
+        }
+        for (k, (x, &w)) in blk.words.iter_mut().zip(words).enumerate() {
+            *x |= masked(k, w);
+        }
+        Ok(())
+    }
+
+    fn block_mut(&mut self, a: usize, la: usize, b: usize, lb: usize) -> &mut PairBlock {
+        let i = match self.blocks.binary_search_by(|blk| (blk.a, blk.b).cmp(&(a, b))) {
+            Ok(i) => i,
+            Err(i) => {
+                self.blocks.insert(i, PairBlock::new(a, la, b, lb));
+                i
+            }
+        };
+        &mut self.blocks[i]
+    }
+
+    /// The block of robots `a` and `b` (either order), if they have any conflict.
+    pub fn block(&self, a: usize, b: usize) -> Option<&PairBlock> {
+        let (a, b) = (a.min(b), a.max(b));
+        self.blocks
+            .binary_search_by(|blk| (blk.a, blk.b).cmp(&(a, b)))
+            .ok()
+            .map(|i| &self.blocks[i])
+    }
+
+    /// The blocks, sorted by robot pair; none is empty.
+    pub fn blocks(&self) -> &[PairBlock] {
+        &self.blocks
+    }
+
+    /// Whether motions `x` and `y` conflict (either order).
+    pub fn contains(&self, x: Motion, y: Motion) -> bool {
+        let (x, y) = if x.robot <= y.robot { (x, y) } else { (y, x) };
+        if x.robot == y.robot {
+            return false;
+        }
+        let Some(blk) = self.block(x.robot, y.robot) else { return false };
+        let (fx, tx, fy, ty) = (x.from as usize, x.to as usize, y.from as usize, y.to as usize);
+        if fx >= blk.la || tx >= blk.la || fy >= blk.lb || ty >= blk.lb {
+            return false;
+        }
+        blk.get(fx * blk.la + tx, fy * blk.lb + ty)
+    }
+
+    /// Number of conflicting pairs.
+    pub fn len(&self) -> u64 {
+        self.blocks.iter().map(PairBlock::count).sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.blocks.is_empty()
+    }
+
+    /// Remove every conflict.
+    pub fn clear(&mut self) {
+        self.blocks.clear();
+    }
+
+    /// Every conflicting pair once, the lower robot's motion first, by robot pair, then
+    /// by that motion's index, then by the other's.
+    pub fn pairs(&self) -> impl Iterator<Item = (Motion, Motion)> + '_ {
+        self.blocks.iter().flat_map(PairBlock::pairs)
+    }
+
+    /// Bytes of memory the relation holds (its bit words and block headers).
+    pub fn heap_bytes(&self) -> usize {
+        self.blocks.capacity() * std::mem::size_of::<PairBlock>()
+            + self.blocks.iter().map(|b| b.words.capacity() * 8).sum::<usize>()
+    }
+
+    /// Check the blocks against the robots.
+    fn validate(&self, robots: &[RobotSpec]) -> Result<(), SpecError> {
+        for (i, blk) in self.blocks.iter().enumerate() {
+            let (Some(ra), Some(rb)) = (robots.get(blk.a), robots.get(blk.b)) else {
+                return Err(SpecError(format!(
+                    "conflict names robots {} and {}, of {}",
+                    blk.a,
+                    blk.b,
+                    robots.len()
+                )));
+            };
+            if blk.a >= blk.b
+                || i > 0 && (self.blocks[i - 1].a, self.blocks[i - 1].b) >= (blk.a, blk.b)
+            {
+                return Err(SpecError("conflict blocks out of order".into()));
+            }
+            if blk.la != ra.locations() || blk.lb != rb.locations() {
+                return Err(SpecError(format!(
+                    "conflicts of robots {} and {} are sized for other reach sets",
+                    ra.name, rb.name
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl RobotSpec {
@@ -189,6 +496,17 @@ impl CellSpec {
         (0..self.tasks.len()).filter(|&t| reached[t] && !doable[t]).collect()
     }
 
+    /// Add conflicting pairs of motions (see [`Conflicts::insert`]).
+    pub fn add_conflicts(
+        &mut self,
+        pairs: impl IntoIterator<Item = (Motion, Motion)>,
+    ) -> Result<(), SpecError> {
+        for (a, b) in pairs {
+            self.conflicts.insert(&self.robots, a, b)?;
+        }
+        Ok(())
+    }
+
     /// Override every robot's interruption probability (`--interrupt P`).
     pub fn set_interrupt(&mut self, p: f64) {
         for r in &mut self.robots {
@@ -238,19 +556,7 @@ impl CellSpec {
         if let Some(t) = reached.iter().position(|x| !x) {
             return err(format!("task {} is reached by no robot", self.tasks[t].name));
         }
-        for (a, b) in &self.conflicts {
-            for m in [a, b] {
-                let Some(r) = self.robots.get(m.robot) else {
-                    return err(format!("conflict names robot {}", m.robot));
-                };
-                if m.from as usize >= r.locations() || m.to as usize >= r.locations() {
-                    return err(format!("conflict names a location outside robot {}", r.name));
-                }
-            }
-            if a.robot == b.robot {
-                return err(format!("conflict within robot {}", self.robots[a.robot].name));
-            }
-        }
+        self.conflicts.validate(&self.robots)?;
         Ok(())
     }
 }
@@ -309,7 +615,7 @@ mod digest_tests {
                 TaskSpec { name: "t0".into(), after: vec![] },
                 TaskSpec { name: "t1".into(), after: vec![0] },
             ],
-            conflicts: vec![],
+            conflicts: Conflicts::new(),
         }
     }
 
@@ -350,5 +656,147 @@ mod digest_tests {
         let mut reordered = a.clone();
         reordered.tasks[1].after.clear();
         assert_ne!(reordered.structure_digest(), d);
+    }
+}
+
+#[cfg(test)]
+mod conflict_tests {
+    use super::*;
+
+    fn robot(name: &str, reach: Vec<usize>) -> RobotSpec {
+        let l = reach.len() + 1;
+        RobotSpec {
+            name: name.into(),
+            move_ticks: (0..l * l).map(|i| u32::from(i % (l + 1) != 0)).collect(),
+            work_ticks: vec![1; reach.len()],
+            reach,
+            interrupt: 0.0,
+            repair_ticks: 1,
+        }
+    }
+
+    fn m(robot: usize, from: LocalLoc, to: LocalLoc) -> Motion {
+        Motion { robot, from, to }
+    }
+
+    /// Three robots with 3, 2 and 4 locations.
+    fn robots() -> Vec<RobotSpec> {
+        vec![robot("A", vec![0, 1]), robot("B", vec![1]), robot("C", vec![0, 1, 2])]
+    }
+
+    fn motions(robots: &[RobotSpec]) -> Vec<Motion> {
+        robots
+            .iter()
+            .enumerate()
+            .flat_map(|(r, rs)| {
+                let l = rs.locations() as LocalLoc;
+                (0..l).flat_map(move |f| (0..l).map(move |t| m(r, f, t)))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn holds_exactly_the_listed_pairs_both_ways() {
+        let robots = robots();
+        let listed = [
+            (m(2, 1, 0), m(0, 2, 2)),
+            (m(1, 0, 0), m(2, 3, 1)),
+            (m(0, 0, 1), m(1, 1, 1)),
+            (m(0, 2, 1), m(2, 3, 3)),
+            // A repeat, in the other order.
+            (m(0, 2, 2), m(2, 1, 0)),
+        ];
+        let c = Conflicts::from_pairs(&robots, listed).unwrap();
+        let is_listed = |a: Motion, b: Motion| listed.iter().any(|&p| p == (a, b) || p == (b, a));
+        for a in motions(&robots) {
+            for b in motions(&robots) {
+                assert_eq!(c.contains(a, b), is_listed(a, b), "{a:?} {b:?}");
+            }
+        }
+        assert_eq!(c.len(), 4);
+        assert_eq!(c.blocks().len(), 3);
+        // The pairs come back once each, lower robot first, by robot pair then motion.
+        let pairs: Vec<_> = c.pairs().collect();
+        assert_eq!(
+            pairs,
+            vec![
+                (m(0, 0, 1), m(1, 1, 1)),
+                (m(0, 2, 1), m(2, 3, 3)),
+                (m(0, 2, 2), m(2, 1, 0)),
+                (m(1, 0, 0), m(2, 3, 1)),
+            ]
+        );
+        // Out of range or within one robot: never a conflict, never a panic.
+        assert!(!c.contains(m(0, 9, 0), m(1, 0, 0)));
+        assert!(!c.contains(m(7, 0, 0), m(1, 0, 0)));
+        assert!(!c.contains(m(0, 2, 2), m(0, 2, 2)));
+        // Seen from C, the block of A and C transposed holds the same pairs.
+        let t = c.block(0, 2).unwrap().transposed();
+        assert_eq!((t.a(), t.b(), t.rows(), t.cols()), (2, 0, 16, 9));
+        let seen: Vec<_> = t.pairs().collect();
+        assert_eq!(seen, vec![(m(2, 1, 0), m(0, 2, 2)), (m(2, 3, 3), m(0, 2, 1))]);
+    }
+
+    #[test]
+    fn equal_values_are_equal_relations_whatever_the_way_built() {
+        let robots = robots();
+        let pairs = [(m(0, 1, 2), m(1, 0, 1)), (m(1, 1, 0), m(2, 2, 2)), (m(0, 0, 0), m(1, 1, 1))];
+        let a = Conflicts::from_pairs(&robots, pairs).unwrap();
+        let mut rev = pairs;
+        rev.reverse();
+        let b = Conflicts::from_pairs(&robots, rev.map(|(x, y)| (y, x))).unwrap();
+        assert_eq!(a, b);
+        // Word by word, as the lowering copies the geometry's blocks.
+        let mut w = Conflicts::new();
+        for blk in a.blocks() {
+            let words: Vec<u64> = (0..blk.rows()).flat_map(|i| blk.row_words(i).to_vec()).collect();
+            let (la, lb) = (robots[blk.a()].locations(), robots[blk.b()].locations());
+            w.insert_words((blk.a(), la), (blk.b(), lb), &words).unwrap();
+        }
+        // An all-zero block adds nothing, and bits past the last column are ignored.
+        w.insert_words((0, 3), (2, 4), &[0; 9]).unwrap();
+        assert_eq!(w, a);
+        let mut stray = Conflicts::new();
+        stray.insert_words((0, 3), (1, 2), &[1 << 4; 9]).unwrap();
+        assert!(stray.is_empty() && stray == Conflicts::new());
+        assert!(w.insert_words((0, 3), (1, 2), &[0; 8]).is_err());
+        assert!(w.insert_words((1, 2), (0, 3), &[0; 4]).is_err());
+        assert_ne!(a, Conflicts::new());
+    }
+
+    #[test]
+    fn bad_pairs_and_stale_blocks_are_refused() {
+        let robots = robots();
+        let mut c = Conflicts::new();
+        assert!(c.insert(&robots, m(0, 0, 1), m(0, 1, 1)).is_err());
+        assert!(c.insert(&robots, m(0, 0, 3), m(1, 1, 1)).is_err());
+        assert!(c.insert(&robots, m(0, 0, 1), m(5, 0, 0)).is_err());
+        assert!(c.is_empty());
+        let mut spec = CellSpec {
+            name: "c".into(),
+            tick_s: 0.1,
+            robots,
+            tasks: (0..3).map(|t| TaskSpec { name: format!("t{t}"), after: vec![] }).collect(),
+            conflicts: Conflicts::new(),
+        };
+        spec.add_conflicts([(m(0, 0, 1), m(2, 3, 0))]).unwrap();
+        assert_eq!(spec.validate(), Ok(()));
+        // Robot C's reach set changed after the relation was built for it.
+        spec.robots[2] = robot("C", vec![0, 2]);
+        assert!(spec.validate().is_err());
+        spec.robots.truncate(2);
+        assert!(spec.validate().is_err());
+    }
+
+    #[test]
+    fn the_relation_takes_a_bit_a_pair_of_motions() {
+        // Two robots of 41 locations (40 tasks each), every pair in conflict: 2.8 M
+        // pairs, which a list of motion pairs would hold in 45 MB.
+        let n: usize = 41 * 41;
+        let words = vec![u64::MAX; n * n.div_ceil(64)];
+        let mut c = Conflicts::new();
+        c.insert_words((0, 41), (1, 41), &words).unwrap();
+        assert_eq!(c.len(), (n * n) as u64);
+        assert!(c.heap_bytes() < n * n / 8 + n * 8 + 1024, "{}", c.heap_bytes());
     }
 }

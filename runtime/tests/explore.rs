@@ -97,8 +97,11 @@ fn deadlock_is_found_and_avoided() {
     spec.conflicts.clear();
     // A's way home from its task conflicts with B standing at its task, and B's way
     // home with A standing at its task.
-    spec.conflicts.push((Motion { robot: 0, from: 1, to: 0 }, Motion { robot: 1, from: 1, to: 1 }));
-    spec.conflicts.push((Motion { robot: 0, from: 1, to: 1 }, Motion { robot: 1, from: 1, to: 0 }));
+    spec.add_conflicts([
+        (Motion { robot: 0, from: 1, to: 0 }, Motion { robot: 1, from: 1, to: 1 }),
+        (Motion { robot: 0, from: 1, to: 1 }, Motion { robot: 1, from: 1, to: 0 }),
+    ])
+    .unwrap();
     let aut = Automaton::new(&spec).unwrap();
     let sp = explore(&aut, &ExploreOptions::default()).unwrap();
     assert!(sp.stats().deadlocks > 0);

@@ -11,8 +11,8 @@
 //!
 //! It keeps its own ground truth, independently of the executor's shield: every arm's
 //! current motion (moving from one location to another, or standing where it stopped)
-//! over continuous time, and it checks with the compiled conflict relation (a set of
-//! motion pairs read from the cell, not the automaton's tables) that no two
+//! over continuous time, and it checks with the compiled conflict relation (the cell's
+//! bit matrices per robot pair, not the automaton's tables) that no two
 //! conflicting motions are ever current at once. Every motion is checked when it
 //! becomes current against those current then; two intervals overlap exactly when one
 //! begins while the other is current, so this sees every overlap. It also checks that
@@ -338,7 +338,6 @@ struct Twin<'a> {
     /// The cell file, read again when the executor reloads it.
     path: &'a Path,
     o: &'a TwinOptions<'a>,
-    conflicts: HashSet<(Motion, Motion)>,
     robot_ix: HashMap<String, usize>,
     task_ix: HashMap<String, usize>,
     arms: Vec<Arm>,
@@ -412,7 +411,7 @@ impl<'a> Twin<'a> {
                 continue;
             }
             let n = self.arms[o].motion(o);
-            if self.conflicts.contains(&(m, n)) {
+            if self.spec.conflicts.contains(m, n) {
                 let (jr, jo) = (self.arms[r].job, self.arms[o].job);
                 if self.excused.iter().any(|&(a, ja, b, jb)| {
                     (a, ja, b, jb) == (r, jr, o, jo) || (a, ja, b, jb) == (o, jo, r, jr)
@@ -719,7 +718,7 @@ impl<'a> Twin<'a> {
             for r in 0..n {
                 for o in r + 1..n {
                     let (m, k) = (self.arms[r].motion(r), self.arms[o].motion(o));
-                    if self.conflicts.contains(&(m, k)) {
+                    if self.spec.conflicts.contains(m, k) {
                         self.excused
                             .push((r, self.arms[r].job, o, self.arms[o].job));
                     }
@@ -767,7 +766,6 @@ impl<'a> Twin<'a> {
 
     /// Make `spec` the physical cell.
     fn adopt(&mut self, spec: CellSpec) {
-        self.conflicts = conflict_set(&spec);
         self.robot_ix = spec
             .robots
             .iter()
@@ -1055,16 +1053,6 @@ impl<'a> Twin<'a> {
     }
 }
 
-/// The conflict relation of `spec` as a set of ordered motion pairs (both orders).
-fn conflict_set(spec: &CellSpec) -> HashSet<(Motion, Motion)> {
-    let mut conflicts = HashSet::new();
-    for &(a, b) in &spec.conflicts {
-        conflicts.insert((a, b));
-        conflicts.insert((b, a));
-    }
-    conflicts
-}
-
 pub fn run(
     path: &Path,
     o: &TwinOptions,
@@ -1103,7 +1091,6 @@ pub fn run(
     }
     let wall = Instant::now();
     let mut twin = Twin {
-        conflicts: HashSet::new(),
         robot_ix: HashMap::new(),
         task_ix: HashMap::new(),
         arms: vec![Arm::at_home(); spec.robots.len()],

@@ -165,6 +165,12 @@ impl BitMatrix {
         self.words.iter().map(|w| u64::from(w.count_ones())).sum()
     }
 
+    /// The bits, row-major, each row `cols.div_ceil(64)` words (bit `c % 64` of word
+    /// `c / 64` of a row is column `c`).
+    pub fn words(&self) -> &[u64] {
+        &self.words
+    }
+
     /// The set columns of row `r`, in order.
     /// The set columns of row `r` of `self` or of `other` (same shape), in order.
     pub fn row_union<'a>(

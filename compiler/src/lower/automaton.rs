@@ -1,12 +1,13 @@
 //! The runtime automaton's input, built from the checked model and its layout.
 
-use cell_runtime::spec::{CellSpec, LocalLoc, Motion, RobotSpec, TaskSpec};
+use cell_runtime::spec::{CellSpec, Conflicts, RobotSpec, TaskSpec};
 
-use crate::geometry::{self, Layout};
-use crate::model::{Cell, Loc};
+use crate::geometry::Layout;
+use crate::model::Cell;
 
 /// The normalized cell: local location indices (0 = home, then the reach set in order,
-/// as in [`Layout`]), move and work times in ticks, conflicts as motion pairs.
+/// as in [`Layout`]), move and work times in ticks, and the conflict relation as the
+/// layout's bit matrices (derived or declared), copied word by word.
 pub fn spec(cell: &Cell, layout: &Layout) -> CellSpec {
     let robots = cell
         .robots
@@ -34,19 +35,22 @@ pub fn spec(cell: &Cell, layout: &Layout) -> CellSpec {
             after: t.after.clone(),
         })
         .collect();
-    let local = |m: geometry::Motion| -> Motion {
-        let rl = &layout.robots[m.robot];
-        let ix = |l: Loc| rl.index(l).unwrap_or(0) as LocalLoc;
-        Motion {
-            robot: m.robot,
-            from: ix(m.from),
-            to: ix(m.to),
-        }
-    };
-    let conflicts = layout
-        .conflicts()
-        .map(|p| (local(p.a), local(p.b)))
-        .collect();
+    let mut conflicts = Conflicts::new();
+    for blk in &layout.blocks {
+        let (la, lb) = (layout.robots[blk.a].len(), layout.robots[blk.b].len());
+        let words: Vec<u64> = blk
+            .derived
+            .words()
+            .iter()
+            .zip(blk.declared.words())
+            .map(|(x, y)| x | y)
+            .collect();
+        // The layout's blocks have the spec's shape (home, then the reach set in order)
+        // by its invariants; a mismatch would be a bug of the geometry stage.
+        conflicts
+            .insert_words((blk.a, la), (blk.b, lb), &words)
+            .expect("the layout's conflict blocks match its robots");
+    }
     CellSpec {
         name: cell.name.clone(),
         tick_s: cell.tick_s,

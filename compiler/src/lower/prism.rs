@@ -35,7 +35,7 @@
 
 use std::fmt::Write;
 
-use cell_runtime::spec::{CellSpec, LocalLoc, Motion};
+use cell_runtime::spec::{CellSpec, LocalLoc, Motion, PairBlock};
 
 use crate::diagnostics::{Code, Diagnostic};
 use crate::model::{Cell, Cmp, Loc, Path, Query, StateExpr};
@@ -132,49 +132,26 @@ pub fn emit(
     if !errors.is_empty() {
         return Err(errors);
     }
-    // Sorted as packed u128 keys (robot, destination, start, other robot, other motion),
-    // several times faster than sorting tuples; then unpacked once.
-    let pack = |robot: usize, to: LocalLoc, from: LocalLoc, other: usize, id: usize| -> u128 {
-        ((robot as u128) << 96)
-            | ((to as u128) << 80)
-            | ((from as u128) << 64)
-            | ((other as u128) << 48)
-            | id as u128
-    };
-    let mut keys: Vec<u128> = Vec::with_capacity(spec.conflicts.len() * 2);
-    for (a, b) in &spec.conflicts {
-        for (mine, other) in [(a, b), (b, a)] {
-            if mine.from != mine.to {
-                keys.push(pack(
-                    mine.robot,
-                    mine.to,
-                    mine.from,
-                    other.robot,
-                    motion_id(spec, *other),
-                ));
-            }
-        }
+    // Per robot, the conflicts of its motions with each other robot's (ascending), read
+    // from the relation's bit blocks: the block itself for the lower robot of a pair,
+    // its transpose for the higher one.
+    let mut transposed: Vec<PairBlock> = Vec::new();
+    for blk in spec.conflicts.blocks() {
+        transposed.push(blk.transposed());
     }
-    keys.sort_unstable();
-    keys.dedup();
-    let blockers: Vec<Blocker> = keys
-        .iter()
-        .map(|&k| {
-            (
-                (k >> 96) as usize,
-                (k >> 80) as u16 as LocalLoc,
-                (k >> 64) as u16 as LocalLoc,
-                (k >> 48) as u16 as usize,
-                (k & ((1u128 << 48) - 1)) as usize,
-            )
-        })
-        .collect();
+    let mut oriented: Vec<Vec<&PairBlock>> = vec![Vec::new(); spec.robots.len()];
+    for blk in spec.conflicts.blocks().iter().chain(&transposed) {
+        oriented[blk.a()].push(blk);
+    }
+    for o in &mut oriented {
+        o.sort_by_key(|blk| blk.b());
+    }
     let e = Emitter {
         spec,
         cell,
         sources,
         opts,
-        blockers,
+        oriented,
     };
     let mut warnings = Vec::new();
     for p in &cell.properties {
@@ -228,17 +205,14 @@ fn time_bound(q: &Query) -> Option<f64> {
     }
 }
 
-/// One entry of the blocking index: (robot, destination, start, other robot, id of the
-/// other robot's conflicting motion), kept sorted so each formula reads a slice.
-type Blocker = (usize, LocalLoc, LocalLoc, usize, usize);
-
 struct Emitter<'a> {
     spec: &'a CellSpec,
     cell: &'a Cell,
     sources: &'a Sources,
     opts: &'a PrismOptions,
-    /// Sorted and deduplicated, built in one pass over the conflict relation.
-    blockers: Vec<Blocker>,
+    /// Per robot `r`, one bit matrix per other robot `o` with any conflict (ascending
+    /// `o`): rows are the motions of `r`, columns those of `o` (`a()` is `r`).
+    oriented: Vec<Vec<&'a PairBlock>>,
 }
 
 impl Emitter<'_> {
@@ -614,29 +588,22 @@ impl Emitter<'_> {
         let _ = writeln!(o, "\n// Atoms of the property language.");
         let _ = writeln!(o, "label \"cycle_completed\" = cycle_completed;");
         let _ = writeln!(o, "label \"stuck\" = stuck;");
-        // Group the pairs by the first motion: (mid_R = m & (mid_S = … | …)).
-        let mut pairs: Vec<(usize, usize, usize, usize)> = s
-            .conflicts
-            .iter()
-            .map(|(a, b)| (a.robot, b.robot, self.mid(*a), self.mid(*b)))
-            .collect();
-        // The layout lists pairs by robot pair, then motion: usually sorted already.
-        if !pairs.is_sorted() {
-            pairs.sort_unstable();
+        // One disjunct per motion of the lower robot of a pair that conflicts with
+        // something: (mid_R = m & (mid_S = … | …)).
+        let mut coll: Vec<String> = Vec::new();
+        for blk in s.conflicts.blocks() {
+            for m in 0..blk.rows() {
+                let ids: Vec<usize> = blk.row(m).collect();
+                if !ids.is_empty() {
+                    coll.push(format!(
+                        "(mid_{}={} & ({}))",
+                        self.rname(blk.a()),
+                        m,
+                        self.current_in(blk.b(), &ids)
+                    ));
+                }
+            }
         }
-        pairs.dedup();
-        let coll: Vec<String> = pairs
-            .chunk_by(|x, y| (x.0, x.1, x.2) == (y.0, y.1, y.2))
-            .map(|g| {
-                let ids: Vec<usize> = g.iter().map(|p| p.3).collect();
-                format!(
-                    "(mid_{}={} & ({}))",
-                    self.rname(g[0].0),
-                    g[0].2,
-                    self.current_in(g[0].1, &ids)
-                )
-            })
-            .collect();
         let _ = writeln!(
             o,
             "// Two current motions conflict (from the conflict relation, not the guards)."
@@ -692,28 +659,27 @@ impl Emitter<'_> {
         }
     }
 
+    /// "Robot `r` may not start towards `to` from where it is": for each start, the
+    /// other robots' current motions that conflict with the move.
     fn blocked(&self, r: usize, to: LocalLoc) -> String {
-        let lo = self.blockers.partition_point(|b| (b.0, b.1) < (r, to));
-        let hi = self.blockers.partition_point(|b| (b.0, b.1) <= (r, to));
-        let entries = &self.blockers[lo..hi];
-        if entries.is_empty() {
-            return "false".into();
-        }
         let n = self.rname(r);
+        let l = self.spec.robots[r].locations();
         let mut parts: Vec<String> = Vec::new();
-        for from_group in entries.chunk_by(|x, y| x.2 == y.2) {
-            let alts: Vec<String> = from_group
-                .chunk_by(|x, y| x.3 == y.3)
-                .map(|g| {
-                    let ids: Vec<usize> = g.iter().map(|b| b.4).collect();
-                    self.current_in(g[0].3, &ids)
+        for from in (0..l as LocalLoc).filter(|&f| f != to) {
+            let m = self.mid(Motion { robot: r, from, to });
+            let alts: Vec<String> = self.oriented[r]
+                .iter()
+                .filter_map(|blk| {
+                    let ids: Vec<usize> = blk.row(m).collect();
+                    (!ids.is_empty()).then(|| self.current_in(blk.b(), &ids))
                 })
                 .collect();
-            parts.push(format!(
-                "(loc_{n}={} & ({}))",
-                from_group[0].2,
-                alts.join(" | ")
-            ));
+            if !alts.is_empty() {
+                parts.push(format!("(loc_{n}={from} & ({}))", alts.join(" | ")));
+            }
+        }
+        if parts.is_empty() {
+            return "false".into();
         }
         or_list_lines(&parts)
     }

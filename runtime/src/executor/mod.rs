@@ -881,7 +881,7 @@ impl Executor {
 pub(crate) mod tests {
     use super::*;
     use crate::automaton::tests::{robot, tasks};
-    use crate::spec::{CellSpec, Motion};
+    use crate::spec::{CellSpec, Conflicts, Motion};
 
     /// Two robots that both reach both tasks; every motion of A ending at task 0
     /// conflicts with every motion of B ending at task 1; task 1 after task 0 is not
@@ -889,8 +889,8 @@ pub(crate) mod tests {
     pub(crate) fn cell() -> CellSpec {
         let ends =
             |r: usize, at: LocalLoc| (0..3).map(move |from| Motion { robot: r, from, to: at });
-        let conflicts = ends(0, 1).flat_map(|a| ends(1, 2).map(move |b| (a, b))).collect();
-        CellSpec {
+        let conflicts = ends(0, 1).flat_map(|a| ends(1, 2).map(move |b| (a, b)));
+        let mut spec = CellSpec {
             name: "conflicting".into(),
             tick_s: 0.5,
             robots: vec![
@@ -898,8 +898,10 @@ pub(crate) mod tests {
                 robot("B", vec![0, 1], &[3, 2], vec![1, 4], 0.2, 3),
             ],
             tasks: tasks(2),
-            conflicts,
-        }
+            conflicts: Conflicts::new(),
+        };
+        spec.add_conflicts(conflicts).unwrap();
+        spec
     }
 
     fn executor(mode: Mode) -> Executor {

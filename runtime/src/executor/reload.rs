@@ -25,7 +25,6 @@ use crate::automaton::{Automaton, Phase};
 use crate::sched::Evaluator;
 use crate::sim::Scheduler;
 use crate::spec::{CellSpec, HOME, Motion};
-use std::collections::HashSet;
 use std::sync::Arc;
 
 /// A reload accepted and waiting for its moment.
@@ -70,8 +69,6 @@ fn current_motions(x: &Executor) -> Vec<Motion> {
 
 /// The pairs of `motions` that conflict under `spec`'s relation, as words.
 fn conflicts_under(spec: &CellSpec, motions: &[Motion], names: &CellSpec) -> Vec<String> {
-    let set: HashSet<(Motion, Motion)> =
-        spec.conflicts.iter().flat_map(|&(a, b)| [(a, b), (b, a)]).collect();
     let loc = |m: Motion, l| match names.robots[m.robot].task_at(l) {
         Some(t) => names.tasks[t].name.clone(),
         None => "home".into(),
@@ -87,7 +84,7 @@ fn conflicts_under(spec: &CellSpec, motions: &[Motion], names: &CellSpec) -> Vec
     let mut out = Vec::new();
     for (i, &a) in motions.iter().enumerate() {
         for &b in &motions[i + 1..] {
-            if set.contains(&(a, b)) {
+            if spec.conflicts.contains(a, b) {
                 out.push(format!("{} and {}", word(a), word(b)));
             }
         }
@@ -259,7 +256,7 @@ mod tests {
     use super::super::{Config, Mode, Out, Session};
     use super::*;
     use crate::automaton::tests::robot;
-    use crate::spec::TaskSpec;
+    use crate::spec::{Conflicts, TaskSpec};
 
     fn quiet(mut spec: CellSpec) -> CellSpec {
         for r in &mut spec.robots {
@@ -360,7 +357,8 @@ mod tests {
         let ends = |r: usize, at: crate::spec::LocalLoc| {
             (0..3).map(move |from| Motion { robot: r, from, to: at })
         };
-        strict.conflicts = ends(0, 2).flat_map(|a| ends(1, 1).map(move |b| (a, b))).collect();
+        strict.conflicts.clear();
+        strict.add_conflicts(ends(0, 2).flat_map(|a| ends(1, 1).map(move |b| (a, b)))).unwrap();
         let mut f = Fake::new(&free);
         assert_eq!(f.queue.len(), 2, "both robots commanded at once");
         let (aut, ev, sched) = parts(&strict);
@@ -402,6 +400,9 @@ mod tests {
         let mut added = old.clone();
         added.tasks.push(TaskSpec { name: "t2".into(), after: vec![] });
         added.robots[0] = robot("A", vec![0, 1, 2], &[2, 3, 2], vec![4, 1, 2], 0.0, 3);
+        // The same motion pairs (t2 is A's last location, so the others keep their
+        // indices), in blocks sized for A's new reach set.
+        added.conflicts = Conflicts::from_pairs(&added.robots, old.conflicts.pairs()).unwrap();
         let mut f = Fake::new(&old);
         f.step();
         let (aut, ev, sched) = parts(&added);

@@ -21,7 +21,7 @@ fn cell(p: f64) -> CellSpec {
             TaskSpec { name: "t0".into(), after: vec![] },
             TaskSpec { name: "t1".into(), after: vec![0] },
         ],
-        conflicts: vec![],
+        conflicts: Default::default(),
     }
 }
 

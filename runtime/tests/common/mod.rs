@@ -1,7 +1,7 @@
 //! Hand-made cells with answers computed by hand.
 #![allow(dead_code)]
 
-use cell_runtime::spec::{CellSpec, LocalLoc, Motion, RobotSpec, TaskSpec};
+use cell_runtime::spec::{CellSpec, Conflicts, LocalLoc, Motion, RobotSpec, TaskSpec};
 
 /// A robot whose move time between local locations `a != b` is `dist[a][b]`.
 pub fn robot(
@@ -40,7 +40,7 @@ pub fn one_task(m: u32, w: u32, p: f64, rep: u32) -> CellSpec {
         tick_s: 0.1,
         robots: vec![robot("R", vec![0], &[&[0, m], &[m, 0]], vec![w], p, rep)],
         tasks: tasks(1),
-        conflicts: vec![],
+        conflicts: Default::default(),
     }
 }
 
@@ -64,7 +64,7 @@ pub fn two_tasks() -> CellSpec {
             0,
         )],
         tasks: tasks(2),
-        conflicts: vec![],
+        conflicts: Default::default(),
     }
 }
 
@@ -72,16 +72,14 @@ pub fn two_tasks() -> CellSpec {
 /// every motion of B ending at its task, so they must take turns.
 pub fn turns(p: f64) -> CellSpec {
     let ends = |r: usize, at: LocalLoc| (0..2).map(move |from| Motion { robot: r, from, to: at });
-    CellSpec {
-        name: "turns".into(),
-        tick_s: 0.1,
-        robots: vec![
-            robot("A", vec![0], &[&[0, 3], &[3, 0]], vec![5], p, 4),
-            robot("B", vec![1], &[&[0, 2], &[2, 0]], vec![7], p, 4),
-        ],
-        tasks: tasks(2),
-        conflicts: ends(0, 1).flat_map(|a| ends(1, 1).map(move |b| (a, b))).collect(),
-    }
+    let robots = vec![
+        robot("A", vec![0], &[&[0, 3], &[3, 0]], vec![5], p, 4),
+        robot("B", vec![1], &[&[0, 2], &[2, 0]], vec![7], p, 4),
+    ];
+    let conflicts =
+        Conflicts::from_pairs(&robots, ends(0, 1).flat_map(|a| ends(1, 1).map(move |b| (a, b))))
+            .unwrap();
+    CellSpec { name: "turns".into(), tick_s: 0.1, robots, tasks: tasks(2), conflicts }
 }
 
 /// A cell shaped like the seed's (Table 2): 4 robots, 12 tasks, task 1 after 2 and 7,
@@ -95,7 +93,7 @@ pub fn seed_like(p: f64) -> CellSpec {
     ];
     let pos = |t: usize| (t as i64 * 7) % 12 * 3 + 4;
     let homes = [0i64, 40, 10, 30];
-    let robots = (0..4)
+    let robots: Vec<RobotSpec> = (0..4)
         .map(|r| {
             let at = |l: usize| {
                 if l == 0 { homes[r] } else { pos(reach[r][l - 1]) }
@@ -139,6 +137,7 @@ pub fn seed_like(p: f64) -> CellSpec {
             }
         }
     }
+    let conflicts = Conflicts::from_pairs(&robots, conflicts).unwrap();
     CellSpec { name: "seed-like".into(), tick_s: 0.05, robots, tasks, conflicts }
 }
 
@@ -147,7 +146,7 @@ pub fn two_by_eight(p: f64) -> CellSpec {
     let reach: [&[usize]; 2] = [&[0, 1, 2, 3, 4, 5, 6, 7], &[0, 1, 2, 3, 4, 5, 6, 7]];
     let pos = [3i64, 9, 14, 20, 25, 31, 36, 42];
     let homes = [0i64, 45];
-    let robots = (0..2)
+    let robots: Vec<RobotSpec> = (0..2)
         .map(|r| {
             let at = |l: usize| {
                 if l == 0 { homes[r] } else { pos[reach[r][l - 1]] }
@@ -187,5 +186,6 @@ pub fn two_by_eight(p: f64) -> CellSpec {
             }
         }
     }
+    let conflicts = Conflicts::from_pairs(&robots, conflicts).unwrap();
     CellSpec { name: "two-by-eight".into(), tick_s: 0.1, robots, tasks, conflicts }
 }
