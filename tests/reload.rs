@@ -68,11 +68,17 @@ impl Run {
     /// Start the executor on `cell` and a twin of `cycles` cycles at `speed` times real
     /// time; returns once the observer saw the twin's first cycle complete.
     fn start(cell: &Path, seed: u64, cycles: u64, speed: u64) -> Run {
+        Run::start_with(cell, seed, cycles, speed, &[])
+    }
+
+    /// [`Run::start`] with more arguments for `cellc serve`.
+    fn start_with(cell: &Path, seed: u64, cycles: u64, speed: u64, serve_args: &[&str]) -> Run {
         let seed = seed.to_string();
         let mut serve = Command::new(CELLC)
             .arg("serve")
             .arg(cell)
             .args(["--listen", "127.0.0.1:0", "--seed", &seed])
+            .args(serve_args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -80,14 +86,22 @@ impl Run {
             .expect("start cellc serve");
         let mut rd = BufReader::new(serve.stderr.take().unwrap());
         let serve = Killed(serve);
+        let mut first = Vec::new();
         let addr = loop {
             let mut line = String::new();
-            assert!(rd.read_line(&mut line).unwrap_or(0) > 0, "serve ended");
+            assert!(
+                rd.read_line(&mut line).unwrap_or(0) > 0,
+                "serve ended: {first:#?}"
+            );
+            first.push(line.trim_end().to_string());
             if let Some(a) = line.trim().strip_prefix("serve: listening on ") {
                 break a.to_string();
             }
         };
-        let log = std::thread::spawn(move || rd.lines().map_while(Result::ok).collect());
+        let log = std::thread::spawn(move || {
+            first.extend(rd.lines().map_while(Result::ok));
+            first
+        });
         let mut obs = TcpStream::connect(&addr).unwrap();
         obs.write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"observer\"}\n")
             .unwrap();
@@ -453,5 +467,60 @@ fn reload_of_a_broken_or_unmappable_file_is_refused_and_the_old_cell_runs_on() {
             .count(),
         2,
         "{log:#?}"
+    );
+}
+
+#[test]
+fn a_restart_after_a_reload_of_other_tasks_resumes_from_the_journal() {
+    let dir = scratch("journal");
+    let cell = dir.join("station.cell");
+    let journal = dir.join("run.journal");
+    let _ = std::fs::remove_file(&journal);
+    let j = journal.to_str().unwrap();
+    let text = station();
+    std::fs::write(&cell, &text).unwrap();
+    let mut run = Run::start_with(&cell, 15, 12, 300, &["--journal", j]);
+    let added = text.replace(
+        "  task load at",
+        "  task bead_l3 at (-0.9, -0.5, 0.85) m { duration = 1 s; }\n  task load at",
+    );
+    std::fs::write(&cell, &added).unwrap();
+    assert_eq!(run.reload()["type"], "ack");
+    let (code, s, _, _) = run.finish();
+    assert_clean(code, &s, 12, 1);
+    // The executor is gone; a new one on the file as it is now resumes from the journal
+    // (written for the cell before the reload) and runs on with a new twin.
+    let run = Run::start_with(&cell, 15, 5, 300, &["--journal", j]);
+    let (code, s, log, lines) = run.finish();
+    assert_clean(code, &s, 5, 0);
+    assert!(
+        log.iter()
+            .any(|l| l.contains("resumed from the journal") && l.contains("12 cycles done")),
+        "{log:#?}"
+    );
+    assert!(commands_to(&lines, "bead_l3") >= 5);
+    // `cellc learn` reads the same journal against the new file: what it learned is of
+    // the cell after the reload.
+    let out = Command::new(CELLC)
+        .arg("learn")
+        .arg(&cell)
+        .arg(&journal)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        v["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|p| p["kind"] == "duration" && p["task"] == "bead_l3"),
+        "{v}"
     );
 }

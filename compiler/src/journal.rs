@@ -204,6 +204,8 @@ pub fn read(
     };
     learner.new_run();
     let mut last_seq: Option<u64> = None;
+    // Records before a reload that changed robots or tasks are of the cell before.
+    let start = j.current_start();
     for (k, record) in j.records.iter().enumerate() {
         let n = lines.get(k).copied();
         if let Some(s) = last_seq.filter(|&s| record.seq <= s) {
@@ -217,6 +219,10 @@ pub fn read(
         }
         last_seq = Some(record.seq);
         sum.records += 1;
+        if k < start {
+            sum.ignored += 1;
+            continue;
+        }
         let event = match &record.msg {
             Logged::In(e) => names.event(e),
             Logged::Out(Outgoing::Command { id, robot, to }) => names.command(*id, robot, to),

@@ -236,7 +236,8 @@ pub fn run(
         live.decision_ms = o.decision_ms;
         if let Some(j) = &old {
             // A resumed executor learns from what its journal already holds.
-            let skipped = live.prime(&j.records);
+            // Of the cell in effect: after the last change of robots or tasks.
+            let skipped = live.prime(&j.records[j.current_start()..]);
             log(
                 stderr,
                 &format!(

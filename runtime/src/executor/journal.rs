@@ -186,7 +186,38 @@ pub fn read(bytes: &[u8]) -> Result<Journal, JournalError> {
 }
 
 impl Journal {
-    /// Refuse a journal written for another cell: its name or structure digest differs.
+    /// The index of the first record of the cell in effect at the end of the journal:
+    /// 0, or the record after the last `switched` to another structure (a reload that
+    /// changed robots or tasks; the records before it are of the cell before).
+    pub fn current_start(&self) -> usize {
+        let mut structure = self.header.cell_hash.as_str();
+        let mut start = 0;
+        for (i, r) in self.records.iter().enumerate() {
+            if let Logged::Out(Outgoing::Switched { structure: s, .. }) = &r.msg {
+                if s != structure {
+                    structure = s;
+                    start = i + 1;
+                }
+            }
+        }
+        start
+    }
+
+    /// The structure digest of the cell in effect at the end of the journal: the
+    /// header's, or that of the last `switched` record.
+    pub fn structure(&self) -> &str {
+        self.records
+            .iter()
+            .rev()
+            .find_map(|r| match &r.msg {
+                Logged::Out(Outgoing::Switched { structure, .. }) => Some(structure.as_str()),
+                _ => None,
+            })
+            .unwrap_or(&self.header.cell_hash)
+    }
+
+    /// Refuse a journal written for another cell: its name or structure digest (the
+    /// one in effect at its end, after any reload it records) differs.
     pub fn check_cell(&self, spec: &CellSpec) -> Result<(), JournalError> {
         if self.header.cell != spec.name {
             return Err(JournalError(format!(
@@ -195,11 +226,18 @@ impl Journal {
             )));
         }
         let hash = spec.structure_digest();
-        if self.header.cell_hash != hash {
+        if self.structure() != hash {
             return Err(JournalError(format!(
                 "the journal was written for another version of cell `{}` (its robots, reach \
-                 sets, tasks or dependencies differ: digest {} here, {} in the journal)",
-                spec.name, hash, self.header.cell_hash
+                 sets, tasks or dependencies differ: digest {} here, {} in the journal{})",
+                spec.name,
+                hash,
+                self.structure(),
+                if self.structure() != self.header.cell_hash {
+                    ", after the reload it records last"
+                } else {
+                    ""
+                }
             )));
         }
         Ok(())

@@ -199,6 +199,12 @@ impl Executor {
     /// commands as they were; the scheduler is not asked), so the state, the clock,
     /// the cycle count and the next command id are those at the crash. Refuses a
     /// journal of another cell or one whose records do not apply.
+    ///
+    /// A journal that records reloads: the records before the last switch to other
+    /// robots or tasks are of the cell before it, and are counted, not applied (the
+    /// switch came between two cycles, where the state is the initial one); a command
+    /// before the last switch of geometry was allowed by the shield of its time, and
+    /// is applied without asking the current one.
     pub fn resume(
         aut: Arc<Automaton>,
         ev: Arc<Evaluator>,
@@ -209,7 +215,29 @@ impl Executor {
         journal.check_cell(aut.spec())?;
         let mut x = Executor::new(aut, ev, sched, cfg);
         let bad = |seq: u64, m: String| journal::JournalError(format!("record {seq}: {m}"));
-        for rec in &journal.records {
+        let start = journal.current_start();
+        for rec in &journal.records[..start] {
+            match &rec.msg {
+                Logged::In(e) if x.last_event.as_ref() != Some(e) => {
+                    x.events += 1;
+                    x.last_event = Some(e.clone());
+                }
+                Logged::Out(Outgoing::Command { id, .. }) => x.next_id = x.next_id.max(id + 1),
+                Logged::Out(Outgoing::Switched { cycle, time, .. }) => {
+                    x.cycle = *cycle;
+                    x.now = *time;
+                    x.cycle_start = *time;
+                    x.rng = path_rng(cfg.seed, *cycle);
+                }
+                _ => {}
+            }
+        }
+        let last_switch = journal
+            .records
+            .iter()
+            .rposition(|r| matches!(r.msg, Logged::Out(Outgoing::Switched { .. })))
+            .map_or(0, |i| i + 1);
+        for (i, rec) in journal.records.iter().enumerate().skip(start) {
             match &rec.msg {
                 Logged::In(e) => {
                     if x.last_event.as_ref() == Some(e) {
@@ -221,7 +249,7 @@ impl Executor {
                 }
                 Logged::Out(Outgoing::Command { id, robot, to }) => {
                     let a = x.command_action(robot, to).map_err(|m| bad(rec.seq, m))?;
-                    if !x.aut.is_allowed(&x.state, a) {
+                    if i >= last_switch && !x.aut.is_allowed(&x.state, a) {
                         return Err(bad(
                             rec.seq,
                             format!("command {id} ({}) is not allowed here", x.aut.action_name(a)),

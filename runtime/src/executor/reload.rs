@@ -428,6 +428,69 @@ mod tests {
     }
 
     #[test]
+    fn a_journal_across_reloads_resumes_on_the_new_cell() {
+        let old = quiet(cell());
+        let mut added = old.clone();
+        added.tasks.push(TaskSpec { name: "t2".into(), after: vec![] });
+        added.robots[0] = robot("A", vec![0, 1, 2], &[2, 3, 2], vec![4, 1, 2], 0.0, 3);
+        added.conflicts = Conflicts::from_pairs(&added.robots, old.conflicts.pairs()).unwrap();
+        // Then a change of geometry only: the new task's motions conflict with B's.
+        let mut strict = added.clone();
+        strict.conflicts = Conflicts::from_pairs(
+            &strict.robots,
+            (0..4).flat_map(|from| (0..3).map(move |b| (from, b))).map(|(from, b)| {
+                (Motion { robot: 0, from, to: 3 }, Motion { robot: 1, from: b, to: b })
+            }),
+        )
+        .unwrap();
+        let mut f = Fake::new(&old);
+        f.step();
+        let (aut, ev, sched) = parts(&added);
+        assert_eq!(f.x.reload(aut, ev, sched, "added").unwrap(), ReloadWhen::NextCycle);
+        while f.cycles < 2 {
+            assert!(f.step());
+        }
+        let (aut, ev, sched) = parts(&strict);
+        f.x.reload(aut, ev, sched, "strict").unwrap();
+        while f.cycles < 4 {
+            assert!(f.step());
+        }
+        f.step();
+        let records = f.x.take_journal();
+        let switched: Vec<&str> = records
+            .iter()
+            .filter_map(|r| match &r.msg {
+                Logged::Out(Outgoing::Switched { digest, .. }) => Some(digest.as_str()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(switched, ["added", "strict"]);
+        let j = super::super::journal::Journal {
+            header: super::super::journal::Header::new(&old, 0),
+            records,
+            cut_off: None,
+            valid_len: 0,
+        };
+        let cfg = Config { mode: Mode::Control, seed: 0 };
+        // The cell the journal began with is refused now, and says why.
+        let (aut, ev, sched) = parts(&old);
+        let e = Executor::resume(aut, ev, sched, cfg, &j).err().unwrap();
+        assert!(e.0.contains("after the reload it records last"), "{e}");
+        // The file as it is now resumes where the executor was.
+        let (aut, ev, sched) = parts(&strict);
+        let y = Executor::resume(aut, ev, sched, cfg, &j).unwrap();
+        assert_eq!(y.cycles(), f.x.cycles());
+        assert_eq!(y.now(), f.x.now());
+        let words = |x: &Executor| {
+            let robots: Vec<_> =
+                x.state().robots().iter().map(|r| (r.phase, r.loc, r.tgt)).collect();
+            let done: Vec<bool> = (0..3).map(|t| x.state().is_done(t)).collect();
+            (robots, done, (0..2).map(|r| x.pending_command(r)).collect::<Vec<_>>())
+        };
+        assert_eq!(words(&y), words(&f.x));
+    }
+
+    #[test]
     fn a_cell_whose_robots_do_not_map_is_refused_and_nothing_changes() {
         let old = quiet(cell());
         let mut f = Fake::new(&old);
