@@ -238,9 +238,15 @@ enum Command {
         /// at 2 GiB of states and says so
         #[arg(long)]
         steps: Option<u64>,
-        /// Seed of the simulation of the re-planning policy
+        /// Seed of the search's local search and of the simulation of the re-planning
+        /// policy
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Streams of the local search, one thread each. The result depends on it, on
+        /// the seed and on the step budget, not on the machine
+        #[arg(long, default_value_t = cell_runtime::search::DEFAULT_THREADS,
+              value_parser = commands::optimal::parse_threads)]
+        threads: usize,
         /// Write a Gantt chart of the schedule as SVG here
         #[arg(long)]
         gantt: Option<PathBuf>,
@@ -628,6 +634,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
             budget,
             steps,
             seed,
+            threads,
             gantt,
             json,
         } => commands::optimal::run(
@@ -637,6 +644,7 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
                 budget,
                 steps,
                 seed,
+                threads,
                 gantt: gantt.as_deref(),
                 json,
             },

@@ -10,6 +10,7 @@ pub mod executor;
 pub mod explore;
 pub mod gym;
 pub mod learn;
+pub mod lns;
 pub mod monitor;
 pub mod props;
 pub mod replan;

@@ -48,6 +48,8 @@ impl Replanner {
             time_limit: None,
             max_expansions: Some(self.budget),
             dive_every: 256,
+            // Many small plans: the local search would cost more than it buys.
+            improve: false,
             ..Default::default()
         };
         let Ok(r) = search_from(&self.det, s, &opts) else { return };

@@ -70,7 +70,28 @@ pub struct SearchOptions {
     /// the search stops as at the end of its budget and says so
     /// ([`SearchResult::stopped_by_memory`]). `None`: unbounded.
     pub max_bytes: Option<u64>,
+    /// Improve the incumbent by the local search of [`crate::lns`] when the exact
+    /// search has not finished after its first part of the budget.
+    pub improve: bool,
+    /// Seed of the local search's generators.
+    pub seed: u64,
+    /// Streams of the local search, each on a thread of its own. The result depends on
+    /// it (and on the seed and the step budget), never on the machine: the default is a
+    /// fixed [`DEFAULT_THREADS`], not the number of cores.
+    pub threads: usize,
 }
+
+/// The default [`SearchOptions::threads`].
+pub const DEFAULT_THREADS: usize = 2;
+
+/// The exact search runs alone for at most this work (steps times robots times tasks,
+/// as [`DEFAULT_WORK`]) and a tenth of the budget, so that cells it proves quickly
+/// are proven as fast as without the local search; then the local search gets
+/// [`LNS_SHARE`] of what is left, and the exact search the rest.
+pub const PROBE_WORK: u64 = 20_000_000;
+
+/// The local search's share of the budget left after the probe (steps and time).
+pub const LNS_SHARE: f64 = 0.6;
 
 /// The default [`SearchOptions::max_bytes`]: 2 GiB.
 pub const DEFAULT_MAX_BYTES: u64 = 2 << 30;
@@ -105,6 +126,9 @@ impl Default for SearchOptions {
             max_steps: Some(DEFAULT_MAX_STEPS),
             dive_every: 2048,
             max_bytes: Some(DEFAULT_MAX_BYTES),
+            improve: true,
+            seed: 0,
+            threads: DEFAULT_THREADS,
         }
     }
 }
@@ -441,7 +465,7 @@ fn actor(a: Action) -> u8 {
 /// Take `a` in `s`; the ticks that passed. In a deterministic cell no random draw is
 /// made; in the best-case search (interruptions possible) the seeds and dives draw from
 /// one fixed stream, so what they find is one real run, still an upper bound there.
-fn take(aut: &Automaton, s: &mut State, a: Action) -> u64 {
+pub(crate) fn take(aut: &Automaton, s: &mut State, a: Action) -> u64 {
     match a {
         Action::Advance => {
             let mut rng = crate::sim::seeded_rng(0);
@@ -455,7 +479,7 @@ fn take(aut: &Automaton, s: &mut State, a: Action) -> u64 {
 }
 
 /// The search's account of its budget: steps (reproducible) and the deadline (not).
-struct Budget {
+pub(crate) struct Budget {
     t0: Instant,
     deadline: Option<Duration>,
     max_steps: u64,
@@ -463,7 +487,7 @@ struct Budget {
     /// Steps at which the clock is read next.
     next_clock: u64,
     /// What ran out, once something did.
-    hit: Option<Limit>,
+    pub(crate) hit: Option<Limit>,
 }
 
 impl Budget {
@@ -478,13 +502,54 @@ impl Budget {
         }
     }
 
+    /// A budget without limits.
+    pub(crate) fn unlimited() -> Budget {
+        Budget::new(&SearchOptions {
+            time_limit: None,
+            max_expansions: None,
+            max_steps: None,
+            dive_every: 0,
+            max_bytes: None,
+            improve: false,
+            seed: 0,
+            threads: 1,
+        })
+    }
+
+    /// A budget of at most `max_steps` of the steps left here, on the same clock, with
+    /// this deadline or the earlier `deadline` (from the same start). Its steps count
+    /// here once [`Budget::absorb`]ed.
+    pub(crate) fn child(&self, max_steps: u64, deadline: Option<Duration>) -> Budget {
+        Budget {
+            t0: self.t0,
+            deadline: match (self.deadline, deadline) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            },
+            max_steps: max_steps.min(self.left()),
+            steps: 0,
+            next_clock: 0,
+            hit: None,
+        }
+    }
+
+    /// Count the steps of a [`Budget::child`] here.
+    pub(crate) fn absorb(&mut self, child: &Budget) {
+        self.steps = self.steps.saturating_add(child.steps);
+    }
+
+    /// Time since the budget started.
+    pub(crate) fn elapsed(&self) -> Duration {
+        self.t0.elapsed()
+    }
+
     /// Steps left.
-    fn left(&self) -> u64 {
+    pub(crate) fn left(&self) -> u64 {
         if self.hit.is_some() { 0 } else { self.max_steps.saturating_sub(self.steps) }
     }
 
     /// Spend `n` steps; `false` once the budget is gone (and [`Budget::hit`] says which).
-    fn spend(&mut self, n: u64) -> bool {
+    pub(crate) fn spend(&mut self, n: u64) -> bool {
         if self.hit.is_some() {
             return false;
         }
@@ -781,6 +846,14 @@ fn search_impl(
     };
 
     let mut lb = root_h.min(inc_ticks);
+    // The probe: the exact search alone (see [`PROBE_WORK`]); then the local search.
+    let size = (aut.n_robots() * aut.n_tasks()).max(1) as u64;
+    let probe_at = budget.steps.saturating_add((PROBE_WORK / size).min(budget.left() / 10));
+    let probe_until = opts.time_limit.map(|d| {
+        let now = budget.elapsed();
+        now + d.saturating_sub(now) / 10
+    });
+    let mut lns_done = !opts.improve;
     let mut report = |expanded: u64, steps: u64, inc: u64, lb: u64| {
         if let Some(p) = progress.as_mut() {
             p(&Progress {
@@ -813,6 +886,23 @@ fn search_impl(
     while let Some(&(Reverse(f), g, Reverse(id))) = heap.peek() {
         if f >= inc_ticks {
             break;
+        }
+        if !lns_done
+            && (budget.steps >= probe_at
+                || (expanded % 16 == 0 && probe_until.is_some_and(|t| budget.elapsed() >= t)))
+        {
+            lns_done = true;
+            let inc = (inc_ticks != u64::MAX).then_some(&inc_path[..]);
+            if let Some((p, c)) =
+                improve_phase(aut, start, inc, lb.max(f), max_actions, opts, &mut budget)
+            {
+                if c < inc_ticks {
+                    inc_ticks = c;
+                    inc_path = p;
+                    report(expanded, budget.steps, inc_ticks, lb);
+                    continue;
+                }
+            }
         }
         if expanded % 16 == 0
             && opts.max_bytes.is_some_and(|m| held(&keys, &nodes, &table, &heap) >= m)
@@ -962,6 +1052,18 @@ fn search_impl(
             }
         }
     }
+    if !lns_done && stopped_by_memory {
+        // Out of memory for the exact search, not for the local one.
+        budget.hit = None;
+        let inc = (inc_ticks != u64::MAX).then_some(&inc_path[..]);
+        if let Some((p, c)) = improve_phase(aut, start, inc, lb, max_actions, opts, &mut budget) {
+            if c < inc_ticks {
+                inc_ticks = c;
+                inc_path = p;
+            }
+        }
+        budget.hit = Some(Limit::Memory);
+    }
     let open_min = heap.peek().map(|&(Reverse(f), _, _)| f);
     // A seed or dive that ran out of budget stops the search too.
     exhausted &= budget.hit.is_none();
@@ -987,6 +1089,37 @@ fn search_impl(
         steps: budget.steps,
         bytes: held(&keys, &nodes, &table, &heap),
     }
+}
+
+/// The local search ([`crate::lns`]) from the incumbent `inc`, with [`LNS_SHARE`] of
+/// the steps and the time left (or, with neither bounded, [`default_steps`]).
+fn improve_phase(
+    aut: &Automaton,
+    start: &State,
+    inc: Option<&[Action]>,
+    floor: u64,
+    max_actions: usize,
+    opts: &SearchOptions,
+    budget: &mut Budget,
+) -> Option<(Vec<Action>, u64)> {
+    let left = budget.left();
+    let steps = match (opts.max_steps, opts.time_limit) {
+        (Some(_), _) => (left as f64 * LNS_SHARE) as u64,
+        (None, Some(_)) => u64::MAX,
+        (None, None) => default_steps(aut),
+    };
+    let deadline = opts.time_limit.map(|d| {
+        let now = budget.elapsed();
+        now + d.saturating_sub(now).mul_f64(LNS_SHARE)
+    });
+    let lo = crate::lns::LnsOptions {
+        seed: opts.seed,
+        threads: opts.threads,
+        max_steps: steps,
+        floor,
+        deadline,
+    };
+    crate::lns::improve(aut, start, inc, max_actions, &lo, budget)
 }
 
 /// One row of a schedule table: `robot` worked on `task` from tick `start` to `end`.

@@ -39,7 +39,11 @@ pub struct OptimalOptions<'a> {
     /// The step budget of each search ([`SearchOptions::max_steps`]); `None`: the
     /// default ([`search::default_steps`]) without `budget`, no step budget with it.
     pub steps: Option<u64>,
+    /// Seed of the local search ([`SearchOptions::seed`]) and of the re-planning
+    /// policy's simulation.
     pub seed: u64,
+    /// Streams of the local search ([`SearchOptions::threads`]).
+    pub threads: usize,
     pub gantt: Option<&'a Path>,
     pub json: bool,
 }
@@ -87,6 +91,16 @@ struct OptimalJson {
 /// `min`, `h`; `10s`, `1.5 s`, `500ms`, `10min`), or a plain number of seconds.
 pub fn parse_budget(s: &str) -> Result<Duration, String> {
     crate::pipeline::parse_duration(s).map_err(|e| format!("budget {e}"))
+}
+
+/// Parse `--threads`: a whole number from 1 to 256.
+pub fn parse_threads(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=256).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "threads must be a whole number from 1 to 256, not `{s}`"
+        )),
+    }
 }
 
 /// The schedule search (or with `best_case` the best-case search) with a spinner on the
@@ -161,6 +175,8 @@ pub fn run(
             (None, Some(_)) => None,
             (None, None) => Some(search::default_steps(&det)),
         },
+        seed: opts.seed,
+        threads: opts.threads,
         ..Default::default()
     };
     let res: SearchResult = match search_with_progress(&det, &sopts, spec.tick_s, false) {

@@ -1,0 +1,550 @@
+//! The incumbent side of [`crate::search`]: schedules in a compact form, a decoder
+//! that turns one into actions under the shield, and a local search over the compact
+//! form (late-acceptance hill climbing over large neighbourhoods), run as a portfolio
+//! of seeded streams on several threads.
+//!
+//! # The compact form
+//! A [`Plan`] says which robot does each task and gives the tasks one priority order.
+//! Each robot works through its own tasks in that order.
+//!
+//! # The decoder
+//! [`Decoder::run`] simulates the cell from the start state, taking only actions that
+//! [`Automaton::allowed`] returns, so every decoded schedule is valid by construction
+//! (the search replays it through the shield and the monitor all the same). In every
+//! state it takes, among the allowed zero-time actions:
+//! 1. a `recover` of a broken robot;
+//! 2. the assign of a robot's next task (the most urgent one first, by the order);
+//! 3. a robot's way home once its tasks are all done;
+//!
+//! and otherwise lets time pass. When nothing is allowed but sending robots home (no
+//! robot busy, no next task startable: some robot standing at a task blocks the move
+//! another one needs), it sends home the standing robot whose next task is the least
+//! urgent, and goes on. A plan whose decoding deadlocks or runs past its bound of
+//! actions decodes to nothing. Each action taken counts one step of the budget.
+//!
+//! # The local search
+//! From the incumbent (its assigns, in order, are a plan), each stream repeatedly
+//! changes the current plan by one random move, decodes it, and keeps it if it is no
+//! worse than the plan of some iterations ago (late acceptance) or than the current
+//! one. Cost: the cycle time first, then the sum of the squares of the robots' end
+//! times (which gives the search a slope across schedules of equal cycle time). Moves: shift one
+//! task to another place in the order; give a task to another robot that reaches it
+//! (and shift it a little); swap two tasks in the order; exchange the robots of two
+//! tasks; move a block of tasks.
+//!
+//! # Determinism
+//! The search runs in epochs. In an epoch each of `threads` streams runs a fixed
+//! number of steps from the best plan so far, with the generator
+//! [`crate::sim::path_rng`]`(seed, epoch * threads + stream)`; after the epoch the
+//! best plan of the streams is taken, ties to the lower stream. So the result depends
+//! on the seed, the step budget and the thread count, never on which thread finishes
+//! first; only a time limit (which cuts an epoch short) makes it depend on the machine.
+
+use crate::automaton::{Action, Automaton, Phase, State};
+use crate::search::{Budget, take};
+use rand::Rng;
+
+/// Not planned: the task is done or in progress in the start state.
+pub const UNPLANNED: u32 = u32::MAX;
+
+/// A schedule in compact form.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Plan {
+    /// Per task: the robot that does it ([`UNPLANNED`]: done or in progress at the
+    /// start).
+    pub robot_of: Vec<u32>,
+    /// The planned tasks, most urgent first.
+    pub order: Vec<u32>,
+}
+
+impl Plan {
+    /// The plan of a schedule: each assign's robot, in the order of the assigns (a
+    /// task assigned twice, after an interruption, counts at its last assign).
+    pub fn from_actions(n_tasks: usize, actions: &[Action]) -> Plan {
+        let mut robot_of = vec![UNPLANNED; n_tasks];
+        let mut last = vec![usize::MAX; n_tasks];
+        for (i, a) in actions.iter().enumerate() {
+            if let Action::Assign { robot, task } = *a {
+                if let Some(r) = robot_of.get_mut(task as usize) {
+                    *r = robot;
+                    last[task as usize] = i;
+                }
+            }
+        }
+        let mut order: Vec<u32> =
+            (0..n_tasks as u32).filter(|&t| robot_of[t as usize] != UNPLANNED).collect();
+        order.sort_by_key(|&t| last[t as usize]);
+        Plan { robot_of, order }
+    }
+}
+
+/// The cost of a decoded plan: cycle ticks, then the sum of the squares of the ticks
+/// at which the robots are back home for good (smaller when the work is spread
+/// evenly).
+pub type Cost = (u64, u64);
+
+/// Decodes plans into schedules from one start state; holds its scratch space.
+pub struct Decoder<'a> {
+    aut: &'a Automaton,
+    start: &'a State,
+    max_actions: usize,
+    s: State,
+    acts: Vec<Action>,
+    seq: Vec<Vec<u32>>,
+    ptr: Vec<usize>,
+    rank: Vec<u32>,
+    /// Per robot: when it is back home for good in the last decoded schedule.
+    ends: Vec<u64>,
+}
+
+impl<'a> Decoder<'a> {
+    pub fn new(aut: &'a Automaton, start: &'a State, max_actions: usize) -> Decoder<'a> {
+        Decoder {
+            aut,
+            start,
+            max_actions,
+            s: start.clone(),
+            acts: Vec::new(),
+            seq: vec![Vec::new(); aut.n_robots()],
+            ptr: vec![0; aut.n_robots()],
+            rank: vec![u32::MAX; aut.n_tasks()],
+            ends: vec![0; aut.n_robots()],
+        }
+    }
+
+    /// Decode `plan` (see the module documentation): its cost, or `None` when it
+    /// deadlocks, runs past the bound of actions or the budget. With `record`, the
+    /// actions taken are written there (cleared first).
+    pub(crate) fn run(
+        &mut self,
+        plan: &Plan,
+        budget: &mut Budget,
+        mut record: Option<&mut Vec<Action>>,
+    ) -> Option<Cost> {
+        let aut = self.aut;
+        for q in &mut self.seq {
+            q.clear();
+        }
+        for (i, &t) in plan.order.iter().enumerate() {
+            let r = plan.robot_of[t as usize];
+            self.seq[r as usize].push(t);
+            self.rank[t as usize] = i as u32;
+        }
+        self.ptr.iter_mut().for_each(|p| *p = 0);
+        if let Some(rec) = record.as_deref_mut() {
+            rec.clear();
+        }
+        self.s.clone_from(self.start);
+        let n = plan.order.len() as u64;
+        self.ends.iter_mut().for_each(|e| *e = 0);
+        let mut g = 0u64;
+        for _ in 0..self.max_actions {
+            if aut.cycle_completed(&self.s) {
+                let spread = self.ends.iter().map(|&e| e * e).sum();
+                return Some((g, spread));
+            }
+            if !budget.spend(1) {
+                return None;
+            }
+            aut.allowed(&self.s, &mut self.acts);
+            let mut pick: Option<(u64, Action)> = None;
+            let mut advance = false;
+            for &a in &self.acts {
+                let key = match a {
+                    Action::Recover { .. } => 0,
+                    Action::Assign { robot, task } => {
+                        let r = robot as usize;
+                        if self.seq[r].get(self.ptr[r]) != Some(&task) {
+                            continue;
+                        }
+                        1 + self.rank[task as usize] as u64
+                    }
+                    Action::Home { robot } => {
+                        let r = robot as usize;
+                        if self.ptr[r] < self.seq[r].len() {
+                            continue;
+                        }
+                        2 + n + r as u64
+                    }
+                    Action::Advance => {
+                        advance = true;
+                        continue;
+                    }
+                };
+                if pick.is_none_or(|(k, _)| key < k) {
+                    pick = Some((key, a));
+                }
+            }
+            let a = match pick {
+                Some((_, a)) => a,
+                None if advance => Action::Advance,
+                None => {
+                    // Stuck: send home the standing robot whose next task is the least
+                    // urgent.
+                    let mut best: Option<(u32, Action)> = None;
+                    for &a in &self.acts {
+                        if let Action::Home { robot } = a {
+                            let r = robot as usize;
+                            let k = self.seq[r]
+                                .get(self.ptr[r])
+                                .map_or(u32::MAX, |&t| self.rank[t as usize]);
+                            if best.is_none_or(|(bk, _)| k > bk) {
+                                best = Some((k, a));
+                            }
+                        }
+                    }
+                    best?.1
+                }
+            };
+            let dt = take(aut, &mut self.s, a);
+            match a {
+                Action::Assign { robot, .. } => self.ptr[robot as usize] += 1,
+                Action::Home { robot } | Action::Recover { robot } => {
+                    let r = robot as usize;
+                    self.ends[r] = g + self.s.robots()[r].rt as u64;
+                }
+                Action::Advance => {}
+            }
+            g += dt;
+            if let Some(rec) = record.as_deref_mut() {
+                rec.push(a);
+            }
+        }
+        None
+    }
+}
+
+/// A plan for `start` built from nothing: tasks in dependency order (by depth, then
+/// index), each to the robot that reaches it with the least load so far (its work
+/// plus its cheapest way in).
+pub fn construct(aut: &Automaton, start: &State) -> Plan {
+    let spec = aut.spec();
+    let n = spec.tasks.len();
+    let mut robot_of = vec![UNPLANNED; n];
+    let in_progress: Vec<bool> = (0..n)
+        .map(|t| {
+            (0..aut.n_robots()).any(|r| {
+                matches!(start.robots()[r].phase, Phase::Moving | Phase::Working)
+                    && aut.target_task(start, r) == Some(t)
+            })
+        })
+        .collect();
+    let mut depth = vec![0usize; n];
+    for &t in &spec.topo_order() {
+        depth[t] = spec.tasks[t].after.iter().map(|&d| depth[d] + 1).max().unwrap_or(0);
+    }
+    let mut order: Vec<u32> =
+        (0..n as u32).filter(|&t| !start.is_done(t as usize) && !in_progress[t as usize]).collect();
+    order.sort_by_key(|&t| (depth[t as usize], t));
+    let mut load = vec![0u64; spec.robots.len()];
+    for &t in &order {
+        let mut best: Option<(u64, usize)> = None;
+        for (r, rs) in spec.robots.iter().enumerate() {
+            if let Some(l) = rs.local(t as usize) {
+                let l = l as usize;
+                let k = rs.locations();
+                let inn =
+                    (0..k).filter(|&a| a != l).map(|a| rs.move_ticks[a * k + l]).min().unwrap_or(0);
+                let c = load[r] + inn as u64 + rs.work_ticks[l - 1] as u64;
+                if best.is_none_or(|(bc, _)| c < bc) {
+                    best = Some((c, r));
+                }
+            }
+        }
+        if let Some((c, r)) = best {
+            load[r] = c;
+            robot_of[t as usize] = r as u32;
+        }
+    }
+    order.retain(|&t| robot_of[t as usize] != UNPLANNED);
+    Plan { robot_of, order }
+}
+
+/// How the local search runs.
+#[derive(Clone, Copy, Debug)]
+pub struct LnsOptions {
+    pub seed: u64,
+    /// Streams, each on a thread of its own (at least 1).
+    pub threads: usize,
+    /// Steps in all (all streams together).
+    pub max_steps: u64,
+    /// A lower bound on the cycle: reaching it ends the search.
+    pub floor: u64,
+    /// When the search ends at the latest, from the start of the parent budget's
+    /// clock (`None`: the parent's deadline alone).
+    pub deadline: Option<std::time::Duration>,
+}
+
+/// One stream's state, kept from epoch to epoch.
+struct Stream {
+    cur: Plan,
+    cur_cost: Cost,
+    /// The late-acceptance history.
+    hist: Vec<Cost>,
+    it: usize,
+    best: Plan,
+    best_cost: Cost,
+    /// Epochs since this stream's best last improved.
+    stale: u32,
+}
+
+impl Stream {
+    fn new(plan: &Plan, cost: Cost) -> Stream {
+        Stream {
+            cur: plan.clone(),
+            cur_cost: cost,
+            hist: vec![cost; HISTORY],
+            it: 0,
+            best: plan.clone(),
+            best_cost: cost,
+            stale: 0,
+        }
+    }
+}
+
+/// Tasks' capable robots, shared by the streams.
+struct Moves {
+    capable: Vec<Vec<u32>>,
+}
+
+impl Moves {
+    fn new(aut: &Automaton) -> Moves {
+        let mut capable = vec![Vec::new(); aut.n_tasks()];
+        for (r, rs) in aut.spec().robots.iter().enumerate() {
+            for &t in &rs.reach {
+                capable[t].push(r as u32);
+            }
+        }
+        Moves { capable }
+    }
+
+    /// Change `p` by one random move (the module documentation lists them).
+    fn perturb(&self, p: &mut Plan, rng: &mut impl Rng) {
+        let n = p.order.len();
+        if n < 2 {
+            if n == 1 {
+                self.reassign(p, 0, rng);
+            }
+            return;
+        }
+        match rng.random_range(0..100u32) {
+            0..30 => {
+                let i = rng.random_range(0..n);
+                let j = near(i, n, rng);
+                let t = p.order.remove(i);
+                p.order.insert(j.min(n - 1), t);
+            }
+            30..55 => {
+                let i = rng.random_range(0..n);
+                self.reassign(p, i, rng);
+            }
+            55..70 => {
+                let i = rng.random_range(0..n);
+                let j = near(i, n, rng);
+                p.order.swap(i, j);
+            }
+            70..85 => {
+                // Exchange the robots of two tasks (each reachable by the other's robot).
+                let i = rng.random_range(0..n);
+                let ti = p.order[i] as usize;
+                let ri = p.robot_of[ti];
+                for _ in 0..8 {
+                    let j = near(i, n, rng);
+                    let tj = p.order[j] as usize;
+                    let rj = p.robot_of[tj];
+                    if rj != ri && self.capable[ti].contains(&rj) && self.capable[tj].contains(&ri)
+                    {
+                        p.robot_of[ti] = rj;
+                        p.robot_of[tj] = ri;
+                        if rng.random_bool(0.5) {
+                            p.order.swap(i, j);
+                        }
+                        break;
+                    }
+                }
+            }
+            _ => {
+                // Move a block of tasks.
+                let len = rng.random_range(2..=(n / 2).clamp(2, 8));
+                let i = rng.random_range(0..=n - len);
+                let block: Vec<u32> = p.order.drain(i..i + len).collect();
+                let j = rng.random_range(0..=p.order.len());
+                for (k, t) in block.into_iter().enumerate() {
+                    p.order.insert(j + k, t);
+                }
+            }
+        }
+    }
+
+    /// Give the task at position `i` to another robot that reaches it; now and then
+    /// shift it too.
+    fn reassign(&self, p: &mut Plan, i: usize, rng: &mut impl Rng) {
+        let t = p.order[i] as usize;
+        let c = &self.capable[t];
+        if c.len() > 1 {
+            let k = rng.random_range(0..c.len() - 1);
+            let r = if c[k] == p.robot_of[t] { c[c.len() - 1] } else { c[k] };
+            p.robot_of[t] = r;
+        }
+        if rng.random_bool(0.5) {
+            let n = p.order.len();
+            let j = near(i, n, rng);
+            let x = p.order.remove(i);
+            p.order.insert(j.min(n - 1), x);
+        }
+    }
+}
+
+/// A position near `i` (within a few places) or, one time in four, anywhere.
+fn near(i: usize, n: usize, rng: &mut impl Rng) -> usize {
+    if rng.random_range(0..4u32) == 0 {
+        return rng.random_range(0..n);
+    }
+    let w = 6usize.min(n - 1).max(1);
+    let lo = i.saturating_sub(w);
+    let hi = (i + w).min(n - 1);
+    rng.random_range(lo..=hi)
+}
+
+/// Decodes per stream and epoch at most (the streams share their best plan this
+/// often).
+const EPOCH_DECODES: u64 = 400;
+
+/// Late-acceptance history length.
+const HISTORY: usize = 64;
+
+/// One stream's epoch: late-acceptance hill climbing within `budget`.
+fn climb(
+    dec: &mut Decoder,
+    moves: &Moves,
+    st: &mut Stream,
+    budget: &mut Budget,
+    rng: &mut crate::sim::PathRng,
+    floor: u64,
+) {
+    let mut cand = st.cur.clone();
+    let improved_before = st.best_cost;
+    while budget.left() > 0 && st.best_cost.0 > floor {
+        cand.clone_from(&st.cur);
+        moves.perturb(&mut cand, rng);
+        let Some(c) = dec.run(&cand, budget, None) else {
+            if budget.hit.is_some() {
+                break;
+            }
+            continue;
+        };
+        let v = st.it % HISTORY;
+        st.it += 1;
+        if c <= st.cur_cost || c <= st.hist[v] {
+            std::mem::swap(&mut st.cur, &mut cand);
+            st.cur_cost = c;
+            if c < st.best_cost {
+                st.best.clone_from(&st.cur);
+                st.best_cost = c;
+            }
+        }
+        st.hist[v] = st.cur_cost;
+    }
+    if st.best_cost < improved_before {
+        st.stale = 0;
+    } else {
+        st.stale += 1;
+    }
+}
+
+/// Epochs without a better plan after which a stream that is behind the best of all
+/// starts again from it.
+const RESTART_AFTER: u32 = 10;
+
+/// Improve on the schedule `init` (actions from `start`) by the local search of the
+/// module documentation, within `opts` and the `parent` budget (its deadline and steps;
+/// the steps taken are added to it). The best schedule found, if better than `init`'s
+/// decoded plan or than nothing: its actions and cycle ticks.
+pub(crate) fn improve(
+    aut: &Automaton,
+    start: &State,
+    init: Option<&[Action]>,
+    max_actions: usize,
+    opts: &LnsOptions,
+    parent: &mut Budget,
+) -> Option<(Vec<Action>, u64)> {
+    let threads = opts.threads.max(1);
+    let moves = Moves::new(aut);
+    let mut dec = Decoder::new(aut, start, max_actions);
+    let mut budget = parent.child(opts.max_steps, opts.deadline);
+    // The starting plans: the incumbent's and a constructed one; the better one.
+    let mut cands = vec![construct(aut, start)];
+    if let Some(a) = init {
+        cands.insert(0, Plan::from_actions(aut.n_tasks(), a));
+    }
+    let mut best: Option<(Plan, Cost)> = None;
+    let mut unit = 1u64;
+    for p in cands {
+        let before = budget.left();
+        let c = dec.run(&p, &mut budget, None);
+        unit = unit.max(before - budget.left());
+        if let Some(c) = c {
+            if best.as_ref().is_none_or(|b| c < b.1) {
+                best = Some((p, c));
+            }
+        }
+    }
+    let Some(start_best) = best else {
+        parent.absorb(&budget);
+        return None;
+    };
+    let (mut best, mut best_cost) = start_best;
+    // Epochs: enough of them for the streams to share progress, each long enough to
+    // climb (a few hundred decodes).
+    let epoch_steps = (budget.left() / 8 / threads as u64).min(EPOCH_DECODES * unit).max(1);
+    let mut streams: Vec<Stream> = (0..threads).map(|_| Stream::new(&best, best_cost)).collect();
+    let mut epoch = 0u64;
+    while budget.left() > 0 && best_cost.0 > opts.floor {
+        let share = epoch_steps.min(budget.left() / threads as u64).max(1);
+        let budgets: Vec<Budget> = std::thread::scope(|sc| {
+            let handles: Vec<_> = streams
+                .iter_mut()
+                .enumerate()
+                .map(|(k, st)| {
+                    let mut b = budget.child(share, None);
+                    let moves = &moves;
+                    let (floor, seed) = (opts.floor, opts.seed);
+                    sc.spawn(move || {
+                        let mut dec = Decoder::new(aut, start, max_actions);
+                        let mut rng = crate::sim::path_rng(seed, epoch * threads as u64 + k as u64);
+                        climb(&mut dec, moves, st, &mut b, &mut rng, floor);
+                        b
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("a search stream panicked")).collect()
+        });
+        let mut timed_out = false;
+        for b in &budgets {
+            budget.absorb(b);
+            timed_out |= b.hit == Some(crate::search::Limit::Time);
+        }
+        // The best of the streams, ties to the first; streams that are behind and
+        // stale start again from it.
+        for st in &streams {
+            if st.best_cost < best_cost {
+                best.clone_from(&st.best);
+                best_cost = st.best_cost;
+            }
+        }
+        for st in &mut streams {
+            if st.stale >= RESTART_AFTER && st.best_cost > best_cost {
+                *st = Stream::new(&best, best_cost);
+            }
+        }
+        epoch += 1;
+        if timed_out {
+            break;
+        }
+    }
+    let mut actions = Vec::new();
+    let mut free = Budget::unlimited();
+    let c = dec.run(&best, &mut free, Some(&mut actions));
+    parent.absorb(&budget);
+    c.map(|c| (actions, c.0))
+}
