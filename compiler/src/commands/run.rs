@@ -67,13 +67,18 @@ impl Scheduler for Deployed {
     }
 }
 
-/// A trained Q-table shared by every copy (the policy only reads it).
+/// A trained Q-table shared by every copy (the policy only reads it); in a state
+/// training never met, the greedy controller decides (with its own rollout memo and
+/// decision budget).
 #[derive(Clone)]
-struct SharedQl(Arc<QLearning>);
+struct SharedQl(Arc<QLearning>, Greedy);
 
 impl Scheduler for SharedQl {
-    fn choose(&mut self, s: &State, allowed: &[Action], _: &mut PathRng) -> usize {
-        self.0.decide(s, allowed)
+    fn choose(&mut self, s: &State, allowed: &[Action], rng: &mut PathRng) -> usize {
+        match self.0.decide_known(s, allowed) {
+            Some(i) => i,
+            None => self.1.choose(s, allowed, rng),
+        }
     }
 }
 
@@ -198,7 +203,7 @@ pub fn build(
             }
             let curve = q.curve().to_vec();
             Built {
-                sched: Box::new(SharedQl(Arc::new(q))),
+                sched: Box::new(SharedQl(Arc::new(q), Greedy::new(ev.clone()))),
                 train_s: t0.elapsed().as_secs_f64(),
                 curve,
                 optimum: OptimumInfo::default(),

@@ -42,6 +42,11 @@ pub struct ActionEval {
 /// Rollouts give up after this many actions.
 const ROLLOUT_MAX_STEPS: usize = 20_000;
 
+/// Rollout steps one decision of the greedy scheduler may spend
+/// ([`Evaluator::best_budget`]). A cell of 10 robots and 40 tasks needs a few thousand
+/// at most, so it binds only on larger cells.
+pub const DECISION_STEPS: u64 = 20_000;
+
 /// Precomputed tables for evaluating actions of one cell.
 #[derive(Clone, Debug)]
 pub struct Evaluator {
@@ -59,6 +64,11 @@ pub struct Evaluator {
     topo: Vec<usize>,
     /// Per robot: its reach set as global tasks.
     reach: Vec<Vec<usize>>,
+    /// Per robot and global task (row-major): the local location, `HOME` if out of reach.
+    local: Vec<u16>,
+    /// Per robot and local location (row-major): move ticks from every location to it
+    /// plus its work, for the base rule's key (`base_job[r][from * L + to]`).
+    base_job: Vec<Vec<u64>>,
     mode: EvalMode,
 }
 
@@ -90,6 +100,22 @@ impl Evaluator {
             }
         }
         let topo = spec.topo_order();
+        let mut local = vec![HOME; spec.robots.len() * n];
+        let mut base_job = Vec::with_capacity(spec.robots.len());
+        for (r, rsp) in spec.robots.iter().enumerate() {
+            for (k, &t) in rsp.reach.iter().enumerate() {
+                local[r * n + t] = (k + 1) as u16;
+            }
+            let l = rsp.locations();
+            let mut job = vec![0u64; l * l];
+            for from in 0..l {
+                for to in 0..l {
+                    let w = if to == HOME as usize { 0 } else { rsp.work_ticks[to - 1] as u64 };
+                    job[from * l + to] = rsp.move_time(from as u16, to as u16) as u64 + w;
+                }
+            }
+            base_job.push(job);
+        }
         Evaluator {
             aut: aut.clone(),
             det,
@@ -98,6 +124,8 @@ impl Evaluator {
             out,
             topo,
             reach: spec.robots.iter().map(|r| r.reach.clone()).collect(),
+            local,
+            base_job,
             mode: EvalMode::Rollout,
         }
     }
@@ -240,6 +268,179 @@ impl Evaluator {
         (None, max_steps as u64)
     }
 
+    /// [`Evaluator::rollout_in_place`] remembering what it learns in `memo`: every
+    /// state a completed rollout passes through is stored with its remaining ticks, and
+    /// a rollout that reaches a stored state stops there. The rollout is a function of
+    /// its start state alone (interruptions off, a fixed rule), so the value is the one
+    /// [`Evaluator::rollout`] gives; only its cost differs. Rollouts after neighbouring
+    /// actions soon meet (assignments the rule would make anyway commute), so most of
+    /// them end after a few steps.
+    pub fn rollout_memo(&self, st: &mut State, memo: &mut RolloutMemo) -> Option<u64> {
+        self.rollout_memo_within(st, memo, ROLLOUT_MAX_STEPS).flatten()
+    }
+
+    /// [`Evaluator::rollout_memo`] of at most `max_steps` simulated steps: `None` when
+    /// cut off, else `Some` of the rollout's value.
+    pub fn rollout_memo_within(
+        &self,
+        st: &mut State,
+        memo: &mut RolloutMemo,
+        max_steps: usize,
+    ) -> Option<Option<u64>> {
+        let det = &self.det;
+        let mut ticks = 0u64;
+        let mut rng = NoRng;
+        memo.trail.clear();
+        // `Some(Some(total))` completed, `Some(None)` deadlocked, `None` cut off.
+        let mut end: Option<Option<u64>> = None;
+        for _ in 0..max_steps.min(ROLLOUT_MAX_STEPS) {
+            if det.cycle_completed(st) {
+                end = Some(Some(ticks));
+                break;
+            }
+            let h = state_hash(st);
+            if let Some(left) = memo.get(h) {
+                memo.hits += 1;
+                end = Some((left != u64::MAX).then_some(ticks + left));
+                break;
+            }
+            memo.trail.push((h, ticks));
+            let Some(a) = self.base_action(st) else {
+                end = Some(None);
+                break;
+            };
+            ticks += det.step(st, a, &mut rng) as u64;
+        }
+        memo.rollouts += 1;
+        memo.steps += memo.trail.len() as u64;
+        // A rollout cut off by its step limit is not remembered: from a later start it
+        // might complete.
+        let end = end?;
+        let trail = std::mem::take(&mut memo.trail);
+        for &(h, t) in &trail {
+            memo.insert(h, end.map_or(u64::MAX, |total| total - t));
+        }
+        memo.trail = trail;
+        Some(end)
+    }
+
+    /// The base rule's action in `s` (`None`: nothing is allowed), as
+    /// `allowed[base_rule(self, s, allowed)]` but without collecting the allowed
+    /// actions: the shield's actions are ranked as they are enumerated.
+    fn base_action(&self, s: &State) -> Option<Action> {
+        let n = self.aut.n_tasks();
+        let mut best: Option<(u8, u64, Action)> = None;
+        self.det.for_each_allowed(s, |a| {
+            let key = self.base_key(s, a, n);
+            if best.is_none_or(|b| (key.0, key.1) < (b.0, b.1)) {
+                best = Some((key.0, key.1, a));
+            }
+            key.0 != 0 // nothing ranks before a recovery
+        });
+        best.map(|b| b.2)
+    }
+
+    /// The base rule's rank of action `a` in `s` (smaller first); see [`base_rule`].
+    #[inline]
+    fn base_key(&self, s: &State, a: Action, n: usize) -> (u8, u64) {
+        match a {
+            Action::Recover { .. } => (0, 0),
+            Action::Home { robot } if !self.has_work(s, robot as usize) => (1, 0),
+            Action::Assign { robot, task } => {
+                let r = robot as usize;
+                let l = self.local.get(r * n + task as usize).copied().unwrap_or(HOME) as usize;
+                let from = s.robots()[r].loc as usize;
+                let locs = self.reach[r].len() + 1;
+                (2, self.base_job[r][from * locs + l])
+            }
+            Action::Advance => (3, 0),
+            Action::Home { .. } => (4, 0),
+        }
+    }
+
+    /// [`Evaluator::best`] in the rollout mode with a [`RolloutMemo`]: the same choice.
+    pub fn best_memo(&self, s: &State, allowed: &[Action], memo: &mut RolloutMemo) -> usize {
+        self.best_budget(s, allowed, memo, u64::MAX)
+    }
+
+    /// The rollout values of the actions in `allowed` (ticks, `None`: deadlocked), at
+    /// most `budget` rollout steps in all (see [`Evaluator::rank_budget`]); written into
+    /// `out` as `(index, lower bound, value)`, in the order evaluated. An action left
+    /// out was not evaluated.
+    pub fn values_budget(
+        &self,
+        s: &State,
+        allowed: &[Action],
+        memo: &mut RolloutMemo,
+        budget: u64,
+        out: &mut Vec<(usize, u64, Option<u64>)>,
+    ) {
+        out.clear();
+        let mut st = s.clone();
+        // Lower bounds, and the order: the base rule's own choice first (its rollout is
+        // the one from `s`, often known), then by lower bound.
+        let mut order = std::mem::take(&mut memo.order);
+        order.clear();
+        for (i, &a) in allowed.iter().enumerate() {
+            st.clone_from(s);
+            let dt = self.det.step(&mut st, a, &mut NoRng) as u64;
+            order.push((dt + self.lower_bound(&st), dt, i));
+        }
+        let first = base_rule(self, s, allowed);
+        order.sort_unstable_by_key(|&(lb, _, i)| (i != first, lb, i));
+        let mut spent = 0u64;
+        for &(lb, dt, i) in &order {
+            st.clone_from(s);
+            self.det.step(&mut st, allowed[i], &mut NoRng);
+            let before = memo.steps;
+            // The first rollout always completes: a decision has at least one value.
+            let left = if out.is_empty() {
+                ROLLOUT_MAX_STEPS
+            } else {
+                budget.saturating_sub(spent).min(ROLLOUT_MAX_STEPS as u64) as usize
+            };
+            if left == 0 {
+                break;
+            }
+            let r = self.rollout_memo_within(&mut st, memo, left);
+            spent += memo.steps - before;
+            match r {
+                Some(v) => out.push((i, lb, v.map(|x| x + dt))),
+                None if out.is_empty() => out.push((i, lb, None)),
+                None => break,
+            }
+        }
+        memo.order = order;
+    }
+
+    /// The allowed action with the best rollout among those evaluated within `budget`
+    /// rollout steps (ties: the smaller lower bound, then the first). With a budget that
+    /// does not bind this is [`Evaluator::best`]; one that binds evaluates the base
+    /// rule's choice and then the actions of smallest lower bound, so a decision on a
+    /// large cell costs a bounded number of steps (deterministically: steps, not time).
+    pub fn best_budget(
+        &self,
+        s: &State,
+        allowed: &[Action],
+        memo: &mut RolloutMemo,
+        budget: u64,
+    ) -> usize {
+        if self.mode != EvalMode::Rollout {
+            return self.best(s, allowed);
+        }
+        let mut vals = std::mem::take(&mut memo.values);
+        self.values_budget(s, allowed, memo, budget, &mut vals);
+        let mut best = (f64::INFINITY, u64::MAX, usize::MAX);
+        for &(i, lb, v) in &vals {
+            let e = v.map_or(1e12, |x| x as f64);
+            if (e, lb, i) < best {
+                best = (e, lb, i);
+            }
+        }
+        memo.values = vals;
+        if best.2 == usize::MAX { 0 } else { best.2 }
+    }
+
     /// The state after `a` with interruptions off, and the ticks it let pass.
     pub fn after(&self, s: &State, a: Action) -> (State, u64) {
         let mut st = s.clone();
@@ -317,15 +518,28 @@ impl Evaluator {
     }
 
     /// Whether robot `r` still has an undone task in reach that nobody else has taken.
+    ///
+    /// Counted rather than searched: the undone tasks in `r`'s reach, less those another
+    /// robot moves to or works on (the shield lets at most one robot target a task, and
+    /// a targeted task is not done), so one pass over the reach and one over the robots.
     pub(crate) fn has_work(&self, s: &State, r: usize) -> bool {
-        self.reach[r].iter().any(|&t| {
-            !s.is_done(t)
-                && !s.robots().iter().enumerate().any(|(o, os)| {
-                    o != r
-                        && matches!(os.phase, Phase::Moving | Phase::Working)
-                        && self.aut.target_task(s, o) == Some(t)
-                })
-        })
+        let undone = self.reach[r].iter().filter(|&&t| !s.is_done(t)).count();
+        if undone == 0 {
+            return false;
+        }
+        let n = self.aut.n_tasks();
+        let mut taken = 0usize;
+        for (o, os) in s.robots().iter().enumerate() {
+            if o == r || !matches!(os.phase, Phase::Moving | Phase::Working) {
+                continue;
+            }
+            if let Some(t) = self.aut.target_task(s, o) {
+                if self.local[r * n + t] != HOME && !s.is_done(t) {
+                    taken += 1;
+                }
+            }
+        }
+        undone > taken
     }
 }
 
@@ -333,32 +547,120 @@ impl Evaluator {
 /// nothing left to do home; otherwise assign the job that ends soonest (move + work);
 /// otherwise let time pass; otherwise send someone home to clear the way.
 pub fn base_rule(ev: &Evaluator, s: &State, allowed: &[Action]) -> usize {
-    let spec = ev.aut.spec();
+    let n = ev.aut.n_tasks();
     let mut best = (u8::MAX, u64::MAX, 0usize);
     for (i, &a) in allowed.iter().enumerate() {
-        let key = match a {
-            Action::Recover { .. } => (0, 0),
-            Action::Home { robot } if !ev.has_work(s, robot as usize) => (1, 0),
-            Action::Assign { robot, task } => {
-                let r = robot as usize;
-                let rs = &s.robots()[r];
-                let rsp = &spec.robots[r];
-                let l = rsp.local(task as usize).unwrap_or(HOME);
-                let w = if l == HOME { 0 } else { rsp.work_ticks[l as usize - 1] as u64 };
-                (2, rsp.move_time(rs.loc, l) as u64 + w)
-            }
-            Action::Advance => (3, 0),
-            Action::Home { .. } => (4, 0),
-        };
+        let key = ev.base_key(s, a, n);
         if (key.0, key.1) < (best.0, best.1) {
             best = (key.0, key.1, i);
+            if key.0 == 0 {
+                break; // nothing ranks before a recovery
+            }
         }
     }
     best.2
 }
 
+/// What rollouts have found, for [`Evaluator::rollout_memo`]: remaining ticks per
+/// state (`u64::MAX`: the rollout deadlocks), keyed by a 64-bit hash of the state.
+///
+/// A hash, not the packed state, keeps an entry at 16 bytes; two states of one cell
+/// share a hash with probability about n² / 2⁶⁵ for n entries (below 10⁻⁶ at the
+/// default capacity), and a shared hash would only misvalue one rollout, a heuristic.
+/// Memory is bounded: two generations of at most `cap / 2` entries each; when the
+/// newer is full, the older is dropped and the newer takes its place, so the states of
+/// recent rollouts (the ones learning and search come back to) stay.
+#[derive(Clone)]
+pub struct RolloutMemo {
+    new: super::Map<u64, u64>,
+    old: super::Map<u64, u64>,
+    trail: Vec<(u64, u64)>,
+    order: Vec<(u64, u64, usize)>,
+    values: Vec<(usize, u64, Option<u64>)>,
+    cap: usize,
+    /// Whether the memo reached its capacity (and dropped a generation).
+    pub full: bool,
+    /// Rollouts run, steps they simulated, and rollouts ended early by a stored state.
+    pub rollouts: u64,
+    pub steps: u64,
+    pub hits: u64,
+}
+
+/// Entries a [`RolloutMemo`] holds by default (about 64 MB).
+pub const MEMO_CAP: usize = 1 << 22;
+
+impl RolloutMemo {
+    pub fn new(cap: usize) -> RolloutMemo {
+        RolloutMemo {
+            new: super::new_map(),
+            old: super::new_map(),
+            trail: Vec::new(),
+            order: Vec::new(),
+            values: Vec::new(),
+            cap: cap.max(2),
+            full: false,
+            rollouts: 0,
+            steps: 0,
+            hits: 0,
+        }
+    }
+
+    fn get(&self, h: u64) -> Option<u64> {
+        self.new.get(&h).or_else(|| self.old.get(&h)).copied()
+    }
+
+    fn insert(&mut self, h: u64, v: u64) {
+        if self.new.len() >= self.cap / 2 {
+            self.full = true;
+            self.old = std::mem::replace(&mut self.new, super::new_map());
+        }
+        self.new.insert(h, v);
+    }
+
+    /// Stored states.
+    pub fn len(&self) -> usize {
+        self.new.len() + self.old.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// A 64-bit hash of a state: each robot's part as one word, the done words, mixed
+/// (multiply and rotate per word, a final avalanche). Cheaper than the derived `Hash`
+/// through a hasher, which the rollouts call once per step.
+fn state_hash(s: &State) -> u64 {
+    const K: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut h = 0x243f_6a88_85a3_08d3u64;
+    let mut mix = |w: u64| {
+        h = (h ^ w).wrapping_mul(K).rotate_left(29);
+    };
+    for rs in s.robots() {
+        mix(rs.loc as u64
+            | (rs.tgt.map_or(0, |t| t as u64 + 1) << 16)
+            | ((rs.phase as u64) << 32)
+            | ((rs.rt as u64) << 35));
+    }
+    for &w in s.done_words() {
+        mix(w);
+    }
+    // A final avalanche (the one of MurmurHash3's 64-bit finaliser).
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    h ^ (h >> 33)
+}
+
+impl Default for RolloutMemo {
+    fn default() -> Self {
+        RolloutMemo::new(MEMO_CAP)
+    }
+}
+
 /// A generator that is never drawn from when interruptions are off (it answers zeros).
-struct NoRng;
+pub(crate) struct NoRng;
 
 impl rand::RngCore for NoRng {
     fn next_u32(&mut self) -> u32 {

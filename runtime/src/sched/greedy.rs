@@ -1,10 +1,14 @@
 //! The greedy scheduler: in every state, the allowed action with the best controller
 //! evaluation ([`Evaluator::best`]). Decisions are cached per exact state, so a run of
-//! many cycles evaluates each state once.
+//! many cycles evaluates each state once, and the rollouts share a [`RolloutMemo`]: the
+//! rollouts of one decision and of the next mostly meet, so most end after a few steps.
+//! A decision spends at most [`DECISION_STEPS`] rollout steps ([`Evaluator::best_budget`]):
+//! on cells of tens of tasks this never binds; on hundreds it keeps a decision within
+//! milliseconds.
 
 use super::DecisionCache;
 use crate::automaton::{Action, State};
-use crate::sched::eval::Evaluator;
+use crate::sched::eval::{DECISION_STEPS, Evaluator, RolloutMemo};
 use crate::sim::{PathRng, Scheduler};
 use std::sync::Arc;
 
@@ -12,11 +16,12 @@ use std::sync::Arc;
 pub struct Greedy {
     ev: Arc<Evaluator>,
     memo: DecisionCache,
+    rollouts: RolloutMemo,
 }
 
 impl Greedy {
     pub fn new(ev: Arc<Evaluator>) -> Greedy {
-        Greedy { ev, memo: DecisionCache::new() }
+        Greedy { ev, memo: DecisionCache::new(), rollouts: RolloutMemo::default() }
     }
 }
 
@@ -26,7 +31,7 @@ impl Scheduler for Greedy {
         match self.memo.lookup(aut, state, allowed) {
             Ok(i) => i,
             Err(key) => {
-                let i = self.ev.best(state, allowed);
+                let i = self.ev.best_budget(state, allowed, &mut self.rollouts, DECISION_STEPS);
                 self.memo.remember(aut, key, allowed[i]);
                 i
             }

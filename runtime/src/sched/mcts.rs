@@ -21,7 +21,7 @@
 
 use super::DecisionCache;
 use crate::automaton::{Action, State};
-use crate::sched::eval::Evaluator;
+use crate::sched::eval::{Evaluator, NoRng, RolloutMemo};
 use crate::sim::{PathRng, Scheduler, path_rng};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -35,11 +35,18 @@ pub struct MctsConfig {
     /// Exploration constant (relative to the root's estimated remaining time).
     pub c: f64,
     pub seed: u64,
+    /// Work per decision, in simulated steps (rollout steps, plus one per action whose
+    /// lower bound a new node computes): the search stops there, so that a decision on
+    /// a large cell is bounded (deterministically). It does not bind on the examples.
+    pub max_steps: u64,
 }
+
+/// [`MctsConfig::max_steps`] by default.
+pub const MCTS_STEPS: u64 = 100_000;
 
 impl Default for MctsConfig {
     fn default() -> Self {
-        MctsConfig { iterations: 400, time: None, c: 0.05, seed: 1 }
+        MctsConfig { iterations: 400, time: None, c: 0.05, seed: 1, max_steps: MCTS_STEPS }
     }
 }
 
@@ -68,14 +75,32 @@ pub struct Mcts {
     cfg: MctsConfig,
     memo: DecisionCache,
     decisions: u64,
+    /// Leaf and root rollouts, shared across decisions (see [`RolloutMemo`]).
+    rollouts: RolloutMemo,
+}
+
+/// Scratch of one decision's search.
+struct Work<'a> {
+    memo: &'a mut RolloutMemo,
+    /// Work done (see [`MctsConfig::max_steps`]), beyond the memo's rollout steps.
+    extra: u64,
+    start_steps: u64,
+    scratch: State,
+    vals: Vec<(usize, u64, Option<u64>)>,
+}
+
+impl Work<'_> {
+    fn spent(&self) -> u64 {
+        self.memo.steps - self.start_steps + self.extra
+    }
 }
 
 impl Mcts {
     pub fn new(ev: Arc<Evaluator>, cfg: MctsConfig) -> Mcts {
-        Mcts { ev, cfg, memo: DecisionCache::new(), decisions: 0 }
+        Mcts { ev, cfg, memo: DecisionCache::new(), decisions: 0, rollouts: RolloutMemo::default() }
     }
 
-    fn node(&self, state: State, root: bool) -> Node {
+    fn node(&self, state: State, root: bool, w: &mut Work) -> Node {
         let aut = self.ev.automaton();
         let mut actions = Vec::new();
         aut.allowed(&state, &mut actions);
@@ -100,44 +125,68 @@ impl Mcts {
         };
         if terminal.is_none() {
             if root {
-                for (i, e) in self.ev.evaluate(&node.state, &node.actions).iter().enumerate() {
-                    let v = e.rollout.map_or(DEAD, |x| x as f64);
+                // The root's actions start from their rollouts (a first visit each); on
+                // a large cell those the decision's budget leaves out are tried first,
+                // in the order of their lower bound, as an inner node's.
+                let budget = self.cfg.max_steps / 2;
+                self.ev.values_budget(&node.state, &node.actions, w.memo, budget, &mut w.vals);
+                let mut seen = vec![false; k];
+                for &(i, _, v) in &w.vals {
+                    let v = v.map_or(DEAD, |x| x as f64);
                     node.n[i] = 1;
                     node.q[i] = v;
                     node.best[i] = v;
                     node.visits += 1;
+                    seen[i] = true;
                 }
+                let rest: Vec<usize> = (0..k).filter(|&i| !seen[i]).collect();
+                self.order_by_bound(&mut node, rest, w);
             } else {
-                let lb: Vec<u64> = node
-                    .actions
-                    .iter()
-                    .map(|&a| {
-                        let (st, dt) = self.ev.after(&node.state, a);
-                        dt + self.ev.lower_bound(&st)
-                    })
-                    .collect();
-                node.order = (0..k).collect();
-                node.order.sort_by_key(|&i| std::cmp::Reverse(lb[i]));
+                self.order_by_bound(&mut node, (0..k).collect(), w);
             }
         }
         node
     }
 
+    /// Set `node.order` to `untried`, the action of least lower bound last (popped
+    /// first).
+    fn order_by_bound(&self, node: &mut Node, mut untried: Vec<usize>, w: &mut Work) {
+        let det = self.ev.deterministic();
+        let mut lb = vec![0u64; node.actions.len()];
+        for &i in &untried {
+            w.scratch.clone_from(&node.state);
+            let dt = det.step(&mut w.scratch, node.actions[i], &mut NoRng) as u64;
+            lb[i] = dt + self.ev.lower_bound(&w.scratch);
+        }
+        w.extra += untried.len() as u64;
+        untried.sort_by_key(|&i| std::cmp::Reverse(lb[i]));
+        node.order = untried;
+    }
+
     /// Search from `state` and return the index into `allowed` of the action to take.
-    fn search(&self, state: &State, allowed: &[Action]) -> usize {
+    fn search(&self, state: &State, allowed: &[Action], memo: &mut RolloutMemo) -> usize {
         let aut = self.ev.automaton();
         let mut rng = path_rng(self.cfg.seed, self.decisions);
-        let mut nodes = vec![self.node(state.clone(), true)];
-        let scale = nodes[0].q.iter().copied().fold(f64::INFINITY, f64::min).clamp(1.0, DEAD);
+        let start_steps = memo.steps;
+        let mut w = Work { memo, extra: 0, start_steps, scratch: state.clone(), vals: Vec::new() };
+        let mut nodes = vec![self.node(state.clone(), true, &mut w)];
+        let root = &nodes[0];
+        let scale = (0..root.q.len())
+            .filter(|&i| root.n[i] > 0)
+            .map(|i| root.q[i])
+            .fold(f64::INFINITY, f64::min)
+            .clamp(1.0, DEAD);
         let c = self.cfg.c * scale;
         let start = Instant::now();
         let mut path: Vec<(usize, usize, u64)> = Vec::new();
-        let mut buf = Vec::new();
         for it in 0..self.cfg.iterations {
             if let Some(t) = self.cfg.time {
                 if it % 16 == 0 && start.elapsed() >= t {
                     break;
                 }
+            }
+            if w.spent() >= self.cfg.max_steps {
+                break;
             }
             path.clear();
             let mut at = 0usize;
@@ -169,13 +218,13 @@ impl Mcts {
                 match found {
                     Some(ch) => at = ch,
                     None => {
-                        let child = self.node(st, false);
+                        let child = self.node(st, false, &mut w);
                         value = match child.terminal {
                             Some(v) => v,
                             None => {
-                                let mut s2 = child.state.clone();
+                                w.scratch.clone_from(&child.state);
                                 self.ev
-                                    .rollout_in_place(&mut s2, &mut buf)
+                                    .rollout_memo(&mut w.scratch, w.memo)
                                     .map_or(DEAD, |x| x as f64)
                             }
                         };
@@ -215,7 +264,9 @@ impl Scheduler for Mcts {
         match self.memo.lookup(aut, state, allowed) {
             Ok(i) => i,
             Err(key) => {
-                let i = self.search(state, allowed);
+                let mut memo = std::mem::take(&mut self.rollouts);
+                let i = self.search(state, allowed, &mut memo);
+                self.rollouts = memo;
                 self.decisions += 1;
                 self.memo.remember(aut, key, allowed[i]);
                 i

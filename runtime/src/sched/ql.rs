@@ -16,7 +16,7 @@
 
 use super::{Map, new_map};
 use crate::automaton::{Action, Automaton, State};
-use crate::sched::eval::{EvalMode, Evaluator};
+use crate::sched::eval::{EvalMode, Evaluator, NoRng, RolloutMemo};
 use crate::sim::{PathRng, Scheduler, path_rng};
 use rand::Rng;
 use std::sync::Arc;
@@ -51,7 +51,20 @@ pub struct QlConfig {
     pub init: EvalMode,
     /// Actions per training episode before it is cut off.
     pub max_steps: u64,
+    /// Rollout steps that initialise one new table entry (see [`QLearning`]).
+    pub init_steps: u64,
+    /// Simulated steps (episodes' and rollouts') of all training: training ends early
+    /// there, so that it is bounded on any cell (deterministically: steps, not time).
+    pub train_steps: u64,
 }
+
+/// Rollout steps per new entry by default: far above what a cell of 40 tasks needs, so
+/// it binds only on large cells.
+pub const INIT_STEPS: u64 = 20_000;
+
+/// Simulated steps of training by default: 2000 episodes at 10 × 40 take well below
+/// a tenth of it.
+pub const TRAIN_STEPS: u64 = 40_000_000;
 
 impl QlConfig {
     /// The seed's Q-learning (section 5.3).
@@ -64,6 +77,8 @@ impl QlConfig {
             eps_rate: 0.01,
             init: EvalMode::Rollout,
             max_steps: 10_000,
+            init_steps: INIT_STEPS,
+            train_steps: TRAIN_STEPS,
         }
     }
 
@@ -79,6 +94,8 @@ impl QlConfig {
             eps_rate: 0.01,
             init: EvalMode::Rollout,
             max_steps: 10_000,
+            init_steps: INIT_STEPS,
+            train_steps: TRAIN_STEPS,
         }
     }
 }
@@ -106,6 +123,17 @@ pub struct QLearning {
     deterministic: bool,
     curve: Vec<f64>,
     init_ev: Arc<Evaluator>,
+    /// Rollouts shared by the initial values (training only).
+    memo: RolloutMemo,
+    /// Scratch: the key of the state at hand, a state after an action (no allocation
+    /// per step).
+    key_buf: Vec<u8>,
+    after_buf: State,
+    vals_buf: Vec<(usize, u64, Option<u64>)>,
+    /// Steps of the training episodes so far (the memo counts the rollouts').
+    steps: u64,
+    /// Whether training stopped at its step budget before the last episode.
+    cut: bool,
 }
 
 impl QLearning {
@@ -130,6 +158,12 @@ impl QLearning {
             deterministic,
             curve: Vec::new(),
             init_ev,
+            memo: RolloutMemo::default(),
+            key_buf: Vec::new(),
+            after_buf: State::default(),
+            vals_buf: Vec::new(),
+            steps: 0,
+            cut: false,
         }
     }
 
@@ -138,16 +172,40 @@ impl QLearning {
         &self.curve
     }
 
+    /// Simulated steps training took (episodes' and rollouts').
+    pub fn train_steps(&self) -> u64 {
+        self.steps + self.memo.steps
+    }
+
+    /// Episodes trained (fewer than configured when the step budget ended training).
+    pub fn episodes_trained(&self) -> u64 {
+        self.curve.len() as u64
+    }
+
+    /// Whether training stopped at [`QlConfig::train_steps`].
+    pub fn cut_short(&self) -> bool {
+        self.cut
+    }
+
     /// Number of table entries (distinct keys seen).
     pub fn table_len(&self) -> usize {
         self.entries.len()
     }
 
-    fn key(&self, aut: &Automaton, s: &State) -> Box<[u8]> {
+    /// The rollouts the initial values ran (for benches and tests).
+    pub fn memo(&self) -> &RolloutMemo {
+        &self.memo
+    }
+
+    /// The table key of `s`, written into `k` (cleared first).
+    fn key_into(&self, aut: &Automaton, s: &State, k: &mut Vec<u8>) {
+        k.clear();
         match self.cfg.abstraction {
-            Abstraction::Exact => aut.key(s).into_boxed_slice(),
+            Abstraction::Exact => {
+                k.resize(aut.key_len(), 0);
+                aut.pack(s, k);
+            }
             Abstraction::Paper => {
-                let mut k = Vec::with_capacity(s.robots().len() * 6 + s.done_words().len() * 8);
                 for (r, rs) in s.robots().iter().enumerate() {
                     let m = self.max_rt[r] as u64;
                     let q = ((5 * rs.rt as u64 + m / 2) / m).min(5) as u8;
@@ -159,9 +217,14 @@ impl QLearning {
                 for w in s.done_words() {
                     k.extend_from_slice(&w.to_le_bytes());
                 }
-                k.into_boxed_slice()
             }
         }
+    }
+
+    fn key(&self, aut: &Automaton, s: &State) -> Vec<u8> {
+        let mut k = Vec::new();
+        self.key_into(aut, s, &mut k);
+        k
     }
 
     fn init_value(&self, s: &State, a: Action) -> f64 {
@@ -169,28 +232,71 @@ impl QLearning {
         if e >= 1e12 { DEAD } else { -e }
     }
 
+    /// [`QLearning::init_value`] in training: rollouts through the memo (the same
+    /// values, see [`Evaluator::rollout_memo`]).
+    fn init_value_mut(&mut self, s: &State, a: Action) -> f64 {
+        if self.cfg.init != EvalMode::Rollout {
+            return self.init_value(s, a);
+        }
+        let ev = &*self.init_ev;
+        self.after_buf.clone_from(s);
+        let dt = ev.deterministic().step(&mut self.after_buf, a, &mut NoRng) as u64;
+        match ev.rollout_memo(&mut self.after_buf, &mut self.memo) {
+            Some(x) => -((x + dt) as f64),
+            None => DEAD,
+        }
+    }
+
     /// The entry of `s`, created (and initialised for `allowed`) if new.
     fn entry(&mut self, s: &State, allowed: &[Action]) -> usize {
-        let aut = self.ev.automaton();
-        let key = self.key(aut, s);
-        let i = match self.index.get(&key) {
+        let ev = self.ev.clone();
+        let aut = ev.automaton();
+        let mut key = std::mem::take(&mut self.key_buf);
+        self.key_into(aut, s, &mut key);
+        let i = match self.index.get(key.as_slice()) {
             Some(&i) => i as usize,
             None => {
                 let i = self.entries.len();
-                self.index.insert(key, i as u32);
+                self.index.insert(key.as_slice().into(), i as u32);
                 self.entries.push(Vec::with_capacity(allowed.len()));
                 i
             }
         };
+        self.key_buf = key;
+        if self.entries[i].is_empty() && self.cfg.init == EvalMode::Rollout {
+            self.init_entry(i, s, allowed);
+            return i;
+        }
         // With an abstraction, an aliased state may allow actions the entry lacks.
         for &a in allowed {
             let Some(id) = aut.action_id(a) else { continue };
             if !self.entries[i].iter().any(|e| e.0 == id) {
-                let v = self.init_value(s, a);
+                let v = self.init_value_mut(s, a);
                 self.entries[i].push((id, v, 0));
             }
         }
         i
+    }
+
+    /// Initialise new entry `e` of `s` from the rollouts of its actions, at most
+    /// [`QlConfig::init_steps`] rollout steps (through the memo, so mostly far fewer).
+    /// When that binds (large cells), the base rule's choice and the actions of least
+    /// lower bound are evaluated and the rest start at the worst value found: learning
+    /// tries them only by exploration.
+    fn init_entry(&mut self, e: usize, s: &State, allowed: &[Action]) {
+        let ev = self.init_ev.clone();
+        let aut = ev.automaton();
+        let mut vals = std::mem::take(&mut self.vals_buf);
+        ev.values_budget(s, allowed, &mut self.memo, self.cfg.init_steps, &mut vals);
+        let value = |v: Option<u64>| v.map_or(DEAD, |x| -(x as f64));
+        let worst = vals.iter().map(|x| value(x.2)).fold(f64::INFINITY, f64::min);
+        let entry = &mut self.entries[e];
+        for (i, &a) in allowed.iter().enumerate() {
+            let Some(id) = aut.action_id(a) else { continue };
+            let v = vals.iter().find(|x| x.0 == i).map_or(worst, |x| value(x.2));
+            entry.push((id, v, 0));
+        }
+        self.vals_buf = vals;
     }
 
     fn q(&self, e: usize, a: Action) -> f64 {
@@ -218,6 +324,10 @@ impl QLearning {
         let mut allowed = Vec::new();
         let mut next_allowed = Vec::new();
         for ep in 0..self.cfg.episodes {
+            if self.train_steps() >= self.cfg.train_steps {
+                self.cut = true;
+                break;
+            }
             let mut rng: PathRng = path_rng(seed, ep);
             let eps = (-self.cfg.eps_rate * ep as f64).exp().max(self.cfg.eps_floor);
             aut.reset(&mut s);
@@ -226,6 +336,10 @@ impl QLearning {
             let mut cur = self.entry(&s, &allowed);
             for _ in 0..self.cfg.max_steps {
                 if aut.cycle_completed(&s) || allowed.is_empty() {
+                    break;
+                }
+                if self.train_steps() >= self.cfg.train_steps {
+                    self.cut = true;
                     break;
                 }
                 let i = if allowed.len() == 1 {
@@ -237,6 +351,7 @@ impl QLearning {
                 };
                 let a = allowed[i];
                 let dt = aut.step(&mut s, a, &mut rng) as u64;
+                self.steps += 1;
                 ticks += dt;
                 let done = aut.cycle_completed(&s);
                 aut.allowed(&s, &mut next_allowed);
@@ -268,6 +383,9 @@ impl QLearning {
                     None => break,
                 }
             }
+            if self.cut {
+                break; // an unfinished episode has no cycle time
+            }
             self.curve.push(ticks as f64 * aut.tick_s());
             progress(ep + 1);
         }
@@ -284,9 +402,15 @@ impl QLearning {
     /// The learned policy's choice (index into `allowed`): what [`Scheduler::choose`]
     /// returns, without mutating the learner, so one trained table can be shared.
     pub fn decide(&self, state: &State, allowed: &[Action]) -> usize {
+        self.decide_known(state, allowed).unwrap_or_else(|| self.ev.best(state, allowed))
+    }
+
+    /// The learned choice in a state the table has (`None` for a state training never
+    /// met: [`QLearning::decide`] then asks the controller evaluation).
+    pub fn decide_known(&self, state: &State, allowed: &[Action]) -> Option<usize> {
         let aut = self.ev.automaton();
         let key = self.key(aut, state);
-        match self.index.get(&key) {
+        match self.index.get(key.as_slice()) {
             Some(&e) => {
                 let e = e as usize;
                 // Actions the (aliased) entry lacks are valued by the evaluation.
@@ -301,9 +425,9 @@ impl QLearning {
                         best = (q, i);
                     }
                 }
-                best.1
+                Some(best.1)
             }
-            None => self.ev.best(state, allowed),
+            None => None,
         }
     }
 }
