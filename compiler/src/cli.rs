@@ -14,6 +14,7 @@ use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::commands;
 use crate::generate::GenOptions;
+use crate::geometry::show::ConflictForm;
 use crate::lower::prism::{Cycles, ModelType};
 
 #[derive(Parser, Debug)]
@@ -165,8 +166,8 @@ enum Command {
         /// Print the model as JSON on stdout
         #[arg(long)]
         json: bool,
-        /// In the JSON: `pairs` lists every conflicting pair, `counts` only the counts
-        /// per robot pair (compact on big cells)
+        /// In the JSON: `pairs` lists every conflicting pair, `grouped` the same grouped
+        /// by motion (a tenth of the size), `counts` only the counts per robot pair
         #[arg(long, value_enum, default_value_t = ShowConflicts::Pairs)]
         conflicts: ShowConflicts,
     },
@@ -438,6 +439,7 @@ enum VerifyMethod {
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 enum ShowConflicts {
     Pairs,
+    Grouped,
     Counts,
 }
 
@@ -617,7 +619,11 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
         } => commands::show::run(
             &file,
             json,
-            conflicts == ShowConflicts::Pairs,
+            match conflicts {
+                ShowConflicts::Pairs => ConflictForm::Pairs,
+                ShowConflicts::Grouped => ConflictForm::Grouped,
+                ShowConflicts::Counts => ConflictForm::Counts,
+            },
             stdout,
             stderr,
         ),

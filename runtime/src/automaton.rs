@@ -13,6 +13,7 @@
 
 use crate::spec::{CellSpec, HOME, LocalLoc, Motion, SpecError};
 use rand::Rng;
+use std::sync::Arc;
 
 /// What a robot is doing (SEMANTICS.md, "State").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -491,9 +492,11 @@ pub struct Automaton {
     all_done: Vec<u64>,
     /// Local location of task t for robot r at `r * n_tasks + t` (`u16::MAX` if none).
     local: Vec<LocalLoc>,
-    conflicts: ConflictTable,
+    /// Shared by the automata of one relation ([`Automaton::with_interrupt`]): tens of
+    /// megabytes on big cells.
+    conflicts: Arc<ConflictTable>,
     /// The shield's per-location slices of the conflict relation (see [`Blocking`]).
-    blocking: Option<Blocking>,
+    blocking: Option<Arc<Blocking>>,
     packing: Packing,
     /// First action id of each robot's assigns (see [`Automaton::action_id`]).
     assign_base: Vec<u32>,
@@ -576,8 +579,8 @@ impl Automaton {
             robots[m.robot].base + m.from as u32 * robots[m.robot].locs as u32 + m.to as u32
         };
         let pairs = || spec.conflicts.pairs().map(|(a, b)| (gid(&a), gid(&b)));
-        let conflicts = ConflictTable::new(base as usize, pairs);
-        let blocking = Blocking::new(&robots, base as usize, pairs);
+        let conflicts = Arc::new(ConflictTable::new(base as usize, pairs));
+        let blocking = Blocking::new(&robots, base as usize, pairs).map(Arc::new);
         let bits: u64 =
             fields.iter().map(|&(a, b, c)| (a + b + c + 3) as u64).sum::<u64>() + n_tasks as u64;
         let packing = Packing { fields, key_len: bits.div_ceil(8).max(1) as usize };
@@ -609,6 +612,20 @@ impl Automaton {
 
     pub fn spec(&self) -> &CellSpec {
         &self.spec
+    }
+
+    /// The same cell with every robot's interruption probability `p` (in `[0, 1]`;
+    /// `0` gives the deterministic cell the bounds and rollouts plan on): what
+    /// [`Automaton::new`] builds from the spec with [`CellSpec::set_interrupt`], without
+    /// building the conflict tables again (they are shared). The packing of states may
+    /// differ from a fresh build's in nothing, since it depends on times only.
+    pub fn with_interrupt(&self, p: f64) -> Automaton {
+        let mut a = self.clone();
+        a.spec.set_interrupt(p);
+        for r in &mut a.robots {
+            r.interrupt = p;
+        }
+        a
     }
 
     pub fn n_robots(&self) -> usize {
@@ -1614,6 +1631,46 @@ pub(crate) mod tests {
                 fast.step(&mut s, x, &mut rng);
             }
             assert!(choices > 20_000, "{}: {choices} choices, {deadlocks} deadlocks", spec.name);
+        }
+    }
+
+    /// `with_interrupt` gives the automaton a fresh build of the changed spec gives: the
+    /// same actions and the same outcomes with the same probabilities, on random walks
+    /// (sampled with the original's interruptions, so that broken robots are seen too).
+    #[test]
+    fn with_interrupt_equals_a_fresh_build() {
+        for spec in [two_robots(), dense_cell(7, 4, 12, 0.3)] {
+            let a = Automaton::new(&spec).unwrap();
+            for p in [0.0, 0.5, 1.0] {
+                let shared = a.with_interrupt(p);
+                let mut changed = spec.clone();
+                changed.set_interrupt(p);
+                let fresh = Automaton::new(&changed).unwrap();
+                assert_eq!(shared.spec(), fresh.spec());
+                let mut rng = rand_pcg::Pcg64::new(3, 4);
+                let (mut s, mut x, mut y) = (a.initial(), vec![], vec![]);
+                let (mut ox, mut oy) = (Outcomes::new(), Outcomes::new());
+                for _ in 0..3_000 {
+                    shared.allowed(&s, &mut x);
+                    fresh.allowed(&s, &mut y);
+                    assert_eq!(x, y);
+                    assert_eq!(shared.key(&s), fresh.key(&s));
+                    if a.cycle_completed(&s) || x.is_empty() {
+                        a.reset(&mut s);
+                        continue;
+                    }
+                    let act = x[rng.random_range(0..x.len())];
+                    if act == Action::Advance {
+                        let dx = shared.advance_outcomes(&s, &mut ox).unwrap();
+                        let dy = fresh.advance_outcomes(&s, &mut oy).unwrap();
+                        assert_eq!(dx, dy);
+                        let vx: Vec<_> = ox.iter().map(|(t, q)| (t.clone(), q)).collect();
+                        let vy: Vec<_> = oy.iter().map(|(t, q)| (t.clone(), q)).collect();
+                        assert_eq!(vx, vy);
+                    }
+                    a.step(&mut s, act, &mut rng);
+                }
+            }
         }
     }
 }

@@ -29,10 +29,7 @@ pub struct Replanner {
 impl Replanner {
     /// A re-planner for cells of `aut`'s spec, with `budget` expanded states per plan.
     pub fn new(aut: &Automaton, budget: u64) -> Replanner {
-        let mut spec = aut.spec().clone();
-        spec.set_interrupt(0.0);
-        // The spec was valid for `aut`; with probabilities 0 it stays valid.
-        let det = Automaton::new(&spec).unwrap_or_else(|_| aut.clone());
+        let det = aut.with_interrupt(0.0);
         Replanner { det: Arc::new(det), budget, plan: HashMap::new(), replans: 0, key: Vec::new() }
     }
 

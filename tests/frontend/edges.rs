@@ -359,6 +359,59 @@ fn show_keeps_columns_apart_and_offers_compact_json() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `show --json --conflicts grouped` holds the relation of `--conflicts pairs`, pair
+/// for pair with the same sources, in a fraction of the text.
+#[test]
+fn show_json_groups_the_same_pairs_by_motion() {
+    for file in [GLUE, "../examples/underbody.cell"] {
+        let (code, out, err) = run(&["show", "--json", file]);
+        assert_eq!(code, 0, "{err}");
+        let full: Value = serde_json::from_str(&out).unwrap();
+        let (code, grouped_text, err) = run(&["show", "--json", "--conflicts", "grouped", file]);
+        assert_eq!(code, 0, "{err}");
+        let grouped: Value = serde_json::from_str(&grouped_text).unwrap();
+        assert!(grouped.get("conflicts").is_none());
+        let motion = |m: &Value| {
+            format!(
+                "{} {}->{}",
+                m["robot"].as_str().unwrap(),
+                m["from"].as_str().unwrap(),
+                m["to"].as_str().unwrap()
+            )
+        };
+        let mut pairs: Vec<(String, String, bool)> = full["conflicts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| (motion(&p["a"]), motion(&p["b"]), p["source"] == "declared"))
+            .collect();
+        let mut from_groups = Vec::new();
+        for g in grouped["conflict_groups"].as_array().unwrap() {
+            let declared: Vec<&str> = g["declared"]
+                .as_array()
+                .map_or(vec![], |d| d.iter().map(|x| x.as_str().unwrap()).collect());
+            for w in g["with"].as_array().unwrap() {
+                let w = w.as_str().unwrap();
+                let b = format!("{} {w}", g["b"].as_str().unwrap());
+                from_groups.push((motion(&g["a"]), b, declared.contains(&w)));
+            }
+        }
+        pairs.sort();
+        from_groups.sort();
+        assert!(pairs.len() >= 16, "{file}: {}", pairs.len());
+        assert_eq!(pairs, from_groups, "{file}");
+        assert!(pairs.iter().any(|p| p.2), "{file}: some declared pairs");
+        if pairs.len() > 1000 {
+            assert!(
+                grouped_text.len() * 4 < out.len(),
+                "{} vs {}",
+                grouped_text.len(),
+                out.len()
+            );
+        }
+    }
+}
+
 #[test]
 fn search_results_are_bounded_by_steps_and_the_same_every_time() {
     // A generated cell too big to prove in 3000 steps: the step budget stops the search

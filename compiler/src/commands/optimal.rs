@@ -160,13 +160,11 @@ pub fn run(
         .robots
         .iter()
         .any(|r| r.interrupt > 0.0 && r.interrupt < 1.0);
-    let mut det_spec = spec.clone();
-    if stochastic {
-        det_spec.set_interrupt(0.0);
-    }
-    let det = match Automaton::new(&det_spec) {
-        Ok(a) => a,
-        Err(e) => return error(stderr, &format!("internal error: {e}")),
+    // The deterministic cell shares the conflict tables of `aut`.
+    let det = if stochastic {
+        aut.with_interrupt(0.0)
+    } else {
+        aut.clone()
     };
     let sopts = SearchOptions {
         time_limit: opts.budget,

@@ -5,15 +5,16 @@ use std::path::Path;
 
 use codespan_reporting::term::termcolor::WriteColor;
 
+use crate::geometry::show::ConflictForm;
 use crate::pipeline::{load, report_compiled, usage_error};
 use crate::source::Sources;
 
-/// `pairs`: the JSON lists every conflicting pair (`--conflicts pairs`, the default),
-/// not only the counts per robot pair.
+/// `form`: how the JSON gives the conflict relation besides the counts per robot pair
+/// (`--conflicts pairs`, the default, `grouped` or `counts`).
 pub fn run(
     path: &Path,
     json: bool,
-    pairs: bool,
+    form: ConflictForm,
     stdout: &mut dyn Write,
     stderr: &mut dyn WriteColor,
 ) -> i32 {
@@ -36,14 +37,14 @@ pub fn run(
         );
     };
     if json {
-        let shown = crate::geometry::show::to_json(cell, layout, pairs);
+        let shown = crate::geometry::show::to_json(cell, layout, form);
         let _ = serde_json::to_writer_pretty(&mut *stdout, &shown);
         let _ = writeln!(stdout);
         let n = layout.stats.conflicts;
-        if pairs && n >= 100_000 {
+        if form == ConflictForm::Pairs && n >= 100_000 {
             let _ = writeln!(
                 stderr,
-                "note: {n} conflicting pairs listed; `--conflicts counts` gives only the counts per robot pair"
+                "note: {n} conflicting pairs listed; `--conflicts grouped` gives them grouped by motion (a tenth of the size), `--conflicts counts` only the counts per robot pair"
             );
         }
     } else {

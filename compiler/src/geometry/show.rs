@@ -4,7 +4,7 @@ use std::fmt::Write;
 
 use serde::Serialize;
 
-use super::{Layout, Motion, MoveSource, Source};
+use super::{Layout, Motion, MoveSource};
 use crate::check::fmt_num;
 use crate::model::{Cell, Loc, ReachSource};
 
@@ -16,10 +16,38 @@ pub struct ShowJson {
     pub moves: Vec<MoveJson>,
     /// Per robot pair: how many motion pairs conflict (always given; small).
     pub conflict_counts: Vec<ConflictCountJson>,
-    /// Every conflicting pair; left out by `cellc show --json --conflicts counts`
-    /// (millions of pairs on big cells).
+    /// Every conflicting pair, with `cellc show --json --conflicts pairs` (the default;
+    /// millions of pairs on big cells).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub conflicts: Option<Vec<ConflictJson>>,
+    /// The same relation grouped by motion, with `--conflicts grouped`: a tenth of the
+    /// size of the pairs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub conflict_groups: Option<Vec<ConflictGroupJson>>,
+}
+
+/// One motion of robot `a.robot` and every motion of robot `b` it conflicts with.
+#[derive(Serialize)]
+pub struct ConflictGroupJson {
+    pub a: MotionJson,
+    pub b: String,
+    /// The motions of `b`, as `from->to` (`t3->t3` stands at `t3`), in table order.
+    pub with: Vec<String>,
+    /// Those of `with` that are declared (the others are derived only).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub declared: Vec<String>,
+}
+
+/// How `cellc show --json` gives the conflict relation besides the counts per robot
+/// pair.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConflictForm {
+    /// Every pair, each with its source.
+    Pairs,
+    /// Grouped by the first robot's motion.
+    Grouped,
+    /// Only the counts.
+    Counts,
 }
 
 #[derive(Serialize)]
@@ -77,8 +105,8 @@ fn motion_json(cell: &Cell, m: Motion) -> MotionJson {
     }
 }
 
-/// The JSON form of `cellc show --json`; every conflicting pair only with `pairs`.
-pub fn to_json(cell: &Cell, layout: &Layout, pairs: bool) -> ShowJson {
+/// The JSON form of `cellc show --json`, with the conflict relation in `form`.
+pub fn to_json(cell: &Cell, layout: &Layout, form: ConflictForm) -> ShowJson {
     let robots = cell
         .robots
         .iter()
@@ -127,7 +155,8 @@ pub fn to_json(cell: &Cell, layout: &Layout, pairs: bool) -> ShowJson {
             }
         }
     }
-    let conflicts = pairs.then(|| {
+    let conflict_groups = (form == ConflictForm::Grouped).then(|| groups(cell, layout));
+    let conflicts = (form == ConflictForm::Pairs).then(|| {
         layout
             .conflicts()
             .map(|p| ConflictJson {
@@ -140,20 +169,12 @@ pub fn to_json(cell: &Cell, layout: &Layout, pairs: bool) -> ShowJson {
     let conflict_counts = layout
         .blocks
         .iter()
-        .map(|blk| {
-            let (mut n, mut derived, mut declared) = (0, 0, 0);
-            for p in layout.block_conflicts(blk) {
-                n += 1;
-                derived += u64::from(p.derived);
-                declared += u64::from(p.declared);
-            }
-            ConflictCountJson {
-                a: cell.robots[blk.a].name.clone(),
-                b: cell.robots[blk.b].name.clone(),
-                pairs: n,
-                derived,
-                declared,
-            }
+        .map(|blk| ConflictCountJson {
+            a: cell.robots[blk.a].name.clone(),
+            b: cell.robots[blk.b].name.clone(),
+            pairs: union_count(blk),
+            derived: blk.derived.count(),
+            declared: blk.declared.count(),
         })
         .collect();
     ShowJson {
@@ -163,7 +184,36 @@ pub fn to_json(cell: &Cell, layout: &Layout, pairs: bool) -> ShowJson {
         moves,
         conflict_counts,
         conflicts,
+        conflict_groups,
     }
+}
+
+fn groups(cell: &Cell, layout: &Layout) -> Vec<ConflictGroupJson> {
+    let mut out = Vec::new();
+    for blk in &layout.blocks {
+        let (la, lb) = (&layout.robots[blk.a], &layout.robots[blk.b]);
+        let text = |m: Motion| format!("{}->{}", cell.loc_name(m.from), cell.loc_name(m.to));
+        for ma in 0..blk.derived.rows() {
+            let mut with = Vec::new();
+            let mut declared = Vec::new();
+            for mb in blk.derived.row_union(&blk.declared, ma) {
+                let t = text(lb.motion(blk.b, mb));
+                if blk.declared.get(ma, mb) {
+                    declared.push(t.clone());
+                }
+                with.push(t);
+            }
+            if !with.is_empty() {
+                out.push(ConflictGroupJson {
+                    a: motion_json(cell, la.motion(blk.a, ma)),
+                    b: cell.robots[blk.b].name.clone(),
+                    with,
+                    declared,
+                });
+            }
+        }
+    }
+    out
 }
 
 fn ticks_s(cell: &Cell, t: u32) -> String {
@@ -335,57 +385,78 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
     );
     for blk in &layout.blocks {
         let (ra, rb) = (&cell.robots[blk.a], &cell.robots[blk.b]);
-        let pairs: Vec<_> = layout.block_conflicts(blk).collect();
-        let derived = pairs.iter().filter(|p| p.derived).count();
-        let declared = pairs.iter().filter(|p| p.declared).count();
         let _ = writeln!(
             s,
             "  {} x {}: {} pairs ({} derived, {} declared)",
             ra.name,
             rb.name,
-            pairs.len(),
-            derived,
-            declared
+            union_count(blk),
+            blk.derived.count(),
+            blk.declared.count()
         );
-        let standing: Vec<String> = pairs
-            .iter()
-            .filter(|p| p.derived && p.a.from == p.a.to && p.b.from == p.b.to)
-            .map(|p| format!("{}/{}", cell.loc_name(p.a.from), cell.loc_name(p.b.from)))
+        // Only the pairs of two standing motions are spelled out: read them directly
+        // (motion (k, k) has table index k * n + k) instead of walking every pair.
+        let (la, lb) = (&layout.robots[blk.a], &layout.robots[blk.b]);
+        let standing: Vec<(usize, usize)> = (0..la.len())
+            .flat_map(|i| (0..lb.len()).map(move |j| (i, j)))
             .collect();
-        if !standing.is_empty() {
+        let at = |rl: &super::RobotLayout, k: usize| k * rl.len() + k;
+        let words: Vec<String> = standing
+            .iter()
+            .filter(|&&(i, j)| blk.derived.get(at(la, i), at(lb, j)))
+            .map(|&(i, j)| {
+                format!(
+                    "{}/{}",
+                    cell.loc_name(la.locations[i]),
+                    cell.loc_name(lb.locations[j])
+                )
+            })
+            .collect();
+        if !words.is_empty() {
             let _ = writeln!(
                 s,
                 "    both standing ({} at / {} at): {}",
                 ra.name,
                 rb.name,
-                standing.join(", ")
+                words.join(", ")
             );
         }
-        let decl_only: Vec<String> = pairs
-            .iter()
-            .filter(|p| p.source() == Source::Declared && p.a.from == p.a.to && p.b.from == p.b.to)
-            .map(|p| {
-                format!(
-                    "{} {} <-> {} {}{}",
+        for &(i, j) in &standing {
+            let (ma, mb) = (at(la, i), at(lb, j));
+            if blk.declared.get(ma, mb) {
+                let _ = writeln!(
+                    s,
+                    "    declared: {} {} <-> {} {}{} and every motion ending there",
                     ra.name,
-                    motion_text(cell, p.a),
+                    motion_text(cell, la.motion(blk.a, ma)),
                     rb.name,
-                    motion_text(cell, p.b),
-                    if p.derived { " (also derived)" } else { "" }
-                )
-            })
-            .collect();
-        for d in &decl_only {
-            let _ = writeln!(s, "    declared: {d} and every motion ending there");
+                    motion_text(cell, lb.motion(blk.b, mb)),
+                    if blk.derived.get(ma, mb) {
+                        " (also derived)"
+                    } else {
+                        ""
+                    }
+                );
+            }
         }
     }
     let _ = writeln!(
         s,
-        "\n(`cellc show --json` lists every conflicting pair, `--json --conflicts counts` only the counts; time per tick {} s)",
+        "\n(`cellc show --json` lists every conflicting pair, `--json --conflicts grouped` the same grouped by motion, `--json --conflicts counts` only the counts; time per tick {} s)",
         ticks_s(cell, 1)
     );
     let _ = Loc::Home;
     s
+}
+
+/// Pairs of a block that are derived or declared.
+fn union_count(blk: &super::ConflictBlock) -> u64 {
+    blk.derived
+        .words()
+        .iter()
+        .zip(blk.declared.words())
+        .map(|(x, y)| u64::from((x | y).count_ones()))
+        .sum()
 }
 
 fn fmt_len(x: f64) -> String {

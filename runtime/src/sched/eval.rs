@@ -75,10 +75,8 @@ pub struct Evaluator {
 impl Evaluator {
     pub fn new(aut: &Automaton) -> Evaluator {
         let spec = aut.spec();
-        let mut det_spec = spec.clone();
-        det_spec.set_interrupt(0.0);
-        // Same structure as `aut`, only the probabilities differ: cannot fail.
-        let det = Automaton::new(&det_spec).unwrap_or_else(|_| aut.clone());
+        // The same cell without interruptions, sharing `aut`'s conflict tables.
+        let det = aut.with_interrupt(0.0);
         let n = spec.tasks.len();
         let mut dist = Vec::with_capacity(spec.robots.len());
         let mut cost = vec![u64::MAX; n];
