@@ -276,6 +276,14 @@ proptest! {
             let hs = b.eval_strong(&aut, &s, &mut buf, &mut sc) as f64;
             prop_assert!(hs >= h);
             prop_assert!(hs <= v.values[i] + 1e-9, "state {i}: bound {hs} > {}", v.values[i]);
+            // Every part with its one-off budget (the assignment and tour relaxations
+            // included), on at most about 300 states of the cell.
+            if i % space.n_states().div_ceil(300) != 0 {
+                continue;
+            }
+            let p = b.parts(&aut, &s, &mut buf, &mut sc);
+            prop_assert!(p.max() as f64 <= v.values[i] + 1e-9, "state {i}: {p:?} > {}", v.values[i]);
+            prop_assert_eq!(p.cheap as f64, h);
         }
         // With interruptions too: a broken robot's way home and repair, and its task
         // open again, are in the bound, on every path.
@@ -295,6 +303,11 @@ proptest! {
                 let s = nspace.state(&naut, i).unwrap();
                 let hs = nb.eval_strong(&naut, &s, &mut buf, &mut sc) as f64;
                 prop_assert!(hs <= nv.values[i] + 1e-9, "noisy state {i}: bound {hs} > {}", nv.values[i]);
+                if i % nspace.n_states().div_ceil(300) != 0 {
+                    continue;
+                }
+                let p = nb.parts(&naut, &s, &mut buf, &mut sc);
+                prop_assert!(p.max() as f64 <= nv.values[i] + 1e-9, "noisy state {i}: {p:?} > {}", nv.values[i]);
             }
             // The best case of any run bounds the optimal policy's expected time.
             let bc = best_case(&naut, &SearchOptions { time_limit: None, ..Default::default() });

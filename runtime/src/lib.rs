@@ -5,6 +5,7 @@
 //! simulator, statistical model checking, exact analysis and the schedulers.
 
 pub mod automaton;
+pub mod bounds;
 pub mod exact;
 pub mod executor;
 pub mod explore;

@@ -34,6 +34,7 @@
 
 use crate::automaton::{Automaton, Phase, State};
 use crate::spec::RobotSpec;
+use std::sync::Arc;
 
 /// Largest reach set for which tours are tabulated (the table has `(k + 1) · 2^k`
 /// entries of 4 bytes: 4.25 MiB per robot at 16).
@@ -96,22 +97,25 @@ fn min_over_bits(mask: usize, f: impl Fn(usize) -> u32) -> u32 {
     best
 }
 
-struct RobotTours {
+/// One robot's tour table (also used by [`crate::bounds::tours`]).
+pub(crate) struct RobotTours {
     /// `tour[e << k | mask]`: from local location `e` through the local tasks of
     /// `mask` (bit `i` = `reach[i]`) and home.
-    tour: Vec<u32>,
-    k: usize,
+    pub(crate) tour: Vec<u32>,
+    pub(crate) k: usize,
     /// Per local location: the shortest way home.
-    to_home: Vec<u32>,
+    pub(crate) to_home: Vec<u32>,
     /// Per local location: work ticks (0 at home).
-    work: Vec<u32>,
-    repair: u32,
+    pub(crate) work: Vec<u32>,
+    pub(crate) repair: u32,
     /// `interrupt > 0`: arrivals may be interrupted (see [`RouteBound::eval`]).
-    chancy: bool,
+    pub(crate) chancy: bool,
 }
 
 impl RobotTours {
-    fn new(r: &RobotSpec) -> RobotTours {
+    /// The table by Held–Karp; `2^k · k²` work for a reach set of `k` tasks (keep `k`
+    /// at most [`MAX_REACH`]).
+    pub(crate) fn new(r: &RobotSpec) -> RobotTours {
         let k = r.reach.len();
         let l = k + 1;
         let d: Vec<u32> =
@@ -150,9 +154,16 @@ impl RobotTours {
     }
 }
 
+/// Per robot of `aut`: its tour table, where its reach set has at most [`MAX_REACH`]
+/// tasks (shared by the route bound and [`crate::bounds::tours`]).
+pub(crate) fn tour_tables(aut: &Automaton) -> Arc<[Option<RobotTours>]> {
+    let spec = aut.spec();
+    spec.robots.iter().map(|r| (r.reach.len() <= MAX_REACH).then(|| RobotTours::new(r))).collect()
+}
+
 /// The route bound's tables for one automaton, and its scratch space.
 pub struct RouteBound {
-    robots: Vec<RobotTours>,
+    robots: Arc<[Option<RobotTours>]>,
     /// Per global task, per robot: the local bit index in that robot's reach set.
     local_bit: Vec<Vec<Option<u8>>>,
     n_tasks: usize,
@@ -172,16 +183,28 @@ pub struct RouteScratch {
     committed: Vec<bool>,
     /// (remaining tasks it reaches, robot), ascending.
     order: Vec<(u32, usize)>,
+    /// For the assignment bound ([`crate::bounds::assign`]), which the search's
+    /// strong bound evaluates with the route bound.
+    pub(crate) assign: crate::bounds::assign::AssignScratch,
+    /// For the tour relaxation ([`crate::bounds::tours`]).
+    pub(crate) tours: crate::bounds::tours::TourScratch,
 }
 
 impl RouteBound {
     /// `None` when some reach set is larger than [`MAX_REACH`].
     pub fn new(aut: &Automaton) -> Option<RouteBound> {
+        RouteBound::with_tables(aut, tour_tables(aut))
+    }
+
+    /// The bound over the tables of [`tour_tables`]; `None` when a robot has none.
+    pub(crate) fn with_tables(
+        aut: &Automaton,
+        robots: Arc<[Option<RobotTours>]>,
+    ) -> Option<RouteBound> {
         let spec = aut.spec();
-        if spec.robots.iter().any(|r| r.reach.len() > MAX_REACH) {
+        if robots.iter().any(|r| r.is_none()) {
             return None;
         }
-        let robots: Vec<RobotTours> = spec.robots.iter().map(RobotTours::new).collect();
         let n = spec.tasks.len();
         let mut local_bit = vec![vec![None; spec.robots.len()]; n];
         for (ri, r) in spec.robots.iter().enumerate() {
@@ -237,7 +260,7 @@ impl RouteBound {
         sc.committed.clear();
         sc.committed.resize(self.n_tasks, false);
         for r in 0..nr {
-            let tb = &self.robots[r];
+            let Some(tb) = &self.robots[r] else { return 0 };
             let (a, e, task) = release(
                 aut,
                 s,
@@ -296,7 +319,7 @@ impl RouteBound {
             return 0; // no robots
         };
         for (pos, &(_, r)) in sc.order.iter().enumerate() {
-            let tb = &self.robots[r];
+            let Some(tb) = &self.robots[r] else { return 0 };
             // The remaining tasks this robot reaches (as bits of `elems`), and the
             // cost of each subset of them: avail + tour from its end location.
             let mut umask = 0usize;

@@ -7,8 +7,10 @@
 //!   (an acting robot becomes busy: every move takes at least one tick).
 //! * Bounds: a state is queued with the cheap [`Bound::eval`] and, when it first
 //!   reaches the front, gets the route bound of [`crate::routes`] too
-//!   ([`Bound::eval_strong`]) and is queued again if its `f` rose. Both are admissible
-//!   on every path, interruptions included.
+//!   ([`Bound::eval_strong`]) and is queued again if its `f` rose. The start state
+//!   gets every bound with its one-off budget ([`Bound::eval_root`]), the Lagrangian
+//!   relaxations of [`crate::bounds`] included. All are admissible on every path,
+//!   interruptions included.
 //! * Duplicate detection: a hash table from the packed state ([`Automaton::pack`]) plus
 //!   the last robot that acted in the current instant to the least `g` seen.
 //! * Anytime: the search is seeded with a greedy schedule, dives from the expanded
@@ -40,6 +42,8 @@
 //! set depends on the last actor, the last actor is part of the duplicate key.
 
 use crate::automaton::{Action, Automaton, Phase, State};
+use crate::bounds::assign::{AssignBound, ROOT_EFFORT};
+use crate::bounds::tours::TourBound;
 use crate::routes::{RouteBound, RouteScratch};
 use crate::sim::{Observer, TraceEvent, TraceRecorder};
 use std::cmp::Reverse;
@@ -268,6 +272,31 @@ pub struct Bound {
     after: Vec<Vec<usize>>,
     /// The route bound ([`crate::routes`]), where its tables fit.
     routes: Option<RouteBound>,
+    /// The assignment bound ([`crate::bounds::assign`]).
+    assign: AssignBound,
+    /// The tour relaxation ([`crate::bounds::tours`]).
+    tours: TourBound,
+}
+
+/// The parts of the bound at one state, each admissible alone ([`Bound::parts`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BoundParts {
+    /// [`Bound::eval`].
+    pub cheap: u64,
+    /// The route bound of [`crate::routes`] with the one-off budget (0 where its
+    /// tables do not fit).
+    pub route: u64,
+    /// The assignment bound of [`crate::bounds::assign`] with its one-off effort.
+    pub assign: u64,
+    /// The tour relaxation of [`crate::bounds::tours`] with its one-off effort.
+    pub tours: u64,
+}
+
+impl BoundParts {
+    /// The bound: the largest part.
+    pub fn max(&self) -> u64 {
+        self.cheap.max(self.route).max(self.assign).max(self.tours)
+    }
 }
 
 impl Bound {
@@ -309,7 +338,57 @@ impl Bound {
         }
         let after: Vec<Vec<usize>> = spec.tasks.iter().map(|t| t.after.clone()).collect();
         let topo = spec.topo_order();
-        Bound { robots, capable, topo, after, routes: RouteBound::new(aut) }
+        let tables = crate::routes::tour_tables(aut);
+        Bound {
+            robots,
+            capable,
+            topo,
+            after,
+            routes: RouteBound::with_tables(aut, tables.clone()),
+            assign: AssignBound::new(aut),
+            tours: TourBound::with_tables(aut, tables),
+        }
+    }
+
+    /// Every part of the bound at `s`, each with its one-off budget: what
+    /// [`Bound::eval_root`] takes the maximum of.
+    pub fn parts(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        buf: &mut Vec<u64>,
+        sc: &mut RouteScratch,
+    ) -> BoundParts {
+        let cheap = self.eval(aut, s, buf);
+        let route = match &self.routes {
+            Some(r) => r.eval(aut, s, sc, crate::routes::ROOT_STEPS),
+            None => 0,
+        };
+        let assign = self.assign.eval(aut, s, &mut sc.assign, ROOT_EFFORT);
+        let tours = self.tours.eval(aut, s, &mut sc.tours, crate::bounds::tours::ROOT_ITERATIONS);
+        BoundParts { cheap, route, assign, tours }
+    }
+
+    /// The assignment bound alone at `s`, with its one-off effort.
+    pub fn assign_bound(&self, aut: &Automaton, s: &State, sc: &mut RouteScratch) -> u64 {
+        self.assign.eval(aut, s, &mut sc.assign, ROOT_EFFORT)
+    }
+
+    /// The tour relaxation alone at `s`, with its one-off effort.
+    pub fn tour_bound(&self, aut: &Automaton, s: &State, sc: &mut RouteScratch) -> u64 {
+        self.tours.eval(aut, s, &mut sc.tours, crate::bounds::tours::ROOT_ITERATIONS)
+    }
+
+    /// The strongest bound, for one-off evaluations such as the start state of a
+    /// search: every part with its one-off budget.
+    pub fn eval_root(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        buf: &mut Vec<u64>,
+        sc: &mut RouteScratch,
+    ) -> u64 {
+        self.parts(aut, s, buf, sc).max()
     }
 
     /// The stronger bound: the maximum of [`Bound::eval`] and the route bound of
@@ -437,11 +516,11 @@ impl Bound {
     }
 }
 
-/// [`Bound::eval_strong`] without precomputed tables (builds them each call), with
-/// the larger one-off budget of route-bound steps.
+/// [`Bound::eval_root`] without precomputed tables (builds them each call): every
+/// part with its one-off budget.
 pub fn lower_bound(aut: &Automaton, s: &State) -> u64 {
     let (b, mut sc) = (Bound::new(aut), RouteScratch::default());
-    b.eval_strong_within(aut, s, &mut Vec::new(), &mut sc, crate::routes::ROOT_STEPS)
+    b.eval_root(aut, s, &mut Vec::new(), &mut sc)
 }
 
 fn check_deterministic(aut: &Automaton) -> Result<(), SearchError> {
@@ -795,7 +874,7 @@ fn search_impl(
 
     let mut sc = RouteScratch::default();
     let ev = crate::sched::eval::Evaluator::new(aut);
-    let root_h = bound.eval_strong_within(aut, start, &mut buf, &mut sc, crate::routes::ROOT_STEPS);
+    let root_h = bound.eval_root(aut, start, &mut buf, &mut sc);
     let max_actions = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
     // Two cheap seeds for the incumbent: the bound-greedy schedule and the schedule of
     // the controller evaluation's rollout policy (often much better where conflicts

@@ -1,0 +1,16 @@
+//! Lower bounds on the remaining cycle time beyond the per-task terms of
+//! [`crate::search::Bound::eval`] and the route bound of [`crate::routes`]; each
+//! module documents what it relaxes and why the result is admissible on every path,
+//! interruptions included.
+//!
+//! * [`assign`]: a Lagrangian relaxation of sharing every remaining task out among
+//!   the robots that reach it, each robot's load its work, a least move into (or out
+//!   of) every task it does, its way home and its current job; pruned and searched
+//!   over the cycle time as in the LP bound of unrelated parallel machines.
+//! * [`tours`]: a Lagrangian relaxation over whole robot tours (each robot picks the
+//!   set of remaining tasks it does, priced per task, its cost an exact tour from its
+//!   Held–Karp table), over every remaining task where the route bound must drop
+//!   some.
+
+pub mod assign;
+pub mod tours;

@@ -1,0 +1,357 @@
+//! The tour relaxation: a Lagrangian bound over whole robot tours and every remaining
+//! task, where the route bound of [`crate::routes`] must drop tasks to stay exact.
+//!
+//! # The relaxation
+//! As in [`crate::routes`]: from a state, with `a_r` when robot `r` is next free, `e_r`
+//! where it then stands and `U` the tasks neither done nor committed, every schedule
+//! shares `U` out among the robots (`T_r ⊆ U_r`, the remaining tasks `r` reaches) and
+//! takes at least
+//!
+//! ```text
+//! C* = min over partitions (T_r) of  max over r of  a_r + tour_r(e_r, T_r).
+//! ```
+//!
+//! For weights `λ >= 0` with `Σ λ_r = 1` and any prices `μ_t` (of either sign), the
+//! maximum is at least the `λ`-mean, and adding `Σ_t μ_t (1 - #{r : t ∈ T_r})`, which is
+//! zero on a partition, changes nothing; then letting each robot pick its set alone
+//! (any `T ⊆ U_r`, tasks covered twice or never) can only lower the value:
+//!
+//! ```text
+//! C* >= L(λ, μ) = Σ_t μ_t + Σ_r min over T ⊆ U_r of [ λ_r (a_r + tour_r(e_r, T)) - Σ_{t ∈ T} μ_t ].
+//! ```
+//!
+//! This holds for every `λ`, `μ`: the bound never relies on the optimiser having
+//! converged. Its best value is that of the linear programme over columns "robot `r`
+//! does exactly `T`" (one column per robot, every task covered once, the `λ`-rows the
+//! cycle time), much stronger than sharing tasks out one by one
+//! ([`crate::bounds::assign`]), since each column's cost is an exact tour.
+//!
+//! * A robot whose reach set has at most [`crate::routes::MAX_REACH`] tasks picks its
+//!   set exactly, by enumerating the subsets of its remaining tasks over its
+//!   Held–Karp table (`2^|U_r|` steps).
+//! * A robot with a larger reach set uses the linear lower bound of
+//!   [`crate::bounds::assign`] for its tour, `tour_r(e_r, T) >= H_r + Σ_{t ∈ T} (work_rt
+//!   + in_r(t))` (moves counted into each task and into home), so its choice is "every
+//!   task whose cost is below its price".
+//!
+//! Interruptions: `a_r`, `e_r` and the committed tasks come from
+//! [`crate::routes::release`], as for the route bound, so the bound holds on every path.
+//!
+//! # The optimiser
+//! Projected subgradient ascent from `λ` uniform and `μ_t` the cheapest weighted cost
+//! of `t`, both blocks stepped by Polyak's rule towards a target a little above the
+//! best value so far, the step halved after a few steps without progress. A fixed
+//! number of iterations: deterministic, a function of the cell and the state alone.
+//! `L` is evaluated in `f64` over integer ticks and rounded up after a margin of
+//! `1e-6 (1 + L)`, far above its rounding error.
+
+use crate::automaton::{Automaton, State};
+use crate::routes::{RobotTours, release};
+use std::sync::Arc;
+
+const INF: u64 = u64::MAX / 8;
+
+struct RobotTab {
+    /// Shortest move times, row-major `L × L`.
+    d: Vec<u64>,
+    l: usize,
+    /// Per local location: work ticks (0 at home).
+    work: Vec<u64>,
+    repair: u64,
+    chancy: bool,
+}
+
+/// The tour relaxation's tables for one automaton.
+pub struct TourBound {
+    robots: Vec<RobotTab>,
+    /// Per robot: its tour table (`None`: the linear bound on its tours).
+    tables: Arc<[Option<RobotTours>]>,
+    /// Per task: `(robot, local location)` of each robot that reaches it.
+    capable: Vec<Vec<(usize, usize)>>,
+}
+
+/// Scratch space of [`TourBound::eval`], reused between calls.
+#[derive(Default)]
+pub struct TourScratch {
+    avail: Vec<u64>,
+    end: Vec<usize>,
+    committed: Vec<bool>,
+    /// Per task: its slot among the remaining tasks (`u32::MAX`: none).
+    slot: Vec<u32>,
+    /// Per robot: its remaining tasks as `(local location, slot)`.
+    rem: Vec<Vec<(usize, u32)>>,
+    /// Per robot: the local mask of its remaining tasks (table robots).
+    mask: Vec<usize>,
+    /// Per robot: the constant and per remaining task the cost of its linear bound.
+    lin_k: Vec<f64>,
+    lin_c: Vec<Vec<f64>>,
+    /// Per local bit of the robot being solved: the price of its task.
+    bit_price: Vec<f64>,
+    /// Sum of prices per local subset (table robots).
+    psum: Vec<f64>,
+    lambda: Vec<f64>,
+    mu: Vec<f64>,
+    /// Per robot: its chosen set's load `a_r + tour`, and per slot how many robots
+    /// chose it.
+    load: Vec<f64>,
+    cover: Vec<u32>,
+}
+
+/// Iterations for a one-off evaluation (the start state).
+pub const ROOT_ITERATIONS: usize = 300;
+
+impl TourBound {
+    pub fn new(aut: &Automaton) -> TourBound {
+        TourBound::with_tables(aut, crate::routes::tour_tables(aut))
+    }
+
+    /// Over the tables of [`crate::routes::tour_tables`].
+    pub(crate) fn with_tables(aut: &Automaton, tables: Arc<[Option<RobotTours>]>) -> TourBound {
+        let spec = aut.spec();
+        let robots = spec
+            .robots
+            .iter()
+            .map(|r| RobotTab {
+                d: r.shortest_move_ticks().iter().map(|&x| x.min(INF)).collect(),
+                l: r.locations(),
+                work: std::iter::once(0).chain(r.work_ticks.iter().map(|&w| w as u64)).collect(),
+                repair: r.repair_ticks as u64,
+                chancy: r.interrupt > 0.0,
+            })
+            .collect();
+        let mut capable = vec![Vec::new(); spec.tasks.len()];
+        for (ri, r) in spec.robots.iter().enumerate() {
+            for (k, &t) in r.reach.iter().enumerate() {
+                capable[t].push((ri, k + 1));
+            }
+        }
+        TourBound { robots, tables, capable }
+    }
+
+    /// The bound in ticks from `s` after `iters` steps of the optimiser (`u64::MAX`
+    /// when a remaining task is reached by no robot).
+    pub fn eval(&self, aut: &Automaton, s: &State, sc: &mut TourScratch, iters: usize) -> u64 {
+        let nr = self.robots.len();
+        let n = self.capable.len();
+        if nr == 0 {
+            return 0;
+        }
+        sc.avail.clear();
+        sc.end.clear();
+        sc.committed.clear();
+        sc.committed.resize(n, false);
+        let mut lo = 0u64;
+        for r in 0..nr {
+            let tb = &self.robots[r];
+            let (a, e, task) =
+                release(aut, s, r, |l| tb.work[l], |l| tb.d[l * tb.l], tb.repair, tb.chancy);
+            let a = a.min(INF);
+            sc.avail.push(a);
+            sc.end.push(e);
+            if let Some(t) = task {
+                sc.committed[t] = true;
+            }
+            lo = lo.max(a + tb.d[e * tb.l]);
+        }
+        sc.rem.resize_with(nr, Vec::new);
+        sc.rem.iter_mut().for_each(Vec::clear);
+        sc.slot.clear();
+        sc.slot.resize(n, u32::MAX);
+        let mut slots = 0u32;
+        for t in 0..n {
+            if s.is_done(t) || sc.committed[t] {
+                continue;
+            }
+            if self.capable[t].is_empty() {
+                return u64::MAX;
+            }
+            for &(r, l) in &self.capable[t] {
+                sc.rem[r].push((l, slots));
+            }
+            sc.slot[t] = slots;
+            slots += 1;
+        }
+        let m = slots as usize;
+        if m == 0 {
+            return lo;
+        }
+        // Per robot: the local mask (table robots) and the linear costs (all robots:
+        // they also seed the prices).
+        sc.mask.clear();
+        sc.lin_k.clear();
+        sc.lin_c.resize_with(nr, Vec::new);
+        for r in 0..nr {
+            let tb = &self.robots[r];
+            let (d, l, e) = (&tb.d, tb.l, sc.end[r]);
+            let rem = &sc.rem[r];
+            sc.mask.push(rem.iter().fold(0usize, |m, &(lt, _)| m | 1 << (lt - 1)));
+            let h = rem.iter().map(|&(p, _)| d[p * l]).fold(d[e * l], u64::min);
+            sc.lin_k.push(h as f64);
+            let c = &mut sc.lin_c[r];
+            c.clear();
+            for &(lt, _) in rem {
+                let cin = rem
+                    .iter()
+                    .filter(|&&(p, _)| p != lt)
+                    .map(|&(p, _)| d[p * l + lt])
+                    .fold(d[e * l + lt], u64::min);
+                c.push((tb.work[lt] + cin) as f64);
+            }
+        }
+        sc.lambda.clear();
+        sc.lambda.resize(nr, 1.0 / nr as f64);
+        sc.mu.clear();
+        sc.mu.resize(m, f64::INFINITY);
+        for r in 0..nr {
+            for (i, &(_, j)) in sc.rem[r].iter().enumerate() {
+                let v = sc.lambda[r] * sc.lin_c[r][i];
+                if v < sc.mu[j as usize] {
+                    sc.mu[j as usize] = v;
+                }
+            }
+        }
+        let mut best = f64::NEG_INFINITY;
+        let mut best_lambda = sc.lambda.clone();
+        let mut best_mu = sc.mu.clone();
+        let mut theta = 1.0;
+        let mut stale = 0;
+        for _ in 0..iters {
+            let val = self.value(sc);
+            if !best.is_finite() || val > best + 1e-9 * (1.0 + best.abs()) {
+                best = val;
+                best_lambda.clone_from(&sc.lambda);
+                best_mu.clone_from(&sc.mu);
+                stale = 0;
+            } else {
+                stale += 1;
+                if stale >= 6 {
+                    stale = 0;
+                    theta *= 0.5;
+                    if theta < 1e-4 {
+                        break;
+                    }
+                    sc.lambda.clone_from(&best_lambda);
+                    sc.mu.clone_from(&best_mu);
+                    continue;
+                }
+            }
+            // Subgradients: loads (centred, for the simplex) and 1 - cover.
+            let mean = sc.load.iter().sum::<f64>() / nr as f64;
+            let n_l: f64 = sc.load.iter().map(|g| (g - mean) * (g - mean)).sum();
+            let n_m: f64 = sc.cover.iter().map(|&c| (1.0 - c as f64).powi(2)).sum();
+            if n_m == 0.0 && n_l == 0.0 {
+                break; // a partition with equal loads: L is its cycle time
+            }
+            let target = best + (0.02 * best.abs()).max(1.0);
+            let gap = theta * (target - val).max(0.0);
+            // Half the way by each block.
+            if n_l > 0.0 {
+                let step = 0.5 * gap / n_l;
+                for r in 0..nr {
+                    sc.lambda[r] += step * (sc.load[r] - mean);
+                }
+                project_simplex(&mut sc.lambda);
+            }
+            if n_m > 0.0 {
+                let step = 0.5 * gap / n_m;
+                for j in 0..m {
+                    sc.mu[j] += step * (1.0 - sc.cover[j] as f64);
+                }
+            }
+        }
+        if !best.is_finite() {
+            return lo;
+        }
+        let b = best - 1e-6 * (1.0 + best.abs());
+        lo.max(if b <= 0.0 { 0 } else { b.ceil() as u64 })
+    }
+
+    /// `L(λ, μ)` at the scratch's multipliers (`λ` normalised), each robot's load and
+    /// each slot's cover at the minimisers.
+    fn value(&self, sc: &mut TourScratch) -> f64 {
+        let nr = self.robots.len();
+        let sum: f64 = sc.lambda.iter().sum();
+        let mut val: f64 = sc.mu.iter().sum();
+        sc.load.clear();
+        sc.cover.clear();
+        sc.cover.resize(sc.mu.len(), 0);
+        for r in 0..nr {
+            let lam = if sum > 0.0 { sc.lambda[r] / sum } else { 1.0 / nr as f64 };
+            let a = sc.avail[r] as f64;
+            match &self.tables[r] {
+                Some(tt) => {
+                    let um = sc.mask[r];
+                    let base = sc.end[r] << tt.k;
+                    sc.bit_price.clear();
+                    sc.bit_price.resize(tt.k, 0.0);
+                    for &(lt, j) in &sc.rem[r] {
+                        sc.bit_price[lt - 1] = sc.mu[j as usize];
+                    }
+                    if sc.psum.len() < 1 << tt.k {
+                        sc.psum.resize(1 << tt.k, 0.0);
+                    }
+                    sc.psum[0] = 0.0;
+                    let mut bv = lam * (a + tt.tour[base] as f64);
+                    let mut bt = 0usize;
+                    let mut t = um & um.wrapping_neg();
+                    while t != 0 {
+                        let low = t & t.wrapping_neg();
+                        let p = sc.psum[t & (t - 1)] + sc.bit_price[low.trailing_zeros() as usize];
+                        sc.psum[t] = p;
+                        let v = lam * (a + tt.tour[base | t] as f64) - p;
+                        if v < bv {
+                            bv = v;
+                            bt = t;
+                        }
+                        if t == um {
+                            break;
+                        }
+                        t = (t.wrapping_sub(um)) & um;
+                    }
+                    val += bv;
+                    sc.load.push(a + tt.tour[base | bt] as f64);
+                    for &(lt, j) in &sc.rem[r] {
+                        if bt >> (lt - 1) & 1 == 1 {
+                            sc.cover[j as usize] += 1;
+                        }
+                    }
+                }
+                None => {
+                    let k = sc.lin_k[r];
+                    let mut bv = lam * (a + k);
+                    let mut load = a + k;
+                    for (i, &(_, j)) in sc.rem[r].iter().enumerate() {
+                        let c = sc.lin_c[r][i];
+                        let v = lam * c - sc.mu[j as usize];
+                        if v < 0.0 {
+                            bv += v;
+                            load += c;
+                            sc.cover[j as usize] += 1;
+                        }
+                    }
+                    val += bv;
+                    sc.load.push(load);
+                }
+            }
+        }
+        val
+    }
+}
+
+/// Euclidean projection onto the probability simplex.
+pub(crate) fn project_simplex(x: &mut [f64]) {
+    let mut u: Vec<f64> = x.to_vec();
+    u.sort_unstable_by(|a, b| b.total_cmp(a));
+    let mut cum = 0.0;
+    let mut theta = 0.0;
+    for (i, &ui) in u.iter().enumerate() {
+        cum += ui;
+        let t = (cum - 1.0) / (i + 1) as f64;
+        if ui - t > 0.0 {
+            theta = t;
+        }
+    }
+    for v in x.iter_mut() {
+        *v = (*v - theta).max(0.0);
+    }
+}
