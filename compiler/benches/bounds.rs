@@ -34,10 +34,16 @@ fn main() {
         .position(|a| a == "search")
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
-    let only: Option<String> =
-        args.iter().position(|a| a == "size").and_then(|i| args.get(i + 1)).cloned();
+    let only: Option<String> = args
+        .iter()
+        .position(|a| a == "size")
+        .and_then(|i| args.get(i + 1))
+        .cloned();
     let sizes = [(3, 16), (4, 20), (5, 24), (6, 30), (10, 40), (20, 200)];
-    let sizes = sizes.iter().copied().filter(|(r, t)| only.as_ref().is_none_or(|o| *o == format!("{r}x{t}")));
+    let sizes = sizes
+        .iter()
+        .copied()
+        .filter(|(r, t)| only.as_ref().is_none_or(|o| *o == format!("{r}x{t}")));
     let seeds: &[u64] = if quick { &[0] } else { &[0, 1, 2] };
     println!(
         "{:>5} {:>4} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",

@@ -253,12 +253,16 @@ impl AssignBound {
         sc.cost.clear();
         sc.pmax.clear();
         for i in 0..np {
-            let c = sc.p_work[i] as f64 + alpha * sc.p_in[i] as f64 + (1.0 - alpha) * sc.p_out[i] as f64;
+            let c = sc.p_work[i] as f64
+                + alpha * sc.p_in[i] as f64
+                + (1.0 - alpha) * sc.p_out[i] as f64;
             sc.cost.push(c);
         }
         sc.a.clear();
         for r in 0..nr {
-            sc.a.push(sc.avail[r] as f64 + alpha * sc.h_in[r] as f64 + (1.0 - alpha) * sc.g_out[r] as f64);
+            sc.a.push(
+                sc.avail[r] as f64 + alpha * sc.h_in[r] as f64 + (1.0 - alpha) * sc.g_out[r] as f64,
+            );
         }
         for i in 0..np {
             let r = sc.p_robot[i] as usize;

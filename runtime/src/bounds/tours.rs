@@ -30,9 +30,10 @@
 //!   set exactly, by enumerating the subsets of its remaining tasks over its
 //!   Held–Karp table (`2^|U_r|` steps).
 //! * A robot with a larger reach set uses the linear lower bound of
-//!   [`crate::bounds::assign`] for its tour, `tour_r(e_r, T) >= H_r + Σ_{t ∈ T} (work_rt
-//!   + in_r(t))` (moves counted into each task and into home), so its choice is "every
-//!   task whose cost is below its price".
+//!   [`crate::bounds::assign`] for its tour,
+//!   `tour_r(e_r, T) >= H_r + Σ_{t ∈ T} (work_rt + in_r(t))` (moves counted into each
+//!   task and into home), so its choice is "every task whose cost is below its
+//!   price".
 //!
 //! Interruptions: `a_r`, `e_r` and the committed tasks come from
 //! [`crate::routes::release`], as for the route bound, so the bound holds on every path.
