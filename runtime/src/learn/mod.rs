@@ -505,9 +505,24 @@ impl Learner {
     /// probabilities by the posterior mean, times by the mean rounded to the nearest
     /// tick (a move at least one tick). Reach sets, dependencies and conflicts are the
     /// cell's: the shield never depends on what was learned.
+    ///
+    /// A move time is a path's length over the robot's speed, so a robot found slower
+    /// (or faster) than declared on the moves it made is taken to be so on the others:
+    /// each move without enough data gets the declared time times the robot's
+    /// [`move_ratio`], when it has one.
     pub fn learned_spec(&self) -> CellSpec {
         let mut spec = self.spec.clone();
-        for p in self.parameters() {
+        let params = self.parameters();
+        for (r, rs) in spec.robots.iter_mut().enumerate() {
+            let Some(ratio) = move_ratio(r, &params) else { continue };
+            let l = rs.locations();
+            for (i, m) in rs.move_ticks.iter_mut().enumerate() {
+                if i / l != i % l {
+                    *m = to_ticks(*m as f64 * self.spec.tick_s * ratio, self.spec.tick_s, 1);
+                }
+            }
+        }
+        for p in params {
             let Some(mean) = p.estimate.mean() else { continue };
             let r = &mut spec.robots[p.robot];
             match p.kind {
@@ -527,6 +542,26 @@ impl Learner {
         spec
     }
 }
+
+/// Robot `r`'s learned move times over its declared ones, over the moves with enough
+/// data ([`MIN_MOVES_FOR_RATIO`] at least), each weighted by its count: the ratio of
+/// the sums of observed and of declared seconds.
+pub fn move_ratio(r: usize, params: &[Parameter]) -> Option<f64> {
+    let (mut seen, mut declared, mut moves) = (0.0, 0.0, 0);
+    for p in params.iter().filter(|p| p.robot == r && matches!(p.kind, ParamKind::Move { .. })) {
+        if let Some(mean) = p.estimate.mean() {
+            let n = p.estimate.count() as f64;
+            seen += mean * n;
+            declared += p.declared * n;
+            moves += 1;
+        }
+    }
+    (moves >= MIN_MOVES_FOR_RATIO && declared > 0.0).then(|| seen / declared)
+}
+
+/// The moves with enough data a robot needs before its other moves are scaled by its
+/// [`move_ratio`]: two, so that one odd path does not set the speed of all.
+pub const MIN_MOVES_FOR_RATIO: usize = 2;
 
 /// Seconds to the nearest whole number of ticks, at least `min`.
 pub fn to_ticks(seconds: f64, tick_s: f64, min: u32) -> u32 {

@@ -189,3 +189,24 @@ fn events_that_make_no_sense_are_refused_and_change_nothing() {
     let ps = l.parameters();
     assert_eq!(ps.len(), 3, "{ps:?}"); // interrupt, duration t0, move home -> t0
 }
+
+#[test]
+fn a_robot_slow_on_the_moves_it_made_is_taken_slow_on_the_others() {
+    let mut l = Learner::new(&cell(0.0));
+    // Declared: home -> t0 1 s, t0 -> t1 0.5 s, home -> t1 1.2 s. Observed three times
+    // slower, on one move first: one path does not set the robot's speed.
+    for _ in 0..6 {
+        l.observe_move(0, 0, 1, 3.0);
+    }
+    let learned = l.learned_spec();
+    assert_eq!(learned.robots[0].move_ticks, vec![0, 30, 12, 10, 0, 5, 12, 5, 0]);
+    assert_eq!(move_ratio(0, &l.parameters()), None);
+    for _ in 0..6 {
+        l.observe_move(0, 1, 2, 1.5);
+    }
+    // Two moves with enough data: every other move is three times its declared time.
+    assert!((move_ratio(0, &l.parameters()).unwrap() - 3.0).abs() < 1e-9);
+    let learned = l.learned_spec();
+    assert_eq!(learned.robots[0].move_ticks, vec![0, 30, 36, 30, 0, 15, 36, 15, 0]);
+    assert!(learned.validate().is_ok());
+}
