@@ -383,11 +383,19 @@ fn reload_mid_cycle_with_a_moved_obstacle() {
     let text = station();
     let moved = moved_tower(&text);
     std::fs::write(&cell, &text).unwrap();
-    let flips = 6u64;
-    let cycles = 40u64;
-    let mut run = Run::start(&cell, 13, cycles, 300);
+    // At full speed: the twin's clock never runs ahead of the executor, which stops
+    // while it compiles a reload, so the flips take a few cycles each, whatever the
+    // machine's load. Flips stop well before the twin's last cycle, so that it follows
+    // every one of them.
+    let cycles = 200u64;
+    let mut run = Run::start(&cell, 13, cycles, 50000);
     let mut applies = Vec::new();
-    for k in 0..flips {
+    let mut flips = 0u64;
+    for k in 0..6 {
+        if run.cycles_seen() + 40 > cycles {
+            break;
+        }
+        flips += 1;
         std::fs::write(&cell, if k % 2 == 0 { &moved } else { &text }).unwrap();
         let r = run.reload();
         assert_eq!(r["type"], "ack", "{r}");
@@ -404,6 +412,7 @@ fn reload_mid_cycle_with_a_moved_obstacle() {
     }
     let (code, s, log, lines) = run.finish();
     eprintln!("applies: {applies:?}; twin: {s}");
+    assert!(flips >= 4, "{flips} flips only");
     assert_clean(code, &s, cycles, flips);
     assert!(
         applies.iter().all(|a| a == "now" || a == "after_conflicts"),
