@@ -67,7 +67,21 @@ pub fn run(
     let mut stats = Vec::new();
     let mut optimal_cycle_s = None;
     let mut best_events = (f64::INFINITY, String::new(), Vec::new());
-    for name in SCHEDULERS {
+    // On a large cell a scheduler takes seconds to minutes: say what runs, past a
+    // second (stderr; stdout stays the table alone).
+    let started = std::time::Instant::now();
+    let slow = |t: &std::time::Instant| t.elapsed().as_secs_f64() >= 1.0;
+    for (k, name) in SCHEDULERS.iter().enumerate() {
+        let name = *name;
+        if slow(&started) {
+            let _ = writeln!(
+                stderr,
+                "compare: {name} ({} of {}), {:.1} s so far",
+                k + 1,
+                SCHEDULERS.len(),
+                started.elapsed().as_secs_f64()
+            );
+        }
         let mut built = match build(name, &aut, &ev, None, o.seed) {
             Ok(b) => b,
             Err(e) => {
@@ -81,6 +95,9 @@ pub fn run(
             if let Some(lb) = built.optimum.lower_bound_s {
                 lower_bound_s = lower_bound_s.max(lb);
             }
+        }
+        if let Some(n) = &built.note {
+            let _ = writeln!(stderr, "note: {n}");
         }
         let st = run_cycles(&aut, &mut *built.sched, o.cycles, o.seed, true);
         if st.violations > 0 {

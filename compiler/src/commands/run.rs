@@ -143,6 +143,9 @@ pub struct Built {
     pub train_s: f64,
     pub curve: Vec<f64>,
     pub optimum: OptimumInfo,
+    /// What the user should know about how it was built (training cut short by its
+    /// step budget), for stderr.
+    pub note: Option<String>,
 }
 
 fn progress_bar(len: u64, msg: &str) -> Option<indicatif::ProgressBar> {
@@ -170,6 +173,7 @@ pub fn build(
         sched,
         train_s: 0.0,
         curve: Vec::new(),
+        note: None,
         optimum: OptimumInfo::default(),
     };
     let train_seed = seed ^ 0x7261_696e;
@@ -202,10 +206,21 @@ pub fn build(
                 pb.finish_and_clear();
             }
             let curve = q.curve().to_vec();
+            let note = q.cut_short().then(|| {
+                format!(
+                    "{name} trained {} of {} episodes: training stops at {} simulated steps \
+                     (episodes and rollouts), so that it is bounded on a cell this large; \
+                     states it never met are decided by the greedy controller",
+                    q.episodes_trained(),
+                    cfg.episodes,
+                    cfg.train_steps
+                )
+            });
             Built {
                 sched: Box::new(SharedQl(Arc::new(q), Greedy::new(ev.clone()))),
                 train_s: t0.elapsed().as_secs_f64(),
                 curve,
+                note,
                 optimum: OptimumInfo::default(),
             }
         }
@@ -244,6 +259,7 @@ pub fn build(
                     }),
                     train_s: t0.elapsed().as_secs_f64(),
                     curve: Vec::new(),
+                    note: None,
                     optimum: OptimumInfo {
                         optimal_s,
                         lower_bound_s: Some(res.lower_bound_s(aut.tick_s())),
@@ -269,6 +285,7 @@ pub fn build(
                             }),
                             train_s: t0.elapsed().as_secs_f64(),
                             curve: Vec::new(),
+                            note: None,
                             optimum: OptimumInfo {
                                 optimal_s,
                                 lower_bound_s: None,
@@ -295,6 +312,7 @@ pub fn build(
                             // The time of the best-case search that gives its bound.
                             train_s: t0.elapsed().as_secs_f64(),
                             curve: Vec::new(),
+                            note: None,
                             optimum: OptimumInfo {
                                 optimal_s: None,
                                 lower_bound_s: Some(best.mean_lower_bound_s(aut)),
@@ -515,6 +533,9 @@ pub fn run(
         Ok(b) => b,
         Err(e) => return error(stderr, &e),
     };
+    if let Some(n) = &built.note {
+        let _ = writeln!(stderr, "note: {n}");
+    }
     let st = run_cycles(&aut, &mut *built.sched, o.cycles, o.seed, o.check);
     let rows = schedule_table(&aut, &st.best_events);
     if let Some(g) = o.gantt {
