@@ -5,7 +5,9 @@
 //! other robots or tasks at `switched`), and checks with its own copy of the new
 //! conflict relation that no two conflicting motions overlap. Each case: an added
 //! task, a removed task, a moved obstacle that changes the conflict relation, and
-//! files that are refused (the old cell keeps running).
+//! files that are refused (the old cell keeps running); a restart from the journal
+//! after a reload; and the control of the obstacle case (an executor never told of the
+//! move collides in the twin).
 
 use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
@@ -531,5 +533,58 @@ fn a_restart_after_a_reload_of_other_tasks_resumes_from_the_journal() {
             .iter()
             .any(|p| p["kind"] == "duration" && p["task"] == "bead_l3"),
         "{v}"
+    );
+}
+
+#[test]
+fn an_executor_that_keeps_the_old_relation_collides_with_the_moved_tower() {
+    // The control of the moved-obstacle case: the twin plays the station with the
+    // tower moved, and the executor was never told (it runs the file as it was). The
+    // old relation lets the handler leave the unload station while a gluer comes home
+    // through what is now its path: the twin sees the conflicting motions overlap.
+    let dir = scratch("control");
+    let (old, new) = (dir.join("old.cell"), dir.join("new.cell"));
+    std::fs::write(&old, station()).unwrap();
+    std::fs::write(&new, moved_tower(&station())).unwrap();
+    let mut serve = Command::new(CELLC)
+        .arg("serve")
+        .arg(&old)
+        .args(["--listen", "127.0.0.1:0", "--seed", "3", "-q"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut rd = BufReader::new(serve.stderr.take().unwrap());
+    let _serve = Killed(serve);
+    let addr = loop {
+        let mut line = String::new();
+        assert!(rd.read_line(&mut line).unwrap_or(0) > 0, "serve ended");
+        if let Some(a) = line.trim().strip_prefix("serve: listening on ") {
+            break a.to_string();
+        }
+    };
+    let out = Command::new(CELLC)
+        .arg("twin")
+        .arg(&new)
+        .args([
+            "--connect",
+            &addr,
+            "--json",
+            "--seed",
+            "3",
+            "--speed",
+            "50000",
+        ])
+        .args(["--cycles", "40", "--noise", "0.2", "-q"])
+        .output()
+        .unwrap();
+    let s: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(out.status.code(), Some(1), "{s}");
+    assert!(s["violations"].as_u64().unwrap() > 0, "{s}");
+    let first = s["first_violations"][0].as_str().unwrap();
+    assert!(
+        first.contains("overlaps") && first.contains("H "),
+        "{first}"
     );
 }
