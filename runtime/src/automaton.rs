@@ -953,6 +953,41 @@ impl Automaton {
         found
     }
 
+    /// Whether the shield allows `a` in `s`: the same answer as
+    /// [`Automaton::is_allowed`] (a unit test compares them on every action in many
+    /// states), from the guard of `a` alone, without going through the other actions.
+    /// For callers that ask about a few actions of a large cell.
+    pub fn allows(&self, s: &State, a: Action) -> bool {
+        match a {
+            Action::Assign { robot, task } => {
+                let (r, t) = (robot as usize, task as usize);
+                if r >= self.robots.len() || t >= self.n_tasks() {
+                    return false;
+                }
+                let rs = &s.robots[r];
+                let l = self.local[r * self.n_tasks() + t];
+                rs.phase == Phase::Idle
+                    && l != LocalLoc::MAX
+                    && !self.done(s, t)
+                    && self.deps_done(s, t)
+                    && !self.targeted_by_other(s, r, task)
+                    && !self.conflicts_with_others(s, r, self.mid(r, rs.loc, l))
+            }
+            Action::Home { robot } | Action::Recover { robot } => {
+                let r = robot as usize;
+                let Some(rs) = s.robots.get(r) else {
+                    return false;
+                };
+                let phase_ok = match a {
+                    Action::Home { .. } => rs.phase == Phase::Idle && rs.loc != HOME,
+                    _ => rs.phase == Phase::Broken,
+                };
+                phase_ok && !self.conflicts_with_others(s, r, self.mid(r, rs.loc, HOME))
+            }
+            Action::Advance => s.robots.iter().any(|r| r.phase.is_busy()),
+        }
+    }
+
     /// Whether some action is allowed in `s`.
     pub fn any_allowed(&self, s: &State) -> bool {
         let mut any = false;
@@ -1625,6 +1660,12 @@ pub(crate) mod tests {
                     fast.reset(&mut s);
                     continue;
                 }
+                // The guard of one action alone says the same.
+                for id in 0..fast.n_action_ids() {
+                    let x = fast.action_of(id).unwrap();
+                    assert_eq!(fast.allows(&s, x), a.contains(&x), "{}: {x:?} in {s:?}", spec.name);
+                }
+                assert_eq!(fast.allows(&s, Action::Advance), a.contains(&Action::Advance));
                 choices += a.len();
                 let x = a[rng.random_range(0..a.len())];
                 assert!(fast.is_allowed(&s, x));

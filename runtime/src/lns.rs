@@ -5,7 +5,10 @@
 //!
 //! # The compact form
 //! A [`Plan`] says which robot does each task and gives the tasks one priority order.
-//! Each robot works through its own tasks in that order.
+//! Each robot works through its own tasks in that order. Two flags per task let a
+//! plan ask for waiting: a held task starts only once every task before it in the
+//! order has started, and a task may be reached by way of home (out of the others'
+//! way).
 //!
 //! # The decoder
 //! [`Decoder::run`] simulates the cell from the start state, taking only actions that
@@ -13,7 +16,9 @@
 //! (the search replays it through the shield and the monitor all the same). In every
 //! state it takes, among the allowed zero-time actions:
 //! 1. a `recover` of a broken robot;
-//! 2. the assign of a robot's next task (the most urgent one first, by the order);
+//! 2. the assign of a robot's next task (the most urgent one first, by the order;
+//!    a held task not before all tasks ranked above it have started; first the way
+//!    home for a task reached by way of home);
 //! 3. a robot's way home once its tasks are all done;
 //!
 //! and otherwise lets time pass. When nothing is allowed but sending robots home (no
@@ -30,11 +35,13 @@
 //! times (which gives the search a slope across schedules of equal cycle time). Moves: shift one
 //! task to another place in the order; give a task to another robot that reaches it
 //! (and shift it a little); swap two tasks in the order; exchange the robots of two
-//! tasks; move a block of tasks.
+//! tasks; move a block of tasks; set or clear a task's flag.
 //!
 //! # Determinism
-//! The search runs in epochs. In an epoch each of `threads` streams runs a fixed
-//! number of steps from the best plan so far, with the generator
+//! The search runs in epochs. In an epoch each of `threads` streams climbs a fixed
+//! number of steps on from where it stood (a stream whose best has not improved for
+//! ten epochs starts again from the best plan of all, after a few random moves), with
+//! the generator
 //! [`crate::sim::path_rng`]`(seed, epoch * threads + stream)`; after the epoch the
 //! best plan of the streams is taken, ties to the lower stream. So the result depends
 //! on the seed, the step budget and the thread count, never on which thread finishes
@@ -42,7 +49,19 @@
 
 use crate::automaton::{Action, Automaton, Phase, State};
 use crate::search::{Budget, take};
+use crate::spec::HOME;
 use rand::Rng;
+
+/// Decoded actions per step of the search's budget: a decoded action computes no bound
+/// and asks the guards of a few actions only, about an eighth of the work of a state
+/// the exact search generates (measured at 10 x 40).
+pub const ACTIONS_PER_STEP: u64 = 8;
+
+/// The most actions a decoded schedule may take: a task's assign and its end, the
+/// robots' ways home, and room for waiting and the ways home that clear the way.
+pub fn max_decode_actions(aut: &Automaton) -> usize {
+    16 * (aut.n_tasks() + aut.n_robots()) + 100
+}
 
 /// Not planned: the task is done or in progress in the start state.
 pub const UNPLANNED: u32 = u32::MAX;
@@ -55,7 +74,14 @@ pub struct Plan {
     pub robot_of: Vec<u32>,
     /// The planned tasks, most urgent first.
     pub order: Vec<u32>,
+    /// Per task: [`HOLD`] and [`VIA_HOME`] bits.
+    pub flags: Vec<u8>,
 }
+
+/// A task flag: it starts only once every task before it in the order has started.
+pub const HOLD: u8 = 1;
+/// A task flag: its robot goes home before it (out of the others' way).
+pub const VIA_HOME: u8 = 2;
 
 impl Plan {
     /// The plan of a schedule: each assign's robot, in the order of the assigns (a
@@ -74,7 +100,7 @@ impl Plan {
         let mut order: Vec<u32> =
             (0..n_tasks as u32).filter(|&t| robot_of[t as usize] != UNPLANNED).collect();
         order.sort_by_key(|&t| last[t as usize]);
-        Plan { robot_of, order }
+        Plan { robot_of, order, flags: vec![0; n_tasks] }
     }
 }
 
@@ -89,12 +115,13 @@ pub struct Decoder<'a> {
     start: &'a State,
     max_actions: usize,
     s: State,
-    acts: Vec<Action>,
     seq: Vec<Vec<u32>>,
     ptr: Vec<usize>,
     rank: Vec<u32>,
     /// Per robot: when it is back home for good in the last decoded schedule.
     ends: Vec<u64>,
+    /// Per rank: whether that task has started.
+    started: Vec<bool>,
 }
 
 impl<'a> Decoder<'a> {
@@ -104,11 +131,11 @@ impl<'a> Decoder<'a> {
             start,
             max_actions,
             s: start.clone(),
-            acts: Vec::new(),
             seq: vec![Vec::new(); aut.n_robots()],
             ptr: vec![0; aut.n_robots()],
             rank: vec![u32::MAX; aut.n_tasks()],
             ends: vec![0; aut.n_robots()],
+            started: Vec::new(),
         }
     }
 
@@ -137,6 +164,10 @@ impl<'a> Decoder<'a> {
         self.s.clone_from(self.start);
         let n = plan.order.len() as u64;
         self.ends.iter_mut().for_each(|e| *e = 0);
+        self.started.clear();
+        self.started.resize(plan.order.len(), false);
+        // Tasks started: all those ranked below `prefix`.
+        let mut prefix = 0usize;
         let mut g = 0u64;
         for _ in 0..self.max_actions {
             if aut.cycle_completed(&self.s) {
@@ -146,51 +177,53 @@ impl<'a> Decoder<'a> {
             if !budget.spend(1) {
                 return None;
             }
-            aut.allowed(&self.s, &mut self.acts);
+            // The guards of the few actions the plan wants, not the whole shield.
             let mut pick: Option<(u64, Action)> = None;
-            let mut advance = false;
-            for &a in &self.acts {
-                let key = match a {
-                    Action::Recover { .. } => 0,
-                    Action::Assign { robot, task } => {
-                        let r = robot as usize;
-                        if self.seq[r].get(self.ptr[r]) != Some(&task) {
-                            continue;
+            let mut busy = false;
+            for (r, rs) in self.s.robots().iter().enumerate() {
+                let robot = r as u32;
+                let (key, a) = match rs.phase {
+                    Phase::Broken => (0, Action::Recover { robot }),
+                    Phase::Idle => match self.seq[r].get(self.ptr[r]) {
+                        Some(&task) => {
+                            let (k, f) = (self.rank[task as usize], plan.flags[task as usize]);
+                            if f & HOLD != 0 && prefix < k as usize {
+                                continue;
+                            }
+                            let a = if f & VIA_HOME != 0 && rs.loc != HOME {
+                                Action::Home { robot }
+                            } else {
+                                Action::Assign { robot, task }
+                            };
+                            (1 + k as u64, a)
                         }
-                        1 + self.rank[task as usize] as u64
-                    }
-                    Action::Home { robot } => {
-                        let r = robot as usize;
-                        if self.ptr[r] < self.seq[r].len() {
-                            continue;
-                        }
-                        2 + n + r as u64
-                    }
-                    Action::Advance => {
-                        advance = true;
+                        None if rs.loc != HOME => (2 + n + r as u64, Action::Home { robot }),
+                        None => continue,
+                    },
+                    _ => {
+                        busy = true;
                         continue;
                     }
                 };
-                if pick.is_none_or(|(k, _)| key < k) {
+                if pick.is_none_or(|(k, _)| key < k) && aut.allows(&self.s, a) {
                     pick = Some((key, a));
                 }
             }
             let a = match pick {
                 Some((_, a)) => a,
-                None if advance => Action::Advance,
+                None if busy => Action::Advance,
                 None => {
                     // Stuck: send home the standing robot whose next task is the least
                     // urgent.
                     let mut best: Option<(u32, Action)> = None;
-                    for &a in &self.acts {
-                        if let Action::Home { robot } = a {
-                            let r = robot as usize;
-                            let k = self.seq[r]
-                                .get(self.ptr[r])
-                                .map_or(u32::MAX, |&t| self.rank[t as usize]);
-                            if best.is_none_or(|(bk, _)| k > bk) {
-                                best = Some((k, a));
-                            }
+                    for (r, rs) in self.s.robots().iter().enumerate() {
+                        let Some(&t) = self.seq[r].get(self.ptr[r]) else { continue };
+                        let a = Action::Home { robot: r as u32 };
+                        if rs.phase == Phase::Idle
+                            && best.is_none_or(|(bk, _)| self.rank[t as usize] > bk)
+                            && aut.allows(&self.s, a)
+                        {
+                            best = Some((self.rank[t as usize], a));
                         }
                     }
                     best?.1
@@ -198,7 +231,13 @@ impl<'a> Decoder<'a> {
             };
             let dt = take(aut, &mut self.s, a);
             match a {
-                Action::Assign { robot, .. } => self.ptr[robot as usize] += 1,
+                Action::Assign { robot, task } => {
+                    self.ptr[robot as usize] += 1;
+                    self.started[self.rank[task as usize] as usize] = true;
+                    while prefix < self.started.len() && self.started[prefix] {
+                        prefix += 1;
+                    }
+                }
                 Action::Home { robot } | Action::Recover { robot } => {
                     let r = robot as usize;
                     self.ends[r] = g + self.s.robots()[r].rt as u64;
@@ -257,7 +296,7 @@ pub fn construct(aut: &Automaton, start: &State) -> Plan {
         }
     }
     order.retain(|&t| robot_of[t as usize] != UNPLANNED);
-    Plan { robot_of, order }
+    Plan { robot_of, order, flags: vec![0; n] }
 }
 
 /// How the local search runs.
@@ -286,6 +325,8 @@ struct Stream {
     best_cost: Cost,
     /// Epochs since this stream's best last improved.
     stale: u32,
+    /// Random moves to make before the next epoch climbs (a restart's kick).
+    kick: u32,
 }
 
 impl Stream {
@@ -298,6 +339,7 @@ impl Stream {
             best: plan.clone(),
             best_cost: cost,
             stale: 0,
+            kick: 0,
         }
     }
 }
@@ -328,22 +370,30 @@ impl Moves {
             return;
         }
         match rng.random_range(0..100u32) {
-            0..30 => {
+            0..10 => {
+                let t = p.order[rng.random_range(0..n)] as usize;
+                p.flags[t] ^= HOLD;
+            }
+            10..15 => {
+                let t = p.order[rng.random_range(0..n)] as usize;
+                p.flags[t] ^= VIA_HOME;
+            }
+            15..40 => {
                 let i = rng.random_range(0..n);
                 let j = near(i, n, rng);
                 let t = p.order.remove(i);
                 p.order.insert(j.min(n - 1), t);
             }
-            30..55 => {
+            40..62 => {
                 let i = rng.random_range(0..n);
                 self.reassign(p, i, rng);
             }
-            55..70 => {
+            62..75 => {
                 let i = rng.random_range(0..n);
                 let j = near(i, n, rng);
                 p.order.swap(i, j);
             }
-            70..85 => {
+            75..88 => {
                 // Exchange the robots of two tasks (each reachable by the other's robot).
                 let i = rng.random_range(0..n);
                 let ti = p.order[i] as usize;
@@ -424,6 +474,18 @@ fn climb(
 ) {
     let mut cand = st.cur.clone();
     let improved_before = st.best_cost;
+    if st.kick > 0 {
+        // A restart: a few random moves at once, kept whatever they cost.
+        for _ in 0..st.kick {
+            moves.perturb(&mut cand, rng);
+        }
+        st.kick = 0;
+        if let Some(c) = dec.run(&cand, budget, None) {
+            std::mem::swap(&mut st.cur, &mut cand);
+            st.cur_cost = c;
+            st.hist.iter_mut().for_each(|h| *h = c);
+        }
+    }
     while budget.left() > 0 && st.best_cost.0 > floor {
         cand.clone_from(&st.cur);
         moves.perturb(&mut cand, rng);
@@ -452,9 +514,12 @@ fn climb(
     }
 }
 
-/// Epochs without a better plan after which a stream that is behind the best of all
-/// starts again from it.
+/// Epochs without a better plan after which a stream starts again from the best of
+/// all, kicked by [`KICK`] to twice as many random moves.
 const RESTART_AFTER: u32 = 10;
+
+/// The least number of random moves of a restart.
+const KICK: u32 = 4;
 
 /// Improve on the schedule `init` (actions from `start`) by the local search of the
 /// module documentation, within `opts` and the `parent` budget (its deadline and steps;
@@ -464,14 +529,16 @@ pub(crate) fn improve(
     aut: &Automaton,
     start: &State,
     init: Option<&[Action]>,
-    max_actions: usize,
     opts: &LnsOptions,
     parent: &mut Budget,
 ) -> Option<(Vec<Action>, u64)> {
     let threads = opts.threads.max(1);
+    let max_actions = max_decode_actions(aut);
     let moves = Moves::new(aut);
     let mut dec = Decoder::new(aut, start, max_actions);
-    let mut budget = parent.child(opts.max_steps, opts.deadline);
+    // The child counts decoded actions; the parent gets them as steps.
+    let mut budget = parent.child(u64::MAX, opts.deadline);
+    budget.set_max_steps(opts.max_steps.min(parent.left().saturating_mul(ACTIONS_PER_STEP)));
     // The starting plans: the incumbent's and a constructed one; the better one.
     let mut cands = vec![construct(aut, start)];
     if let Some(a) = init {
@@ -490,7 +557,7 @@ pub(crate) fn improve(
         }
     }
     let Some(start_best) = best else {
-        parent.absorb(&budget);
+        parent.absorb_scaled(&budget, ACTIONS_PER_STEP);
         return None;
     };
     let (mut best, mut best_cost) = start_best;
@@ -532,9 +599,12 @@ pub(crate) fn improve(
                 best_cost = st.best_cost;
             }
         }
-        for st in &mut streams {
-            if st.stale >= RESTART_AFTER && st.best_cost > best_cost {
+        // Streams stuck for long start again from the best plan, kicked by a few
+        // random moves (iterated local search).
+        for (k, st) in streams.iter_mut().enumerate() {
+            if st.stale >= RESTART_AFTER {
                 *st = Stream::new(&best, best_cost);
+                st.kick = KICK + (epoch as u32 + k as u32) % KICK;
             }
         }
         epoch += 1;
@@ -545,6 +615,6 @@ pub(crate) fn improve(
     let mut actions = Vec::new();
     let mut free = Budget::unlimited();
     let c = dec.run(&best, &mut free, Some(&mut actions));
-    parent.absorb(&budget);
+    parent.absorb_scaled(&budget, ACTIONS_PER_STEP);
     c.map(|c| (actions, c.0))
 }

@@ -65,7 +65,8 @@ pub struct SearchOptions {
     pub max_expansions: Option<u64>,
     /// Budget in steps, the unit of all the search's work: every successor generated
     /// in an expansion and every action taken or tried in a seed schedule, a dive or
-    /// a rollout counts one (`None`: unlimited). It bounds every phase, the seeds
+    /// a rollout counts one, an action the local search decodes an
+    /// [`crate::lns::ACTIONS_PER_STEP`]th (`None`: unlimited). It bounds every phase, the seeds
     /// included, so a result within it is the same on every machine.
     pub max_steps: Option<u64>,
     /// Expand this many states between two greedy dives (0: no dives).
@@ -121,6 +122,17 @@ pub fn default_steps(aut: &Automaton) -> u64 {
 /// Steps one dive (or the rollout seed) may take at most, so that on a large cell a
 /// costly rollout cannot eat the budget of the search it serves.
 const DIVE_MAX_STEPS: u64 = 2_000_000;
+
+/// The work (steps times robots times tasks) one dive or the rollout seed may take at
+/// most: a rollout step of a large cell costs far more than one of a small cell (at
+/// 20 x 200, 100 000 steps and about two seconds).
+const DIVE_WORK: u64 = 400_000_000;
+
+/// [`DIVE_MAX_STEPS`] and [`DIVE_WORK`] for `aut`.
+fn dive_max_steps(aut: &Automaton) -> u64 {
+    let size = (aut.n_robots() * aut.n_tasks()).max(1) as u64;
+    DIVE_MAX_STEPS.min(DIVE_WORK / size)
+}
 
 impl Default for SearchOptions {
     fn default() -> Self {
@@ -612,9 +624,19 @@ impl Budget {
         }
     }
 
+    /// Set the step budget (of a [`Budget::child`] that counts in other units).
+    pub(crate) fn set_max_steps(&mut self, n: u64) {
+        self.max_steps = n;
+    }
+
     /// Count the steps of a [`Budget::child`] here.
     pub(crate) fn absorb(&mut self, child: &Budget) {
-        self.steps = self.steps.saturating_add(child.steps);
+        self.absorb_scaled(child, 1);
+    }
+
+    /// Count the steps of a [`Budget::child`] here as `1/div` step each (rounded up).
+    pub(crate) fn absorb_scaled(&mut self, child: &Budget, div: u64) {
+        self.steps = self.steps.saturating_add(child.steps.div_ceil(div.max(1)));
     }
 
     /// Time since the budget started.
@@ -880,9 +902,9 @@ fn search_impl(
     // the controller evaluation's rollout policy (often much better where conflicts
     // make robots wait, which the bound does not see); the better one starts. On a
     // large cell the rollout seed costs about (actions per cycle)^2 x (actions per
-    // state) steps: it gets at most half the budget and [`DIVE_MAX_STEPS`].
+    // state) steps: it gets at most half the budget and [`dive_max_steps`].
     let g_seed = greedy(aut, &bound, start, max_actions, &mut budget, u64::MAX);
-    let r_cap = (budget.left() / 2).min(DIVE_MAX_STEPS.max(budget.left() / 8));
+    let r_cap = (budget.left() / 2).min(dive_max_steps(aut));
     let r_seed = rollout_schedule(aut, &ev, start, max_actions, &mut budget, r_cap);
     let greedy_seed = match (g_seed, r_seed) {
         (Some(a), Some(b)) => Some(if b.1 < a.1 { b } else { a }),
@@ -972,9 +994,7 @@ fn search_impl(
         {
             lns_done = true;
             let inc = (inc_ticks != u64::MAX).then_some(&inc_path[..]);
-            if let Some((p, c)) =
-                improve_phase(aut, start, inc, lb.max(f), max_actions, opts, &mut budget)
-            {
+            if let Some((p, c)) = improve_phase(aut, start, inc, lb.max(f), opts, &mut budget) {
                 if c < inc_ticks {
                     inc_ticks = c;
                     inc_path = p;
@@ -1030,7 +1050,7 @@ fn search_impl(
         if opts.dive_every > 0 && expanded % opts.dive_every == 0 {
             // Alternate the two dives: the bound-greedy one and the (costlier)
             // controller rollout.
-            let cap = DIVE_MAX_STEPS.min(budget.left() / 4);
+            let cap = dive_max_steps(aut).min(budget.left() / 4);
             let dive = if (expanded / opts.dive_every) % 2 == 1 {
                 greedy(aut, &bound, &s, max_actions, &mut budget, cap)
             } else {
@@ -1135,7 +1155,7 @@ fn search_impl(
         // Out of memory for the exact search, not for the local one.
         budget.hit = None;
         let inc = (inc_ticks != u64::MAX).then_some(&inc_path[..]);
-        if let Some((p, c)) = improve_phase(aut, start, inc, lb, max_actions, opts, &mut budget) {
+        if let Some((p, c)) = improve_phase(aut, start, inc, lb, opts, &mut budget) {
             if c < inc_ticks {
                 inc_ticks = c;
                 inc_path = p;
@@ -1171,19 +1191,21 @@ fn search_impl(
 }
 
 /// The local search ([`crate::lns`]) from the incumbent `inc`, with [`LNS_SHARE`] of
-/// the steps and the time left (or, with neither bounded, [`default_steps`]).
+/// the steps and the time left (or, with neither bounded, [`default_steps`]; a
+/// decoded action counts [`crate::lns::ACTIONS_PER_STEP`]th of a step).
 fn improve_phase(
     aut: &Automaton,
     start: &State,
     inc: Option<&[Action]>,
     floor: u64,
-    max_actions: usize,
     opts: &SearchOptions,
     budget: &mut Budget,
 ) -> Option<(Vec<Action>, u64)> {
     let left = budget.left();
     let steps = match (opts.max_steps, opts.time_limit) {
-        (Some(_), _) => (left as f64 * LNS_SHARE) as u64,
+        (Some(_), _) => {
+            ((left as f64 * LNS_SHARE) as u64).saturating_mul(crate::lns::ACTIONS_PER_STEP)
+        }
         (None, Some(_)) => u64::MAX,
         (None, None) => default_steps(aut),
     };
@@ -1198,7 +1220,7 @@ fn improve_phase(
         floor,
         deadline,
     };
-    crate::lns::improve(aut, start, inc, max_actions, &lo, budget)
+    crate::lns::improve(aut, start, inc, &lo, budget)
 }
 
 /// One row of a schedule table: `robot` worked on `task` from tick `start` to `end`.
