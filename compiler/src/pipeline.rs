@@ -198,7 +198,9 @@ pub fn compile_spec(
     }
     let mut sources = Sources::new();
     let id = load(&mut sources, path).map_err(|msg| usage_error(stderr, &msg))?;
+    let phase = crate::progress::Phase::start("compiling: check, tool paths, conflicts");
     let compiled = crate::pipeline::compile(&mut sources, id);
+    drop(phase);
     if report_compiled(stderr, &sources, path, &compiled) > 0 {
         return Err(1);
     }

@@ -62,6 +62,9 @@ impl Default for ExploreOptions {
 pub enum ExploreError {
     /// More than `limit` reachable states.
     TooManyStates { limit: usize },
+    /// More than `limit` reachable states, known before exploring: robot `robot` alone
+    /// can do `tasks` tasks in any order ([`StatesFloor`]).
+    ProvablyTooMany { limit: usize, robot: String, tasks: usize },
     /// Too many robots arrive at once in some state for exact branching.
     TooManyBranches { arriving: usize },
     /// More transitions than 32-bit indices can address.
@@ -73,6 +76,12 @@ impl std::fmt::Display for ExploreError {
         match self {
             ExploreError::TooManyStates { limit } => {
                 write!(f, "more than {limit} reachable states")
+            }
+            ExploreError::ProvablyTooMany { limit, robot, tasks } => {
+                write!(
+                    f,
+                    "at least 2^{tasks} reachable states, more than {limit}: robot {robot} alone can do {tasks} tasks without dependencies in any order, and every set of them done is another state (known before exploring)"
+                )
             }
             ExploreError::TooManyBranches { arriving } => {
                 write!(f, "{arriving} robots may be interrupted in one step: too many branches")
@@ -149,8 +158,75 @@ fn set(v: &mut [u64], i: usize) {
     v[i / 64] |= 1 << (i % 64);
 }
 
+/// A proved lower bound on the number of reachable states: robot `robot` alone (every
+/// other robot idle at home) can do each of `tasks` tasks in any order, so every one of
+/// the `2^tasks` sets of them is the done set of some reachable state.
+///
+/// The argument, from the semantics: the tasks counted have no `after` tasks, the
+/// robot reaches them and is interrupted with probability below 1 (so the branch where
+/// it works exists), and none of its motions from home or from one of them to one of
+/// them conflicts with another robot standing at home, which the others do throughout.
+/// So `assign` is allowed for each next task of any order, and `advance` brings it to
+/// done. Cheap (a pass over the robots' motions between these tasks), and it lets
+/// `cellc explore` refuse at once a cell whose state space is sure to exceed its limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StatesFloor {
+    pub robot: usize,
+    pub tasks: usize,
+}
+
+impl StatesFloor {
+    /// `2^tasks`, saturating.
+    pub fn states(&self) -> u128 {
+        if self.tasks >= 128 { u128::MAX } else { 1u128 << self.tasks }
+    }
+}
+
+/// The largest [`StatesFloor`] over the robots of `spec` (`None` without robots).
+pub fn states_floor(spec: &crate::spec::CellSpec) -> Option<StatesFloor> {
+    use crate::spec::{HOME, LocalLoc, Motion};
+    let n = spec.robots.len();
+    let mut best: Option<StatesFloor> = None;
+    for (r, robot) in spec.robots.iter().enumerate() {
+        // Local locations of the tasks without dependencies, then those whose every
+        // motion from home or from such a task is clear of the others standing home.
+        let free: Vec<LocalLoc> = robot
+            .reach
+            .iter()
+            .enumerate()
+            .filter(|&(_, &t)| spec.tasks[t].after.is_empty())
+            .map(|(k, _)| (k + 1) as LocalLoc)
+            .collect();
+        let clear = |from: LocalLoc, to: LocalLoc| {
+            let m = Motion { robot: r, from, to };
+            (0..n)
+                .filter(|&o| o != r)
+                .all(|o| !spec.conflicts.contains(m, Motion { robot: o, from: HOME, to: HOME }))
+        };
+        // A robot interrupted on every arrival never works: nothing counts for it.
+        let tasks = if robot.interrupt >= 1.0 {
+            0
+        } else {
+            free.iter()
+                .filter(|&&to| clear(HOME, to) && free.iter().all(|&from| clear(from, to)))
+                .count()
+        };
+        if best.is_none_or(|b| tasks > b.tasks) {
+            best = Some(StatesFloor { robot: r, tasks });
+        }
+    }
+    best
+}
+
 /// Explore the reachable states of `aut` (index 0 is the initial state).
 pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, ExploreError> {
+    if let Some(f) = states_floor(aut.spec()).filter(|f| f.states() > opts.max_states as u128) {
+        return Err(ExploreError::ProvablyTooMany {
+            limit: opts.max_states,
+            robot: aut.spec().robots[f.robot].name.clone(),
+            tasks: f.tasks,
+        });
+    }
     let start = Instant::now();
     let key_len = aut.key_len();
     let mut sp = StateSpace {

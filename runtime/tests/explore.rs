@@ -110,3 +110,50 @@ fn deadlock_is_found_and_avoided() {
     assert!(sp.min_expected_time().initial().is_finite());
     assert_eq!(sp.random_expected_time().initial(), f64::INFINITY);
 }
+
+/// The proved floor never exceeds the states exploration finds, on every hand-made
+/// cell (with interruptions too), and a limit below it is refused before exploring.
+#[test]
+fn the_states_floor_is_a_lower_bound_and_refuses_at_once() {
+    use cell_runtime::explore::states_floor;
+    use cell_runtime::spec::Motion;
+    let mut blocked = two_by_eight(0.0);
+    // Each robot standing at home conflicts with the other moving to its third
+    // location: that task no longer counts (the compiler would reject this cell, E0503;
+    // the floor must not rely on that).
+    let home = |robot| Motion { robot, from: 0, to: 0 };
+    let to_third = |robot| Motion { robot, from: 0, to: 3 };
+    blocked.add_conflicts([(to_third(0), home(1)), (to_third(1), home(0))]).unwrap();
+    let cells = [
+        one_task(4, 6, 0.0, 0),
+        two_tasks(),
+        turns(0.1),
+        two_by_eight(0.0),
+        two_by_eight(0.2),
+        blocked.clone(),
+    ];
+    let mut floors = Vec::new();
+    for spec in &cells {
+        let f = states_floor(spec).unwrap();
+        let aut = Automaton::new(spec).unwrap();
+        let sp = explore(&aut, &ExploreOptions::default()).unwrap();
+        assert!(
+            f.states() <= sp.stats().states as u128,
+            "{}: {f:?} {}",
+            spec.name,
+            sp.stats().states
+        );
+        floors.push(f.tasks);
+    }
+    // two_by_eight: six tasks without dependencies, all clear of the other robot at home;
+    // one of them blocked by it in the variant.
+    assert_eq!(floors[3], 6);
+    assert_eq!(floors[5], 5);
+    let aut = Automaton::new(&two_by_eight(0.0)).unwrap();
+    let r = explore(&aut, &ExploreOptions { max_states: 63 }).err();
+    assert!(matches!(r, Some(ExploreError::ProvablyTooMany { limit: 63, tasks: 6, .. })), "{r:?}");
+    // Interrupted on every arrival: the robot never works, nothing is counted for it.
+    let mut broken = one_task(4, 6, 1.0, 3);
+    broken.robots[0].interrupt = 1.0;
+    assert_eq!(states_floor(&broken).unwrap().tasks, 0);
+}

@@ -359,6 +359,23 @@ fn show_keeps_columns_apart_and_offers_compact_json() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `explore` on a cell whose state space provably exceeds `--max-states` says so at
+/// once, with the proof, instead of filling memory up to the limit first.
+#[test]
+fn explore_refuses_a_provably_too_large_cell_before_exploring() {
+    let dir = scratch("floor");
+    let (c, text, err) = run(&["gen", "--robots", "2", "--tasks", "20", "--seed", "1"]);
+    assert_eq!(c, 0, "{err}");
+    let p = dir.join("gen.cell");
+    std::fs::write(&p, text).unwrap();
+    let p = p.display().to_string();
+    let (code, _, err) = run(&["explore", &p, "--max-states", "1000"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("known before exploring"), "{err}");
+    assert!(err.contains("at least 2^"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `show --json --conflicts grouped` holds the relation of `--conflicts pairs`, pair
 /// for pair with the same sources, in a fraction of the text.
 #[test]

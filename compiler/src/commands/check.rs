@@ -32,7 +32,13 @@ pub fn run(
         let mut sources = Sources::new();
         // The whole front of the compiler: the language checks, then geometry.
         let checked = match load(&mut sources, path) {
-            Ok(id) => crate::pipeline::compile(&mut sources, id),
+            Ok(id) => {
+                let _phase = crate::progress::Phase::start(&format!(
+                    "checking {}: language, tool paths, conflicts",
+                    path.display()
+                ));
+                crate::pipeline::compile(&mut sources, id)
+            }
             Err(msg) => {
                 unreadable = true;
                 if json {

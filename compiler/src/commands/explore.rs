@@ -172,7 +172,12 @@ pub fn run(
             spec.conflicts.len()
         );
     }
-    let out = match analyse_with_properties(&aut, max_states, Some((&cell, &spec))) {
+    let phase = crate::progress::Phase::start(&format!(
+        "exploring the state space (at most {max_states} states)"
+    ));
+    let analysed = analyse_with_properties(&aut, max_states, Some((&cell, &spec)));
+    drop(phase);
+    let out = match analysed {
         Ok(s) => s,
         Err(e) => {
             let _ = writeln!(

@@ -28,7 +28,13 @@ pub fn run(
         shield: true,
         source_name: path.display().to_string(),
     };
-    let out = match prism::emit(&spec, &cell, &sources, &opts) {
+    let phase = crate::progress::Phase::start(&format!(
+        "writing the PRISM model ({} conflicting motion pairs)",
+        spec.conflicts.len()
+    ));
+    let emitted = prism::emit(&spec, &cell, &sources, &opts);
+    drop(phase);
+    let out = match emitted {
         Ok(out) => out,
         Err(diags) => {
             let _ = diagnostics::emit(stderr, &sources, &diags);

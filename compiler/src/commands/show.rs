@@ -23,7 +23,9 @@ pub fn run(
         Ok(id) => id,
         Err(msg) => return usage_error(stderr, &msg),
     };
+    let phase = crate::progress::Phase::start("compiling: check, tool paths, conflicts");
     let compiled = crate::pipeline::compile(&mut sources, id);
+    drop(phase);
     if report_compiled(stderr, &sources, path, &compiled) > 0 {
         return 1;
     }

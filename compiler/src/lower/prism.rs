@@ -589,26 +589,40 @@ impl Emitter<'_> {
         let _ = writeln!(o, "label \"cycle_completed\" = cycle_completed;");
         let _ = writeln!(o, "label \"stuck\" = stuck;");
         // One disjunct per motion of the lower robot of a pair that conflicts with
-        // something: (mid_R = m & (mid_S = … | …)).
-        let mut coll: Vec<String> = Vec::new();
-        for blk in s.conflicts.blocks() {
-            for m in 0..blk.rows() {
-                let ids: Vec<usize> = blk.row(m).collect();
-                if !ids.is_empty() {
-                    coll.push(format!(
-                        "(mid_{}={} & ({}))",
-                        self.rname(blk.a()),
-                        m,
-                        self.current_in(blk.b(), &ids)
-                    ));
-                }
-            }
-        }
+        // something: (mid_R = m & (mid_S = … | …)), written straight into the model
+        // (most of a large model's text: no list of disjuncts beside it).
         let _ = writeln!(
             o,
             "// Two current motions conflict (from the conflict relation, not the guards)."
         );
-        let _ = writeln!(o, "label \"collision\" = {};", or_list_lines(&coll));
+        let rows = || {
+            s.conflicts.blocks().iter().flat_map(|blk| {
+                (0..blk.rows()).filter_map(move |m| {
+                    let ids: Vec<usize> = blk.row(m).collect();
+                    (!ids.is_empty()).then_some((blk, m, ids))
+                })
+            })
+        };
+        let disjunct = |(blk, m, ids): (&PairBlock, usize, Vec<usize>)| {
+            format!(
+                "(mid_{}={} & ({}))",
+                self.rname(blk.a()),
+                m,
+                self.current_in(blk.b(), &ids)
+            )
+        };
+        let _ = write!(o, "label \"collision\" = ");
+        match rows().take(2).count() {
+            0 => o.push_str("false"),
+            1 => rows().take(1).for_each(|r| o.push_str(&disjunct(r))),
+            _ => {
+                for (i, r) in rows().enumerate() {
+                    o.push_str(if i == 0 { "\n    " } else { "\n  | " });
+                    o.push_str(&disjunct(r));
+                }
+            }
+        }
+        let _ = writeln!(o, ";");
         for task in &s.tasks {
             let _ = writeln!(o, "label \"done_{0}\" = done_{0};", task.name);
         }
