@@ -10,7 +10,9 @@
 //!
 //! Threads: one per TCP connection reads lines and passes them, a batch at a time
 //! (the lines that arrived together), to the one thread that owns the executor and
-//! writes every reply. std threads and channels are enough for a handful of
+//! writes every reply. A reload's compile (and its scheduler's training) runs on a
+//! thread of its own and sends its result to that thread, which goes on answering the
+//! cell meanwhile. std threads and channels are enough for a handful of
 //! connections; an async runtime would add a dependency and nothing the cell needs.
 
 use std::collections::BTreeMap;
@@ -266,6 +268,8 @@ pub fn run(
         journal,
         live,
         reload,
+        compile_tx: None,
+        reloads_started: 0,
     };
     match o.listen {
         None => server.stdio(stdout, stderr),
@@ -303,9 +307,15 @@ struct Server {
     journal: Option<JournalFile>,
     live: Option<super::learning::Live>,
     reload: ReloadCtx,
+    /// Over TCP: reloads are compiled on a thread of their own, and the result comes
+    /// back on this channel (the executor answers the cell meanwhile).
+    compile_tx: Option<mpsc::Sender<Msg>>,
+    /// The number of the last reload started off the thread: only its result applies.
+    reloads_started: u64,
 }
 
 /// What a reload needs: the cell file, read again, and how its scheduler is built.
+#[derive(Clone)]
 struct ReloadCtx {
     path: std::path::PathBuf,
     scheduler: String,
@@ -313,6 +323,47 @@ struct ReloadCtx {
     seed: u64,
     interrupt: Option<f64>,
     learn: Option<super::learning::LearnOptions>,
+}
+
+/// A reload's file compiled and checked, and its scheduler built.
+struct Compiled {
+    aut: Arc<cell_runtime::automaton::Automaton>,
+    ev: Arc<cell_runtime::sched::Evaluator>,
+    sched: Box<dyn super::run::Deployable>,
+    /// The digest of the file's text ([`crate::pipeline::source_digest`]).
+    digest: String,
+}
+
+/// Read and compile the cell file of `c` and build its scheduler: the part of a reload
+/// that may take seconds (geometry, training), done off the executor's thread over
+/// TCP. `Err`: why the file cannot replace the running cell.
+fn compile_reload(c: &ReloadCtx) -> Result<Compiled, String> {
+    let mut diag = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
+    let mut digest = String::new();
+    let compiled = crate::pipeline::compile_spec(&c.path, c.interrupt, &mut diag)
+        .map_err(|_| ())
+        .and_then(|(sources, _, spec)| {
+            digest = crate::pipeline::source_digest(&sources);
+            crate::pipeline::runnable_automaton(&spec, c.interrupt, &mut diag).map_err(|_| ())
+        });
+    let text = String::from_utf8_lossy(diag.get_ref()).trim().to_string();
+    let aut = match compiled {
+        Ok(a) => Arc::new(a),
+        Err(()) => {
+            return Err(format!(
+                "`{}` does not check clean:\n{text}",
+                c.path.display()
+            ));
+        }
+    };
+    let ev = Arc::new(cell_runtime::sched::Evaluator::new(&aut));
+    let built = super::run::build(&c.scheduler, &aut, &ev, c.episodes, c.seed)?;
+    Ok(Compiled {
+        aut,
+        ev,
+        sched: built.sched,
+        digest,
+    })
 }
 
 /// A `{"type":"reload"}` line (the cell file is read again).
@@ -329,6 +380,9 @@ enum Msg {
     Closed(u64),
     /// SIGHUP: read the cell file again.
     Reload,
+    /// A reload compiled off this thread: its number, the connection that asked for it
+    /// and its line (none for SIGHUP), and the result.
+    Compiled(u64, Option<(u64, String)>, Box<Result<Compiled, String>>),
 }
 
 struct Conn {
@@ -342,13 +396,16 @@ impl Server {
     fn batch(
         &mut self,
         session: &mut Session,
+        conn: Option<u64>,
         lines: &[String],
         stderr: &mut dyn WriteColor,
     ) -> Result<Vec<Out>, i32> {
         let mut replies = Vec::new();
         let mut refs: Vec<&str> = Vec::new();
         for l in lines {
-            if is_reload(l) && session.role.is_some() {
+            if is_reload(l) && session.role.is_some() && self.compile_tx.is_some() {
+                self.start_reload(conn.map(|c| (c, l.clone())));
+            } else if is_reload(l) && session.role.is_some() {
                 match self.reload_file(stderr) {
                     Ok(announced) => {
                         replies.extend(announced);
@@ -404,6 +461,68 @@ impl Server {
         Ok(out)
     }
 
+    /// Compile the cell file on a thread of its own; the result comes back as
+    /// [`Msg::Compiled`] (TCP only).
+    fn start_reload(&mut self, from: Option<(u64, String)>) {
+        let Some(tx) = self.compile_tx.clone() else {
+            return;
+        };
+        self.reloads_started += 1;
+        let n = self.reloads_started;
+        let ctx = self.reload.clone();
+        std::thread::spawn(move || {
+            let r = compile_reload(&ctx);
+            let _ = tx.send(Msg::Compiled(n, from, Box::new(r)));
+        });
+    }
+
+    /// A reload compiled off the thread: applied (unless a later one was started
+    /// meanwhile), the journal written, and the messages for the cell and the
+    /// observers returned, with the answer to the connection that asked.
+    fn finish_reload(
+        &mut self,
+        n: u64,
+        from: &Option<(u64, String)>,
+        compiled: Result<Compiled, String>,
+        stderr: &mut dyn WriteColor,
+    ) -> Result<Vec<Out>, i32> {
+        use cell_runtime::executor::protocol::Outgoing;
+        let r = if n == self.reloads_started {
+            self.apply_reload(compiled, stderr)
+        } else {
+            log(
+                stderr,
+                "reload superseded by a later one before it was compiled",
+            );
+            Err("reload superseded by a later one before it was compiled".into())
+        };
+        let mut out = match &r {
+            Ok(o) => o.clone(),
+            Err(_) => Vec::new(),
+        };
+        if let Some((_, input)) = from {
+            out.push(Out::Reply(match r {
+                Ok(_) => Outgoing::Ack {
+                    of: "reload".into(),
+                    robot: None,
+                    duplicate: false,
+                },
+                Err(message) => Outgoing::Error {
+                    message,
+                    input: input.clone(),
+                },
+            }));
+        }
+        let recs = self.exec.take_journal();
+        if let Some(j) = &mut self.journal {
+            if let Err(e) = j.append(&recs) {
+                let _ = writeln!(stderr, "error: cannot write the journal: {e}");
+                return Err(2);
+            }
+        }
+        Ok(out)
+    }
+
     /// SIGHUP: [`Server::reload_file`], then the journal written as after a batch.
     /// The messages to send to the cell and the observers are returned.
     fn reload_signal(&mut self, stderr: &mut dyn WriteColor) -> Result<Vec<Out>, i32> {
@@ -425,16 +544,17 @@ impl Server {
     /// Accepted, the `reloaded` (and `switched`) messages for the cell and the
     /// observers are returned; their journal records wait in the executor.
     fn reload_file(&mut self, stderr: &mut dyn WriteColor) -> Result<Vec<Out>, String> {
-        let c = &self.reload;
-        let mut diag = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
-        let mut digest = String::new();
-        let compiled = crate::pipeline::compile_spec(&c.path, c.interrupt, &mut diag)
-            .map_err(|_| ())
-            .and_then(|(sources, _, spec)| {
-                digest = crate::pipeline::source_digest(&sources);
-                crate::pipeline::runnable_automaton(&spec, c.interrupt, &mut diag).map_err(|_| ())
-            });
-        let text = String::from_utf8_lossy(diag.get_ref()).trim().to_string();
+        let compiled = compile_reload(&self.reload);
+        self.apply_reload(compiled, stderr)
+    }
+
+    /// Hand a compiled reload (or why it failed) to the executor; see
+    /// [`Server::reload_file`].
+    fn apply_reload(
+        &mut self,
+        compiled: Result<Compiled, String>,
+        stderr: &mut dyn WriteColor,
+    ) -> Result<Vec<Out>, String> {
         let refuse = |why: String, stderr: &mut dyn WriteColor| {
             log(
                 stderr,
@@ -442,23 +562,19 @@ impl Server {
             );
             Err(format!("reload refused: {why}"))
         };
-        let aut = match compiled {
-            Ok(a) => Arc::new(a),
-            Err(()) => {
-                return refuse(
-                    format!("`{}` does not check clean:\n{text}", c.path.display()),
-                    stderr,
-                );
-            }
+        let Compiled {
+            aut,
+            ev,
+            sched,
+            digest,
+        } = match compiled {
+            Ok(c) => c,
+            Err(why) => return refuse(why, stderr),
         };
-        let ev = Arc::new(cell_runtime::sched::Evaluator::new(&aut));
-        let built = match super::run::build(&c.scheduler, &aut, &ev, c.episodes, c.seed) {
-            Ok(b) => b,
-            Err(e) => return refuse(e, stderr),
-        };
+        let c = &self.reload;
         let same = aut.spec().structure_digest() == self.exec.automaton().spec().structure_digest();
         let spec = aut.spec().clone();
-        match self.exec.reload(aut, ev, built.sched, &digest) {
+        match self.exec.reload(aut, ev, sched, &digest) {
             Ok(when) => {
                 let what = match when {
                     cell_runtime::executor::ReloadWhen::Now => "in effect from the next command",
@@ -533,7 +649,7 @@ impl Server {
                     break;
                 }
             };
-            let out = match self.batch(&mut session, &lines, stderr) {
+            let out = match self.batch(&mut session, None, &lines, stderr) {
                 Ok(o) => o,
                 Err(c) => return c,
             };
@@ -559,6 +675,7 @@ impl Server {
             Err(_) => log(stderr, &format!("listening on {addr}")),
         }
         let (tx, rx) = mpsc::channel::<Msg>();
+        self.compile_tx = Some(tx.clone());
         #[cfg(unix)]
         {
             let tx = tx.clone();
@@ -592,11 +709,16 @@ impl Server {
                     );
                 }
                 Msg::Reload => {
-                    let out = match self.reload_signal(stderr) {
+                    log(stderr, "SIGHUP: reading the cell file again");
+                    self.start_reload(None);
+                }
+                Msg::Compiled(n, from, compiled) => {
+                    let out = match self.finish_reload(n, &from, *compiled, stderr) {
                         Ok(o) => o,
                         Err(c) => return c,
                     };
-                    for k in send(&mut conns, cell, None, &out) {
+                    let from = from.map(|(c, _)| c);
+                    for k in send(&mut conns, cell, from, &out) {
                         if let Some(c) = conns.remove(&k) {
                             let _ = c.stream.shutdown(Shutdown::Both);
                             if cell == Some(k) {
@@ -622,7 +744,7 @@ impl Server {
                     let mut session = std::mem::take(&mut conn.session);
                     session.other_cell = cell.is_some_and(|c| c != id);
                     let was = session.role;
-                    let out = match self.batch(&mut session, &lines, stderr) {
+                    let out = match self.batch(&mut session, Some(id), &lines, stderr) {
                         Ok(o) => o,
                         Err(c) => return c,
                     };
