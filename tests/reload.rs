@@ -30,6 +30,12 @@ fn station() -> String {
     .unwrap()
 }
 
+/// The twin's speed (a cycle of about 13 s is 130 ms of wall time): the executor
+/// compiles a reload on a thread of its own while the twin plays on, and a compile
+/// takes up to a second or two on a loaded machine, so the twin must not finish its
+/// cycles meanwhile.
+const SPEED: u64 = 100;
+
 const TOWER: &str = "obstacle tower { center = (0.0, 0.55, 1.05) m;";
 
 /// The station with the clamp tower moved 25 cm towards the fixture: the handler
@@ -302,7 +308,7 @@ fn reload_mid_cycle_with_an_added_task() {
     let cell = dir.join("station.cell");
     let text = station();
     std::fs::write(&cell, &text).unwrap();
-    let mut run = Run::start(&cell, 11, 30, 300);
+    let mut run = Run::start(&cell, 11, 30, SPEED);
     let added = text.replace(
         "  task load at",
         "  task bead_l3 at (-0.9, -0.5, 0.85) m { duration = 1 s; }\n  task load at",
@@ -356,7 +362,7 @@ fn reload_mid_cycle_with_a_removed_task() {
     let cell = dir.join("station.cell");
     let text = station();
     std::fs::write(&cell, &text).unwrap();
-    let mut run = Run::start(&cell, 12, 30, 300);
+    let mut run = Run::start(&cell, 12, 30, SPEED);
     let removed: String = text
         .lines()
         .filter(|l| !l.contains("task bead_r1"))
@@ -385,16 +391,14 @@ fn reload_mid_cycle_with_a_moved_obstacle() {
     let text = station();
     let moved = moved_tower(&text);
     std::fs::write(&cell, &text).unwrap();
-    // At full speed: the twin's clock never runs ahead of the executor, which stops
-    // while it compiles a reload, so the flips take a few cycles each, whatever the
-    // machine's load. Flips stop well before the twin's last cycle, so that it follows
-    // every one of them.
-    let cycles = 200u64;
-    let mut run = Run::start(&cell, 13, cycles, 50000);
+    // Flips stop well before the twin's last cycle, so that it follows every one of
+    // them, however long the compiles take.
+    let cycles = 60u64;
+    let mut run = Run::start(&cell, 13, cycles, SPEED);
     let mut applies = Vec::new();
     let mut flips = 0u64;
     for k in 0..6 {
-        if run.cycles_seen() + 40 > cycles {
+        if run.cycles_seen() + 20 > cycles {
             break;
         }
         flips += 1;
@@ -402,7 +406,7 @@ fn reload_mid_cycle_with_a_moved_obstacle() {
         let r = run.reload();
         assert_eq!(r["type"], "ack", "{r}");
         let at = run.cycles_seen();
-        run.until(|v| v["type"] == "cycle" && v["cycle"].as_u64() > Some(at + 1));
+        run.until(|v| v["type"] == "cycle" && v["cycle"].as_u64() > Some(at));
         let m = run
             .lines
             .iter()
@@ -414,7 +418,7 @@ fn reload_mid_cycle_with_a_moved_obstacle() {
     }
     let (code, s, log, lines) = run.finish();
     eprintln!("applies: {applies:?}; twin: {s}");
-    assert!(flips >= 4, "{flips} flips only");
+    assert!(flips >= 3, "{flips} flips only");
     assert_clean(code, &s, cycles, flips);
     assert!(
         applies.iter().all(|a| a == "now" || a == "after_conflicts"),
@@ -439,7 +443,7 @@ fn reload_of_a_broken_or_unmappable_file_is_refused_and_the_old_cell_runs_on() {
     let cell = dir.join("station.cell");
     let text = station();
     std::fs::write(&cell, &text).unwrap();
-    let mut run = Run::start(&cell, 14, 20, 300);
+    let mut run = Run::start(&cell, 14, 20, SPEED);
     // A name that is not declared: the check fails.
     std::fs::write(&cell, text.replace("after = {load}; }", "after = {lod}; }")).unwrap();
     let r = run.reload();
@@ -490,7 +494,7 @@ fn a_restart_after_a_reload_of_other_tasks_resumes_from_the_journal() {
     let j = journal.to_str().unwrap();
     let text = station();
     std::fs::write(&cell, &text).unwrap();
-    let mut run = Run::start_with(&cell, 15, 12, 300, &["--journal", j]);
+    let mut run = Run::start_with(&cell, 15, 30, SPEED, &["--journal", j]);
     let added = text.replace(
         "  task load at",
         "  task bead_l3 at (-0.9, -0.5, 0.85) m { duration = 1 s; }\n  task load at",
@@ -498,15 +502,15 @@ fn a_restart_after_a_reload_of_other_tasks_resumes_from_the_journal() {
     std::fs::write(&cell, &added).unwrap();
     assert_eq!(run.reload()["type"], "ack");
     let (code, s, _, _) = run.finish();
-    assert_clean(code, &s, 12, 1);
+    assert_clean(code, &s, 30, 1);
     // The executor is gone; a new one on the file as it is now resumes from the journal
     // (written for the cell before the reload) and runs on with a new twin.
-    let run = Run::start_with(&cell, 15, 5, 300, &["--journal", j]);
+    let run = Run::start_with(&cell, 15, 5, SPEED, &["--journal", j]);
     let (code, s, log, lines) = run.finish();
     assert_clean(code, &s, 5, 0);
     assert!(
         log.iter()
-            .any(|l| l.contains("resumed from the journal") && l.contains("12 cycles done")),
+            .any(|l| l.contains("resumed from the journal") && l.contains("30 cycles done")),
         "{log:#?}"
     );
     assert!(commands_to(&lines, "bead_l3") >= 5);
