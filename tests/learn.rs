@@ -717,6 +717,14 @@ fn reload_during_cycles_refuses_a_broken_file_and_applies_good_ones() {
     .unwrap();
     let hup = Command::new("kill").args(["-HUP", &pid]).status().unwrap();
     assert!(hup.success());
+    // Compiled on a thread of its own: its `reloaded` comes to the observer too.
+    loop {
+        let mut l = String::new();
+        assert!(obs.read_line(&mut l).unwrap() > 0, "the executor closed");
+        if serde_json::from_str::<Value>(&l).unwrap()["type"] == "reloaded" {
+            break;
+        }
+    }
 
     let out = twin.wait_with_output().unwrap();
     drop(serve);
