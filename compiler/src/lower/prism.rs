@@ -267,8 +267,23 @@ impl Emitter<'_> {
     }
 
     fn model(&self) -> String {
-        // Long formulas start on their own line; no trailing blank after `=`.
-        self.model_text().replace(" = \n", " =\n")
+        // Long formulas start on their own line; no trailing blank after `=`: each
+        // ` = \n` loses its last space, in place (the text of a large model is a quarter
+        // of a gigabyte, which a `replace` would copy).
+        let mut bytes = self.model_text().into_bytes();
+        let (mut w, mut p2, mut p1) = (0, 0u8, 0u8);
+        for r in 0..bytes.len() {
+            let b = bytes[r];
+            let drop = b == b' ' && p1 == b'=' && p2 == b' ' && bytes.get(r + 1) == Some(&b'\n');
+            (p2, p1) = (p1, b);
+            if !drop {
+                bytes[w] = b;
+                w += 1;
+            }
+        }
+        bytes.truncate(w);
+        // Only ASCII spaces were taken out of valid UTF-8.
+        String::from_utf8(bytes).unwrap_or_default()
     }
 
     fn model_text(&self) -> String {
