@@ -5,7 +5,7 @@ mod common;
 
 use cell_runtime::automaton::{Action, Automaton};
 use cell_runtime::sched::Evaluator;
-use cell_runtime::sched::eval::RolloutMemo;
+use cell_runtime::sched::eval::{DECISION_STEPS, RolloutMemo};
 use cell_runtime::sim::path_rng;
 use common::*;
 use rand::Rng;
@@ -63,5 +63,29 @@ fn memoised_rollouts_and_choices_equal_the_plain_ones() {
             }
             assert!(memo.len() <= cap);
         }
+    }
+}
+
+#[test]
+fn the_decision_budget_does_not_bind_on_small_cells() {
+    // Every action of every state met gets its rollout: the budgeted choice is the
+    // plain one there (the examples' tables do not depend on the budget).
+    for spec in [seed_like(0.1), two_by_eight(0.1)] {
+        let aut = Automaton::new(&spec).unwrap();
+        let ev = Evaluator::new(&aut);
+        assert_eq!(ev.scaled(DECISION_STEPS), DECISION_STEPS, "{}", spec.name);
+        let mut memo = RolloutMemo::default();
+        let (mut allowed, mut vals) = (Vec::new(), Vec::new());
+        for s in walk_states(&aut, 20) {
+            aut.allowed(&s, &mut allowed);
+            ev.values_budget(&s, &allowed, &mut memo, DECISION_STEPS, &mut vals);
+            assert_eq!(vals.len(), allowed.len(), "{}", spec.name);
+        }
+        // A budget of one step evaluates the base rule's choice only.
+        let s = aut.initial();
+        aut.allowed(&s, &mut allowed);
+        let mut fresh = RolloutMemo::default();
+        ev.values_budget(&s, &allowed, &mut fresh, 1, &mut vals);
+        assert_eq!(vals.len(), 1, "{}", spec.name);
     }
 }

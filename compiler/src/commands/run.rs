@@ -213,7 +213,7 @@ pub fn build(
                      states it never met are decided by the greedy controller",
                     q.episodes_trained(),
                     cfg.episodes,
-                    cfg.train_steps
+                    q.train_limit()
                 )
             });
             Built {

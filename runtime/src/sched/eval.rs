@@ -43,9 +43,10 @@ pub struct ActionEval {
 const ROLLOUT_MAX_STEPS: usize = 20_000;
 
 /// Rollout steps one decision of the greedy scheduler may spend
-/// ([`Evaluator::best_budget`]). A cell of 10 robots and 40 tasks needs a few thousand
-/// at most, so it binds only on larger cells.
-pub const DECISION_STEPS: u64 = 20_000;
+/// ([`Evaluator::best_budget`]). A cell of 10 robots and 40 tasks needs well under it
+/// (its rollouts mostly end in the memo after tens of steps), so it binds only on
+/// larger cells; at 20 × 200 it keeps a decision at a few milliseconds.
+pub const DECISION_STEPS: u64 = 10_000;
 
 /// Precomputed tables for evaluating actions of one cell.
 #[derive(Clone, Debug)]
@@ -126,6 +127,17 @@ impl Evaluator {
             base_job,
             mode: EvalMode::Rollout,
         }
+    }
+
+    /// A budget of `steps` simulated steps, as meant for a cell of up to 10 robots and
+    /// 64 tasks, scaled to this cell: divided by (robots × task words) / 10 beyond that,
+    /// since a step (the shield over every robot, the done set word by word) costs about
+    /// that much more. The budgets stay counts of steps (deterministic), and one that
+    /// does not bind on the examples does not bind there after scaling either.
+    pub fn scaled(&self, steps: u64) -> u64 {
+        let spec = self.aut.spec();
+        let size = (spec.robots.len() * spec.tasks.len().div_ceil(64)).max(10) as u64;
+        steps.saturating_mul(10) / size
     }
 
     pub fn with_mode(mut self, mode: EvalMode) -> Evaluator {

@@ -2,7 +2,8 @@
 //! evaluation ([`Evaluator::best`]). Decisions are cached per exact state, so a run of
 //! many cycles evaluates each state once, and the rollouts share a [`RolloutMemo`]: the
 //! rollouts of one decision and of the next mostly meet, so most end after a few steps.
-//! A decision spends at most [`DECISION_STEPS`] rollout steps ([`Evaluator::best_budget`]):
+//! A decision spends at most [`DECISION_STEPS`] rollout steps ([`Evaluator::best_budget`],
+//! [`Evaluator::scaled`] to the cell):
 //! on cells of tens of tasks this never binds; on hundreds it keeps a decision within
 //! milliseconds.
 
@@ -31,7 +32,8 @@ impl Scheduler for Greedy {
         match self.memo.lookup(aut, state, allowed) {
             Ok(i) => i,
             Err(key) => {
-                let i = self.ev.best_budget(state, allowed, &mut self.rollouts, DECISION_STEPS);
+                let budget = self.ev.scaled(DECISION_STEPS);
+                let i = self.ev.best_budget(state, allowed, &mut self.rollouts, budget);
                 self.memo.remember(aut, key, allowed[i]);
                 i
             }

@@ -36,8 +36,9 @@ pub struct MctsConfig {
     pub c: f64,
     pub seed: u64,
     /// Work per decision, in simulated steps (rollout steps, plus one per action whose
-    /// lower bound a new node computes): the search stops there, so that a decision on
-    /// a large cell is bounded (deterministically). It does not bind on the examples.
+    /// lower bound a new node computes), [`Evaluator::scaled`] to the cell: the search
+    /// stops there, so that a decision on a large cell is bounded (deterministically).
+    /// It does not bind on the examples.
     pub max_steps: u64,
 }
 
@@ -128,7 +129,7 @@ impl Mcts {
                 // The root's actions start from their rollouts (a first visit each); on
                 // a large cell those the decision's budget leaves out are tried first,
                 // in the order of their lower bound, as an inner node's.
-                let budget = self.cfg.max_steps / 2;
+                let budget = self.ev.scaled(self.cfg.max_steps) / 2;
                 self.ev.values_budget(&node.state, &node.actions, w.memo, budget, &mut w.vals);
                 let mut seen = vec![false; k];
                 for &(i, _, v) in &w.vals {
@@ -169,6 +170,7 @@ impl Mcts {
         let mut rng = path_rng(self.cfg.seed, self.decisions);
         let start_steps = memo.steps;
         let mut w = Work { memo, extra: 0, start_steps, scratch: state.clone(), vals: Vec::new() };
+        let max_steps = self.ev.scaled(self.cfg.max_steps);
         let mut nodes = vec![self.node(state.clone(), true, &mut w)];
         let root = &nodes[0];
         let scale = (0..root.q.len())
@@ -185,7 +187,7 @@ impl Mcts {
                     break;
                 }
             }
-            if w.spent() >= self.cfg.max_steps {
+            if w.spent() >= max_steps {
                 break;
             }
             path.clear();

@@ -53,17 +53,18 @@ pub struct QlConfig {
     pub max_steps: u64,
     /// Rollout steps that initialise one new table entry (see [`QLearning`]).
     pub init_steps: u64,
-    /// Simulated steps (episodes' and rollouts') of all training: training ends early
-    /// there, so that it is bounded on any cell (deterministically: steps, not time).
+    /// Simulated steps (episodes' and rollouts') of all training, [`Evaluator::scaled`]
+    /// to the cell: training ends early there, so that it is bounded on any cell
+    /// (deterministically: steps, not time).
     pub train_steps: u64,
 }
 
-/// Rollout steps per new entry by default: far above what a cell of 40 tasks needs, so
-/// it binds only on large cells.
-pub const INIT_STEPS: u64 = 20_000;
+/// Rollout steps per new entry by default (as [`crate::sched::eval::DECISION_STEPS`]):
+/// above what a cell of 40 tasks needs, so it binds only on large cells.
+pub const INIT_STEPS: u64 = 10_000;
 
-/// Simulated steps of training by default: 2000 episodes at 10 × 40 take well below
-/// a tenth of it.
+/// Simulated steps of training by default: 2000 episodes at 10 × 40 take about a
+/// quarter of it (6 to 9 M on the generator's seeds 0 to 2).
 pub const TRAIN_STEPS: u64 = 40_000_000;
 
 impl QlConfig {
@@ -182,7 +183,13 @@ impl QLearning {
         self.curve.len() as u64
     }
 
-    /// Whether training stopped at [`QlConfig::train_steps`].
+    /// The simulated steps training may take on this cell: [`QlConfig::train_steps`]
+    /// [`Evaluator::scaled`] to it.
+    pub fn train_limit(&self) -> u64 {
+        self.ev.scaled(self.cfg.train_steps)
+    }
+
+    /// Whether training stopped at [`QLearning::train_limit`].
     pub fn cut_short(&self) -> bool {
         self.cut
     }
@@ -287,7 +294,8 @@ impl QLearning {
         let ev = self.init_ev.clone();
         let aut = ev.automaton();
         let mut vals = std::mem::take(&mut self.vals_buf);
-        ev.values_budget(s, allowed, &mut self.memo, self.cfg.init_steps, &mut vals);
+        let budget = ev.scaled(self.cfg.init_steps);
+        ev.values_budget(s, allowed, &mut self.memo, budget, &mut vals);
         let value = |v: Option<u64>| v.map_or(DEAD, |x| -(x as f64));
         let worst = vals.iter().map(|x| value(x.2)).fold(f64::INFINITY, f64::min);
         let entry = &mut self.entries[e];
@@ -320,11 +328,12 @@ impl QLearning {
     /// episode with the number done. Episode `t` draws from `path_rng(seed, t)`.
     pub fn train(&mut self, seed: u64, mut progress: impl FnMut(u64)) {
         let aut = self.ev.automaton().clone();
+        let limit = self.train_limit();
         let mut s = aut.initial();
         let mut allowed = Vec::new();
         let mut next_allowed = Vec::new();
         for ep in 0..self.cfg.episodes {
-            if self.train_steps() >= self.cfg.train_steps {
+            if self.train_steps() >= limit {
                 self.cut = true;
                 break;
             }
@@ -338,7 +347,7 @@ impl QLearning {
                 if aut.cycle_completed(&s) || allowed.is_empty() {
                     break;
                 }
-                if self.train_steps() >= self.cfg.train_steps {
+                if self.train_steps() >= limit {
                     self.cut = true;
                     break;
                 }
