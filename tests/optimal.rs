@@ -168,6 +168,85 @@ fn the_cli_reports_json() {
     assert!(v["schedule"].as_array().is_some_and(|s| !s.is_empty()));
 }
 
+/// Two robots whose work at their own tasks conflicts: the work is serialised, which
+/// only the conflict zones of the tour relaxation see; its bound must rise above the
+/// route bound's and stay at most the optimum.
+#[test]
+fn conflict_zones_serialise_work() {
+    let robot = |name: &str, reach: Vec<usize>| {
+        let l = reach.len() + 1;
+        let mut mv = vec![2u32; l * l];
+        for a in 0..l {
+            mv[a * l + a] = 0;
+        }
+        RobotSpec {
+            name: name.into(),
+            work_ticks: reach.iter().map(|_| 20).collect(),
+            reach,
+            move_ticks: mv,
+            interrupt: 0.0,
+            repair_ticks: 3,
+        }
+    };
+    let robots = vec![robot("A", vec![0, 1]), robot("B", vec![2, 3])];
+    // Every motion of A ending at a task conflicts with every motion of B ending at one.
+    let mut pairs = Vec::new();
+    for fa in 0..3u16 {
+        for ta in 1..3u16 {
+            for fb in 0..3u16 {
+                for tb in 1..3u16 {
+                    pairs.push((
+                        Motion {
+                            robot: 0,
+                            from: fa,
+                            to: ta,
+                        },
+                        Motion {
+                            robot: 1,
+                            from: fb,
+                            to: tb,
+                        },
+                    ));
+                }
+            }
+        }
+    }
+    let spec = CellSpec {
+        name: "zones".into(),
+        tick_s: 0.1,
+        conflicts: Conflicts::from_pairs(&robots, pairs).unwrap(),
+        robots,
+        tasks: (0..4)
+            .map(|t| TaskSpec {
+                name: format!("t{t}"),
+                after: vec![],
+            })
+            .collect(),
+    };
+    let aut = Automaton::new(&spec).unwrap();
+    let b = Bound::new(&aut);
+    assert!(b.zone_stats().0 >= 1);
+    let p = b.parts(
+        &aut,
+        &aut.initial(),
+        &mut Vec::new(),
+        &mut RouteScratch::default(),
+    );
+    let r = optimal(
+        &aut,
+        &SearchOptions {
+            time_limit: None,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let c = r.cycle_ticks.unwrap();
+    // Each robot alone: 2 + 20 + 2 + 20 + 2 = 46; serialised, the four works take 80.
+    assert_eq!(p.route, 46, "{p:?}");
+    assert!(p.tours >= 80, "{p:?}");
+    assert!(p.max() <= c, "{p:?} > optimum {c}");
+}
+
 fn small_cell() -> impl Strategy<Value = CellSpec> {
     (4usize..=6, 2usize..=3, any::<u64>()).prop_map(|(n, nr, seed)| {
         let mut x = seed | 1;

@@ -188,6 +188,10 @@ pub struct RouteScratch {
     pub(crate) assign: crate::bounds::assign::AssignScratch,
     /// For the tour relaxation ([`crate::bounds::tours`]).
     pub(crate) tours: crate::bounds::tours::TourScratch,
+    /// The last [`RouteBound::eval`] ran its programme over every remaining task (so
+    /// its value is the exact optimum of the relaxation, which the Lagrangian
+    /// relaxations of [`crate::bounds`] without conflicts cannot exceed).
+    pub(crate) complete: bool,
 }
 
 impl RouteBound {
@@ -250,6 +254,7 @@ impl RouteBound {
     /// stochastic cell.
     pub fn eval(&self, aut: &Automaton, s: &State, sc: &mut RouteScratch, max_steps: f64) -> u64 {
         let nr = self.robots.len();
+        sc.complete = false;
         // Per robot: when it is free and where it then stands.
         let mut avail = [0u32; 64];
         let mut end = [0usize; 64];
@@ -288,7 +293,9 @@ impl RouteBound {
             }
         }
         self.order_by_reach(&sc.elems, &mut sc.order);
+        sc.complete = true;
         if sc.elems.len() > MAX_REMAINING || Self::steps(&sc.elems, &sc.order) > max_steps {
+            sc.complete = false;
             // Keep the tasks with the most work (ties: lower index).
             let mw = &self.min_work;
             sc.elems.sort_by_key(|&t| (std::cmp::Reverse(mw[t]), t));

@@ -386,6 +386,11 @@ impl Bound {
         self.assign.eval(aut, s, &mut sc.assign, ROOT_EFFORT)
     }
 
+    /// The conflict zones of the tour relaxation: how many, and their pairs in all.
+    pub fn zone_stats(&self) -> (usize, usize) {
+        self.tours.zone_stats()
+    }
+
     /// The tour relaxation alone at `s`, with its one-off effort.
     pub fn tour_bound(&self, aut: &Automaton, s: &State, sc: &mut RouteScratch) -> u64 {
         self.tours.eval(aut, s, &mut sc.tours, crate::bounds::tours::ROOT_ITERATIONS)
@@ -400,7 +405,19 @@ impl Bound {
         buf: &mut Vec<u64>,
         sc: &mut RouteScratch,
     ) -> u64 {
-        self.parts(aut, s, buf, sc).max()
+        let cheap = self.eval(aut, s, buf);
+        let route = match &self.routes {
+            Some(r) => r.eval(aut, s, sc, crate::routes::ROOT_STEPS),
+            None => 0,
+        };
+        if sc.complete && !self.tours.has_zones() {
+            // The route programme covered every remaining task: the relaxations below
+            // cannot exceed it, so they are not evaluated (small cells stay quick).
+            return cheap.max(route);
+        }
+        let assign = self.assign.eval(aut, s, &mut sc.assign, ROOT_EFFORT);
+        let tours = self.tours.eval(aut, s, &mut sc.tours, crate::bounds::tours::ROOT_ITERATIONS);
+        BoundParts { cheap, route, assign, tours }.max()
     }
 
     /// The stronger bound: the maximum of [`Bound::eval`] and the route bound of

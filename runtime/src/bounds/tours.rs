@@ -69,7 +69,23 @@ pub struct TourBound {
     tables: Arc<[Option<RobotTours>]>,
     /// Per task: `(robot, local location)` of each robot that reaches it.
     capable: Vec<Vec<(usize, usize)>>,
+    /// Conflict zones (see the module documentation).
+    zones: Vec<Zone>,
+    /// Per robot, per local location: the zones holding that pair.
+    zone_of: Vec<Vec<Vec<u32>>>,
 }
+
+/// Pairs (robot, task) any two of which, of different robots and tasks, conflict
+/// while both robots stand at their tasks: the work of the pairs used is serialised.
+struct Zone {
+    /// `(robot, local location)`.
+    pairs: Vec<(usize, usize)>,
+    /// Tasks all of whose robots are in the zone (if one remains, the zone is used).
+    whole: Vec<usize>,
+}
+
+/// At most this many zones are kept (the heaviest first).
+const MAX_ZONES: usize = 64;
 
 /// Scratch space of [`TourBound::eval`], reused between calls.
 #[derive(Default)]
@@ -96,6 +112,10 @@ pub struct TourScratch {
     /// chose it.
     load: Vec<f64>,
     cover: Vec<u32>,
+    /// Per zone: its constant (earliest entry plus least exit, when surely used).
+    zone_k: Vec<f64>,
+    /// Per zone: the work of the chosen pairs in it, plus its constant.
+    zload: Vec<f64>,
 }
 
 /// Iterations for a one-off evaluation (the start state).
@@ -109,7 +129,7 @@ impl TourBound {
     /// Over the tables of [`crate::routes::tour_tables`].
     pub(crate) fn with_tables(aut: &Automaton, tables: Arc<[Option<RobotTours>]>) -> TourBound {
         let spec = aut.spec();
-        let robots = spec
+        let robots: Vec<RobotTab> = spec
             .robots
             .iter()
             .map(|r| RobotTab {
@@ -126,7 +146,18 @@ impl TourBound {
                 capable[t].push((ri, k + 1));
             }
         }
-        TourBound { robots, tables, capable }
+        let (zones, zone_of) = find_zones(aut, &robots, &capable);
+        TourBound { robots, tables, capable, zones, zone_of }
+    }
+
+    /// Whether the relaxation holds conflict zones.
+    pub fn has_zones(&self) -> bool {
+        !self.zones.is_empty()
+    }
+
+    /// How many conflict zones the relaxation holds, and their pairs in all.
+    pub fn zone_stats(&self) -> (usize, usize) {
+        (self.zones.len(), self.zones.iter().map(|z| z.pairs.len()).sum())
     }
 
     /// The bound in ticks from `s` after `iters` steps of the optimiser (`u64::MAX`
@@ -199,8 +230,26 @@ impl TourBound {
                 c.push((tb.work[lt] + cin) as f64);
             }
         }
+        sc.zone_k.clear();
+        for z in &self.zones {
+            let used = z.whole.iter().any(|&t| sc.slot[t] != u32::MAX);
+            let mut entry = INF;
+            let mut exit = INF;
+            for &(r, l) in &z.pairs {
+                let Some(t) = self.task_of(aut, r, l) else { continue };
+                if sc.slot[t] == u32::MAX {
+                    continue;
+                }
+                let tb = &self.robots[r];
+                entry = entry.min(sc.avail[r] + tb.d[sc.end[r] * tb.l + l]);
+                exit = exit.min(tb.d[l * tb.l]);
+            }
+            sc.zone_k.push(if used && entry < INF { (entry + exit) as f64 } else { 0.0 });
+        }
+        let nz = self.zones.len();
         sc.lambda.clear();
         sc.lambda.resize(nr, 1.0 / nr as f64);
+        sc.lambda.resize(nr + nz, 0.0);
         sc.mu.clear();
         sc.mu.resize(m, f64::INFINITY);
         for r in 0..nr {
@@ -216,7 +265,19 @@ impl TourBound {
         let mut best_mu = sc.mu.clone();
         let mut theta = 1.0;
         let mut stale = 0;
-        for _ in 0..iters {
+        // First without the zones (their weights held at 0), then with them, from the
+        // best point: the zones can only raise the bound.
+        let mut switch = iters;
+        let mut it = 0;
+        while it < switch + if nz > 0 { iters / 2 } else { 0 } {
+            it += 1;
+            let act = if it <= switch { nr } else { nr + nz };
+            if it == switch + 1 {
+                theta = 1.0;
+                stale = 0;
+                sc.lambda.clone_from(&best_lambda);
+                sc.mu.clone_from(&best_mu);
+            }
             let val = self.value(sc);
             if !best.is_finite() || val > best + 1e-9 * (1.0 + best.abs()) {
                 best = val;
@@ -229,6 +290,10 @@ impl TourBound {
                     stale = 0;
                     theta *= 0.5;
                     if theta < 1e-4 {
+                        if it <= switch && nz > 0 {
+                            switch = it; // on to the zones
+                            continue;
+                        }
                         break;
                     }
                     sc.lambda.clone_from(&best_lambda);
@@ -237,10 +302,10 @@ impl TourBound {
                 }
             }
             // Subgradients: loads (centred, for the simplex) and 1 - cover.
-            let mean = sc.load.iter().sum::<f64>() / nr as f64;
-            let n_l: f64 = sc.load.iter().map(|g| (g - mean) * (g - mean)).sum();
+            let mean = sc.load[..act].iter().sum::<f64>() / act as f64;
+            let n_l: f64 = sc.load[..act].iter().map(|g| (g - mean) * (g - mean)).sum();
             let n_m: f64 = sc.cover.iter().map(|&c| (1.0 - c as f64).powi(2)).sum();
-            if n_m == 0.0 && n_l == 0.0 {
+            if n_m == 0.0 && n_l == 0.0 && act == nr + nz {
                 break; // a partition with equal loads: L is its cycle time
             }
             let target = best + (0.02 * best.abs()).max(1.0);
@@ -248,10 +313,10 @@ impl TourBound {
             // Half the way by each block.
             if n_l > 0.0 {
                 let step = 0.5 * gap / n_l;
-                for r in 0..nr {
+                for r in 0..act {
                     sc.lambda[r] += step * (sc.load[r] - mean);
                 }
-                project_simplex(&mut sc.lambda);
+                project_simplex(&mut sc.lambda[..act]);
             }
             if n_m > 0.0 {
                 let step = 0.5 * gap / n_m;
@@ -276,9 +341,23 @@ impl TourBound {
         sc.load.clear();
         sc.cover.clear();
         sc.cover.resize(sc.mu.len(), 0);
+        sc.zload.clear();
+        sc.zload.extend_from_slice(&sc.zone_k);
+        let nz = self.zones.len();
+        let norm = |x: f64| if sum > 0.0 { x / sum } else { 0.0 };
+        for z in 0..nz {
+            val += norm(sc.lambda[nr + z]) * sc.zone_k[z];
+        }
         for r in 0..nr {
             let lam = if sum > 0.0 { sc.lambda[r] / sum } else { 1.0 / nr as f64 };
             let a = sc.avail[r] as f64;
+            // A task's price for this robot, less its zones' charge for the work.
+            let tb = &self.robots[r];
+            let zo = &self.zone_of[r];
+            let price = |lt: usize, mu: f64| {
+                let w = tb.work[lt] as f64;
+                zo[lt].iter().fold(mu, |p, &z| p - norm(sc.lambda[nr + z as usize]) * w)
+            };
             match &self.tables[r] {
                 Some(tt) => {
                     let um = sc.mask[r];
@@ -286,7 +365,7 @@ impl TourBound {
                     sc.bit_price.clear();
                     sc.bit_price.resize(tt.k, 0.0);
                     for &(lt, j) in &sc.rem[r] {
-                        sc.bit_price[lt - 1] = sc.mu[j as usize];
+                        sc.bit_price[lt - 1] = price(lt, sc.mu[j as usize]);
                     }
                     if sc.psum.len() < 1 << tt.k {
                         sc.psum.resize(1 << tt.k, 0.0);
@@ -314,6 +393,9 @@ impl TourBound {
                     for &(lt, j) in &sc.rem[r] {
                         if bt >> (lt - 1) & 1 == 1 {
                             sc.cover[j as usize] += 1;
+                            for &z in &zo[lt] {
+                                sc.zload[z as usize] += tb.work[lt] as f64;
+                            }
                         }
                     }
                 }
@@ -321,13 +403,16 @@ impl TourBound {
                     let k = sc.lin_k[r];
                     let mut bv = lam * (a + k);
                     let mut load = a + k;
-                    for (i, &(_, j)) in sc.rem[r].iter().enumerate() {
+                    for (i, &(lt, j)) in sc.rem[r].iter().enumerate() {
                         let c = sc.lin_c[r][i];
-                        let v = lam * c - sc.mu[j as usize];
+                        let v = lam * c - price(lt, sc.mu[j as usize]);
                         if v < 0.0 {
                             bv += v;
                             load += c;
                             sc.cover[j as usize] += 1;
+                            for &z in &zo[lt] {
+                                sc.zload[z as usize] += tb.work[lt] as f64;
+                            }
                         }
                     }
                     val += bv;
@@ -335,8 +420,88 @@ impl TourBound {
                 }
             }
         }
+        sc.load.extend_from_slice(&sc.zload);
         val
     }
+
+    fn task_of(&self, aut: &Automaton, r: usize, l: usize) -> Option<usize> {
+        aut.spec().robots[r].task_at(l as u16)
+    }
+}
+
+/// Conflict zones of `aut`: from each (robot, task) pair, heaviest work first, the
+/// pairs compatible with all chosen so far (the same robot, the same task, or
+/// conflicting while both stand), greedily, heaviest first; kept when they hold two
+/// robots and two tasks, once each, at most [`MAX_ZONES`].
+fn find_zones(
+    aut: &Automaton,
+    robots: &[RobotTab],
+    capable: &[Vec<(usize, usize)>],
+) -> (Vec<Zone>, Vec<Vec<Vec<u32>>>) {
+    use crate::spec::Motion;
+    let spec = aut.spec();
+    let mut zone_of: Vec<Vec<Vec<u32>>> = robots.iter().map(|r| vec![Vec::new(); r.l]).collect();
+    if spec.conflicts.is_empty() {
+        return (Vec::new(), zone_of);
+    }
+    // (work, robot, local location, task), heaviest first.
+    let mut pairs: Vec<(u64, usize, usize, usize)> = Vec::new();
+    for (t, c) in capable.iter().enumerate() {
+        for &(r, l) in c {
+            pairs.push((robots[r].work[l], r, l, t));
+        }
+    }
+    pairs.sort_by_key(|&(w, r, l, _)| (std::cmp::Reverse(w), r, l));
+    let stand = |r: usize, l: usize| Motion { robot: r, from: l as u16, to: l as u16 };
+    let compatible = |p: &(u64, usize, usize, usize), q: &(u64, usize, usize, usize)| {
+        p.1 == q.1 || p.3 == q.3 || spec.conflicts.contains(stand(p.1, p.2), stand(q.1, q.2))
+    };
+    let mut zones: Vec<(u64, Zone)> = Vec::new();
+    let mut seen: std::collections::HashSet<Vec<(usize, usize)>> = Default::default();
+    for (i, seed) in pairs.iter().enumerate().take(400) {
+        let cands: Vec<usize> =
+            (0..pairs.len()).filter(|&j| j != i && compatible(seed, &pairs[j])).collect();
+        let mut z = vec![i];
+        for j in cands {
+            if z.iter().all(|&k| compatible(&pairs[k], &pairs[j])) {
+                z.push(j);
+            }
+        }
+        let mut robots_in: Vec<usize> = z.iter().map(|&k| pairs[k].1).collect();
+        robots_in.sort_unstable();
+        robots_in.dedup();
+        let mut tasks_in: Vec<usize> = z.iter().map(|&k| pairs[k].3).collect();
+        tasks_in.sort_unstable();
+        tasks_in.dedup();
+        if robots_in.len() < 2 || tasks_in.len() < 2 {
+            continue;
+        }
+        let mut key: Vec<(usize, usize)> = z.iter().map(|&k| (pairs[k].1, pairs[k].2)).collect();
+        key.sort_unstable();
+        if !seen.insert(key.clone()) {
+            continue;
+        }
+        let whole: Vec<usize> = tasks_in
+            .iter()
+            .copied()
+            .filter(|&t| capable[t].iter().all(|&(r, l)| key.binary_search(&(r, l)).is_ok()))
+            .collect();
+        // Weight: the least work the zone must hold (its whole tasks).
+        let weight: u64 = whole
+            .iter()
+            .map(|&t| capable[t].iter().map(|&(r, l)| robots[r].work[l]).min().unwrap_or(0))
+            .sum();
+        zones.push((weight, Zone { pairs: key, whole }));
+    }
+    zones.sort_by_key(|(w, z)| (std::cmp::Reverse(*w), z.pairs.clone()));
+    zones.truncate(MAX_ZONES);
+    let zones: Vec<Zone> = zones.into_iter().map(|x| x.1).collect();
+    for (zi, z) in zones.iter().enumerate() {
+        for &(r, l) in &z.pairs {
+            zone_of[r][l].push(zi as u32);
+        }
+    }
+    (zones, zone_of)
 }
 
 /// Euclidean projection onto the probability simplex.
