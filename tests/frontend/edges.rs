@@ -435,7 +435,9 @@ fn search_results_are_bounded_by_steps_and_the_same_every_time() {
     // (said in the JSON), it is kept to within one expansion, and the result does not
     // depend on how fast the machine is: two runs agree on every number but the time.
     let dir = scratch("steps");
-    let (code, cell, _) = run(&["gen", "--robots", "4", "--tasks", "12", "--seed", "1"]);
+    // (4 x 12 is proven at the start state since the root bound has the Lagrangian
+    // relaxations; 4 x 20 is not.)
+    let (code, cell, _) = run(&["gen", "--robots", "4", "--tasks", "20", "--seed", "1"]);
     assert_eq!(code, 0);
     let p = dir.join("g.cell");
     std::fs::write(&p, cell).unwrap();
