@@ -1589,7 +1589,7 @@ pub(crate) mod tests {
 
     /// A random cell with dense conflicts (about `density` of the motion pairs of
     /// different robots), dependencies on earlier tasks, and interruptions.
-    fn dense_cell(seed: u64, robots: usize, n_tasks: usize, density: f64) -> CellSpec {
+    pub(crate) fn dense_cell(seed: u64, robots: usize, n_tasks: usize, density: f64) -> CellSpec {
         let mut rng = rand_pcg::Pcg64::new(seed as u128, 7);
         let mut specs = Vec::new();
         for r in 0..robots {

@@ -618,3 +618,73 @@ pub(crate) fn improve(
     parent.absorb_scaled(&budget, ACTIONS_PER_STEP);
     c.map(|c| (actions, c.0))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::automaton::tests::dense_cell;
+    use crate::search::{SearchOptions, optimal, replay};
+
+    /// Plans of schedules found by the search, and random plans around them, decode to
+    /// schedules that the shield allows step by step and that complete the cycle in the
+    /// ticks the decoder reports; none beats the proven optimum.
+    #[test]
+    fn decoded_plans_are_valid_schedules() {
+        for (seed, robots, tasks, density) in [(2, 4, 12, 0.05), (5, 3, 10, 0.2), (3, 3, 70, 0.02)]
+        {
+            let mut spec = dense_cell(seed, robots, tasks, density);
+            spec.set_interrupt(0.0);
+            let aut = Automaton::new(&spec).unwrap();
+            let start = aut.initial();
+            let opts =
+                SearchOptions { max_steps: Some(200_000), improve: false, ..Default::default() };
+            let r = optimal(&aut, &opts).unwrap();
+            let Some(best) = r.cycle_ticks else { continue };
+            let floor = if r.proven { best } else { r.lower_bound_ticks };
+            let mut dec = Decoder::new(&aut, &start, max_decode_actions(&aut));
+            let moves = Moves::new(&aut);
+            let mut rng = crate::sim::path_rng(seed, 0);
+            let mut plan = Plan::from_actions(aut.n_tasks(), &r.actions);
+            let mut acts = Vec::new();
+            let (mut complete, mut tried) = (0, 0);
+            for i in 0..300 {
+                if i > 0 {
+                    moves.perturb(&mut plan, &mut rng);
+                }
+                tried += 1;
+                let Some(c) = dec.run(&plan, &mut Budget::unlimited(), Some(&mut acts)) else {
+                    continue;
+                };
+                complete += 1;
+                let rp = replay(&aut, &acts).unwrap_or_else(|e| panic!("{}: {e}", spec.name));
+                assert!(rp.completed);
+                assert_eq!(rp.ticks, c.0);
+                assert!(c.0 >= floor, "decoded {} below the bound {floor}", c.0);
+            }
+            // Dense conflicts (and tasks put before their own dependencies) make many
+            // random plans deadlock; some must decode.
+            assert!(complete >= 5, "{seed}: only {complete} of {tried} plans decoded");
+        }
+    }
+
+    /// The local search never returns a schedule worse than its start, and the same
+    /// options give the same schedule.
+    #[test]
+    fn improve_is_deterministic_and_no_worse_than_its_start() {
+        let mut spec = dense_cell(2, 4, 12, 0.05);
+        spec.set_interrupt(0.0);
+        let aut = Automaton::new(&spec).unwrap();
+        let start = aut.initial();
+        let plan = construct(&aut, &start);
+        let mut dec = Decoder::new(&aut, &start, max_decode_actions(&aut));
+        let mut init = Vec::new();
+        let c0 = dec.run(&plan, &mut Budget::unlimited(), Some(&mut init)).expect("decodes").0;
+        let opts = LnsOptions { seed: 3, threads: 2, max_steps: 200_000, floor: 0, deadline: None };
+        let a = improve(&aut, &start, Some(&init), &opts, &mut Budget::unlimited()).unwrap();
+        let b = improve(&aut, &start, Some(&init), &opts, &mut Budget::unlimited()).unwrap();
+        assert_eq!(a, b);
+        assert!(a.1 <= c0);
+        let rp = replay(&aut, &a.0).unwrap();
+        assert!(rp.completed && rp.ticks == a.1);
+    }
+}
