@@ -482,3 +482,44 @@ fn search_results_are_bounded_by_steps_and_the_same_every_time() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn stochastic_optimal_is_bounded_past_exact_sizes() {
+    // With interruptions a 10 x 40 cell is far past the exact MDP: the exact attempt,
+    // the best-case search and the re-planning policy's simulation are each bounded by
+    // the cell's size and the step budget (before, the first and the last were not, and
+    // the command ran for minutes whatever its budget), and the result is the policy's
+    // simulated mean with a lower bound below it.
+    let dir = scratch("stochastic");
+    let (code, cell, _) = run(&["gen", "--robots", "10", "--tasks", "40", "--seed", "0"]);
+    assert_eq!(code, 0);
+    let p = dir.join("line.cell");
+    std::fs::write(&p, cell).unwrap();
+    let p = p.display().to_string();
+    let args = [
+        "optimal",
+        &p,
+        "--interrupt",
+        "0.0125",
+        "--steps",
+        "20000",
+        "--json",
+    ];
+    let (code, out, err) = run(&args);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["method"], "replanning", "{v}");
+    assert_eq!(v["proven"], false);
+    let (mean, ci, bound) = (
+        v["cycle_s"].as_f64().unwrap(),
+        v["ci95_s"].as_f64().unwrap(),
+        v["lower_bound_s"].as_f64().unwrap(),
+    );
+    assert!(
+        ci > 0.0 && mean - ci > bound,
+        "{mean} ± {ci} against {bound}"
+    );
+    // The schedule without interruptions never beats the bound either.
+    assert!(v["schedule_cycle_s"].as_f64().unwrap() >= bound, "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

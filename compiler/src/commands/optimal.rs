@@ -3,7 +3,7 @@
 //!
 //! * Deterministic cell (no interruptions, or `--interrupt 0`): A* search
 //!   ([`cell_runtime::search`]) within the budget.
-//! * Stochastic cell whose state space fits within [`EXACT_STATES`]: the exact optimal
+//! * Stochastic cell whose state space fits within [`super::run::exact_states`]: the exact optimal
 //!   policy of the MDP (`explore` + `min_expected_time`).
 //! * Larger stochastic cells: the re-planning policy ([`cell_runtime::replan`]),
 //!   its expected cycle time by simulation. The lower bound is the best case
@@ -25,12 +25,9 @@ use super::run::Row;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 
-/// Stochastic cells up to this many states get the exact MDP optimum.
-pub const EXACT_STATES: usize = 2_000_000;
-/// Cycles simulated for the re-planning policy.
+/// Cycles simulated for the re-planning policy, on cells up to
+/// [`super::run::FULL_SIZE`] robots x tasks (scaled down past it, never below 50).
 pub const REPLAN_CYCLES: u64 = 2000;
-/// Expanded states per re-plan.
-pub const REPLAN_BUDGET: u64 = 2000;
 
 pub struct OptimalOptions<'a> {
     pub interrupt: Option<f64>,
@@ -216,7 +213,7 @@ pub fn run(
         match explore(
             &aut,
             &ExploreOptions {
-                max_states: EXACT_STATES,
+                max_states: super::run::exact_states(&aut),
             },
         ) {
             Ok(space) => {
@@ -243,15 +240,16 @@ pub fn run(
                 out.lower_bound_proven_best_case = Some(best.proven);
                 out.best_case_search =
                     Some((best.expanded, best.steps, best.seconds, best.stopped_by));
-                let sched = Replanner::new(&aut, REPLAN_BUDGET);
+                let sched = Replanner::new(&aut, super::run::replan_budget(&aut));
+                let cycles = super::run::scaled_to_cell(&aut, REPLAN_CYCLES, 50, 2);
                 let _phase = crate::progress::Phase::start(&format!(
-                    "simulating {REPLAN_CYCLES} cycles of the re-planning policy"
+                    "simulating {cycles} cycles of the re-planning policy"
                 ));
                 let paths = cell_runtime::sim::simulate_many(
                     &aut,
                     &sched,
                     opts.seed,
-                    REPLAN_CYCLES,
+                    cycles,
                     cell_runtime::sim::DEFAULT_MAX_STEPS * 10,
                 );
                 let done: Vec<f64> = paths
