@@ -188,6 +188,8 @@ pub struct RouteScratch {
     pub(crate) assign: crate::bounds::assign::AssignScratch,
     /// For the tour relaxation ([`crate::bounds::tours`]).
     pub(crate) tours: crate::bounds::tours::TourScratch,
+    /// For the partition bound ([`crate::bounds::partition`]).
+    pub(crate) partition: crate::bounds::partition::PartitionScratch,
     /// The last [`RouteBound::eval`] ran its programme over every remaining task (so
     /// its value is the exact optimum of the relaxation, which the Lagrangian
     /// relaxations of [`crate::bounds`] without conflicts cannot exceed).

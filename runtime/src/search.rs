@@ -43,6 +43,7 @@
 
 use crate::automaton::{Action, Automaton, Phase, State};
 use crate::bounds::assign::{AssignBound, ROOT_EFFORT};
+use crate::bounds::partition::PartitionBound;
 use crate::bounds::tours::TourBound;
 use crate::routes::{RouteBound, RouteScratch};
 use crate::sim::{Observer, TraceEvent, TraceRecorder};
@@ -288,6 +289,8 @@ pub struct Bound {
     assign: AssignBound,
     /// The tour relaxation ([`crate::bounds::tours`]).
     tours: TourBound,
+    /// The partition bound ([`crate::bounds::partition`]).
+    partition: Option<PartitionBound>,
 }
 
 /// The parts of the bound at one state, each admissible alone ([`Bound::parts`]).
@@ -302,12 +305,15 @@ pub struct BoundParts {
     pub assign: u64,
     /// The tour relaxation of [`crate::bounds::tours`] with its one-off effort.
     pub tours: u64,
+    /// The partition bound of [`crate::bounds::partition`] with its one-off work (0
+    /// where it would take more).
+    pub partition: u64,
 }
 
 impl BoundParts {
     /// The bound: the largest part.
     pub fn max(&self) -> u64 {
-        self.cheap.max(self.route).max(self.assign).max(self.tours)
+        self.cheap.max(self.route).max(self.assign).max(self.tours).max(self.partition)
     }
 }
 
@@ -358,6 +364,7 @@ impl Bound {
             after,
             routes: RouteBound::with_tables(aut, tables.clone()),
             assign: AssignBound::new(aut),
+            partition: PartitionBound::with_tables(aut, tables.clone()),
             tours: TourBound::with_tables(aut, tables),
         }
     }
@@ -378,7 +385,20 @@ impl Bound {
         };
         let assign = self.assign.eval(aut, s, &mut sc.assign, ROOT_EFFORT);
         let tours = self.tours.eval(aut, s, &mut sc.tours, crate::bounds::tours::ROOT_ITERATIONS);
-        BoundParts { cheap, route, assign, tours }
+        let partition = self.partition_bound(aut, s, sc).unwrap_or(0);
+        BoundParts { cheap, route, assign, tours, partition }
+    }
+
+    /// The partition bound alone at `s`, with its one-off work (`None` where it
+    /// would take more).
+    pub fn partition_bound(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        sc: &mut RouteScratch,
+    ) -> Option<u64> {
+        let p = self.partition.as_ref()?;
+        p.eval(aut, s, &mut sc.partition, crate::bounds::partition::ROOT_WORK)
     }
 
     /// The assignment bound alone at `s`, with its one-off effort.
@@ -410,14 +430,21 @@ impl Bound {
             Some(r) => r.eval(aut, s, sc, crate::routes::ROOT_STEPS),
             None => 0,
         };
-        if sc.complete && !self.tours.has_zones() {
+        let zones = self.tours.has_zones();
+        if sc.complete && !zones {
             // The route programme covered every remaining task: the relaxations below
             // cannot exceed it, so they are not evaluated (small cells stay quick).
             return cheap.max(route);
         }
+        let partition = self.partition_bound(aut, s, sc);
+        if let (Some(p), false) = (partition, zones) {
+            // The exact optimum of the relaxation the Lagrangian ones bound from below.
+            return cheap.max(route).max(p);
+        }
         let assign = self.assign.eval(aut, s, &mut sc.assign, ROOT_EFFORT);
         let tours = self.tours.eval(aut, s, &mut sc.tours, crate::bounds::tours::ROOT_ITERATIONS);
-        BoundParts { cheap, route, assign, tours }.max()
+        let partition = partition.unwrap_or(0);
+        BoundParts { cheap, route, assign, tours, partition }.max()
     }
 
     /// The stronger bound: the maximum of [`Bound::eval`] and the route bound of
@@ -1002,7 +1029,9 @@ fn search_impl(
             as u64
     };
     while let Some(&(Reverse(f), g, Reverse(id))) = heap.peek() {
-        if f >= inc_ticks {
+        // Every run passes the start state, so no open state's value is below the
+        // start's bound, whatever its own (cheaper) bound says.
+        if f.max(root_h) >= inc_ticks {
             break;
         }
         if !lns_done
@@ -1181,9 +1210,11 @@ fn search_impl(
         budget.hit = Some(Limit::Memory);
     }
     let open_min = heap.peek().map(|&(Reverse(f), _, _)| f);
-    // A seed or dive that ran out of budget stops the search too.
-    exhausted &= budget.hit.is_none();
-    let proven = exhausted || open_min.is_some_and(|f| f >= inc_ticks);
+    // The loop ended without a break for the budget or memory: every state whose
+    // bound is below the incumbent was expanded (an expansion queues all its
+    // successors, whatever the budget), so the incumbent is optimal, even where a
+    // seed, a dive or the local search met a limit meanwhile.
+    let proven = exhausted || open_min.is_some_and(|f| f.max(root_h) >= inc_ticks);
     if proven {
         lb = inc_ticks;
     } else if let Some(f) = open_min {

@@ -13,4 +13,5 @@
 //!   some.
 
 pub mod assign;
+pub mod partition;
 pub mod tours;

@@ -1,0 +1,762 @@
+//! The partition bound: the exact optimum of the route relaxation over every
+//! remaining task, where [`crate::routes`] must drop tasks past a few dozen and the
+//! Lagrangian relaxation of [`crate::bounds::tours`] stops at its dual.
+//!
+//! # The relaxation
+//! As in [`crate::routes`], with `a_r` when robot `r` is next free, `e_r` where it then
+//! stands and `U` the remaining tasks (neither done nor committed), every run from the
+//! state takes at least
+//!
+//! ```text
+//! C* = min over partitions (T_r) of U, T_r ⊆ U_r, of  max over r of  a_r + tour_r(e_r, T_r),
+//! ```
+//!
+//! `tour_r(e, T)` the least time from `e` through the tasks of `T` (moves and work) and
+//! home, from the robot's Held–Karp table. This module computes `C*` exactly.
+//!
+//! # Counting covers
+//! For a cycle time `C`, let `D_r = {T ⊆ U_r : a_r + tour_r(e_r, T) <= C}`. Tours obey
+//! the triangle inequality (shortest moves, work never negative), so dropping a task
+//! from a tour never makes it longer: `D_r` is closed under subsets, and some partition
+//! meets `C` exactly when some choice `S_r ∈ D_r` covers `U` (drop the tasks covered
+//! twice). The number of such choices is, by inclusion–exclusion over the tasks left
+//! uncovered,
+//!
+//! ```text
+//! N(C) = Σ over X ⊆ U of (-1)^|U \ X| · Π over r of z_r(X ∩ U_r),   z_r(Y) = #{S ∈ D_r : S ⊆ Y},
+//! ```
+//!
+//! and `C* = min {C : N(C) > 0}`, found by bisection (`N` grows with `C`).
+//!
+//! * `z_r` is the zeta transform of `D_r`'s indicator over the subsets of `U_r`
+//!   (`|U_r| 2^|U_r|` steps).
+//! * The sum over `X` is taken by eliminating the tasks robot by robot (variable
+//!   elimination): after some robots, a table over the subsets of the tasks they share
+//!   with the robots still to come holds the partial sums. Reach sets are local (a
+//!   robot reaches the tasks near it), so these separators stay small: at most 19
+//!   tasks for a generated 10 × 40 line, where the sum has `2^40` terms. The order is
+//!   chosen greedily to keep the largest table small.
+//! * `N(C)` is at most `Π |D_r|`. It is computed modulo `2^128` (wrapping integer
+//!   arithmetic) and, when that product is not below `2^128`, also modulo the primes
+//!   `2^61 - 1` and `2^31 - 1`; the moduli are coprime, so `N(C) = 0` exactly when
+//!   every residue is zero as long as `Π |D_r|` is below their product. Beyond that
+//!   the bound is not computed at all (never guessed).
+//!
+//! Interruptions: `a_r`, `e_r` and the committed tasks come from
+//! [`crate::routes::release`], as for the route bound, so the bound holds on every
+//! path. Dependencies and conflicts are relaxed away, so `C*` is a bound on them too.
+
+use crate::automaton::{Automaton, State};
+use crate::routes::{RobotTours, release};
+use std::sync::Arc;
+
+/// The partition bound's tables for one automaton.
+pub struct PartitionBound {
+    /// Per robot: its tour table (`None`: past [`crate::routes::MAX_REACH`], so its
+    /// tours are computed per evaluation, see [`MAX_LOCAL`]).
+    tables: Arc<[Option<RobotTours>]>,
+    robots: Vec<RobotTab>,
+    /// Per task: `(robot, local bit)` of each robot that reaches it.
+    capable: Vec<Vec<(usize, usize)>>,
+    /// [`MAX_LOCAL`] (less in tests).
+    max_local: usize,
+}
+
+/// What a robot's tours are computed from where it has no table.
+struct RobotTab {
+    /// Shortest move times, row-major `L × L`.
+    d: Vec<u64>,
+    l: usize,
+    /// Per local location: work ticks (0 at home).
+    work: Vec<u64>,
+    repair: u64,
+    chancy: bool,
+}
+
+/// A robot without a table computes its tours exactly over at most this many of its
+/// remaining tasks, the ones with the most work; each further task counts its work
+/// alone. That is a lower bound on the tour: leaving a task's location out of a tour
+/// and going straight on is no longer (shortest moves obey the triangle inequality).
+/// `2^20 · 20` entries of 4 bytes: 80 MiB while it runs.
+pub const MAX_LOCAL: usize = 18;
+
+/// Scratch space of [`PartitionBound::eval`], reused between calls.
+#[derive(Default)]
+pub struct PartitionScratch {
+    /// Per robot: its remaining tasks as `(local bit, slot)`.
+    rem: Vec<Vec<(usize, usize)>>,
+    avail: Vec<u64>,
+    end: Vec<usize>,
+    committed: Vec<bool>,
+    slot: Vec<usize>,
+    /// Per robot: its tour time `a_r + tour` for each subset of its remaining tasks
+    /// (bit `i` = its `i`-th remaining task), and the zeta transform at one `C`.
+    load: Vec<Vec<u64>>,
+    zeta: Vec<Vec<u64>>,
+    /// Held–Karp scratch of a robot without a table: per subset of its chosen tasks
+    /// and last task, the least time from where it stands.
+    hk: Vec<u32>,
+    tour: Vec<u64>,
+    t_in: Vec<u128>,
+    t_out: Vec<u128>,
+    m_in: Vec<u64>,
+    m_out: Vec<u64>,
+}
+
+/// The moduli of the count beyond `2^128` (Mersenne primes: quick reduction).
+const P61: u64 = (1 << 61) - 1;
+const P31: u64 = (1 << 31) - 1;
+
+/// Most tasks one table of the elimination may range over (`2^24` entries of 16
+/// bytes: 256 MiB at most).
+pub const MAX_SCOPE: usize = 24;
+
+/// Work budget of a one-off evaluation: table entries visited over the whole
+/// bisection (about a second at most).
+pub const ROOT_WORK: f64 = 400_000_000.0;
+
+/// One step of the elimination: robot `robot` joins, the tasks of `scope` are in
+/// play (the separator so far first, in its order), those of `keep` go on.
+struct Step {
+    robot: usize,
+    /// Slots in scope; the first `sep_in` are the incoming separator.
+    scope: Vec<usize>,
+    sep_in: usize,
+    /// Per position of the robot's remaining tasks: its position in `scope`.
+    robot_pos: Vec<usize>,
+    /// Positions in `scope` kept in the outgoing separator (in order).
+    keep_pos: Vec<usize>,
+    /// Mask over `scope` of the positions eliminated here.
+    elim: u64,
+}
+
+impl PartitionBound {
+    /// `None` when the cell has no robots.
+    pub fn new(aut: &Automaton) -> Option<PartitionBound> {
+        PartitionBound::with_tables(aut, crate::routes::tour_tables(aut))
+    }
+
+    /// Over the tables of [`crate::routes::tour_tables`].
+    pub(crate) fn with_tables(
+        aut: &Automaton,
+        tables: Arc<[Option<RobotTours>]>,
+    ) -> Option<PartitionBound> {
+        if tables.is_empty() {
+            return None;
+        }
+        let spec = aut.spec();
+        let mut capable = vec![Vec::new(); spec.tasks.len()];
+        for (ri, r) in spec.robots.iter().enumerate() {
+            for (k, &t) in r.reach.iter().enumerate() {
+                capable[t].push((ri, k));
+            }
+        }
+        let robots = spec
+            .robots
+            .iter()
+            .map(|r| RobotTab {
+                d: r.shortest_move_ticks(),
+                l: r.locations(),
+                work: std::iter::once(0).chain(r.work_ticks.iter().map(|&w| w as u64)).collect(),
+                repair: r.repair_ticks as u64,
+                chancy: r.interrupt > 0.0,
+            })
+            .collect();
+        Some(PartitionBound { tables, robots, capable, max_local: MAX_LOCAL })
+    }
+
+    /// `C*` in ticks from `s` (`u64::MAX` when a remaining task is reached by no
+    /// robot), or `None` when its work would exceed `max_work` table entries, a table
+    /// would range over more than [`MAX_SCOPE`] tasks, or the count could outgrow its
+    /// moduli.
+    pub fn eval(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        sc: &mut PartitionScratch,
+        max_work: f64,
+    ) -> Option<u64> {
+        let nr = self.tables.len();
+        let n = self.capable.len();
+        sc.avail.clear();
+        sc.end.clear();
+        sc.committed.clear();
+        sc.committed.resize(n, false);
+        for r in 0..nr {
+            let tb = &self.robots[r];
+            let (a, e, task) =
+                release(aut, s, r, |l| tb.work[l], |l| tb.d[l * tb.l], tb.repair, tb.chancy);
+            sc.avail.push(a);
+            sc.end.push(e);
+            if let Some(t) = task {
+                sc.committed[t] = true;
+            }
+        }
+        sc.rem.resize_with(nr, Vec::new);
+        sc.rem.iter_mut().for_each(Vec::clear);
+        sc.slot.clear();
+        let mut m = 0;
+        for t in 0..n {
+            if s.is_done(t) || sc.committed[t] {
+                continue;
+            }
+            if self.capable[t].is_empty() {
+                return Some(u64::MAX);
+            }
+            for &(r, b) in &self.capable[t] {
+                sc.rem[r].push((b, m));
+            }
+            sc.slot.push(t);
+            m += 1;
+        }
+        let steps = if m == 0 { Vec::new() } else { self.plan(&sc.rem, m)? };
+        let per_eval: f64 = steps.iter().map(|st| (1u64 << st.scope.len()) as f64).sum();
+        if per_eval > max_work {
+            return None;
+        }
+        // Per robot, per subset of its remaining tasks: a_r + tour. The least value
+        // any partition can have: every robot gets home, every task is done by
+        // someone; the greatest needed: every robot does all it reaches.
+        let mut lo = 0u64;
+        let mut hi = 0u64;
+        let mut single = vec![u64::MAX; m];
+        sc.load.resize_with(nr, Vec::new);
+        let mut work = 0.0;
+        for r in 0..nr {
+            let rem = std::mem::take(&mut sc.rem[r]);
+            if rem.len() > MAX_SCOPE {
+                sc.rem[r] = rem;
+                return None;
+            }
+            let a = sc.avail[r];
+            let mut load = std::mem::take(&mut sc.load[r]);
+            load.clear();
+            load.resize(1 << rem.len(), 0);
+            match &self.tables[r] {
+                Some(tb) => {
+                    let base = sc.end[r] << tb.k;
+                    let mut local = 0usize;
+                    for (i, v) in load.iter_mut().enumerate() {
+                        if i > 0 {
+                            // The local mask of subset `i`: that of `i` without its
+                            // lowest bit, and that bit.
+                            let low = i.trailing_zeros() as usize;
+                            local = sub_local(i & (i - 1), &rem) | 1 << rem[low].0;
+                        }
+                        *v = a.saturating_add(tb.tour[base | local] as u64);
+                    }
+                }
+                None => match self.local_tours(r, sc.end[r], &rem, a, &mut load, sc, max_work) {
+                    Some(w) => work += w,
+                    None => {
+                        sc.rem[r] = rem;
+                        return None;
+                    }
+                },
+            }
+            lo = lo.max(load[0]);
+            hi = hi.max(*load.last().unwrap_or(&0));
+            for (i, &(_, j)) in rem.iter().enumerate() {
+                single[j] = single[j].min(load[1 << i]);
+            }
+            sc.load[r] = load;
+            sc.rem[r] = rem;
+        }
+        if m == 0 {
+            return Some(lo);
+        }
+        lo = lo.max(single.iter().copied().max().unwrap_or(0));
+        if lo >= hi {
+            return Some(lo);
+        }
+        let evals = (64 - (hi - lo).leading_zeros()) as f64;
+        if work + per_eval * evals * 1.5 > max_work {
+            return None;
+        }
+        // Bisection: `hi` is feasible (every robot does all it reaches), `lo - 1` not.
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if self.feasible(&steps, sc, mid)? {
+                hi = mid;
+            } else {
+                lo = mid + 1;
+            }
+        }
+        Some(lo)
+    }
+
+    /// Robot `r` without a table, standing at `e` and free at `a`: into `load`, for
+    /// every subset of its remaining tasks `rem`, `a` plus a lower bound on its tour
+    /// (exact over the [`MAX_LOCAL`] heaviest, the others' work added). Returns the
+    /// work spent; `None` (nothing spent) when that would exceed `max_work`.
+    #[allow(clippy::too_many_arguments)]
+    fn local_tours(
+        &self,
+        r: usize,
+        e: usize,
+        rem: &[(usize, usize)],
+        a: u64,
+        load: &mut [u64],
+        sc: &mut PartitionScratch,
+        max_work: f64,
+    ) -> Option<f64> {
+        let tb = &self.robots[r];
+        let (d, l) = (&tb.d, tb.l);
+        // The chosen tasks: positions in `rem`, the most work first (ties: order).
+        let mut pos: Vec<usize> = (0..rem.len()).collect();
+        pos.sort_by_key(|&i| (std::cmp::Reverse(tb.work[rem[i].0 + 1]), i));
+        pos.truncate(self.max_local);
+        pos.sort_unstable();
+        let k = pos.len();
+        let work = ((1u64 << k) * (k * k + 1) as u64) as f64 + (1u64 << rem.len()) as f64;
+        if work > max_work {
+            return None;
+        }
+        let loc: Vec<usize> = pos.iter().map(|&i| rem[i].0 + 1).collect();
+        const UNSET: u32 = u32::MAX;
+        // hk[mask * k + f]: from `e` through the tasks of `mask`, working each, the
+        // last one `f`.
+        let hk = &mut sc.hk;
+        hk.clear();
+        hk.resize(k << k, UNSET);
+        let sat = |x: u64| x.min(UNSET as u64 - 1) as u32;
+        for f in 0..k {
+            hk[(1 << f) * k + f] = sat(d[e * l + loc[f]] + tb.work[loc[f]]);
+        }
+        for mask in 1usize..1 << k {
+            for f in 0..k {
+                let cur = hk[mask * k + f];
+                if mask >> f & 1 == 0 || cur == UNSET {
+                    continue;
+                }
+                let mut free = !mask & ((1 << k) - 1);
+                while free != 0 {
+                    let g = free.trailing_zeros() as usize;
+                    free &= free - 1;
+                    let v = sat(cur as u64 + d[loc[f] * l + loc[g]] + tb.work[loc[g]]);
+                    let slot = &mut hk[(mask | 1 << g) * k + g];
+                    if v < *slot {
+                        *slot = v;
+                    }
+                }
+            }
+        }
+        let tour = &mut sc.tour;
+        tour.clear();
+        tour.resize(1 << k, u64::MAX);
+        tour[0] = d[e * l];
+        for (mask, t) in tour.iter_mut().enumerate().skip(1) {
+            let mut b = mask;
+            while b != 0 {
+                let f = b.trailing_zeros() as usize;
+                b &= b - 1;
+                let v = hk[mask * k + f];
+                if v != UNSET {
+                    *t = (*t).min(v as u64 + d[loc[f] * l]);
+                }
+            }
+        }
+        // Per position in `rem`: its bit among the chosen, or its work alone.
+        let mut chosen = vec![None; rem.len()];
+        for (b, &i) in pos.iter().enumerate() {
+            chosen[i] = Some(b);
+        }
+        // load[i] from load[i without its lowest bit]: kept as (chosen mask, extra).
+        let mut km = vec![0usize; 1 << rem.len()];
+        let mut extra = vec![0u64; 1 << rem.len()];
+        for i in 0..load.len() {
+            if i > 0 {
+                let low = i.trailing_zeros() as usize;
+                let prev = i & (i - 1);
+                km[i] = km[prev];
+                extra[i] = extra[prev];
+                match chosen[low] {
+                    Some(b) => km[i] |= 1 << b,
+                    None => extra[i] += tb.work[rem[low].0 + 1],
+                }
+            }
+            load[i] = a.saturating_add(tour[km[i]]).saturating_add(extra[i]);
+        }
+        Some(work)
+    }
+
+    /// Whether some partition meets cycle time `c`: `N(c) > 0` (`None`: the count
+    /// could outgrow the moduli).
+    fn feasible(&self, steps: &[Step], sc: &mut PartitionScratch, c: u64) -> Option<bool> {
+        let nr = self.tables.len();
+        sc.zeta.resize_with(nr, Vec::new);
+        let mut bits = 0.0f64;
+        for r in 0..nr {
+            let load = &sc.load[r];
+            let z = &mut sc.zeta[r];
+            z.clear();
+            z.extend(load.iter().map(|&v| (v <= c) as u64));
+            if z[0] == 0 {
+                return Some(false); // the robot cannot even get home in time
+            }
+            let k = sc.rem[r].len();
+            for b in 0..k {
+                let bit = 1 << b;
+                for i in 0..z.len() {
+                    if i & bit != 0 {
+                        z[i] += z[i ^ bit];
+                    }
+                }
+            }
+            bits += (*z.last().unwrap_or(&1) as f64).log2();
+        }
+        // The count is below 2^bits (with a margin for rounding).
+        let bits = bits + 1.0;
+        if self.count_u128(steps, sc) != 0 {
+            return Some(true);
+        }
+        if bits < 128.0 {
+            return Some(false);
+        }
+        if self.count_mod(steps, sc, P61) != 0 {
+            return Some(true);
+        }
+        if bits < 128.0 + 60.0 {
+            return Some(false);
+        }
+        if self.count_mod(steps, sc, P31) != 0 {
+            return Some(true);
+        }
+        if bits < 128.0 + 60.0 + 30.0 {
+            return Some(false);
+        }
+        None
+    }
+
+    /// `N(c)` modulo `2^128`, over the zeta tables in `sc`.
+    fn count_u128(&self, steps: &[Step], sc: &mut PartitionScratch) -> u128 {
+        let PartitionScratch { t_in, t_out, zeta, .. } = sc;
+        t_in.clear();
+        t_in.push(1);
+        for st in steps {
+            let z = &zeta[st.robot];
+            let idx = Index::new(st);
+            t_out.clear();
+            t_out.resize(1 << st.keep_pos.len(), 0);
+            let low = (1u64 << st.sep_in) - 1;
+            for x in 0..1u64 << st.scope.len() {
+                let v = t_in[(x & low) as usize];
+                if v == 0 {
+                    continue;
+                }
+                let (zi, oi) = idx.at(x);
+                let mut p = v.wrapping_mul(z[zi] as u128);
+                if (st.elim & !x).count_ones() & 1 == 1 {
+                    p = p.wrapping_neg();
+                }
+                t_out[oi] = t_out[oi].wrapping_add(p);
+            }
+            std::mem::swap(t_in, t_out);
+        }
+        t_in[0]
+    }
+
+    /// `N(c)` modulo the Mersenne prime `p`, over the zeta tables in `sc`.
+    fn count_mod(&self, steps: &[Step], sc: &mut PartitionScratch, p: u64) -> u64 {
+        let bits = p.count_ones();
+        let reduce = |x: u128| -> u64 {
+            // x mod (2^bits - 1), twice folded.
+            let mut y = (x & p as u128) + (x >> bits);
+            y = (y & p as u128) + (y >> bits);
+            let mut y = y as u64;
+            if y >= p {
+                y -= p;
+            }
+            y
+        };
+        let PartitionScratch { m_in, m_out, zeta, .. } = sc;
+        m_in.clear();
+        m_in.push(1);
+        for st in steps {
+            let z = &zeta[st.robot];
+            let idx = Index::new(st);
+            m_out.clear();
+            m_out.resize(1 << st.keep_pos.len(), 0);
+            let low = (1u64 << st.sep_in) - 1;
+            for x in 0..1u64 << st.scope.len() {
+                let v = m_in[(x & low) as usize];
+                if v == 0 {
+                    continue;
+                }
+                let (zi, oi) = idx.at(x);
+                let mut q = reduce(v as u128 * (z[zi] % p) as u128);
+                if (st.elim & !x).count_ones() & 1 == 1 && q != 0 {
+                    q = p - q;
+                }
+                let s = m_out[oi] + q;
+                m_out[oi] = if s >= p { s - p } else { s };
+            }
+            std::mem::swap(m_in, m_out);
+        }
+        m_in[0]
+    }
+
+    /// The elimination order, robot by robot: greedily the robot whose joining
+    /// leaves the smallest table, from each robot as the first; the order with the
+    /// least work. `None` when a table would exceed [`MAX_SCOPE`] tasks or the tasks
+    /// do not fit the masks.
+    fn plan(&self, rem: &[Vec<(usize, usize)>], m: usize) -> Option<Vec<Step>> {
+        if m > 128 {
+            return None;
+        }
+        let nr = rem.len();
+        let sets: Vec<u128> =
+            rem.iter().map(|v| v.iter().fold(0u128, |acc, &(_, j)| acc | 1 << j)).collect();
+        let active: Vec<usize> = (0..nr).filter(|&r| sets[r] != 0).collect();
+        let mut best: Option<(f64, Vec<usize>)> = None;
+        for &first in &active {
+            let mut order = vec![first];
+            let mut used = 1u128 << first;
+            let mut seen = sets[first];
+            let mut work = 2f64.powi(sets[first].count_ones() as i32);
+            let mut widest = sets[first].count_ones();
+            while order.len() < active.len() {
+                let rest: u128 =
+                    active.iter().filter(|&&r| used >> r & 1 == 0).fold(0, |acc, &r| acc | sets[r]);
+                let sep = seen & rest;
+                let (w, r) = active
+                    .iter()
+                    .filter(|&&r| used >> r & 1 == 0)
+                    .map(|&r| ((sep | sets[r]).count_ones(), r))
+                    .min()?;
+                order.push(r);
+                used |= 1 << r;
+                seen |= sets[r];
+                work += 2f64.powi(w as i32);
+                widest = widest.max(w);
+            }
+            if widest as usize > MAX_SCOPE {
+                continue;
+            }
+            if best.as_ref().is_none_or(|(bw, _)| work < *bw) {
+                best = Some((work, order));
+            }
+        }
+        let (_, order) = best?;
+        // The steps, separators as ordered slot lists.
+        let mut steps = Vec::with_capacity(order.len());
+        let mut sep: Vec<usize> = Vec::new();
+        for (i, &r) in order.iter().enumerate() {
+            let rest: u128 = order[i + 1..].iter().fold(0, |acc, &q| acc | sets[q]);
+            let mut scope = sep.clone();
+            let sep_in = scope.len();
+            for &(_, j) in &rem[r] {
+                if !scope.contains(&j) {
+                    scope.push(j);
+                }
+            }
+            let robot_pos = rem[r]
+                .iter()
+                .map(|&(_, j)| scope.iter().position(|&x| x == j))
+                .collect::<Option<Vec<_>>>()?;
+            let keep_pos: Vec<usize> =
+                (0..scope.len()).filter(|&p| rest >> scope[p] & 1 == 1).collect();
+            let elim = (0..scope.len())
+                .filter(|&p| rest >> scope[p] & 1 == 0)
+                .fold(0u64, |acc, p| acc | 1 << p);
+            sep = keep_pos.iter().map(|&p| scope[p]).collect();
+            steps.push(Step { robot: r, scope, sep_in, robot_pos, keep_pos, elim });
+        }
+        // Every task lies in some robot's set (checked by the caller), so the last
+        // separator is empty.
+        debug_assert!(sep.is_empty());
+        Some(steps)
+    }
+}
+
+/// The local mask (bits of the robot's reach set) of subset `i` of its remaining
+/// tasks `rem`.
+fn sub_local(mut i: usize, rem: &[(usize, usize)]) -> usize {
+    let mut local = 0;
+    while i != 0 {
+        local |= 1 << rem[i.trailing_zeros() as usize].0;
+        i &= i - 1;
+    }
+    local
+}
+
+/// Byte-wise lookup tables from a subset of a step's scope to the index of the
+/// robot's zeta table and of the outgoing separator's table.
+struct Index {
+    z: Vec<[u32; 256]>,
+    o: Vec<[u32; 256]>,
+}
+
+impl Index {
+    fn new(st: &Step) -> Index {
+        let chunks = st.scope.len().div_ceil(8);
+        let mut zpos = vec![u32::MAX; st.scope.len()];
+        for (i, &p) in st.robot_pos.iter().enumerate() {
+            zpos[p] = i as u32;
+        }
+        let mut opos = vec![u32::MAX; st.scope.len()];
+        for (i, &p) in st.keep_pos.iter().enumerate() {
+            opos[p] = i as u32;
+        }
+        let table = |pos: &[u32]| {
+            (0..chunks)
+                .map(|c| {
+                    let mut t = [0u32; 256];
+                    for (byte, e) in t.iter_mut().enumerate() {
+                        for b in 0..8 {
+                            let p = c * 8 + b;
+                            if byte >> b & 1 == 1 && p < pos.len() && pos[p] != u32::MAX {
+                                *e |= 1 << pos[p];
+                            }
+                        }
+                    }
+                    t
+                })
+                .collect::<Vec<_>>()
+        };
+        Index { z: table(&zpos), o: table(&opos) }
+    }
+
+    #[inline]
+    fn at(&self, x: u64) -> (usize, usize) {
+        let mut zi = 0u32;
+        let mut oi = 0u32;
+        for c in 0..self.z.len() {
+            let byte = (x >> (8 * c) & 255) as usize;
+            zi |= self.z[c][byte];
+            oi |= self.o[c][byte];
+        }
+        (zi as usize, oi as usize)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::automaton::tests::dense_cell;
+    use crate::routes::{RouteBound, RouteScratch};
+    use rand::{Rng, SeedableRng};
+
+    /// `C*` at the start state by brute force: every assignment of the tasks to
+    /// robots that reach them.
+    fn brute(aut: &Automaton) -> u64 {
+        let spec = aut.spec();
+        let tables = crate::routes::tour_tables(aut);
+        let cap: Vec<Vec<(usize, usize)>> = (0..spec.tasks.len())
+            .map(|t| {
+                spec.robots
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(r, rs)| rs.reach.iter().position(|&x| x == t).map(|b| (r, b)))
+                    .collect()
+            })
+            .collect();
+        let mut best = u64::MAX;
+        let mut choice = vec![0usize; cap.len()];
+        loop {
+            let mut masks = vec![0usize; spec.robots.len()];
+            for (i, &c) in choice.iter().enumerate() {
+                let (r, b) = cap[i][c];
+                masks[r] |= 1 << b;
+            }
+            let v = (0..spec.robots.len())
+                .map(|r| tables[r].as_ref().unwrap().tour[masks[r]] as u64)
+                .max()
+                .unwrap_or(0);
+            best = best.min(v);
+            let mut i = 0;
+            loop {
+                if i == choice.len() {
+                    return best;
+                }
+                choice[i] += 1;
+                if choice[i] < cap[i].len() {
+                    break;
+                }
+                choice[i] = 0;
+                i += 1;
+            }
+        }
+    }
+
+    /// At the start state of small random cells, the bound is the brute-force optimum
+    /// of the relaxation.
+    #[test]
+    fn equals_brute_force_at_the_start() {
+        for seed in 0..30u64 {
+            let (robots, tasks) = (2 + seed as usize % 3, 6 + seed as usize % 4);
+            let spec = dense_cell(seed, robots, tasks, 0.0);
+            let aut = Automaton::new(&spec).unwrap();
+            let pb = PartitionBound::new(&aut).unwrap();
+            let v = pb.eval(&aut, &aut.initial(), &mut PartitionScratch::default(), 1e12);
+            assert_eq!(v, Some(brute(&aut)), "seed {seed}");
+        }
+    }
+
+    /// In states along random walks (interruptions included), the bound equals the
+    /// route bound wherever that one's programme covered every remaining task (both
+    /// are then the exact optimum of the same relaxation), and the bisection's work
+    /// limit refuses rather than guesses.
+    #[test]
+    fn equals_the_complete_route_bound_along_walks() {
+        let mut compared = 0;
+        for seed in 0..12u64 {
+            let spec = dense_cell(100 + seed, 3 + seed as usize % 2, 12, 0.02);
+            let aut = Automaton::new(&spec).unwrap();
+            let pb = PartitionBound::new(&aut).unwrap();
+            let rb = RouteBound::new(&aut).unwrap();
+            let (mut ps, mut rs) = (PartitionScratch::default(), RouteScratch::default());
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+            let mut s = aut.initial();
+            let mut acts = Vec::new();
+            for _ in 0..200 {
+                let route = rb.eval(&aut, &s, &mut rs, 1e12);
+                let part = pb.eval(&aut, &s, &mut ps, 1e12).unwrap();
+                if rs.complete {
+                    assert_eq!(part, route, "seed {seed}");
+                    compared += 1;
+                }
+                assert!(pb.eval(&aut, &s, &mut ps, 0.0).is_none_or(|v| v == part));
+                aut.allowed(&s, &mut acts);
+                if acts.is_empty() || aut.cycle_completed(&s) {
+                    break;
+                }
+                let a = acts[rng.random_range(0..acts.len())];
+                aut.step(&mut s, a, &mut rng);
+            }
+        }
+        assert!(compared > 500, "{compared}");
+    }
+
+    /// A robot's tours computed per evaluation (as for reach sets past the tables)
+    /// equal its table's over at most [`MAX_LOCAL`] remaining tasks, and with fewer
+    /// tasks kept exact the bound stays at or below the exact one.
+    #[test]
+    fn tours_without_tables_are_exact_or_below() {
+        for seed in 0..16u64 {
+            let spec = dense_cell(200 + seed, 2 + seed as usize % 3, 10 + seed as usize % 3, 0.0);
+            let aut = Automaton::new(&spec).unwrap();
+            let with = PartitionBound::new(&aut).unwrap();
+            let none: Arc<[Option<RobotTours>]> = spec.robots.iter().map(|_| None).collect();
+            let mut without = PartitionBound::with_tables(&aut, none).unwrap();
+            let mut sc = PartitionScratch::default();
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+            let mut s = aut.initial();
+            let mut acts = Vec::new();
+            for _ in 0..60 {
+                let exact = with.eval(&aut, &s, &mut sc, 1e12).unwrap();
+                without.max_local = MAX_LOCAL;
+                assert_eq!(without.eval(&aut, &s, &mut sc, 1e12), Some(exact), "seed {seed}");
+                without.max_local = 4;
+                let low = without.eval(&aut, &s, &mut sc, 1e12).unwrap();
+                assert!(low <= exact, "seed {seed}: {low} > {exact}");
+                aut.allowed(&s, &mut acts);
+                if acts.is_empty() || aut.cycle_completed(&s) {
+                    break;
+                }
+                let a = acts[rng.random_range(0..acts.len())];
+                aut.step(&mut s, a, &mut rng);
+            }
+        }
+    }
+}
