@@ -247,6 +247,43 @@ fn conflict_zones_serialise_work() {
     assert!(p.max() <= c, "{p:?} > optimum {c}");
 }
 
+/// A generated 4 x 20 line that the partition bound proves: its root bound is the
+/// optimum of the relaxation over all 20 tasks, above the tour relaxation and the
+/// route bound (14 tasks), and the search, finding a schedule that meets it, stops
+/// with a proof (though open states' own bounds are lower).
+#[test]
+fn the_partition_bound_proves_a_generated_line() {
+    let spec = cellc::generate::generated_spec(&cellc::generate::GenOptions {
+        robots: 4,
+        tasks: 20,
+        seed: 1,
+        interrupt: 0.0,
+    })
+    .unwrap();
+    let aut = Automaton::new(&spec).unwrap();
+    let b = Bound::new(&aut);
+    let p = b.parts(
+        &aut,
+        &aut.initial(),
+        &mut Vec::new(),
+        &mut RouteScratch::default(),
+    );
+    assert!(p.partition > p.tours && p.partition > p.route, "{p:?}");
+    let r = optimal(
+        &aut,
+        &SearchOptions {
+            time_limit: None,
+            max_steps: Some(cell_runtime::search::default_steps(&aut)),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(r.root_bound_ticks, p.partition);
+    assert!(r.proven, "{r:?}");
+    assert_eq!(r.cycle_ticks, Some(p.partition));
+    assert_eq!(replay_checked(&aut, &spec, &r.actions), p.partition);
+}
+
 fn small_cell() -> impl Strategy<Value = CellSpec> {
     (4usize..=6, 2usize..=3, any::<u64>()).prop_map(|(n, nr, seed)| {
         let mut x = seed | 1;

@@ -1,7 +1,8 @@
 //! The lower bound at the start state on generated cells (`cellc gen`, no
 //! interruptions): per size and seed, each part of the bound (the per-task terms, the
-//! route bound, the assignment bound), the old root bound (the first two) and the new
-//! one (all), and the time of one evaluation of each. With `-- search SECS`, also the
+//! route bound, the assignment bound, the tour relaxation, the partition bound), the
+//! old root bound (the first two) and the new one (all), and the time of one
+//! evaluation of each. With `-- search SECS`, also the
 //! best schedule a search of SECS seconds finds and the gap of both bounds to it.
 //!
 //! `cargo bench -p cellc --bench bounds` (`-- quick`: seed 0 only; `-- size 10x40`: one
@@ -46,7 +47,7 @@ fn main() {
         .filter(|(r, t)| only.as_ref().is_none_or(|o| *o == format!("{r}x{t}")));
     let seeds: &[u64] = if quick { &[0] } else { &[0, 1, 2] };
     println!(
-        "{:>5} {:>4} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
+        "{:>5} {:>4} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
         "RxT",
         "seed",
         "zones",
@@ -54,11 +55,13 @@ fn main() {
         "route_s",
         "assign_s",
         "tours_s",
+        "part_s",
         "old_s",
         "new_s",
         "old_ms",
         "assign_ms",
         "tours_ms",
+        "part_ms",
         "cycle_s",
         "gap_old",
         "gap_new"
@@ -88,6 +91,10 @@ fn main() {
             let old_ms = 1e3 * time(|| b.eval_strong(&aut, &s, &mut buf, &mut sc));
             let assign_ms = 1e3 * time(|| b.assign_bound(&aut, &s, &mut sc));
             let tours_ms = 1e3 * time(|| b.tour_bound(&aut, &s, &mut sc));
+            let part_ms = match p.partition {
+                0 => None,
+                _ => Some(1e3 * time(|| b.partition_bound(&aut, &s, &mut sc).unwrap_or(0))),
+            };
             let cycle = search.and_then(|secs| {
                 let opts = SearchOptions {
                     time_limit: Some(Duration::from_secs(secs)),
@@ -101,7 +108,7 @@ fn main() {
                 _ => "-".into(),
             };
             println!(
-                "{:>5} {:>4} {:>9} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9.3} {:>9.3} {:>9.3} {:>9} {:>7} {:>7}",
+                "{:>5} {:>4} {:>9} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8} {:>8.1} {:>8.1} {:>9.3} {:>9.3} {:>9.3} {:>9} {:>9} {:>7} {:>7}",
                 format!("{robots}x{tasks}"),
                 seed,
                 {
@@ -112,11 +119,16 @@ fn main() {
                 p.route as f64 * t,
                 p.assign as f64 * t,
                 p.tours as f64 * t,
+                match p.partition {
+                    0 => "-".into(),
+                    v => format!("{:.1}", v as f64 * t),
+                },
                 old as f64 * t,
                 new as f64 * t,
                 old_ms,
                 assign_ms,
                 tours_ms,
+                part_ms.map_or("-".into(), |v| format!("{v:.3}")),
                 cycle.map_or("-".into(), |c| format!("{:.1}", c as f64 * t)),
                 gap(old),
                 gap(new)

@@ -99,6 +99,13 @@ pub const PROBE_WORK: u64 = 20_000_000;
 /// The local search's share of the budget left after the probe (steps and time).
 pub const LNS_SHARE: f64 = 0.6;
 
+/// The partition bound's work at the start state ([`crate::bounds::partition`], in
+/// table entries of a few nanoseconds each) allowed per step and per expanded state
+/// of the search's budget (a step of a 10 x 40 cell costs microseconds), so that
+/// small searches, such as the re-planner's, do not spend most of their time there.
+pub const PARTITION_WORK_PER_STEP: f64 = 200.0;
+pub const PARTITION_WORK_PER_EXPANSION: f64 = 2_000.0;
+
 /// The default [`SearchOptions::max_bytes`]: 2 GiB.
 pub const DEFAULT_MAX_BYTES: u64 = 2 << 30;
 
@@ -425,6 +432,19 @@ impl Bound {
         buf: &mut Vec<u64>,
         sc: &mut RouteScratch,
     ) -> u64 {
+        self.eval_root_within(aut, s, buf, sc, crate::bounds::partition::ROOT_WORK)
+    }
+
+    /// [`Bound::eval_root`] with at most `partition_work` for the partition bound
+    /// (a search with a small budget, such as a re-plan, gives it less).
+    pub fn eval_root_within(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        buf: &mut Vec<u64>,
+        sc: &mut RouteScratch,
+        partition_work: f64,
+    ) -> u64 {
         let cheap = self.eval(aut, s, buf);
         let route = match &self.routes {
             Some(r) => r.eval(aut, s, sc, crate::routes::ROOT_STEPS),
@@ -436,7 +456,11 @@ impl Bound {
             // cannot exceed it, so they are not evaluated (small cells stay quick).
             return cheap.max(route);
         }
-        let partition = self.partition_bound(aut, s, sc);
+        // From the route bound up (it bounds the same relaxation over fewer tasks).
+        let partition = self
+            .partition
+            .as_ref()
+            .and_then(|p| p.eval_from(aut, s, &mut sc.partition, partition_work, route));
         if let (Some(p), false) = (partition, zones) {
             // The exact optimum of the relaxation the Lagrangian ones bound from below.
             return cheap.max(route).max(p);
@@ -940,7 +964,13 @@ fn search_impl(
 
     let mut sc = RouteScratch::default();
     let ev = crate::sched::eval::Evaluator::new(aut);
-    let root_h = bound.eval_root(aut, start, &mut buf, &mut sc);
+    // The partition bound's work at the start is kept in proportion to the budget.
+    let mut partition_work = crate::bounds::partition::ROOT_WORK;
+    partition_work = partition_work.min(budget.left() as f64 * PARTITION_WORK_PER_STEP);
+    if let Some(e) = opts.max_expansions {
+        partition_work = partition_work.min(e as f64 * PARTITION_WORK_PER_EXPANSION);
+    }
+    let root_h = bound.eval_root_within(aut, start, &mut buf, &mut sc, partition_work);
     let max_actions = 64 * (aut.n_tasks() + 4) * (aut.n_robots() + 1) + 1000;
     // Two cheap seeds for the incumbent: the bound-greedy schedule and the schedule of
     // the controller evaluation's rollout policy (often much better where conflicts

@@ -78,7 +78,7 @@ struct RobotTab {
 /// alone. That is a lower bound on the tour: leaving a task's location out of a tour
 /// and going straight on is no longer (shortest moves obey the triangle inequality).
 /// `2^20 · 20` entries of 4 bytes: 80 MiB while it runs.
-pub const MAX_LOCAL: usize = 18;
+pub const MAX_LOCAL: usize = 20;
 
 /// Scratch space of [`PartitionBound::eval`], reused between calls.
 #[derive(Default)]
@@ -112,8 +112,8 @@ const P31: u64 = (1 << 31) - 1;
 pub const MAX_SCOPE: usize = 24;
 
 /// Work budget of a one-off evaluation: table entries visited over the whole
-/// bisection (about a second at most).
-pub const ROOT_WORK: f64 = 400_000_000.0;
+/// search for `C*` (a few seconds at most).
+pub const ROOT_WORK: f64 = 2_000_000_000.0;
 
 /// One step of the elimination: robot `robot` joins, the tasks of `scope` are in
 /// play (the separator so far first, in its order), those of `keep` go on.
@@ -175,6 +175,20 @@ impl PartitionBound {
         s: &State,
         sc: &mut PartitionScratch,
         max_work: f64,
+    ) -> Option<u64> {
+        self.eval_from(aut, s, sc, max_work, 0)
+    }
+
+    /// [`PartitionBound::eval`] given `floor`, a value known not to exceed `C*` (such
+    /// as the route bound): the search for `C*` then starts there and gallops up,
+    /// which costs a few counts where `floor` is close.
+    pub fn eval_from(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        sc: &mut PartitionScratch,
+        max_work: f64,
+        floor: u64,
     ) -> Option<u64> {
         let nr = self.tables.len();
         let n = self.capable.len();
@@ -269,11 +283,33 @@ impl PartitionBound {
         if lo >= hi {
             return Some(lo);
         }
-        let evals = (64 - (hi - lo).leading_zeros()) as f64;
+        let gallop = floor > lo;
+        lo = lo.max(floor);
+        if lo >= hi {
+            return Some(lo);
+        }
+        let evals = (64 - (hi - lo).leading_zeros()) as f64 * if gallop { 2.0 } else { 1.0 };
         if work + per_eval * evals * 1.5 > max_work {
             return None;
         }
-        // Bisection: `hi` is feasible (every robot does all it reaches), `lo - 1` not.
+        if gallop {
+            // Up from the floor in steps 1, 2, 4, ... until a count is positive.
+            let mut step = 1;
+            while lo < hi {
+                let c = lo.saturating_add(step - 1).min(hi);
+                if c == hi {
+                    break;
+                }
+                if self.feasible(&steps, sc, c)? {
+                    hi = c;
+                    break;
+                }
+                lo = c + 1;
+                step *= 2;
+            }
+        }
+        // Bisection: `hi` is feasible (every robot does all it reaches, or a count
+        // was positive), `lo - 1` not.
         while lo < hi {
             let mid = lo + (hi - lo) / 2;
             if self.feasible(&steps, sc, mid)? {
@@ -717,6 +753,10 @@ mod tests {
                     compared += 1;
                 }
                 assert!(pb.eval(&aut, &s, &mut ps, 0.0).is_none_or(|v| v == part));
+                for floor in [0, part / 2, part.saturating_sub(3), part] {
+                    let v = pb.eval_from(&aut, &s, &mut ps, 1e12, floor);
+                    assert_eq!(v, Some(part), "seed {seed}, floor {floor}");
+                }
                 aut.allowed(&s, &mut acts);
                 if acts.is_empty() || aut.cycle_completed(&s) {
                     break;
