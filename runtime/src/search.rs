@@ -918,6 +918,16 @@ pub fn best_case(aut: &Automaton, opts: &SearchOptions) -> SearchResult {
 /// robots that can be interrupted. Every run takes at least `best_ticks`. So
 /// `E[cycle] >= best + q · max(0, L1 - best)`.
 pub fn expected_lower_bound(aut: &Automaton, best_ticks: u64) -> f64 {
+    // And the partition bound's, where its work allows: each robot's first
+    // interrupted arrival costs it a repair if it comes before its last task
+    // ([`PartitionBound::expected`]).
+    let part = PartitionBound::new(aut)
+        .and_then(|p| p.expected(aut, best_ticks, crate::bounds::partition::ROOT_WORK));
+    first_interruption_bound(aut, best_ticks).max(part.unwrap_or(0.0))
+}
+
+/// The first part of [`expected_lower_bound`] (see there).
+fn first_interruption_bound(aut: &Automaton, best_ticks: u64) -> f64 {
     let spec = aut.spec();
     let n = spec.tasks.len() as i32;
     let p_min = spec.robots.iter().map(|r| r.interrupt).fold(f64::INFINITY, f64::min);

@@ -11,6 +11,9 @@
 //!   set of remaining tasks it does, priced per task, its cost an exact tour from its
 //!   Held–Karp table), over every remaining task where the route bound must drop
 //!   some.
+//! * [`partition`]: the exact optimum of the relaxation [`tours`] bounds from below,
+//!   by counting the sharings that meet a cycle time (inclusion–exclusion, summed by
+//!   eliminating tasks robot by robot), where the work allows.
 
 pub mod assign;
 pub mod partition;

@@ -97,6 +97,8 @@ pub struct PartitionScratch {
     /// and last task, the least time from where it stands.
     hk: Vec<u32>,
     tour: Vec<u64>,
+    /// Work done (table entries) since the scratch was made.
+    spent: f64,
     t_in: Vec<u128>,
     t_out: Vec<u128>,
     m_in: Vec<u64>,
@@ -114,6 +116,9 @@ pub const MAX_SCOPE: usize = 24;
 /// Work budget of a one-off evaluation: table entries visited over the whole
 /// search for `C*` (a few seconds at most).
 pub const ROOT_WORK: f64 = 2_000_000_000.0;
+
+/// The most `j` for which [`PartitionBound::expected`] computes `Z_r(j)`.
+pub const EXPECTED_DEPTH: usize = 16;
 
 /// One step of the elimination: robot `robot` joins, the tasks of `scope` are in
 /// play (the separator so far first, in its order), those of `keep` go on.
@@ -190,6 +195,20 @@ impl PartitionBound {
         max_work: f64,
         floor: u64,
     ) -> Option<u64> {
+        self.eval_impl(aut, s, sc, max_work, floor, None)
+    }
+
+    /// `C*` with `penalty = (r, j, x)`: robot `r`'s tour costs `x` more when it does
+    /// at least `j` tasks (see [`PartitionBound::expected`]).
+    fn eval_impl(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        sc: &mut PartitionScratch,
+        max_work: f64,
+        floor: u64,
+        penalty: Option<(usize, usize, u64)>,
+    ) -> Option<u64> {
         let nr = self.tables.len();
         let n = self.capable.len();
         sc.avail.clear();
@@ -261,12 +280,24 @@ impl PartitionBound {
                     }
                 }
                 None => match self.local_tours(r, sc.end[r], &rem, a, &mut load, sc, max_work) {
-                    Some(w) => work += w,
+                    Some(w) => {
+                        work += w;
+                        sc.spent += w;
+                    }
                     None => {
                         sc.rem[r] = rem;
                         return None;
                     }
                 },
+            }
+            if let Some((pr, j, x)) = penalty {
+                if pr == r {
+                    for (i, v) in load.iter_mut().enumerate() {
+                        if i.count_ones() as usize >= j {
+                            *v = v.saturating_add(x);
+                        }
+                    }
+                }
             }
             lo = lo.max(load[0]);
             hi = hi.max(*load.last().unwrap_or(&0));
@@ -319,6 +350,101 @@ impl PartitionBound {
             }
         }
         Some(lo)
+    }
+
+    /// A lower bound in ticks on the expected cycle time of every policy from the
+    /// start state, `every_run` a bound on every run's cycle time (such as the best
+    /// case), or `None` where `C*` itself is beyond `max_work`.
+    ///
+    /// Couple each robot's arrivals at tasks with a sequence of coins drawn in
+    /// advance, its `k`-th arrival interrupted when its `k`-th coin shows it (each
+    /// with the robot's probability `p_r`, independently: that is the cell's law,
+    /// whatever the policy). Let `f_r` be the index of robot `r`'s first interrupted
+    /// arrival, geometric with `P(f_r >= j) = (1 - p_r)^(j - 1)`. A robot that does
+    /// the tasks `T_r` arrives successfully `|T_r|` times, so when `|T_r| >= f_r` one
+    /// of its arrivals before the last success was interrupted, and that costs it at
+    /// least its repair and its detour: from `t` it went home, was repaired and went
+    /// on to its next task `t'`, where its tour over `T_r` goes from the task before
+    /// `t` to `t'` directly, which is no longer than by `t` (shortest moves obey the
+    /// triangle inequality), so the run's way is longer by at least
+    /// `d(t, home) + d(home, t') - d(t, t')` ([`PartitionBound::detour`], the least
+    /// over `t`, `t'`). So every run takes at least
+    /// `Z(f) = min over partitions of max over r of tour_r(T_r) + x_r [|T_r| >= f_r]`,
+    /// `x_r` the repair and the detour,
+    /// which only falls as any `f_s` grows; hence `Z(f) >= Z_r(f_r)`, the same with
+    /// every other robot never interrupted, for every `r`, and
+    ///
+    /// ```text
+    /// E[cycle] >= E[max(every_run, max over r of Z_r(f_r))]
+    ///           = B + Σ over z >= B of (1 - Π over r of P(Z_r(f_r) <= z)),   B = max(every_run, C*),
+    /// ```
+    ///
+    /// the `f_r` being independent. `Z_r(j)` falls to `C*` as `j` grows and is
+    /// computed for `j = 1, 2, ...` until it does (at most [`EXPECTED_DEPTH`]; past
+    /// that, or once `max_work` is spent in all, it is taken as `C*`, which is below
+    /// it).
+    pub fn expected(&self, aut: &Automaton, every_run: u64, max_work: f64) -> Option<f64> {
+        let spec = aut.spec();
+        let s = aut.initial();
+        let mut sc = PartitionScratch::default();
+        let c_star = self.eval(aut, &s, &mut sc, max_work)?;
+        if c_star == u64::MAX {
+            return None;
+        }
+        let base = every_run.max(c_star);
+        // Per chancy robot: p and Z_r(1), Z_r(2), ... (non-increasing, to C*).
+        let mut curves: Vec<(f64, Vec<u64>)> = Vec::new();
+        for (r, rs) in spec.robots.iter().enumerate() {
+            let p = rs.interrupt;
+            if p <= 0.0 || p >= 1.0 || rs.reach.is_empty() {
+                continue;
+            }
+            let x = self.robots[r].repair + self.detour(r);
+            let mut z = Vec::new();
+            for j in 1..=rs.reach.len().min(EXPECTED_DEPTH) {
+                if sc.spent > max_work {
+                    break; // Z_r(j) >= C*, which the sum then takes
+                }
+                let v = self
+                    .eval_impl(aut, &s, &mut sc, max_work, c_star, Some((r, j, x)))
+                    .unwrap_or(c_star);
+                let v = z.last().map_or(v, |&prev: &u64| v.min(prev));
+                if v <= c_star {
+                    break;
+                }
+                z.push(v);
+            }
+            curves.push((p, z));
+        }
+        // P(Z_r(f_r) <= z) = P(f_r >= j) for the least j with Z_r(j) <= z.
+        let top = curves.iter().filter_map(|(_, z)| z.first().copied()).max().unwrap_or(0);
+        let mut e = base as f64;
+        for zt in base..top {
+            let mut all_below = 1.0;
+            for (p, z) in &curves {
+                let j = 1 + z.iter().take_while(|&&v| v > zt).count();
+                all_below *= (1.0 - p).powi(j as i32 - 1);
+            }
+            e += 1.0 - all_below;
+        }
+        Some(e)
+    }
+
+    /// The least detour of robot `r` through home between two tasks: the least of
+    /// `d(t, home) + d(home, t') - d(t, t')` over tasks `t`, `t'` it reaches (`t = t'`
+    /// included), what an interrupted arrival at `t` adds to its way on to `t'`
+    /// besides the repair.
+    fn detour(&self, r: usize) -> u64 {
+        let tb = &self.robots[r];
+        let (d, l) = (&tb.d, tb.l);
+        let mut best = u64::MAX;
+        for t in 1..l {
+            for u in 1..l {
+                let v = (d[t * l] + d[u]).saturating_sub(d[t * l + u]);
+                best = best.min(v);
+            }
+        }
+        if best == u64::MAX { 0 } else { best }
     }
 
     /// Robot `r` without a table, standing at `e` and free at `a`: into `load`, for
@@ -420,6 +546,7 @@ impl PartitionBound {
     /// could outgrow the moduli).
     fn feasible(&self, steps: &[Step], sc: &mut PartitionScratch, c: u64) -> Option<bool> {
         let nr = self.tables.len();
+        sc.spent += steps.iter().map(|st| (1u64 << st.scope.len()) as f64).sum::<f64>();
         sc.zeta.resize_with(nr, Vec::new);
         let mut bits = 0.0f64;
         for r in 0..nr {
@@ -798,5 +925,33 @@ mod tests {
                 aut.step(&mut s, a, &mut rng);
             }
         }
+    }
+
+    /// The bound on every policy's mean is at or below the exact optimal policy's
+    /// expected cycle time (the whole MDP solved), and above `C*` on some cells.
+    #[test]
+    fn expected_is_below_the_optimal_policy() {
+        use crate::explore::{ExploreOptions, explore};
+        let mut raised = 0;
+        for seed in 0..24u64 {
+            let mut spec =
+                dense_cell(300 + seed, 2 + seed as usize % 2, 5 + seed as usize % 2, 0.0);
+            for r in &mut spec.robots {
+                r.interrupt = 0.2;
+                r.repair_ticks = 6;
+            }
+            let aut = Automaton::new(&spec).unwrap();
+            let Ok(space) = explore(&aut, &ExploreOptions { max_states: 300_000 }) else {
+                continue;
+            };
+            let exact = space.min_expected_time().initial();
+            let pb = PartitionBound::new(&aut).unwrap();
+            let c = pb.eval(&aut, &aut.initial(), &mut PartitionScratch::default(), 1e12).unwrap();
+            let e = pb.expected(&aut, 0, 1e12).unwrap();
+            assert!(e >= c as f64);
+            assert!(e <= exact + 1e-9, "seed {seed}: {e} > exact {exact}");
+            raised += (e > c as f64 + 0.1) as usize;
+        }
+        assert!(raised >= 5, "{raised}");
     }
 }
