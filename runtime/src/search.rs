@@ -103,7 +103,7 @@ pub const LNS_SHARE: f64 = 0.6;
 /// table entries of a few nanoseconds each) allowed per step and per expanded state
 /// of the search's budget (a step of a 10 x 40 cell costs microseconds), so that
 /// small searches, such as the re-planner's, do not spend most of their time there.
-pub const PARTITION_WORK_PER_STEP: f64 = 200.0;
+pub const PARTITION_WORK_PER_STEP: f64 = 1000.0;
 pub const PARTITION_WORK_PER_EXPANSION: f64 = 2_000.0;
 
 /// The default [`SearchOptions::max_bytes`]: 2 GiB.

@@ -113,6 +113,10 @@ const P31: u64 = (1 << 31) - 1;
 /// bytes: 256 MiB at most).
 pub const MAX_SCOPE: usize = 24;
 
+/// The most bytes an evaluation may hold ([`PartitionBound::bytes`]); past it the
+/// bound is not computed.
+pub const MAX_BYTES: f64 = 768.0 * 1024.0 * 1024.0;
+
 /// Work budget of a one-off evaluation: table entries visited over the whole
 /// search for `C*` (a few seconds at most).
 pub const ROOT_WORK: f64 = 2_000_000_000.0;
@@ -244,7 +248,7 @@ impl PartitionBound {
         }
         let steps = if m == 0 { Vec::new() } else { self.plan(&sc.rem, m)? };
         let per_eval: f64 = steps.iter().map(|st| (1u64 << st.scope.len()) as f64).sum();
-        if per_eval > max_work {
+        if per_eval > max_work || Self::bytes(&sc.rem, &steps) > MAX_BYTES {
             return None;
         }
         // Per robot, per subset of its remaining tasks: a_r + tour. The least value
@@ -445,6 +449,18 @@ impl PartitionBound {
             }
         }
         if best == u64::MAX { 0 } else { best }
+    }
+
+    /// The bytes an evaluation holds: per robot its loads and zeta table, the two
+    /// largest tables of the elimination, and a Held–Karp table of a robot without
+    /// one.
+    fn bytes(rem: &[Vec<(usize, usize)>], steps: &[Step]) -> f64 {
+        // Loads and zeta (16 bytes a subset), and the transient masks of a robot
+        // without a table (16 more).
+        let per_robot: f64 = rem.iter().map(|v| 32.0 * (1u64 << v.len()) as f64).sum();
+        let widest = steps.iter().map(|st| st.keep_pos.len().max(st.sep_in)).max().unwrap_or(0);
+        let hk = 4.0 * (MAX_LOCAL << MAX_LOCAL) as f64 + 24.0 * (1u64 << MAX_LOCAL) as f64;
+        per_robot + 2.0 * 16.0 * (1u64 << widest) as f64 + hk
     }
 
     /// Robot `r` without a table, standing at `e` and free at `a`: into `load`, for
@@ -664,7 +680,7 @@ impl PartitionBound {
     /// least work. `None` when a table would exceed [`MAX_SCOPE`] tasks or the tasks
     /// do not fit the masks.
     fn plan(&self, rem: &[Vec<(usize, usize)>], m: usize) -> Option<Vec<Step>> {
-        if m > 128 {
+        if m > 128 || rem.len() > 128 {
             return None;
         }
         let nr = rem.len();
