@@ -29,13 +29,15 @@
 //!
 //! # The local search
 //! From the incumbent (its assigns, in order, are a plan), each stream repeatedly
-//! changes the current plan by one random move, decodes it, and keeps it if it is no
-//! worse than the plan of some iterations ago (late acceptance) or than the current
-//! one. Cost: the cycle time first, then the sum of the squares of the robots' end
-//! times (which gives the search a slope across schedules of equal cycle time). Moves: shift one
-//! task to another place in the order; give a task to another robot that reaches it
-//! (and shift it a little); swap two tasks in the order; exchange the robots of two
-//! tasks; move a block of tasks; set or clear a task's flag.
+//! changes the current plan by one random move, decodes it, and keeps it if it is no worse than the plan of some iterations ago (late acceptance)
+//! or than the current one. Cost: the cycle time first, then the sum of the squares
+//! of the robots' end times (which gives the search a slope across schedules of
+//! equal cycle time). Moves: shift one task to another place in the order; give a
+//! task to another robot that reaches it (and shift it a little); swap two tasks in
+//! the order; exchange the robots of two tasks; move a block of tasks; set or clear
+//! a task's flag; ruin and recreate (take out a few related tasks and put them back
+//! where an estimate from the current schedule's timing says they cost least,
+//! [`Moves::ruin_recreate`]).
 //!
 //! # Determinism
 //! The search runs in epochs. In an epoch each of `threads` streams climbs a fixed
@@ -49,7 +51,7 @@
 
 use crate::automaton::{Action, Automaton, Phase, State};
 use crate::search::{Budget, take};
-use crate::spec::HOME;
+use crate::spec::{CellSpec, HOME, LocalLoc};
 use rand::Rng;
 
 /// Decoded actions per step of the search's budget: a decoded action computes no bound
@@ -122,6 +124,22 @@ pub struct Decoder<'a> {
     ends: Vec<u64>,
     /// Per rank: whether that task has started.
     started: Vec<bool>,
+    /// When the tasks started and finished in the last decoded schedule.
+    timing: Timing,
+}
+
+/// When things happened in a decoded schedule: what the guided moves (see
+/// [`Moves::ruin_recreate`]) read to choose where a task goes. Advisory only: a move
+/// may read the timing of a plan it has changed since, and then merely chooses worse.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Timing {
+    /// Per task: the tick of its assign (`u64::MAX` if not assigned).
+    assigned: Vec<u64>,
+    /// Per task: the tick its work ends (the move and the work follow the assign
+    /// without waiting).
+    done: Vec<u64>,
+    /// Per robot: when it is back home for good.
+    end: Vec<u64>,
 }
 
 impl<'a> Decoder<'a> {
@@ -136,7 +154,13 @@ impl<'a> Decoder<'a> {
             rank: vec![u32::MAX; aut.n_tasks()],
             ends: vec![0; aut.n_robots()],
             started: Vec::new(),
+            timing: Timing::default(),
         }
+    }
+
+    /// The timing of the last decode (of its schedule when it returned a cost).
+    pub(crate) fn timing(&self) -> &Timing {
+        &self.timing
     }
 
     /// Decode `plan` (see the module documentation): its cost, or `None` when it
@@ -166,12 +190,18 @@ impl<'a> Decoder<'a> {
         self.ends.iter_mut().for_each(|e| *e = 0);
         self.started.clear();
         self.started.resize(plan.order.len(), false);
+        let tm = &mut self.timing;
+        tm.assigned.clear();
+        tm.assigned.resize(aut.n_tasks(), u64::MAX);
+        tm.done.clear();
+        tm.done.resize(aut.n_tasks(), u64::MAX);
         // Tasks started: all those ranked below `prefix`.
         let mut prefix = 0usize;
         let mut g = 0u64;
         for _ in 0..self.max_actions {
             if aut.cycle_completed(&self.s) {
                 let spread = self.ends.iter().map(|&e| e * e).sum();
+                self.timing.end.clone_from(&self.ends);
                 return Some((g, spread));
             }
             if !budget.spend(1) {
@@ -229,6 +259,15 @@ impl<'a> Decoder<'a> {
                     best?.1
                 }
             };
+            if let Action::Assign { robot, task } = a {
+                let rs = &aut.spec().robots[robot as usize];
+                let l = rs.local(task as usize).expect("an allowed assign's task is in reach");
+                let t = task as usize;
+                self.timing.assigned[t] = g;
+                let from = self.s.robots()[robot as usize].loc;
+                self.timing.done[t] =
+                    g + rs.move_time(from, l) as u64 + rs.work_ticks[l as usize - 1] as u64;
+            }
             let dt = take(aut, &mut self.s, a);
             match a {
                 Action::Assign { robot, task } => {
@@ -327,6 +366,8 @@ struct Stream {
     stale: u32,
     /// Random moves to make before the next epoch climbs (a restart's kick).
     kick: u32,
+    /// The timing of `cur`'s schedule.
+    tm: Timing,
 }
 
 impl Stream {
@@ -340,28 +381,60 @@ impl Stream {
             best_cost: cost,
             stale: 0,
             kick: 0,
+            tm: Timing::default(),
         }
     }
 }
 
-/// Tasks' capable robots, shared by the streams.
-struct Moves {
+/// What the moves know of the cell, shared by the streams.
+struct Moves<'a> {
+    spec: &'a CellSpec,
+    /// Per task: the robots that reach it.
     capable: Vec<Vec<u32>>,
+    /// Per task: the other tasks that some robot reaches along with it, nearest first
+    /// (by the quickest move between the two of a robot that reaches both).
+    near: Vec<Vec<u32>>,
+    /// The mean work of a task, in ticks (the scale of the insertion's noise).
+    mean_work: u64,
+    /// Per robot: where it stands in the start state (where its route begins).
+    from: Vec<LocalLoc>,
 }
 
-impl Moves {
-    fn new(aut: &Automaton) -> Moves {
-        let mut capable = vec![Vec::new(); aut.n_tasks()];
-        for (r, rs) in aut.spec().robots.iter().enumerate() {
-            for &t in &rs.reach {
+impl<'a> Moves<'a> {
+    fn new(aut: &'a Automaton, start: &State) -> Moves<'a> {
+        let spec = aut.spec();
+        let n = aut.n_tasks();
+        let mut capable = vec![Vec::new(); n];
+        let mut dist = vec![u32::MAX; n * n];
+        let (mut work, mut works) = (0u64, 0u64);
+        for (r, rs) in spec.robots.iter().enumerate() {
+            for (i, &t) in rs.reach.iter().enumerate() {
                 capable[t].push(r as u32);
+                work += rs.work_ticks[i] as u64;
+                works += 1;
+                for (j, &u) in rs.reach.iter().enumerate() {
+                    let m = rs.move_time(i as LocalLoc + 1, j as LocalLoc + 1);
+                    let d = &mut dist[t * n + u];
+                    *d = (*d).min(m);
+                }
             }
         }
-        Moves { capable }
+        let near = (0..n)
+            .map(|t| {
+                let mut v: Vec<u32> = (0..n as u32)
+                    .filter(|&u| u as usize != t && dist[t * n + u as usize] != u32::MAX)
+                    .collect();
+                v.sort_by_key(|&u| (dist[t * n + u as usize], u));
+                v
+            })
+            .collect();
+        let from = start.robots().iter().map(|rs| rs.loc).collect();
+        Moves { spec, capable, near, mean_work: work / works.max(1), from }
     }
 
-    /// Change `p` by one random move (the module documentation lists them).
-    fn perturb(&self, p: &mut Plan, rng: &mut impl Rng) {
+    /// Change `p` by one random move (the module documentation lists them); `tm` is
+    /// the timing of `p`'s schedule (or of one near it), for the guided moves.
+    fn perturb(&self, p: &mut Plan, tm: &Timing, rng: &mut impl Rng) {
         let n = p.order.len();
         if n < 2 {
             if n == 1 {
@@ -370,30 +443,30 @@ impl Moves {
             return;
         }
         match rng.random_range(0..100u32) {
-            0..10 => {
+            0..8 => {
                 let t = p.order[rng.random_range(0..n)] as usize;
                 p.flags[t] ^= HOLD;
             }
-            10..15 => {
+            8..12 => {
                 let t = p.order[rng.random_range(0..n)] as usize;
                 p.flags[t] ^= VIA_HOME;
             }
-            15..40 => {
+            12..32 => {
                 let i = rng.random_range(0..n);
                 let j = near(i, n, rng);
                 let t = p.order.remove(i);
                 p.order.insert(j.min(n - 1), t);
             }
-            40..62 => {
+            32..50 => {
                 let i = rng.random_range(0..n);
                 self.reassign(p, i, rng);
             }
-            62..75 => {
+            50..60 => {
                 let i = rng.random_range(0..n);
                 let j = near(i, n, rng);
                 p.order.swap(i, j);
             }
-            75..88 => {
+            60..70 => {
                 // Exchange the robots of two tasks (each reachable by the other's robot).
                 let i = rng.random_range(0..n);
                 let ti = p.order[i] as usize;
@@ -413,7 +486,7 @@ impl Moves {
                     }
                 }
             }
-            _ => {
+            70..78 => {
                 // Move a block of tasks.
                 let len = rng.random_range(2..=(n / 2).clamp(2, 8));
                 let i = rng.random_range(0..=n - len);
@@ -423,7 +496,20 @@ impl Moves {
                     p.order.insert(j + k, t);
                 }
             }
+            _ => self.ruin_recreate(p, tm, rng),
         }
+    }
+
+    /// The length of robot `r`'s route from `from` through `seq` and home.
+    fn route(&self, r: usize, from: LocalLoc, seq: &[u32]) -> u64 {
+        let rs = &self.spec.robots[r];
+        let (mut at, mut len) = (from, 0u64);
+        for &t in seq {
+            let l = rs.local(t as usize).expect("a planned task is in its robot's reach");
+            len += rs.move_time(at, l) as u64 + rs.work_ticks[l as usize - 1] as u64;
+            at = l;
+        }
+        len + rs.move_time(at, HOME) as u64
     }
 
     /// Give the task at position `i` to another robot that reaches it; now and then
@@ -441,6 +527,136 @@ impl Moves {
             let j = near(i, n, rng);
             let x = p.order.remove(i);
             p.order.insert(j.min(n - 1), x);
+        }
+    }
+
+    /// Ruin and recreate: take a few related tasks out of the plan and put them back
+    /// one by one where they cost least by an estimate, which one decode then checks
+    /// (the moves above change one or two tasks blindly; this one rebuilds a corner
+    /// of the schedule with sense).
+    ///
+    /// The tasks taken out are one of: a task and its nearest neighbours (tasks that
+    /// the same robots could trade); tasks of the robot that ends last and their
+    /// neighbours (work to hand over to robots with time to spare); the tasks assigned
+    /// nearest in time to one task (a slice of the schedule).
+    ///
+    /// The estimate of a robot's end is the length of its route (its moves and work,
+    /// home to home, as the order sequences its tasks) plus the waiting it had in
+    /// `tm`'s schedule; a task goes to the robot and the place in its sequence that
+    /// end it soonest, with a little noise so that a repeated move may land
+    /// differently, and into the order where its robot would be free for it.
+    fn ruin_recreate(&self, p: &mut Plan, tm: &Timing, rng: &mut impl Rng) {
+        let spec = self.spec;
+        let (n, nr) = (p.robot_of.len(), spec.robots.len());
+        let planned = p.order.len();
+        let timed = tm.assigned.len() == n && tm.end.len() == nr;
+        let k = rng.random_range(2..=(planned / 4).clamp(2, 8));
+        let mut out: Vec<u32> = Vec::with_capacity(k);
+        let nearest = |out: &mut Vec<u32>, t0: u32| {
+            out.push(t0);
+            for &u in &self.near[t0 as usize] {
+                if out.len() >= k {
+                    break;
+                }
+                if p.robot_of[u as usize] != UNPLANNED && !out.contains(&u) {
+                    out.push(u);
+                }
+            }
+        };
+        match if timed { rng.random_range(0..3u32) } else { 0 } {
+            0 => nearest(&mut out, p.order[rng.random_range(0..planned)]),
+            1 => {
+                let last = (0..nr).max_by_key(|&r| (tm.end[r], std::cmp::Reverse(r))).unwrap_or(0);
+                let mine: Vec<u32> = p
+                    .order
+                    .iter()
+                    .copied()
+                    .filter(|&t| p.robot_of[t as usize] == last as u32)
+                    .collect();
+                if mine.is_empty() {
+                    return;
+                }
+                nearest(&mut out, mine[rng.random_range(0..mine.len())]);
+            }
+            _ => {
+                let t0 = p.order[rng.random_range(0..planned)] as usize;
+                let at = tm.assigned[t0];
+                let mut by_time = p.order.clone();
+                by_time.sort_by_key(|&u| (tm.assigned[u as usize].abs_diff(at), u));
+                out.extend_from_slice(&by_time[..k.min(planned)]);
+            }
+        }
+        // The robots' sequences, routes and waits before and after the ruin.
+        let route = |r: usize, seq: &[u32]| self.route(r, self.from[r], seq);
+        let mut seq: Vec<Vec<u32>> = vec![Vec::new(); nr];
+        for &t in &p.order {
+            seq[p.robot_of[t as usize] as usize].push(t);
+        }
+        let wait: Vec<u64> = (0..nr)
+            .map(|r| if timed { tm.end[r].saturating_sub(route(r, &seq[r])) } else { 0 })
+            .collect();
+        for q in &mut seq {
+            q.retain(|t| !out.contains(t));
+        }
+        p.order.retain(|t| !out.contains(t));
+        let mut len: Vec<u64> = (0..nr).map(|r| route(r, &seq[r])).collect();
+        // Per task, when it is assigned and done: as decoded for the tasks kept, as
+        // estimated for those put back.
+        let (mut key, mut done) = if timed {
+            (tm.assigned.clone(), tm.done.clone())
+        } else {
+            // Untimed: the order's ranks stand in for the times.
+            let mut key = vec![0u64; n];
+            for (i, &t) in p.order.iter().enumerate() {
+                key[t as usize] = i as u64;
+            }
+            (key.clone(), key)
+        };
+        let noise = if rng.random_bool(0.5) { 0 } else { self.mean_work / 2 + 1 };
+        // Put back in a random order.
+        for i in (1..out.len()).rev() {
+            out.swap(i, rng.random_range(0..=i));
+        }
+        for &t in &out {
+            let mut best: Option<(u64, u32, usize, u64)> = None;
+            for &r in &self.capable[t as usize] {
+                let ru = r as usize;
+                let rs = &spec.robots[ru];
+                let l = rs.local(t as usize).expect("a capable robot reaches the task");
+                let w = rs.work_ticks[l as usize - 1] as u64;
+                let mut prev = self.from[ru];
+                for j in 0..=seq[ru].len() {
+                    let next = match seq[ru].get(j) {
+                        Some(&u) => rs.local(u as usize).expect("in reach"),
+                        None => HOME,
+                    };
+                    let delta = (rs.move_time(prev, l) as u64 + w + rs.move_time(l, next) as u64)
+                        .saturating_sub(rs.move_time(prev, next) as u64);
+                    let score = len[ru] + wait[ru] + delta + rng.random_range(0..=noise);
+                    if best.is_none_or(|b| score < b.0) {
+                        best = Some((score, r, j, delta));
+                    }
+                    prev = next;
+                }
+            }
+            let Some((_, r, j, delta)) = best else { continue };
+            let ru = r as usize;
+            let rs = &spec.robots[ru];
+            let l = rs.local(t as usize).expect("in reach");
+            // Free for it when the task before it is done (at the start if none).
+            let (free, from) = match j.checked_sub(1).map(|i| seq[ru][i]) {
+                Some(u) => (done[u as usize], rs.local(u as usize).expect("in reach")),
+                None => (0, self.from[ru]),
+            };
+            key[t as usize] = free;
+            done[t as usize] =
+                free + rs.move_time(from, l) as u64 + rs.work_ticks[l as usize - 1] as u64;
+            seq[ru].insert(j, t);
+            len[ru] += delta;
+            let at = p.order.iter().position(|&u| key[u as usize] > free).unwrap_or(p.order.len());
+            p.order.insert(at, t);
+            p.robot_of[t as usize] = r;
+            p.flags[t as usize] = 0;
         }
     }
 }
@@ -474,21 +690,26 @@ fn climb(
 ) {
     let mut cand = st.cur.clone();
     let improved_before = st.best_cost;
+    // The timing of the current plan (a stream's state keeps none from the last epoch).
+    if dec.run(&st.cur, budget, None).is_some() {
+        st.tm.clone_from(dec.timing());
+    }
     if st.kick > 0 {
         // A restart: a few random moves at once, kept whatever they cost.
         for _ in 0..st.kick {
-            moves.perturb(&mut cand, rng);
+            moves.perturb(&mut cand, &st.tm, rng);
         }
         st.kick = 0;
         if let Some(c) = dec.run(&cand, budget, None) {
             std::mem::swap(&mut st.cur, &mut cand);
             st.cur_cost = c;
+            st.tm.clone_from(dec.timing());
             st.hist.iter_mut().for_each(|h| *h = c);
         }
     }
     while budget.left() > 0 && st.best_cost.0 > floor {
         cand.clone_from(&st.cur);
-        moves.perturb(&mut cand, rng);
+        moves.perturb(&mut cand, &st.tm, rng);
         let Some(c) = dec.run(&cand, budget, None) else {
             if budget.hit.is_some() {
                 break;
@@ -500,6 +721,7 @@ fn climb(
         if c <= st.cur_cost || c <= st.hist[v] {
             std::mem::swap(&mut st.cur, &mut cand);
             st.cur_cost = c;
+            st.tm.clone_from(dec.timing());
             if c < st.best_cost {
                 st.best.clone_from(&st.cur);
                 st.best_cost = c;
@@ -534,7 +756,7 @@ pub(crate) fn improve(
 ) -> Option<(Vec<Action>, u64)> {
     let threads = opts.threads.max(1);
     let max_actions = max_decode_actions(aut);
-    let moves = Moves::new(aut);
+    let moves = Moves::new(aut, start);
     let mut dec = Decoder::new(aut, start, max_actions);
     // The child counts decoded actions; the parent gets them as steps.
     let mut budget = parent.child(u64::MAX, opts.deadline);
@@ -642,19 +864,21 @@ mod tests {
             let Some(best) = r.cycle_ticks else { continue };
             let floor = if r.proven { best } else { r.lower_bound_ticks };
             let mut dec = Decoder::new(&aut, &start, max_decode_actions(&aut));
-            let moves = Moves::new(&aut);
+            let moves = Moves::new(&aut, &start);
             let mut rng = crate::sim::path_rng(seed, 0);
             let mut plan = Plan::from_actions(aut.n_tasks(), &r.actions);
             let mut acts = Vec::new();
+            let mut tm = Timing::default();
             let (mut complete, mut tried) = (0, 0);
             for i in 0..300 {
                 if i > 0 {
-                    moves.perturb(&mut plan, &mut rng);
+                    moves.perturb(&mut plan, &tm, &mut rng);
                 }
                 tried += 1;
                 let Some(c) = dec.run(&plan, &mut Budget::unlimited(), Some(&mut acts)) else {
                     continue;
                 };
+                tm.clone_from(dec.timing());
                 complete += 1;
                 let rp = replay(&aut, &acts).unwrap_or_else(|e| panic!("{}: {e}", spec.name));
                 assert!(rp.completed);
@@ -686,5 +910,54 @@ mod tests {
         assert!(a.1 <= c0);
         let rp = replay(&aut, &a.0).unwrap();
         assert!(rp.completed && rp.ticks == a.1);
+    }
+
+    /// Whether `p` is a plan of the same tasks as `q`: each planned task once in the
+    /// order, with a robot that reaches it.
+    fn well_formed(moves: &Moves, p: &Plan, q: &Plan) -> bool {
+        let mut a = p.order.clone();
+        let mut b = q.order.clone();
+        a.sort_unstable();
+        b.sort_unstable();
+        a == b
+            && p.order.iter().all(|&t| moves.capable[t as usize].contains(&p.robot_of[t as usize]))
+    }
+
+    /// Ruin and recreate hands work from a robot that does everything it reaches to
+    /// robots that have time: from such a lopsided plan, keeping each recreated plan
+    /// that decodes no worse, the cycle gets much shorter; every plan it makes is well
+    /// formed.
+    #[test]
+    fn ruin_and_recreate_spreads_a_lopsided_plan() {
+        let mut spec = dense_cell(4, 4, 24, 0.0);
+        spec.set_interrupt(0.0);
+        let aut = Automaton::new(&spec).unwrap();
+        let start = aut.initial();
+        let moves = Moves::new(&aut, &start);
+        let mut plan = construct(&aut, &start);
+        for &t in &plan.order {
+            if moves.capable[t as usize].contains(&0) {
+                plan.robot_of[t as usize] = 0;
+            }
+        }
+        let mut dec = Decoder::new(&aut, &start, max_decode_actions(&aut));
+        let c0 = dec.run(&plan, &mut Budget::unlimited(), None).expect("decodes");
+        let (mut cur, mut cost, mut tm) = (plan.clone(), c0, dec.timing().clone());
+        let mut rng = crate::sim::path_rng(1, 0);
+        for _ in 0..200 {
+            let mut p = cur.clone();
+            moves.ruin_recreate(&mut p, &tm, &mut rng);
+            assert!(well_formed(&moves, &p, &plan));
+            if let Some(c) = dec.run(&p, &mut Budget::unlimited(), None) {
+                if c <= cost {
+                    (cur, cost, tm) = (p, c, dec.timing().clone());
+                }
+            }
+        }
+        assert!(cost.0 * 3 < c0.0 * 2, "cycle {} from {}", cost.0, c0.0);
+        // Without the timing it still makes plans of the same tasks.
+        let mut p = cur.clone();
+        moves.ruin_recreate(&mut p, &Timing::default(), &mut rng);
+        assert!(well_formed(&moves, &p, &plan));
     }
 }
