@@ -30,7 +30,8 @@
 //! # The local search
 //! The start plans are the incumbent's (its assigns, in order, are a plan), a
 //! constructed one and reroutes of both (their routes improved with the conflicts
-//! relaxed away, [`Moves::reroute`]); stream `k` starts from the `k`-th best. Each
+//! relaxed away, [`Moves::reroute`]); stream `k` starts from the `k`-th best of those
+//! not far behind the best. Each
 //! stream repeatedly changes the current plan by one random move, decodes it, and
 //! keeps it if it is no worse than the plan of some iterations ago (late acceptance)
 //! or than the current one. Cost: the cycle time first, then the sum of the squares
@@ -821,6 +822,10 @@ const EPOCH_DECODES: u64 = 400;
 /// Late-acceptance history length.
 const HISTORY: usize = 64;
 
+/// The worst start plan a stream starts from, as a fraction of the best start's
+/// cycle (see [`improve`]).
+const START_SPREAD: (u64, u64) = (3, 2);
+
 /// Reroutes of each of the first start plans (see [`improve`]).
 const REROUTES: usize = 4;
 
@@ -946,12 +951,18 @@ pub(crate) fn improve(
     // climb (a few hundred decodes).
     let epoch_steps = (budget.left() / 8 / threads as u64).min(EPOCH_DECODES * unit).max(1);
     // Stream `k` climbs from the `k`-th best start plan (round again when there are
-    // fewer): streams that set out apart explore apart until a restart joins them,
-    // where streams from one plan soon follow the same path (measured at 10 x 40:
-    // cycles 1 to 6 % shorter).
+    // fewer) among those within [`START_SPREAD`] of the best: streams that set out
+    // apart explore apart until a restart joins them, where streams from one plan
+    // soon follow the same path (measured at 10 x 40: cycles 1 to 6 % shorter). A
+    // plan far behind would spend the stream's time on catching up (at 20 x 200,
+    // three times the best's cycle, still a third behind after ten seconds).
+    let near = starts
+        .iter()
+        .take_while(|s| s.1.0 * START_SPREAD.1 <= best_cost.0 * START_SPREAD.0)
+        .count();
     let mut streams: Vec<Stream> = (0..threads)
         .map(|k| {
-            let (p, c) = &starts[k % starts.len()];
+            let (p, c) = &starts[k % near];
             Stream::new(p, *c)
         })
         .collect();
