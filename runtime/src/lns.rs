@@ -31,10 +31,9 @@
 //! The start plans are the incumbent's (its assigns, in order, are a plan), a
 //! constructed one and reroutes of both (their routes improved with the conflicts
 //! relaxed away, [`Moves::reroute`]); stream `k` starts from the `k`-th best of those
-//! not far behind the best. Each
-//! stream repeatedly changes the current plan by one random move, decodes it, and
-//! keeps it if it is no worse than the plan of some iterations ago (late acceptance)
-//! or than the current one. Cost: the cycle time first, then the sum of the squares
+//! not far behind the best. Each stream repeatedly changes the current plan by one
+//! random move, decodes it, and keeps it if it is no worse than the plan of some
+//! iterations ago (late acceptance) or than the current one. Cost: the cycle time first, then the sum of the squares
 //! of the robots' end times (which gives the search a slope across schedules of
 //! equal cycle time). Moves: shift one task to another place in the order; give a
 //! task to another robot that reaches it (and shift it a little); swap two tasks in
