@@ -59,17 +59,7 @@
 
 use crate::automaton::{Automaton, State};
 
-const INF: u64 = u64::MAX / 8;
-
-struct RobotTab {
-    /// Shortest move times, row-major `L × L` over local locations.
-    d: Vec<u64>,
-    l: usize,
-    /// Per local location: work ticks (0 at home).
-    work: Vec<u64>,
-    repair: u64,
-    chancy: bool,
-}
+use super::{INF, RobotTab};
 
 /// The assignment bound's tables for one automaton.
 pub struct AssignBound {
@@ -122,22 +112,7 @@ pub const ROOT_EFFORT: Effort = Effort { iterations: 400, probes: 24 };
 impl AssignBound {
     pub fn new(aut: &Automaton) -> AssignBound {
         let spec = aut.spec();
-        let robots = spec
-            .robots
-            .iter()
-            .map(|r| {
-                let l = r.locations();
-                RobotTab {
-                    d: r.shortest_move_ticks().iter().map(|&x| x.min(INF)).collect(),
-                    l,
-                    work: std::iter::once(0)
-                        .chain(r.work_ticks.iter().map(|&w| w as u64))
-                        .collect(),
-                    repair: r.repair_ticks as u64,
-                    chancy: r.interrupt > 0.0,
-                }
-            })
-            .collect();
+        let robots = spec.robots.iter().map(RobotTab::new).collect();
         let mut capable = vec![Vec::new(); spec.tasks.len()];
         for (ri, r) in spec.robots.iter().enumerate() {
             for (k, &t) in r.reach.iter().enumerate() {

@@ -18,3 +18,34 @@
 pub mod assign;
 pub mod partition;
 pub mod tours;
+
+use crate::spec::RobotSpec;
+
+/// "Unreachable" in move tables: far above any sum of real ticks.
+pub(crate) const INF: u64 = u64::MAX / 8;
+
+/// What the relaxations read of one robot, in ticks over its local locations (0 =
+/// home, then its reach set).
+pub(crate) struct RobotTab {
+    /// Shortest move times (a chain of moves where that is quicker), row-major
+    /// `L × L`, at most [`INF`].
+    pub(crate) d: Vec<u64>,
+    pub(crate) l: usize,
+    /// Per local location: work ticks (0 at home).
+    pub(crate) work: Vec<u64>,
+    pub(crate) repair: u64,
+    /// Arrivals may be interrupted.
+    pub(crate) chancy: bool,
+}
+
+impl RobotTab {
+    pub(crate) fn new(r: &RobotSpec) -> RobotTab {
+        RobotTab {
+            d: r.shortest_move_ticks().iter().map(|&x| x.min(INF)).collect(),
+            l: r.locations(),
+            work: std::iter::once(0).chain(r.work_ticks.iter().map(|&w| w as u64)).collect(),
+            repair: r.repair_ticks as u64,
+            chancy: r.interrupt > 0.0,
+        }
+    }
+}

@@ -46,6 +46,7 @@
 //! [`crate::routes::release`], as for the route bound, so the bound holds on every
 //! path. Dependencies and conflicts are relaxed away, so `C*` is a bound on them too.
 
+use super::RobotTab;
 use crate::automaton::{Automaton, State};
 use crate::routes::{RobotTours, release};
 use std::sync::Arc;
@@ -55,22 +56,12 @@ pub struct PartitionBound {
     /// Per robot: its tour table (`None`: past [`crate::routes::MAX_REACH`], so its
     /// tours are computed per evaluation, see [`MAX_LOCAL`]).
     tables: Arc<[Option<RobotTours>]>,
+    /// What robots without a table have their tours computed from.
     robots: Vec<RobotTab>,
     /// Per task: `(robot, local bit)` of each robot that reaches it.
     capable: Vec<Vec<(usize, usize)>>,
     /// [`MAX_LOCAL`] (less in tests).
     max_local: usize,
-}
-
-/// What a robot's tours are computed from where it has no table.
-struct RobotTab {
-    /// Shortest move times, row-major `L × L`.
-    d: Vec<u64>,
-    l: usize,
-    /// Per local location: work ticks (0 at home).
-    work: Vec<u64>,
-    repair: u64,
-    chancy: bool,
 }
 
 /// A robot without a table computes its tours exactly over at most this many of its
@@ -101,13 +92,64 @@ pub struct PartitionScratch {
     spent: f64,
     t_in: Vec<u128>,
     t_out: Vec<u128>,
-    m_in: Vec<u64>,
-    m_out: Vec<u64>,
 }
 
-/// The moduli of the count beyond `2^128` (Mersenne primes: quick reduction).
-const P61: u64 = (1 << 61) - 1;
-const P31: u64 = (1 << 31) - 1;
+/// The arithmetic of a count: integers modulo `2^128` or modulo a Mersenne prime
+/// (the moduli beyond `2^128`: a quick reduction), values held in `u128`.
+trait Ring {
+    fn mul(a: u128, z: u64) -> u128;
+    fn neg(a: u128) -> u128;
+    fn add(a: u128, b: u128) -> u128;
+}
+
+/// Modulo `2^128`: wrapping arithmetic.
+struct Wrap128;
+
+impl Ring for Wrap128 {
+    #[inline]
+    fn mul(a: u128, z: u64) -> u128 {
+        a.wrapping_mul(z as u128)
+    }
+    #[inline]
+    fn neg(a: u128) -> u128 {
+        a.wrapping_neg()
+    }
+    #[inline]
+    fn add(a: u128, b: u128) -> u128 {
+        a.wrapping_add(b)
+    }
+}
+
+/// Modulo the Mersenne prime `2^B - 1` (`B` = 61 or 31), values below it.
+struct Mersenne<const B: u32>;
+
+impl<const B: u32> Mersenne<B> {
+    const P: u128 = (1 << B) - 1;
+
+    /// `x mod P` for `x < 2^122`: folded twice.
+    #[inline]
+    fn reduce(x: u128) -> u128 {
+        let y = (x & Self::P) + (x >> B);
+        let y = (y & Self::P) + (y >> B);
+        if y >= Self::P { y - Self::P } else { y }
+    }
+}
+
+impl<const B: u32> Ring for Mersenne<B> {
+    #[inline]
+    fn mul(a: u128, z: u64) -> u128 {
+        Self::reduce(a * Self::reduce(z as u128))
+    }
+    #[inline]
+    fn neg(a: u128) -> u128 {
+        if a == 0 { 0 } else { Self::P - a }
+    }
+    #[inline]
+    fn add(a: u128, b: u128) -> u128 {
+        let s = a + b;
+        if s >= Self::P { s - Self::P } else { s }
+    }
+}
 
 /// Most tasks one table of the elimination may range over (`2^24` entries of 16
 /// bytes: 256 MiB at most).
@@ -160,17 +202,7 @@ impl PartitionBound {
                 capable[t].push((ri, k));
             }
         }
-        let robots = spec
-            .robots
-            .iter()
-            .map(|r| RobotTab {
-                d: r.shortest_move_ticks(),
-                l: r.locations(),
-                work: std::iter::once(0).chain(r.work_ticks.iter().map(|&w| w as u64)).collect(),
-                repair: r.repair_ticks as u64,
-                chancy: r.interrupt > 0.0,
-            })
-            .collect();
+        let robots = spec.robots.iter().map(RobotTab::new).collect();
         Some(PartitionBound { tables, robots, capable, max_local: MAX_LOCAL })
     }
 
@@ -561,8 +593,38 @@ impl PartitionBound {
     /// Whether some partition meets cycle time `c`: `N(c) > 0` (`None`: the count
     /// could outgrow the moduli).
     fn feasible(&self, steps: &[Step], sc: &mut PartitionScratch, c: u64) -> Option<bool> {
-        let nr = self.tables.len();
         sc.spent += steps.iter().map(|st| (1u64 << st.scope.len()) as f64).sum::<f64>();
+        let Some(bits) = self.zeta_at(sc, c) else {
+            return Some(false); // a robot cannot even get home in time
+        };
+        // The count is below 2^bits (with a margin for rounding).
+        let bits = bits + 1.0;
+        if self.count::<Wrap128>(steps, sc) != 0 {
+            return Some(true);
+        }
+        if bits < 128.0 {
+            return Some(false);
+        }
+        if self.count::<Mersenne<61>>(steps, sc) != 0 {
+            return Some(true);
+        }
+        if bits < 128.0 + 60.0 {
+            return Some(false);
+        }
+        if self.count::<Mersenne<31>>(steps, sc) != 0 {
+            return Some(true);
+        }
+        if bits < 128.0 + 60.0 + 30.0 {
+            return Some(false);
+        }
+        None
+    }
+
+    /// The zeta tables of every robot's sets that meet `c`, into `sc.zeta`, and the
+    /// bits of `Π |D_r|`, a bound on the count (`None`: some robot meets `c` with no
+    /// set at all, not even going home).
+    fn zeta_at(&self, sc: &mut PartitionScratch, c: u64) -> Option<f64> {
+        let nr = self.tables.len();
         sc.zeta.resize_with(nr, Vec::new);
         let mut bits = 0.0f64;
         for r in 0..nr {
@@ -571,7 +633,7 @@ impl PartitionBound {
             z.clear();
             z.extend(load.iter().map(|&v| (v <= c) as u64));
             if z[0] == 0 {
-                return Some(false); // the robot cannot even get home in time
+                return None;
             }
             let k = sc.rem[r].len();
             for b in 0..k {
@@ -584,31 +646,12 @@ impl PartitionBound {
             }
             bits += (*z.last().unwrap_or(&1) as f64).log2();
         }
-        // The count is below 2^bits (with a margin for rounding).
-        let bits = bits + 1.0;
-        if self.count_u128(steps, sc) != 0 {
-            return Some(true);
-        }
-        if bits < 128.0 {
-            return Some(false);
-        }
-        if self.count_mod(steps, sc, P61) != 0 {
-            return Some(true);
-        }
-        if bits < 128.0 + 60.0 {
-            return Some(false);
-        }
-        if self.count_mod(steps, sc, P31) != 0 {
-            return Some(true);
-        }
-        if bits < 128.0 + 60.0 + 30.0 {
-            return Some(false);
-        }
-        None
+        Some(bits)
     }
 
-    /// `N(c)` modulo `2^128`, over the zeta tables in `sc`.
-    fn count_u128(&self, steps: &[Step], sc: &mut PartitionScratch) -> u128 {
+    /// `N(c)` in ring `R` (modulo `2^128`, or a Mersenne prime), over the zeta
+    /// tables in `sc`: the elimination, robot by robot.
+    fn count<R: Ring>(&self, steps: &[Step], sc: &mut PartitionScratch) -> u128 {
         let PartitionScratch { t_in, t_out, zeta, .. } = sc;
         t_in.clear();
         t_in.push(1);
@@ -624,55 +667,15 @@ impl PartitionBound {
                     continue;
                 }
                 let (zi, oi) = idx.at(x);
-                let mut p = v.wrapping_mul(z[zi] as u128);
+                let mut p = R::mul(v, z[zi]);
                 if (st.elim & !x).count_ones() & 1 == 1 {
-                    p = p.wrapping_neg();
+                    p = R::neg(p);
                 }
-                t_out[oi] = t_out[oi].wrapping_add(p);
+                t_out[oi] = R::add(t_out[oi], p);
             }
             std::mem::swap(t_in, t_out);
         }
         t_in[0]
-    }
-
-    /// `N(c)` modulo the Mersenne prime `p`, over the zeta tables in `sc`.
-    fn count_mod(&self, steps: &[Step], sc: &mut PartitionScratch, p: u64) -> u64 {
-        let bits = p.count_ones();
-        let reduce = |x: u128| -> u64 {
-            // x mod (2^bits - 1), twice folded.
-            let mut y = (x & p as u128) + (x >> bits);
-            y = (y & p as u128) + (y >> bits);
-            let mut y = y as u64;
-            if y >= p {
-                y -= p;
-            }
-            y
-        };
-        let PartitionScratch { m_in, m_out, zeta, .. } = sc;
-        m_in.clear();
-        m_in.push(1);
-        for st in steps {
-            let z = &zeta[st.robot];
-            let idx = Index::new(st);
-            m_out.clear();
-            m_out.resize(1 << st.keep_pos.len(), 0);
-            let low = (1u64 << st.sep_in) - 1;
-            for x in 0..1u64 << st.scope.len() {
-                let v = m_in[(x & low) as usize];
-                if v == 0 {
-                    continue;
-                }
-                let (zi, oi) = idx.at(x);
-                let mut q = reduce(v as u128 * (z[zi] % p) as u128);
-                if (st.elim & !x).count_ones() & 1 == 1 && q != 0 {
-                    q = p - q;
-                }
-                let s = m_out[oi] + q;
-                m_out[oi] = if s >= p { s - p } else { s };
-            }
-            std::mem::swap(m_in, m_out);
-        }
-        m_in[0]
     }
 
     /// The elimination order, robot by robot: greedily the robot whose joining
@@ -969,5 +972,34 @@ mod tests {
             raised += (e > c as f64 + 0.1) as usize;
         }
         assert!(raised >= 5, "{raised}");
+    }
+
+    /// The three rings give the same count: where it is below 2^128 (always on
+    /// small cells), the Mersenne residues are the exact count's; and the count is
+    /// zero below `C*` and positive at it.
+    #[test]
+    fn the_rings_agree() {
+        let (mut zero, mut positive) = (0, 0);
+        for seed in 0..8u64 {
+            let spec = dense_cell(400 + seed, 3, 10, 0.0);
+            let aut = Automaton::new(&spec).unwrap();
+            let pb = PartitionBound::new(&aut).unwrap();
+            let mut sc = PartitionScratch::default();
+            let c_star = pb.eval(&aut, &aut.initial(), &mut sc, 1e12).unwrap();
+            let m = sc.slot.len();
+            let steps = pb.plan(&sc.rem, m).unwrap();
+            for c in c_star.saturating_sub(8)..c_star + 8 {
+                if pb.zeta_at(&mut sc, c).is_none() {
+                    continue;
+                }
+                let n = pb.count::<Wrap128>(&steps, &mut sc);
+                assert_eq!(pb.count::<Mersenne<61>>(&steps, &mut sc), n % ((1 << 61) - 1));
+                assert_eq!(pb.count::<Mersenne<31>>(&steps, &mut sc), n % ((1 << 31) - 1));
+                assert_eq!(n > 0, c >= c_star, "seed {seed}, c {c}, C* {c_star}");
+                zero += (n == 0) as usize;
+                positive += (n > 0) as usize;
+            }
+        }
+        assert!(zero > 10 && positive > 10, "{zero} {positive}");
     }
 }

@@ -50,17 +50,7 @@ use crate::automaton::{Automaton, State};
 use crate::routes::{RobotTours, release};
 use std::sync::Arc;
 
-const INF: u64 = u64::MAX / 8;
-
-struct RobotTab {
-    /// Shortest move times, row-major `L × L`.
-    d: Vec<u64>,
-    l: usize,
-    /// Per local location: work ticks (0 at home).
-    work: Vec<u64>,
-    repair: u64,
-    chancy: bool,
-}
+use super::{INF, RobotTab};
 
 /// The tour relaxation's tables for one automaton.
 pub struct TourBound {
@@ -129,17 +119,7 @@ impl TourBound {
     /// Over the tables of [`crate::routes::tour_tables`].
     pub(crate) fn with_tables(aut: &Automaton, tables: Arc<[Option<RobotTours>]>) -> TourBound {
         let spec = aut.spec();
-        let robots: Vec<RobotTab> = spec
-            .robots
-            .iter()
-            .map(|r| RobotTab {
-                d: r.shortest_move_ticks().iter().map(|&x| x.min(INF)).collect(),
-                l: r.locations(),
-                work: std::iter::once(0).chain(r.work_ticks.iter().map(|&w| w as u64)).collect(),
-                repair: r.repair_ticks as u64,
-                chancy: r.interrupt > 0.0,
-            })
-            .collect();
+        let robots: Vec<RobotTab> = spec.robots.iter().map(RobotTab::new).collect();
         let mut capable = vec![Vec::new(); spec.tasks.len()];
         for (ri, r) in spec.robots.iter().enumerate() {
             for (k, &t) in r.reach.iter().enumerate() {
