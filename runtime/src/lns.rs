@@ -89,6 +89,11 @@ pub const HOLD: u8 = 1;
 pub const VIA_HOME: u8 = 2;
 
 impl Plan {
+    /// Robot `r`'s tasks, in the plan's order.
+    pub fn tasks_of(&self, r: usize) -> impl Iterator<Item = u32> + '_ {
+        self.order.iter().copied().filter(move |&t| self.robot_of[t as usize] == r as u32)
+    }
+
     /// The plan of a schedule: each assign's robot, in the order of the assigns (a
     /// task assigned twice, after an interruption, counts at its last assign).
     pub fn from_actions(n_tasks: usize, actions: &[Action]) -> Plan {
@@ -709,12 +714,7 @@ impl<'a> Moves<'a> {
             0 => nearest(&mut out, p.order[rng.random_range(0..planned)]),
             1 => {
                 let last = (0..nr).max_by_key(|&r| (tm.end[r], std::cmp::Reverse(r))).unwrap_or(0);
-                let mine: Vec<u32> = p
-                    .order
-                    .iter()
-                    .copied()
-                    .filter(|&t| p.robot_of[t as usize] == last as u32)
-                    .collect();
+                let mine: Vec<u32> = p.tasks_of(last).collect();
                 if mine.is_empty() {
                     return;
                 }
@@ -1154,12 +1154,7 @@ mod tests {
             let longest = |p: &Plan| {
                 (0..aut.n_robots())
                     .map(|r| {
-                        let seq: Vec<u32> = p
-                            .order
-                            .iter()
-                            .copied()
-                            .filter(|&t| p.robot_of[t as usize] == r as u32)
-                            .collect();
+                        let seq: Vec<u32> = p.tasks_of(r).collect();
                         moves.route(r, HOME, &seq)
                     })
                     .max()

@@ -127,30 +127,8 @@ impl AssignBound {
     pub fn eval(&self, aut: &Automaton, s: &State, sc: &mut AssignScratch, effort: Effort) -> u64 {
         let nr = self.robots.len();
         let n = self.capable.len();
-        sc.avail.clear();
-        sc.end.clear();
-        sc.committed.clear();
-        sc.committed.resize(n, false);
-        let mut lo = 0u64;
-        for r in 0..nr {
-            let tb = &self.robots[r];
-            let (a, e, task) = crate::routes::release(
-                aut,
-                s,
-                r,
-                |l| tb.work[l],
-                |l| tb.d[l * tb.l],
-                tb.repair,
-                tb.chancy,
-            );
-            let a = a.min(INF);
-            sc.avail.push(a);
-            sc.end.push(e);
-            if let Some(t) = task {
-                sc.committed[t] = true;
-            }
-            lo = lo.max(a + tb.d[e * tb.l]);
-        }
+        let mut lo =
+            super::release_all(aut, s, &self.robots, &mut sc.avail, &mut sc.end, &mut sc.committed);
         sc.rem.resize_with(nr, Vec::new);
         for v in sc.rem.iter_mut() {
             v.clear();

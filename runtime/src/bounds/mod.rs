@@ -19,6 +19,7 @@ pub mod assign;
 pub mod partition;
 pub mod tours;
 
+use crate::automaton::{Automaton, State};
 use crate::spec::RobotSpec;
 
 /// "Unreachable" in move tables: far above any sum of real ticks.
@@ -48,4 +49,42 @@ impl RobotTab {
             chancy: r.interrupt > 0.0,
         }
     }
+}
+
+/// Every robot of `s` released ([`crate::routes::release`]): into `avail` when it is
+/// next free (at most [`INF`]), into `end` where it then stands, and into `committed`
+/// (sized to the cell's tasks) the tasks its current job finishes. Returns the least
+/// cycle time this alone implies: every robot free and back home.
+pub(crate) fn release_all(
+    aut: &Automaton,
+    s: &State,
+    robots: &[RobotTab],
+    avail: &mut Vec<u64>,
+    end: &mut Vec<usize>,
+    committed: &mut Vec<bool>,
+) -> u64 {
+    avail.clear();
+    end.clear();
+    committed.clear();
+    committed.resize(aut.n_tasks(), false);
+    let mut lo = 0u64;
+    for (r, tb) in robots.iter().enumerate() {
+        let (a, e, task) = crate::routes::release(
+            aut,
+            s,
+            r,
+            |l| tb.work[l],
+            |l| tb.d[l * tb.l],
+            tb.repair,
+            tb.chancy,
+        );
+        let a = a.min(INF);
+        avail.push(a);
+        end.push(e);
+        if let Some(t) = task {
+            committed[t] = true;
+        }
+        lo = lo.max(a + tb.d[e * tb.l]);
+    }
+    lo
 }

@@ -48,7 +48,7 @@
 
 use super::RobotTab;
 use crate::automaton::{Automaton, State};
-use crate::routes::{RobotTours, release};
+use crate::routes::RobotTours;
 use std::sync::Arc;
 
 /// The partition bound's tables for one automaton.
@@ -247,20 +247,9 @@ impl PartitionBound {
     ) -> Option<u64> {
         let nr = self.tables.len();
         let n = self.capable.len();
-        sc.avail.clear();
-        sc.end.clear();
-        sc.committed.clear();
-        sc.committed.resize(n, false);
-        for r in 0..nr {
-            let tb = &self.robots[r];
-            let (a, e, task) =
-                release(aut, s, r, |l| tb.work[l], |l| tb.d[l * tb.l], tb.repair, tb.chancy);
-            sc.avail.push(a);
-            sc.end.push(e);
-            if let Some(t) = task {
-                sc.committed[t] = true;
-            }
-        }
+        // (Each robot's way home is in its tour from where it stands: the bound's
+        // floor comes from the loads below.)
+        super::release_all(aut, s, &self.robots, &mut sc.avail, &mut sc.end, &mut sc.committed);
         sc.rem.resize_with(nr, Vec::new);
         sc.rem.iter_mut().for_each(Vec::clear);
         sc.slot.clear();

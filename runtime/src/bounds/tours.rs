@@ -47,7 +47,7 @@
 //! `1e-6 (1 + L)`, far above its rounding error.
 
 use crate::automaton::{Automaton, State};
-use crate::routes::{RobotTours, release};
+use crate::routes::RobotTours;
 use std::sync::Arc;
 
 use super::{INF, RobotTab};
@@ -148,23 +148,8 @@ impl TourBound {
         if nr == 0 {
             return 0;
         }
-        sc.avail.clear();
-        sc.end.clear();
-        sc.committed.clear();
-        sc.committed.resize(n, false);
-        let mut lo = 0u64;
-        for r in 0..nr {
-            let tb = &self.robots[r];
-            let (a, e, task) =
-                release(aut, s, r, |l| tb.work[l], |l| tb.d[l * tb.l], tb.repair, tb.chancy);
-            let a = a.min(INF);
-            sc.avail.push(a);
-            sc.end.push(e);
-            if let Some(t) = task {
-                sc.committed[t] = true;
-            }
-            lo = lo.max(a + tb.d[e * tb.l]);
-        }
+        let lo =
+            super::release_all(aut, s, &self.robots, &mut sc.avail, &mut sc.end, &mut sc.committed);
         sc.rem.resize_with(nr, Vec::new);
         sc.rem.iter_mut().for_each(Vec::clear);
         sc.slot.clear();
