@@ -79,7 +79,8 @@ pub struct PartitionScratch {
     avail: Vec<u64>,
     end: Vec<usize>,
     committed: Vec<bool>,
-    slot: Vec<usize>,
+    /// How many tasks remain (the slots of `rem`).
+    m: usize,
     /// Per robot: its tour time `a_r + tour` for each subset of its remaining tasks
     /// (bit `i` = its `i`-th remaining task), and the zeta transform at one `C`.
     load: Vec<Vec<u64>>,
@@ -252,7 +253,6 @@ impl PartitionBound {
         super::release_all(aut, s, &self.robots, &mut sc.avail, &mut sc.end, &mut sc.committed);
         sc.rem.resize_with(nr, Vec::new);
         sc.rem.iter_mut().for_each(Vec::clear);
-        sc.slot.clear();
         let mut m = 0;
         for t in 0..n {
             if s.is_done(t) || sc.committed[t] {
@@ -264,9 +264,9 @@ impl PartitionBound {
             for &(r, b) in &self.capable[t] {
                 sc.rem[r].push((b, m));
             }
-            sc.slot.push(t);
             m += 1;
         }
+        sc.m = m;
         let steps = if m == 0 { Vec::new() } else { self.plan(&sc.rem, m)? };
         let per_eval: f64 = steps.iter().map(|st| (1u64 << st.scope.len()) as f64).sum();
         if per_eval > max_work || Self::bytes(&sc.rem, &steps) > MAX_BYTES {
@@ -975,7 +975,7 @@ mod tests {
             let pb = PartitionBound::new(&aut).unwrap();
             let mut sc = PartitionScratch::default();
             let c_star = pb.eval(&aut, &aut.initial(), &mut sc, 1e12).unwrap();
-            let m = sc.slot.len();
+            let m = sc.m;
             let steps = pb.plan(&sc.rem, m).unwrap();
             for c in c_star.saturating_sub(8)..c_star + 8 {
                 if pb.zeta_at(&mut sc, c).is_none() {
