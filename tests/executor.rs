@@ -15,19 +15,16 @@ use cell_runtime::executor::{Config, Executor, Mode, Out, Session};
 use cell_runtime::monitor::Monitor;
 use cell_runtime::sched::Evaluator;
 use cell_runtime::spec::HOME;
-use codespan_reporting::term::termcolor::NoColor;
 use proptest::prelude::*;
 
 fn prepared() -> (Arc<Automaton>, Arc<Evaluator>) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/underbody.cell");
-    let mut err = NoColor::new(Vec::new());
-    cellc::commands::run::prepare(&path, Some(0.1), &mut err)
-        .unwrap_or_else(|_| panic!("{}", String::from_utf8_lossy(err.get_ref())))
+    cellc::api::compile::prepare(&path, Some(0.1)).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn executor(mode: Mode, sched: &str, seed: u64) -> Executor {
     let (aut, ev) = prepared();
-    let built = cellc::commands::run::build(sched, &aut, &ev, Some(200), seed).unwrap();
+    let built = cellc::api::schedulers::build(sched, &aut, &ev, Some(200), seed, &cellc::api::progress::Silent).unwrap();
     Executor::new(aut, ev, built.sched, Config { mode, seed })
 }
 
@@ -450,7 +447,7 @@ fn a_resumed_executor_is_the_one_that_crashed() {
         let cut = (*len + 9).min(text.len());
         let j = journal::read(&text.as_bytes()[..cut]).unwrap();
         assert_eq!(j.valid_len, *len);
-        let built = cellc::commands::run::build("greedy", &aut, &ev, None, 3).unwrap();
+        let built = cellc::api::schedulers::build("greedy", &aut, &ev, None, 3, &cellc::api::progress::Silent).unwrap();
         let y = Executor::resume(
             aut.clone(),
             ev.clone(),

@@ -144,7 +144,7 @@ fn fmt_check_holds_on_every_cell_file_of_the_repository() {
     let mut err = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
     let mut args = vec!["cellc".to_string(), "fmt".into(), "--check".into()];
     args.extend(formattable);
-    let code = cellc::cli::run(args, &mut out, &mut err);
+    let code = cellc_cli::run(args, &mut out, &mut err);
     let err = String::from_utf8(err.into_inner()).unwrap();
     assert_eq!(
         (code, String::from_utf8(out).unwrap()),
@@ -242,7 +242,7 @@ fn command_check_and_rewrite() {
         let mut err = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
         let mut all = vec!["cellc", "fmt"];
         all.extend_from_slice(args);
-        let code = cellc::cli::run(all.iter().map(std::ffi::OsString::from), &mut out, &mut err);
+        let code = cellc_cli::run(all.iter().map(std::ffi::OsString::from), &mut out, &mut err);
         (code, String::from_utf8(out).unwrap())
     };
     let f = file.to_str().unwrap();

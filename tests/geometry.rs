@@ -278,7 +278,7 @@ fn underbody_keeps_its_declared_conflict_beside_the_derived_ones() {
 fn show_json_has_the_documented_shape() {
     let mut out = Vec::new();
     let mut err = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
-    let code = cellc::cli::run(
+    let code = cellc_cli::run(
         ["cellc", "show", "--json", "../examples/small_glue.cell"],
         &mut out,
         &mut err,
@@ -305,7 +305,7 @@ fn show_exit_codes() {
         let mut err = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
         let mut argv = vec!["cellc"];
         argv.extend_from_slice(args);
-        cellc::cli::run(argv, &mut out, &mut err)
+        cellc_cli::run(argv, &mut out, &mut err)
     };
     assert_eq!(run(&["show", "fixtures/err/E0503_home_unsafe.cell"]), 1);
     assert_eq!(run(&["show", "no/such/file.cell"]), 2);
@@ -319,7 +319,7 @@ fn plot_writes_an_svg() {
     let out_path = dir.join("underbody.svg");
     let mut out = Vec::new();
     let mut err = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
-    let code = cellc::cli::run(
+    let code = cellc_cli::run(
         [
             "cellc",
             "plot",
@@ -444,7 +444,7 @@ fn snapshots_of_show_for_every_example() {
         let mut out = Vec::new();
         let mut err = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
         let path = format!("../examples/{name}");
-        let code = cellc::cli::run(["cellc", "show", path.as_str()], &mut out, &mut err);
+        let code = cellc_cli::run(["cellc", "show", path.as_str()], &mut out, &mut err);
         let text = format!(
             "exit code: {code}\n--- stdout\n{}--- stderr\n{}",
             String::from_utf8_lossy(&out),

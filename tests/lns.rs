@@ -8,7 +8,6 @@ use cell_runtime::monitor::Monitor;
 use cell_runtime::search::{SearchOptions, SearchResult, optimal};
 use cell_runtime::spec::CellSpec;
 use cellc::generate::{GenOptions, generate};
-use codespan_reporting::term::termcolor::NoColor;
 use std::path::Path;
 
 fn root() -> &'static Path {
@@ -16,9 +15,8 @@ fn root() -> &'static Path {
 }
 
 fn compile(path: &Path) -> CellSpec {
-    let mut err = NoColor::new(Vec::new());
-    cellc::pipeline::compile_spec(path, Some(0.0), &mut err)
-        .map(|x| x.2)
+    cellc::api::compile::compile_file(path, Some(0.0))
+        .map(|p| p.spec)
         .unwrap_or_else(|_| panic!("{} does not compile", path.display()))
 }
 

@@ -17,10 +17,9 @@ fn root() -> &'static Path {
 }
 
 fn spec_of(rel: &str) -> Option<CellSpec> {
-    let mut err = NoColor::new(Vec::new());
-    cellc::pipeline::compile_spec(&root().join(rel), Some(0.0), &mut err)
+    cellc::api::compile::compile_file(&root().join(rel), Some(0.0))
         .ok()
-        .map(|x| x.2)
+        .map(|p| p.spec)
 }
 
 /// Replays `actions` through the shield and the monitor; the ticks taken.
@@ -149,7 +148,7 @@ fn the_cli_reports_json() {
     let mut out = Vec::new();
     let mut err = NoColor::new(Vec::new());
     let file = root().join("examples/small_glue.cell");
-    let code = cellc::cli::run(
+    let code = cellc_cli::run(
         [
             "cellc",
             "optimal",

@@ -192,7 +192,7 @@ fn prism_command_reports_what_prism_cannot_check() {
         }
         let mut out = Vec::new();
         let mut err = NoColor::new(Vec::new());
-        let code = cellc::cli::run(argv, &mut out, &mut err);
+        let code = cellc_cli::run(argv, &mut out, &mut err);
         (code, String::from_utf8_lossy(err.get_ref()).to_string())
     };
     let (code, err) = run(false);

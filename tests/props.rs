@@ -26,8 +26,8 @@ use cell_runtime::automaton::Automaton;
 use cell_runtime::exact::{Exact, Values};
 use cell_runtime::explore::{ExploreOptions, explore};
 use cell_runtime::spec::CellSpec;
-use cellc::commands::explore::exact_properties;
-use cellc::commands::verify::{VerifyOptions, verify_property, verify_property_with};
+use cellc::api::explore::exact_properties;
+use cellc::api::verify::{VerifyOptions, verify_property, verify_property_with};
 use cellc::lower::prism::{self, Cycles, ModelType, PrismOptions};
 use cellc::lower::props::{RtQuery, query};
 use cellc::model::{Cell, Query};
@@ -449,9 +449,9 @@ fn verify_under_the_optimal_policy_matches_its_exact_values() {
         .unwrap();
     let aut = std::sync::Arc::new(Automaton::new(&case.spec).unwrap());
     let ev = std::sync::Arc::new(cell_runtime::sched::Evaluator::new(&aut));
-    let built = cellc::commands::run::build("optimal", &aut, &ev, None, 0).unwrap();
+    let built = cellc::api::schedulers::build("optimal", &aut, &ev, None, 0, &cellc::api::progress::Silent).unwrap();
     assert_eq!(built.optimum.method, "exact-mdp");
-    let sched = cellc::commands::run::Deployed(built.sched);
+    let sched = cellc::api::schedulers::Deployed(built.sched);
     // The same policy, evaluated exactly.
     let space = explore(&aut, &ExploreOptions::default()).unwrap();
     let policy = space.min_policy(&space.min_expected_time());

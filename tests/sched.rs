@@ -25,7 +25,7 @@ fn cellc(args: &[&str]) -> (i32, String) {
     let mut err = NoColor::new(Vec::new());
     let mut argv = vec!["cellc"];
     argv.extend_from_slice(args);
-    let code = cellc::cli::run(argv, &mut out, &mut err);
+    let code = cellc_cli::run(argv, &mut out, &mut err);
     (code, String::from_utf8(out).unwrap())
 }
 
@@ -266,7 +266,7 @@ fn a_cell_without_robots_is_a_clear_error_for_every_runtime_command() {
     for cmd in ["explore", "verify", "optimal", "run", "compare", "evaluate"] {
         let mut out = Vec::new();
         let mut err = NoColor::new(Vec::new());
-        let code = cellc::cli::run(vec!["cellc", cmd, &p], &mut out, &mut err);
+        let code = cellc_cli::run(vec!["cellc", cmd, &p], &mut out, &mut err);
         let msg = String::from_utf8(err.into_inner()).unwrap();
         assert_eq!(code, 1, "{cmd}: {msg}");
         assert!(
@@ -287,7 +287,7 @@ fn when_no_cycle_can_complete_compare_and_optimal_say_so() {
         let mut out = Vec::new();
         let mut err = NoColor::new(Vec::new());
         let argv = ["cellc", cmd, path.as_str(), "--interrupt", "1", "--json"];
-        let code = cellc::cli::run(argv, &mut out, &mut err);
+        let code = cellc_cli::run(argv, &mut out, &mut err);
         let err = String::from_utf8(err.into_inner()).unwrap();
         assert_eq!(code, 1, "{cmd}: {err}");
         assert!(out.is_empty(), "{cmd}");

@@ -12,7 +12,7 @@ use cell_runtime::props::{PathFormula, StateExpr};
 use cell_runtime::sim::{Random, Simulator, path_rng};
 use cell_runtime::smc::{self, Comparison, SmcOptions, SprtParams};
 use cell_runtime::spec::CellSpec;
-use cellc::commands::verify::{VerifyOptions, verify_property};
+use cellc::api::verify::{VerifyOptions, verify_property};
 use cellc::lower::props::{RtQuery, query};
 use cellc::model::Cell;
 use codespan_reporting::term::termcolor::NoColor;
@@ -136,7 +136,7 @@ fn verify_json_shape() {
         "--seed",
         "3",
     ];
-    let code = cellc::cli::run(argv, &mut out, &mut err);
+    let code = cellc_cli::run(argv, &mut out, &mut err);
     let stderr = String::from_utf8_lossy(err.get_ref()).to_string();
     assert_eq!(code, 0, "{stderr}");
     let v: Value = serde_json::from_slice(&out).unwrap();
@@ -169,7 +169,7 @@ fn verify_json_shape() {
     // The same seed gives the same answers.
     let mut again = Vec::new();
     let mut err = NoColor::new(Vec::new());
-    cellc::cli::run(argv, &mut again, &mut err);
+    cellc_cli::run(argv, &mut again, &mut err);
     let w: Value = serde_json::from_slice(&again).unwrap();
     for (a, b) in props.iter().zip(w["properties"].as_array().unwrap()) {
         assert_eq!(a["result"], b["result"]);
@@ -196,7 +196,7 @@ fn verify_under_a_deployed_scheduler() {
             "--width",
             "0.05",
         ];
-        let code = cellc::cli::run(argv, &mut out, &mut err);
+        let code = cellc_cli::run(argv, &mut out, &mut err);
         assert_eq!(code, 0, "{}", String::from_utf8_lossy(err.get_ref()));
         let v: Value = serde_json::from_slice(&out).unwrap();
         let p = v["properties"].as_array().unwrap();
@@ -223,7 +223,7 @@ fn verify_under_a_deployed_scheduler() {
         "--scheduler",
         "fastest",
     ];
-    assert_eq!(cellc::cli::run(argv, &mut out, &mut err), 2);
+    assert_eq!(cellc_cli::run(argv, &mut out, &mut err), 2);
 }
 
 /// `cellc explore --json` gives every property's exact min, max and random value, and
@@ -234,7 +234,7 @@ fn explore_json_has_every_property() {
     let mut out = Vec::new();
     let mut err = NoColor::new(Vec::new());
     let argv = ["cellc", "explore", file.to_str().unwrap(), "--json"];
-    assert_eq!(cellc::cli::run(argv, &mut out, &mut err), 0);
+    assert_eq!(cellc_cli::run(argv, &mut out, &mut err), 0);
     let v: Value = serde_json::from_slice(&out).unwrap();
     let props = v["properties"].as_array().unwrap();
     let names: Vec<&str> = props.iter().map(|p| p["name"].as_str().unwrap()).collect();
@@ -265,7 +265,7 @@ fn verify_rejects_bad_parameters_without_panicking() {
         let mut err = NoColor::new(Vec::new());
         let mut argv = vec!["cellc", "verify", file.to_str().unwrap()];
         argv.extend(bad);
-        assert_eq!(cellc::cli::run(argv, &mut out, &mut err), 2, "{bad:?}");
+        assert_eq!(cellc_cli::run(argv, &mut out, &mut err), 2, "{bad:?}");
     }
 }
 

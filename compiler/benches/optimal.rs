@@ -14,7 +14,6 @@
 use cell_runtime::automaton::Automaton;
 use cell_runtime::search::{SearchOptions, optimal};
 use cellc::generate::{GenOptions, generate};
-use codespan_reporting::term::termcolor::NoColor;
 use std::time::Duration;
 
 const SEEDS: [u64; 3] = [0, 1, 2];
@@ -91,8 +90,9 @@ fn main() {
             if std::fs::write(&path, text).is_err() {
                 continue;
             }
-            let mut err = NoColor::new(Vec::new());
-            let Ok((_, _, spec)) = cellc::pipeline::compile_spec(&path, Some(0.0), &mut err) else {
+            let Ok(cellc::api::compile::Program { spec, .. }) =
+                cellc::api::compile::compile_file(&path, Some(0.0))
+            else {
                 println!("{name} seed {seed}: does not compile");
                 continue;
             };

@@ -12,7 +12,6 @@ use std::time::Instant;
 use cell_runtime::automaton::Automaton;
 use cell_runtime::sim::{Random, Simulator, path_rng, simulate_many};
 use cellc::generate::{GenOptions, generated_spec};
-use codespan_reporting::term::termcolor::NoColor;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -21,12 +20,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn underbody(interrupt: Option<f64>) -> Automaton {
     let cell = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/underbody.cell");
-    let mut err = NoColor::new(Vec::new());
-    let Ok((_, _, spec)) = cellc::pipeline::compile_spec(&cell, interrupt, &mut err) else {
-        panic!(
-            "the underbody example must compile:\n{}",
-            String::from_utf8_lossy(err.get_ref())
-        );
+    let spec = match cellc::api::compile::compile_file(&cell, interrupt) {
+        Ok(p) => p.spec,
+        Err(e) => panic!("the underbody example must compile:\n{}", e.render()),
     };
     Automaton::new(&spec).unwrap()
 }

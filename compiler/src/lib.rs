@@ -4,9 +4,8 @@
 //! dependencies) → [`model::Cell`] → [`geometry`] (tool paths, move times, conflicts)
 //! → lowering (later stages). [`pipeline::compile`] runs check and geometry in one call.
 
+pub mod api;
 pub mod check;
-pub mod cli;
-pub mod commands;
 pub mod diagnostics;
 pub mod format;
 pub mod generate;
@@ -14,10 +13,8 @@ pub mod geometry;
 pub mod ide;
 pub mod journal;
 pub mod lower;
-pub mod lsp;
 pub mod model;
 pub mod pipeline;
-pub mod progress;
 pub mod report;
 pub mod rewrite;
 pub mod source;

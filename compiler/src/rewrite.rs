@@ -18,16 +18,14 @@
 //!   move changes the time only: conflicts still come from the geometry.
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use cell_runtime::learn::estimate::Estimate;
 use cell_runtime::learn::{ParamKind, Parameter, to_ticks};
 use cell_runtime::spec::{CellSpec, LocalLoc};
-use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::check::fmt_num;
 use crate::model::Cell;
-use crate::source::{FileId, Sources};
+use crate::source::FileId;
 use crate::syntax::{self, ast};
 
 /// The result of [`learned_text`].
@@ -47,70 +45,6 @@ struct Edit {
     end: usize,
     text: String,
     note: Option<String>,
-}
-
-/// Write the learned cell to `out` and check it; the exit code.
-pub fn write_learned(
-    sources: &Sources,
-    cell: &Cell,
-    spec: &CellSpec,
-    params: &[Parameter],
-    input: &Path,
-    out: &Path,
-    stderr: &mut dyn WriteColor,
-) -> i32 {
-    let rewritten = match learned_text(sources.text(cell.file), cell.file, cell, spec, params) {
-        Ok(r) => r,
-        Err(msg) => {
-            let _ = writeln!(stderr, "error: cannot rewrite `{}`: {msg}", input.display());
-            return 1;
-        }
-    };
-    if let Err(e) = std::fs::write(out, &rewritten.text) {
-        return crate::pipeline::usage_error(
-            stderr,
-            &format!("cannot write `{}`: {e}", out.display()),
-        );
-    }
-    for s in &rewritten.skipped {
-        let _ = writeln!(stderr, "note: left as it is: {s}");
-    }
-    let _ = writeln!(
-        stderr,
-        "wrote {}: {} value{} changed{}",
-        out.display(),
-        rewritten.changed.len(),
-        if rewritten.changed.len() == 1 {
-            ""
-        } else {
-            "s"
-        },
-        if rewritten.changed.is_empty() {
-            ""
-        } else {
-            ":"
-        }
-    );
-    for c in &rewritten.changed {
-        let _ = writeln!(stderr, "  {c}");
-    }
-    // The written cell must check clean (from its own folder: relative imports are
-    // resolved from there).
-    let mut check_sources = Sources::new();
-    let id = match crate::pipeline::load(&mut check_sources, out) {
-        Ok(id) => id,
-        Err(msg) => return crate::pipeline::usage_error(stderr, &msg),
-    };
-    let compiled = crate::pipeline::compile(&mut check_sources, id);
-    if crate::pipeline::report_compiled(stderr, &check_sources, out, &compiled) > 0 {
-        let _ = writeln!(
-            stderr,
-            "error: the written cell `{}` does not check clean (a relative import is resolved from its folder)",
-            out.display()
-        );
-        return 1;
-    }
-    0
 }
 
 /// The cell's source `text` (file `file`) with the learned values of `params` in

@@ -15,9 +15,10 @@ use cell_runtime::automaton::Automaton;
 use cell_runtime::gym::{self, StepError};
 use cell_runtime::sched::eval::Evaluator;
 use cell_runtime::spec::CellSpec;
-use cellc::commands::merge::{self, Merged, Part};
-use cellc::commands::run::{Deployed, build};
-use cellc::commands::verify::{Method, VerifyOptions, verify_property_with};
+use cellc::api::schedulers::{Deployed, build};
+use cellc::api::shard::{self, Merged, Part};
+use cellc::api::progress::Silent;
+use cellc::api::verify::{Method, VerifyOptions, verify_cell};
 use cellc::source::Sources;
 use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
@@ -111,50 +112,56 @@ fn build_cell(
     text: Option<String>,
     overrides: Overrides,
 ) -> Result<Cell, (String, String)> {
-    let mut sources = Sources::new();
-    let (compiled, text) = match (&path, text) {
+    use cellc::api::compile::{self, CompileError};
+    let compiled = match (&path, text) {
         (_, Some(t)) => {
             let name = path
                 .as_ref()
                 .map_or("<text>".to_string(), |p| p.display().to_string());
-            (cellc::pipeline::compile_text(&mut sources, &name, &t), t)
+            compile::compile_text(&name, &t, None)
         }
-        (Some(p), None) => {
-            let id = cellc::pipeline::load(&mut sources, p).map_err(|e| (e, "[]".into()))?;
-            let t = sources.text(id).to_string();
-            (cellc::pipeline::compile(&mut sources, id), t)
-        }
+        (Some(p), None) => compile::compile_file(p, None),
         (None, None) => return Err(("give a path or text=".into(), "[]".into())),
     };
-    let rendered = cellc::diagnostics::render_plain(&sources, &compiled.diagnostics);
-    let (Some(model), Some(layout)) = (compiled.cell, compiled.layout) else {
-        let list: Vec<_> = compiled
-            .diagnostics
+    let listed = |sources: &Sources, diags: &[cellc::diagnostics::Diagnostic]| {
+        let list: Vec<_> = diags
             .iter()
-            .map(|d| cellc::diagnostics::to_json(&sources, d))
+            .map(|d| cellc::diagnostics::to_json(sources, d))
             .collect();
-        let list = serde_json::to_string(&list).unwrap_or_else(|_| "[]".into());
-        let msg = if compiled.diagnostics.iter().any(|d| d.is_error()) {
-            rendered
-        } else {
-            "the file holds no cell (a library?)".to_string()
-        };
-        return Err((msg, list));
+        serde_json::to_string(&list).unwrap_or_else(|_| "[]".into())
     };
-    let mut spec = cellc::lower::automaton::spec(&model, &layout);
+    let program = match compiled {
+        Ok(p) => p,
+        Err(CompileError::Usage(msg)) => return Err((msg, "[]".into())),
+        Err(CompileError::Invalid {
+            sources,
+            diagnostics,
+        }) => {
+            let rendered = cellc::diagnostics::render_plain(&sources, &diagnostics);
+            return Err((rendered, listed(&sources, &diagnostics)));
+        }
+        Err(CompileError::NoCell {
+            sources,
+            diagnostics,
+            ..
+        }) => {
+            return Err((
+                "the file holds no cell (a library?)".to_string(),
+                listed(&sources, &diagnostics),
+            ));
+        }
+    };
+    let rendered = cellc::diagnostics::render_plain(&program.sources, &program.diagnostics);
+    let text = program.sources.text(program.cell.file).to_string();
+    let mut spec = program.spec;
     overrides.apply(&mut spec).map_err(|e| (e, "[]".into()))?;
-    let aut = Automaton::new(&spec).map_err(|e| {
-        (
-            format!("cell `{}` cannot run: {}", spec.name, e.0),
-            "[]".into(),
-        )
-    })?;
+    let aut = compile::automaton(&spec).map_err(|e| (e.message, "[]".into()))?;
     Ok(Cell {
         path,
         text,
         overrides,
-        sources,
-        model,
+        sources: program.sources,
+        model: program.cell,
         spec,
         aut: Arc::new(aut),
         warnings: rendered,
@@ -208,21 +215,7 @@ fn verify_options(
                 .ok_or_else(|| value_error(format!("unknown method `{m}` (sprt, ci or apmc)")))?,
         ),
     };
-    for (name, x) in [
-        ("alpha", alpha),
-        ("beta", beta),
-        ("delta", delta),
-        ("confidence", confidence),
-        ("width", width),
-    ] {
-        if !(x > 0.0 && x < 1.0) {
-            return Err(value_error(format!("{name} must be in (0, 1), not {x}")));
-        }
-    }
-    if max_path == 0 {
-        return Err(value_error("max_path must be at least 1"));
-    }
-    Ok(VerifyOptions {
+    let o = VerifyOptions {
         method,
         alpha,
         beta,
@@ -235,8 +228,10 @@ fn verify_options(
         check,
         scheduler: scheduler.to_string(),
         episodes,
-        ..VerifyOptions::default()
-    })
+    };
+    o.validate()
+        .map_err(|e| value_error(format!("{} {}", e.option, e.problem)))?;
+    Ok(o)
 }
 
 #[pymethods]
@@ -391,15 +386,7 @@ impl Cell {
         let (reports, train_s) = py
             .detach(|| {
                 let (sched, train_s) = self.scheduler(&o)?;
-                let reports = self
-                    .model
-                    .properties
-                    .iter()
-                    .map(|p| {
-                        let q = cellc::lower::props::query(&self.spec, &p.query);
-                        verify_property_with(&self.aut, &sched, &p.name, &p.text, &q, &p.query, &o)
-                    })
-                    .collect::<Vec<_>>();
+                let reports = verify_cell(&self.aut, &sched, &self.model, &o);
                 Ok::<_, String>((reports, train_s))
             })
             .map_err(value_error)?;
@@ -456,7 +443,7 @@ impl Cell {
         let p = py
             .detach(|| {
                 let (sched, _) = self.scheduler(&o)?;
-                Ok::<_, String>(merge::part(
+                Ok::<_, String>(shard::part(
                     &self.aut,
                     &sched,
                     &self.model,
@@ -472,7 +459,7 @@ impl Cell {
     /// `cellc explore --json` as JSON text.
     #[pyo3(signature = (max_states=10_000_000))]
     fn explore(&self, py: Python<'_>, max_states: usize) -> PyResult<String> {
-        let r = py.detach(|| cellc::commands::explore::analyse(&self.aut, max_states));
+        let r = py.detach(|| cellc::api::explore::analyse(&self.aut, max_states));
         match r {
             Ok(out) => json(&out),
             Err(e) => Err(value_error(format!("exact analysis stopped: {e}"))),
@@ -490,11 +477,12 @@ impl Cell {
         train_episodes: Option<u64>,
         check: bool,
     ) -> PyResult<String> {
-        use cellc::commands::run::{run_cycles, schedule_table};
+        use cellc::api::cycles::{run_cycles, schedule_table};
         let r = py.detach(|| {
-            let ev = Arc::new(Evaluator::new(&self.aut));
-            let mut built = build(scheduler, &self.aut, &ev, train_episodes, seed)?;
-            let st = run_cycles(&self.aut, &mut *built.sched, cycles, seed, check);
+            let aut = self.runnable()?;
+            let ev = Arc::new(Evaluator::new(&aut));
+            let mut built = build(scheduler, &aut, &ev, train_episodes, seed, &Silent)?;
+            let st = run_cycles(&aut, &mut *built.sched, cycles, seed, check, &Silent);
             let rows = schedule_table(&self.aut, &st.best_events);
             let mut v = serde_json::to_value(&st).map_err(|e| e.to_string())?;
             if let Some(m) = v.as_object_mut() {
@@ -514,7 +502,7 @@ impl Cell {
         r.map_err(value_error).and_then(|v| json(&v))
     }
 
-    /// `cellc optimal --json` as JSON text (runs the command in-process).
+    /// `cellc optimal --json` as JSON text (the same `api::optimal` the command runs).
     #[pyo3(signature = (budget_s=10.0, seed=0))]
     fn optimal(&self, py: Python<'_>, budget_s: f64, seed: u64) -> PyResult<String> {
         if self.overrides.repair_s.is_some() || self.overrides.speed.is_some() {
@@ -525,47 +513,17 @@ impl Cell {
         if !(budget_s.is_finite() && budget_s > 0.0) {
             return Err(value_error(format!("budget_s must be > 0, not {budget_s}")));
         }
-        let (path, _tmp) = match &self.path {
-            Some(p) if p.exists() => (p.clone(), None),
-            _ => {
-                let dir = std::env::temp_dir().join(format!(
-                    "cellc-py-{}-{}",
-                    std::process::id(),
-                    self.spec.name
-                ));
-                std::fs::create_dir_all(&dir).map_err(|e| value_error(e.to_string()))?;
-                let p = dir.join("cell.cell");
-                std::fs::write(&p, &self.text).map_err(|e| value_error(e.to_string()))?;
-                (p, Some(TempDir(dir)))
-            }
+        let opts = cellc::api::optimal::OptimalOptions {
+            budget: Some(std::time::Duration::from_secs_f64(budget_s)),
+            steps: None,
+            seed,
+            ..Default::default()
         };
-        let mut args: Vec<String> = vec![
-            "cellc".into(),
-            "optimal".into(),
-            path.display().to_string(),
-            "--json".into(),
-            "--budget".into(),
-            format!("{budget_s}s"),
-            "--seed".into(),
-            seed.to_string(),
-        ];
-        if let Some(p) = self.overrides.interrupt {
-            args.extend(["--interrupt".into(), p.to_string()]);
-        }
-        let (code, out, err) = py.detach(|| {
-            let mut out = Vec::new();
-            let mut err = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
-            let code = cellc::cli::run(args, &mut out, &mut err);
-            (code, out, err.into_inner())
+        let out = py.detach(|| {
+            let aut = self.runnable()?;
+            cellc::api::optimal::optimal(&aut, &opts, &Silent)
         });
-        let out = String::from_utf8_lossy(&out).into_owned();
-        if out.trim().is_empty() {
-            return Err(value_error(format!(
-                "cellc optimal failed (exit {code}): {}",
-                String::from_utf8_lossy(&err)
-            )));
-        }
-        Ok(out)
+        json(&out.map_err(value_error)?)
     }
 
     /// A new environment core (see `cellc.CellEnv`).
@@ -625,18 +583,21 @@ impl Cell {
     /// The scheduler of `o` (built and trained as `cellc verify` does) and the seconds
     /// that took.
     fn scheduler(&self, o: &VerifyOptions) -> Result<(Deployed, f64), String> {
-        let ev = Arc::new(Evaluator::new(&self.aut));
-        let built = build(&o.scheduler, &self.aut, &ev, o.episodes, o.seed)?;
+        let aut = self.runnable()?;
+        let ev = Arc::new(Evaluator::new(&aut));
+        let built = build(&o.scheduler, &aut, &ev, o.episodes, o.seed, &Silent)?;
         Ok((Deployed(built.sched), built.train_s))
     }
-}
 
-/// Removes a temporary directory when dropped.
-struct TempDir(PathBuf);
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+    /// The automaton, refused as the command line refuses it for work that runs
+    /// cycles: when no cycle can ever complete.
+    fn runnable(&self) -> Result<Arc<Automaton>, String> {
+        cellc::api::compile::runnable(&self.spec, self.overrides.interrupt.is_some())
+            .map_err(|e| match e.help {
+                Some(h) => format!("{} ({h})", e.message),
+                None => e.message,
+            })?;
+        Ok(self.aut.clone())
     }
 }
 
@@ -663,7 +624,7 @@ fn merge_parts(py: Python<'_>, parts: Vec<String>) -> PyResult<String> {
         .iter()
         .map(|t| serde_json::from_str(t).map_err(|e| value_error(format!("not a part: {e}"))))
         .collect::<PyResult<_>>()?;
-    let m = py.detach(|| merge::merge(&parsed)).map_err(value_error)?;
+    let m = py.detach(|| shard::merge(&parsed)).map_err(value_error)?;
     let mut reports = Vec::new();
     let mut more = Vec::new();
     for (i, p) in m.properties.into_iter().enumerate() {

@@ -3,5 +3,5 @@
 //! builds this binary and passes its path in `CARGO_BIN_EXE_cellc-e2e`.
 
 fn main() {
-    std::process::exit(cellc::cli::main());
+    std::process::exit(cellc_cli::main());
 }

@@ -12,7 +12,7 @@ pub(crate) fn run(args: &[&str]) -> (i32, String, String) {
     let mut out = Vec::new();
     let mut err = NoColor::new(Vec::new());
     let argv = std::iter::once("cellc").chain(args.iter().copied());
-    let code = cellc::cli::run(argv, &mut out, &mut err);
+    let code = cellc_cli::run(argv, &mut out, &mut err);
     (
         code,
         String::from_utf8(out).expect("stdout is UTF-8"),

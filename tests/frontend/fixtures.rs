@@ -14,7 +14,7 @@ use cellc_tests::{
 fn exit_code(path: &Path) -> i32 {
     let mut out = Vec::new();
     let mut err = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
-    cellc::cli::run(
+    cellc_cli::run(
         ["cellc".into(), "check".into(), path.as_os_str().to_owned()],
         &mut out,
         &mut err,

@@ -1,0 +1,119 @@
+//! `cellc check`: the language checks and geometry of each file, as text or JSON.
+//!
+//! Every file is checked, also after one that cannot be read: that one is an I/O
+//! problem (exit 2) in text mode, and an E0006 diagnostic in the JSON, so that the JSON
+//! stays valid and holds the other files' diagnostics.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use codespan_reporting::term::termcolor::WriteColor;
+use serde::Serialize;
+
+use cellc::diagnostics::{self, Code, Severity};
+use crate::common::usage_error;
+use cellc::pipeline::{count, load, plural_warnings};
+use cellc::source::Sources;
+
+#[derive(Serialize)]
+struct CheckJson {
+    diagnostics: Vec<diagnostics::JsonDiagnostic>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The files to check
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Print the diagnostics as JSON on stdout instead of text on stderr
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    let (files, json) = (&a.files, a.json);
+
+    let mut any_error = false;
+    let mut unreadable = false;
+    let mut all_json = Vec::new();
+    for path in files {
+        let mut sources = Sources::new();
+        // The whole front of the compiler: the language checks, then geometry.
+        let checked = match load(&mut sources, path) {
+            Ok(id) => {
+                let _phase = crate::progress::Terminal.spinner(&format!(
+                    "checking {}: language, tool paths, conflicts",
+                    path.display()
+                ));
+                cellc::pipeline::compile(&mut sources, id)
+            }
+            Err(msg) => {
+                unreadable = true;
+                if json {
+                    all_json.push(diagnostics::JsonDiagnostic {
+                        code: Code::E0006.as_str(),
+                        severity: Severity::Error,
+                        message: msg,
+                        file: path.display().to_string(),
+                        line: 0,
+                        column: 0,
+                        labels: Vec::new(),
+                    });
+                } else {
+                    usage_error(stderr, &msg);
+                }
+                continue;
+            }
+        };
+        let errors = checked.diagnostics.iter().filter(|d| d.is_error()).count();
+        let warnings = checked.diagnostics.len() - errors;
+        any_error |= errors > 0;
+        if json {
+            all_json.extend(
+                checked
+                    .diagnostics
+                    .iter()
+                    .map(|d| diagnostics::to_json(&sources, d)),
+            );
+            continue;
+        }
+        let _ = diagnostics::emit(stderr, &sources, &checked.diagnostics);
+        let empty = checked.diagnostics.iter().any(|d| d.code == Code::W0603);
+        let summary = match (&checked.cell, errors) {
+            (Some(c), 0) => format!(
+                "ok: {} (cell `{}`: {}, {}, {}{})",
+                path.display(),
+                c.name,
+                count(c.robots.len() as u64, "robot"),
+                count(c.tasks.len() as u64, "task"),
+                count(c.properties.len() as u64, "property|properties"),
+                plural_warnings(warnings)
+            ),
+            (None, 0) if empty => format!(
+                "ok: {} (declares nothing{})",
+                path.display(),
+                plural_warnings(warnings)
+            ),
+            (None, 0) => format!(
+                "ok: {} (a library{})",
+                path.display(),
+                plural_warnings(warnings)
+            ),
+            _ => format!(
+                "{}: {}{}",
+                path.display(),
+                count(errors as u64, "error"),
+                plural_warnings(warnings)
+            ),
+        };
+        let _ = writeln!(stderr, "{summary}");
+    }
+    if json {
+        let out = CheckJson {
+            diagnostics: all_json,
+        };
+        let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
+        let _ = writeln!(stdout);
+    }
+    if unreadable { 2 } else { i32::from(any_error) }
+}

@@ -1,0 +1,41 @@
+//! `cellc gen`: print a generated, valid cell (the generator is `cellc::generate`).
+
+use std::io::Write;
+
+use codespan_reporting::term::termcolor::WriteColor;
+
+use cellc::generate::{self, GenOptions};
+use crate::common::usage_error;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Number of robots (1 to 64)
+    #[arg(long, default_value_t = 4)]
+    pub robots: usize,
+    /// Number of tasks (1 to 2000)
+    #[arg(long, default_value_t = 12)]
+    pub tasks: usize,
+    /// Seed of the generator: the same seed gives the same cell
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Interruption probability of every robot, in [0, 1]
+    #[arg(long, default_value_t = 0.0)]
+    pub interrupt: f64,
+}
+
+pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    let opts = GenOptions {
+        robots: a.robots,
+        tasks: a.tasks,
+        seed: a.seed,
+        interrupt: a.interrupt,
+    };
+
+    match generate::generate(&opts) {
+        Ok(text) => {
+            let _ = write!(stdout, "{text}");
+            0
+        }
+        Err(msg) => usage_error(stderr, &msg),
+    }
+}
