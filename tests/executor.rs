@@ -24,7 +24,15 @@ fn prepared() -> (Arc<Automaton>, Arc<Evaluator>) {
 
 fn executor(mode: Mode, sched: &str, seed: u64) -> Executor {
     let (aut, ev) = prepared();
-    let built = cellc::api::schedulers::build(sched, &aut, &ev, Some(200), seed, &cellc::api::progress::Silent).unwrap();
+    let built = cellc::api::schedulers::build(
+        sched,
+        &aut,
+        &ev,
+        Some(200),
+        seed,
+        &cellc::api::progress::Silent,
+    )
+    .unwrap();
     Executor::new(aut, ev, built.sched, Config { mode, seed })
 }
 
@@ -447,7 +455,15 @@ fn a_resumed_executor_is_the_one_that_crashed() {
         let cut = (*len + 9).min(text.len());
         let j = journal::read(&text.as_bytes()[..cut]).unwrap();
         assert_eq!(j.valid_len, *len);
-        let built = cellc::api::schedulers::build("greedy", &aut, &ev, None, 3, &cellc::api::progress::Silent).unwrap();
+        let built = cellc::api::schedulers::build(
+            "greedy",
+            &aut,
+            &ev,
+            None,
+            3,
+            &cellc::api::progress::Silent,
+        )
+        .unwrap();
         let y = Executor::resume(
             aut.clone(),
             ev.clone(),

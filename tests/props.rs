@@ -449,7 +449,9 @@ fn verify_under_the_optimal_policy_matches_its_exact_values() {
         .unwrap();
     let aut = std::sync::Arc::new(Automaton::new(&case.spec).unwrap());
     let ev = std::sync::Arc::new(cell_runtime::sched::Evaluator::new(&aut));
-    let built = cellc::api::schedulers::build("optimal", &aut, &ev, None, 0, &cellc::api::progress::Silent).unwrap();
+    let built =
+        cellc::api::schedulers::build("optimal", &aut, &ev, None, 0, &cellc::api::progress::Silent)
+            .unwrap();
     assert_eq!(built.optimum.method, "exact-mdp");
     let sched = cellc::api::schedulers::Deployed(built.sched);
     // The same policy, evaluated exactly.

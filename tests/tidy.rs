@@ -566,7 +566,8 @@ struct Doc {
 }
 
 fn doc() -> Doc {
-    let text = fs::read_to_string(repo().join("docs/ARCHITECTURE.md")).expect("docs/ARCHITECTURE.md");
+    let text =
+        fs::read_to_string(repo().join("docs/ARCHITECTURE.md")).expect("docs/ARCHITECTURE.md");
     let mut sections: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     let mut exceptions = BTreeSet::new();
     let mut current: Option<String> = None;
@@ -676,7 +677,10 @@ fn no_long_functions_or_files() {
                 if doc.exceptions.contains(&f.path) {
                     used.insert(f.path.clone());
                 } else {
-                    bad.push(format!("{}: {lines} lines without its tests (at most {MAX_FILE_LINES})", f.path));
+                    bad.push(format!(
+                        "{}: {lines} lines without its tests (at most {MAX_FILE_LINES})",
+                        f.path
+                    ));
                 }
             }
             for (fname, first, len) in functions(f) {
@@ -685,7 +689,10 @@ fn no_long_functions_or_files() {
                     if doc.exceptions.contains(&key) {
                         used.insert(key);
                     } else {
-                        bad.push(format!("{}:{first}: fn {fname} is {len} lines (at most {MAX_FN_LINES})", f.path));
+                        bad.push(format!(
+                            "{}:{first}: fn {fname} is {len} lines (at most {MAX_FN_LINES})",
+                            f.path
+                        ));
                     }
                 }
             }
@@ -708,7 +715,10 @@ fn every_module_documented_and_named() {
     for (root, files) in all() {
         let named = doc.sections.get(root.dir).cloned().unwrap_or_default();
         if !doc.sections.contains_key(root.dir) {
-            bad.push(format!("docs/ARCHITECTURE.md has no section whose heading names `{}/`", root.dir));
+            bad.push(format!(
+                "docs/ARCHITECTURE.md has no section whose heading names `{}/`",
+                root.dir
+            ));
         }
         for f in &files {
             let first = f
@@ -717,23 +727,35 @@ fn every_module_documented_and_named() {
                 .map(str::trim)
                 .find(|l| !l.is_empty() && !l.starts_with("#!["));
             if !first.is_some_and(|l| l.starts_with("//!")) {
-                bad.push(format!("{}: no `//!` line saying what the module is for", f.path));
+                bad.push(format!(
+                    "{}: no `//!` line saying what the module is for",
+                    f.path
+                ));
             }
             if !f.test_file && !named.contains(&f.rel) {
-                bad.push(format!("{}: not named in docs/ARCHITECTURE.md (as `{}` in the section of `{}/`)", f.path, f.rel, root.dir));
+                bad.push(format!(
+                    "{}: not named in docs/ARCHITECTURE.md (as `{}` in the section of `{}/`)",
+                    f.path, f.rel, root.dir
+                ));
             }
         }
         let base = repo().join(root.dir);
         for n in &named {
-            let looks_like_path = (n.ends_with(".rs") || n.ends_with('/'))
-                && !n.contains(' ')
-                && !n.contains("::");
+            let looks_like_path =
+                (n.ends_with(".rs") || n.ends_with('/')) && !n.contains(' ') && !n.contains("::");
             if looks_like_path && !base.join(n).exists() {
-                bad.push(format!("docs/ARCHITECTURE.md names `{n}` under `{}/`, which does not exist", root.dir));
+                bad.push(format!(
+                    "docs/ARCHITECTURE.md names `{n}` under `{}/`, which does not exist",
+                    root.dir
+                ));
             }
         }
     }
-    assert!(bad.is_empty(), "the architecture document and the code disagree:\n  {}", bad.join("\n  "));
+    assert!(
+        bad.is_empty(),
+        "the architecture document and the code disagree:\n  {}",
+        bad.join("\n  ")
+    );
 }
 
 /// The figures the issue of the layout asked for, printed (`--nocapture`) for the
@@ -765,7 +787,9 @@ fn report() {
             files.len(),
             edges,
             circ.len(),
-            circ.iter().map(|c| c.iter().map(|m| name(m)).collect::<Vec<_>>()).collect::<Vec<_>>(),
+            circ.iter()
+                .map(|c| c.iter().map(|m| name(m)).collect::<Vec<_>>())
+                .collect::<Vec<_>>(),
             long_fns,
             long_files
         );

@@ -15,9 +15,9 @@ use cell_runtime::automaton::Automaton;
 use cell_runtime::gym::{self, StepError};
 use cell_runtime::sched::eval::Evaluator;
 use cell_runtime::spec::CellSpec;
+use cellc::api::progress::Silent;
 use cellc::api::schedulers::{Deployed, build};
 use cellc::api::shard::{self, Merged, Part};
-use cellc::api::progress::Silent;
 use cellc::api::verify::{Method, VerifyOptions, verify_cell};
 use cellc::source::Sources;
 use pyo3::exceptions::{PyException, PyValueError};
@@ -592,11 +592,12 @@ impl Cell {
     /// The automaton, refused as the command line refuses it for work that runs
     /// cycles: when no cycle can ever complete.
     fn runnable(&self) -> Result<Arc<Automaton>, String> {
-        cellc::api::compile::runnable(&self.spec, self.overrides.interrupt.is_some())
-            .map_err(|e| match e.help {
+        cellc::api::compile::runnable(&self.spec, self.overrides.interrupt.is_some()).map_err(
+            |e| match e.help {
                 Some(h) => format!("{} ({h})", e.message),
                 None => e.message,
-            })?;
+            },
+        )?;
         Ok(self.aut.clone())
     }
 }

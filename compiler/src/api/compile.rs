@@ -63,7 +63,11 @@ pub fn compile_file(path: &Path, interrupt: Option<f64>) -> Result<Program, Comp
 }
 
 /// [`compile_file`] for text that is not on disk, named `name` in diagnostics.
-pub fn compile_text(name: &str, text: &str, interrupt: Option<f64>) -> Result<Program, CompileError> {
+pub fn compile_text(
+    name: &str,
+    text: &str,
+    interrupt: Option<f64>,
+) -> Result<Program, CompileError> {
     check_interrupt(interrupt).map_err(CompileError::Usage)?;
     let mut sources = Sources::new();
     let compiled = pipeline::compile_text(&mut sources, name, text);

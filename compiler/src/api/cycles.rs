@@ -140,4 +140,3 @@ pub fn schedule_table(aut: &Automaton, events: &[TraceEvent]) -> Vec<Row> {
         })
         .collect()
 }
-

@@ -193,99 +193,7 @@ pub fn build(
                 optimum: OptimumInfo::default(),
             }
         }
-        "optimal" => {
-            let deterministic = aut
-                .spec()
-                .robots
-                .iter()
-                .all(|r| r.interrupt <= 0.0 || r.interrupt >= 1.0);
-            if deterministic {
-                // A step budget, not a time limit: the schedule followed (and so every
-                // number `run` and `compare` report for it) is the same on every machine.
-                let opts = SearchOptions {
-                    max_steps: Some(search::default_steps(aut)),
-                    ..Default::default()
-                };
-                let res = search_with_progress(aut, &opts, false, progress)
-                    .map_err(|e| e.to_string())?;
-                let mut plan = std::collections::HashMap::new();
-                let mut s = aut.initial();
-                let mut rng = path_rng(0, 0);
-                for &a in &res.actions {
-                    plan.insert(aut.key(&s), a);
-                    aut.step(&mut s, a, &mut rng);
-                }
-                let optimal_s = res
-                    .proven
-                    .then(|| res.cycle_ticks.map(|t| t as f64 * aut.tick_s()))
-                    .flatten();
-                Built {
-                    sched: Box::new(PlanFollower {
-                        aut: aut.clone(),
-                        plan,
-                        fallback: Replanner::new(aut, replan_budget(aut)),
-                    }),
-                    train_s: t0.elapsed().as_secs_f64(),
-                    curve: Vec::new(),
-                    note: None,
-                    optimum: OptimumInfo {
-                        optimal_s,
-                        lower_bound_s: Some(res.lower_bound_s(aut.tick_s())),
-                        method: "search",
-                    },
-                }
-            } else {
-                match explore(
-                    aut,
-                    &ExploreOptions {
-                        max_states: exact_states(aut),
-                    },
-                ) {
-                    Ok(space) => {
-                        let v = space.min_expected_time();
-                        let policy = space.min_policy(&v);
-                        let optimal_s = Some(v.initial_seconds()).filter(|x| x.is_finite());
-                        Built {
-                            sched: Box::new(ExactPolicy {
-                                aut: aut.clone(),
-                                space: Arc::new(space),
-                                policy: Arc::new(policy),
-                            }),
-                            train_s: t0.elapsed().as_secs_f64(),
-                            curve: Vec::new(),
-                            note: None,
-                            optimum: OptimumInfo {
-                                optimal_s,
-                                lower_bound_s: None,
-                                method: "exact-mdp",
-                            },
-                        }
-                    }
-                    Err(_) => {
-                        // The best case of any run bounds every policy's mean.
-                        // Steps, not time, bound it: the bound is the same everywhere.
-                        let opts = SearchOptions {
-                            max_steps: Some(search::default_steps(aut)),
-                            ..Default::default()
-                        };
-                        let best = search_with_progress(aut, &opts, true, progress)
-                            .map_err(|e| e.to_string())?;
-                        Built {
-                            sched: Box::new(Replanner::new(aut, replan_budget(aut))),
-                            // The time of the best-case search that gives its bound.
-                            train_s: t0.elapsed().as_secs_f64(),
-                            curve: Vec::new(),
-                            note: None,
-                            optimum: OptimumInfo {
-                                optimal_s: None,
-                                lower_bound_s: Some(best.mean_lower_bound_s(aut)),
-                                method: "replanning",
-                            },
-                        }
-                    }
-                }
-            }
-        }
+        "optimal" => build_optimal(aut, t0, progress)?,
         other => {
             return Err(format!(
                 "unknown scheduler `{other}` (one of: {})",
@@ -296,3 +204,103 @@ pub fn build(
     Ok(built)
 }
 
+/// The `optimal` scheduler: on a deterministic cell the searched schedule, followed
+/// (off its path, re-planning); on a stochastic cell within [`exact_states`] the exact
+/// MDP policy; past it, the re-planning policy, with the best case bounding every
+/// policy's mean.
+fn build_optimal(
+    aut: &Arc<Automaton>,
+    t0: Instant,
+    progress: &dyn Progress,
+) -> Result<Built, String> {
+    let deterministic = aut
+        .spec()
+        .robots
+        .iter()
+        .all(|r| r.interrupt <= 0.0 || r.interrupt >= 1.0);
+    Ok(if deterministic {
+        // A step budget, not a time limit: the schedule followed (and so every
+        // number `run` and `compare` report for it) is the same on every machine.
+        let opts = SearchOptions {
+            max_steps: Some(search::default_steps(aut)),
+            ..Default::default()
+        };
+        let res = search_with_progress(aut, &opts, false, progress).map_err(|e| e.to_string())?;
+        let mut plan = std::collections::HashMap::new();
+        let mut s = aut.initial();
+        let mut rng = path_rng(0, 0);
+        for &a in &res.actions {
+            plan.insert(aut.key(&s), a);
+            aut.step(&mut s, a, &mut rng);
+        }
+        let optimal_s = res
+            .proven
+            .then(|| res.cycle_ticks.map(|t| t as f64 * aut.tick_s()))
+            .flatten();
+        Built {
+            sched: Box::new(PlanFollower {
+                aut: aut.clone(),
+                plan,
+                fallback: Replanner::new(aut, replan_budget(aut)),
+            }),
+            train_s: t0.elapsed().as_secs_f64(),
+            curve: Vec::new(),
+            note: None,
+            optimum: OptimumInfo {
+                optimal_s,
+                lower_bound_s: Some(res.lower_bound_s(aut.tick_s())),
+                method: "search",
+            },
+        }
+    } else {
+        match explore(
+            aut,
+            &ExploreOptions {
+                max_states: exact_states(aut),
+            },
+        ) {
+            Ok(space) => {
+                let v = space.min_expected_time();
+                let policy = space.min_policy(&v);
+                let optimal_s = Some(v.initial_seconds()).filter(|x| x.is_finite());
+                Built {
+                    sched: Box::new(ExactPolicy {
+                        aut: aut.clone(),
+                        space: Arc::new(space),
+                        policy: Arc::new(policy),
+                    }),
+                    train_s: t0.elapsed().as_secs_f64(),
+                    curve: Vec::new(),
+                    note: None,
+                    optimum: OptimumInfo {
+                        optimal_s,
+                        lower_bound_s: None,
+                        method: "exact-mdp",
+                    },
+                }
+            }
+            Err(_) => {
+                // The best case of any run bounds every policy's mean.
+                // Steps, not time, bound it: the bound is the same everywhere.
+                let opts = SearchOptions {
+                    max_steps: Some(search::default_steps(aut)),
+                    ..Default::default()
+                };
+                let best =
+                    search_with_progress(aut, &opts, true, progress).map_err(|e| e.to_string())?;
+                Built {
+                    sched: Box::new(Replanner::new(aut, replan_budget(aut))),
+                    // The time of the best-case search that gives its bound.
+                    train_s: t0.elapsed().as_secs_f64(),
+                    curve: Vec::new(),
+                    note: None,
+                    optimum: OptimumInfo {
+                        optimal_s: None,
+                        lower_bound_s: Some(best.mean_lower_bound_s(aut)),
+                        method: "replanning",
+                    },
+                }
+            }
+        }
+    })
+}

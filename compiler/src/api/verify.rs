@@ -461,9 +461,14 @@ pub fn verify_property_with<S: Scheduler + Clone + Send + Sync>(
             }
         }
     };
-    let chunks = simulate(aut, sched, &Check::of(q), 0..n, o, |st: &mut Stats, _, r| {
-        st.push(&r)
-    });
+    let chunks = simulate(
+        aut,
+        sched,
+        &Check::of(q),
+        0..n,
+        o,
+        |st: &mut Stats, _, r| st.push(&r),
+    );
     let st = chunks.into_iter().fold(Stats::default(), |mut a, b| {
         a.merge(&b);
         a

@@ -10,8 +10,8 @@ use std::path::PathBuf;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 
-use cellc::diagnostics::{self, Code, Severity};
 use crate::common::usage_error;
+use cellc::diagnostics::{self, Code, Severity};
 use cellc::pipeline::{count, load, plural_warnings};
 use cellc::source::Sources;
 

@@ -8,7 +8,12 @@ use std::path::PathBuf;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 
-use cellc::api::cycles::run_cycles;
+use std::sync::Arc;
+
+use cell_runtime::automaton::Automaton;
+use cell_runtime::sched::Evaluator;
+use cell_runtime::sim::TraceEvent;
+use cellc::api::cycles::{RunStats, run_cycles};
 use cellc::api::schedulers::{SCHEDULERS, build};
 
 use crate::common::{prepare, write_gantt};
@@ -43,7 +48,6 @@ pub struct CompareJson {
     pub interrupt_per_robot: Vec<(String, f64)>,
 }
 
-
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The cell file
@@ -65,19 +69,23 @@ pub struct Args {
     pub json: bool,
 }
 
-pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
-    let (path, o) = (&a.file, a);
+/// Every scheduler's cycles, in the order of [`SCHEDULERS`].
+struct Measured {
+    stats: Vec<(&'static str, RunStats, f64)>,
+    optimal_cycle_s: Option<f64>,
+    lower_bound_s: f64,
+    /// The best learned cycle: its time, its scheduler and its trace.
+    best_events: (f64, String, Vec<TraceEvent>),
+}
 
-    let (aut, ev) = match prepare(path, o.interrupt, stderr) {
-        Ok(x) => x,
-        Err(c) => return c,
-    };
-    let interrupt = aut
-        .spec()
-        .robots
-        .iter()
-        .map(|r| r.interrupt)
-        .fold(0.0, f64::max);
+/// Build each scheduler and run its cycles under the monitor; exit code 1 on a
+/// violation.
+fn measure(
+    o: &Args,
+    aut: &Arc<Automaton>,
+    ev: &Arc<Evaluator>,
+    stderr: &mut dyn WriteColor,
+) -> Result<Measured, i32> {
     let mut lower_bound_s = ev.lower_bound(&aut.initial()) as f64 * aut.tick_s();
     let mut stats = Vec::new();
     let mut optimal_cycle_s = None;
@@ -97,7 +105,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
                 started.elapsed().as_secs_f64()
             );
         }
-        let mut built = match build(name, &aut, &ev, None, o.seed, &Terminal) {
+        let mut built = match build(name, aut, ev, None, o.seed, &Terminal) {
             Ok(b) => b,
             Err(e) => {
                 let _ = writeln!(stderr, "warning: {name}: {e}");
@@ -114,20 +122,50 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         if let Some(n) = &built.note {
             let _ = writeln!(stderr, "note: {n}");
         }
-        let st = run_cycles(&aut, &mut *built.sched, o.cycles, o.seed, true, &Terminal);
+        let st = run_cycles(aut, &mut *built.sched, o.cycles, o.seed, true, &Terminal);
         if st.violations > 0 {
             let _ = writeln!(
                 stderr,
                 "error: {name}: the monitor saw {} violations",
                 st.violations
             );
-            return 1;
+            return Err(1);
         }
         if name != "optimal" && name != "random" && st.min_s < best_events.0 {
             best_events = (st.min_s, name.to_string(), st.best_events.clone());
         }
         stats.push((name, st, built.train_s));
     }
+    Ok(Measured {
+        stats,
+        optimal_cycle_s,
+        lower_bound_s,
+        best_events,
+    })
+}
+
+pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    let (path, o) = (&a.file, a);
+
+    let (aut, ev) = match prepare(path, o.interrupt, stderr) {
+        Ok(x) => x,
+        Err(c) => return c,
+    };
+    let interrupt = aut
+        .spec()
+        .robots
+        .iter()
+        .map(|r| r.interrupt)
+        .fold(0.0, f64::max);
+    let Measured {
+        stats,
+        optimal_cycle_s,
+        mut lower_bound_s,
+        best_events,
+    } = match measure(o, &aut, &ev, stderr) {
+        Ok(m) => m,
+        Err(code) => return code,
+    };
     let random_avg = stats
         .iter()
         .find(|s| s.0 == "random")

@@ -4,8 +4,8 @@ use std::io::Write;
 
 use codespan_reporting::term::termcolor::WriteColor;
 
-use cellc::diagnostics::{self, Code, Severity};
 use crate::common::usage_error;
+use cellc::diagnostics::{self, Code, Severity};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {

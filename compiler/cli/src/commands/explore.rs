@@ -10,9 +10,9 @@ use std::path::PathBuf;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 
+use crate::common::{automaton_of, compile_spec};
 use cellc::lower::props::{RtQuery, query};
 use cellc::model::{Cmp, Query};
-use crate::common::{automaton_of, compile_spec};
 
 /// The exact answer to one property.
 #[derive(Serialize, Clone, Debug, PartialEq)]

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 
 use codespan_reporting::term::termcolor::WriteColor;
 
+use crate::common::usage_error;
 use cellc::diagnostics;
 use cellc::format::{FormatError, format};
-use crate::common::usage_error;
 use cellc::source::{Origin, Sources};
 
 /// Exit codes: 0 all formatted (or, with `--check`, nothing would change); 1 a file

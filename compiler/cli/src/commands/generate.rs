@@ -4,8 +4,8 @@ use std::io::Write;
 
 use codespan_reporting::term::termcolor::WriteColor;
 
-use cellc::generate::{self, GenOptions};
 use crate::common::usage_error;
+use cellc::generate::{self, GenOptions};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {

@@ -81,9 +81,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         );
     }
     if let Some(out) = a.write.as_deref() {
-        return write_learned(
-            &sources, &cell, &spec, &params, &a.file, out, stderr,
-        );
+        return write_learned(&sources, &cell, &spec, &params, &a.file, out, stderr);
     }
     0
 }
@@ -357,7 +355,13 @@ fn write_learned(
     out: &Path,
     stderr: &mut dyn WriteColor,
 ) -> i32 {
-    let rewritten = match cellc::rewrite::learned_text(sources.text(cell.file), cell.file, cell, spec, params) {
+    let rewritten = match cellc::rewrite::learned_text(
+        sources.text(cell.file),
+        cell.file,
+        cell,
+        spec,
+        params,
+    ) {
         Ok(r) => r,
         Err(msg) => {
             let _ = writeln!(stderr, "error: cannot rewrite `{}`: {msg}", input.display());
@@ -365,10 +369,7 @@ fn write_learned(
         }
     };
     if let Err(e) = std::fs::write(out, &rewritten.text) {
-        return usage_error(
-            stderr,
-            &format!("cannot write `{}`: {e}", out.display()),
-        );
+        return usage_error(stderr, &format!("cannot write `{}`: {e}", out.display()));
     }
     for s in &rewritten.skipped {
         let _ = writeln!(stderr, "note: left as it is: {s}");

@@ -200,7 +200,15 @@ impl Live {
                             },
                         ))
                             as Box<dyn Deployable>),
-                        _ => cellc::api::schedulers::build(&name, &aut, &ev, episodes, seed, &cellc::api::progress::Silent).map(|b| b.sched),
+                        _ => cellc::api::schedulers::build(
+                            &name,
+                            &aut,
+                            &ev,
+                            episodes,
+                            seed,
+                            &cellc::api::progress::Silent,
+                        )
+                        .map(|b| b.sched),
                     }
                 });
             let _ = tx.send((built, t0.elapsed()));

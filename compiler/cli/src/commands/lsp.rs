@@ -13,7 +13,6 @@ pub struct Args {
     pub stdio: bool,
 }
 
-
 /// Exit codes: 0 after `shutdown` and `exit` (or when the client closes the input);
 /// 1 when the connection failed.
 pub fn run(_: &Args, _stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {

@@ -64,29 +64,3 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
     }
     super::verify::report(&m.cell, &reports, &m.options, (0.0, json), stdout, stderr)
 }
-
-/// Parse `A..B` (`A < B`) for `--paths`.
-pub fn parse_range(s: &str) -> Result<(u64, u64), String> {
-    let (a, b) = s
-        .split_once("..")
-        .ok_or_else(|| format!("`{s}` is not a range `A..B`"))?;
-    let a: u64 = a
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{a}` is not a path number"))?;
-    let b: u64 = b
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{b}` is not a path number"))?;
-    if a >= b {
-        return Err(format!("the range {a}..{b} is empty"));
-    }
-    Ok((a, b))
-}
-
-/// `cellc verify --paths A..B`: write the part as JSON.
-pub fn write_part(p: &Part, stdout: &mut dyn Write) -> i32 {
-    let _ = serde_json::to_writer(&mut *stdout, p);
-    let _ = writeln!(stdout);
-    0
-}

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use codespan_reporting::term::termcolor::WriteColor;
 
+use crate::common::{compile_spec, usage_error};
 use cellc::diagnostics;
 use cellc::lower::prism::{self, Cycles, ModelType, PrismOptions};
-use crate::common::{compile_spec, usage_error};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PrismModel {
@@ -45,8 +45,12 @@ pub struct Args {
 }
 
 pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
-    let (path, output, props, interrupt) =
-        (&a.file, a.output.as_deref(), a.props.as_deref(), a.interrupt);
+    let (path, output, props, interrupt) = (
+        &a.file,
+        a.output.as_deref(),
+        a.props.as_deref(),
+        a.interrupt,
+    );
     let model = match a.model {
         PrismModel::Mdp => ModelType::Mdp,
         PrismModel::Dtmc => ModelType::Dtmc,

@@ -81,7 +81,14 @@ pub fn run(o: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
     if let Some(n) = &built.note {
         let _ = writeln!(stderr, "note: {n}");
     }
-    let st = run_cycles(&aut, &mut *built.sched, o.cycles, o.seed, o.check, &Terminal);
+    let st = run_cycles(
+        &aut,
+        &mut *built.sched,
+        o.cycles,
+        o.seed,
+        o.check,
+        &Terminal,
+    );
     let rows = schedule_table(&aut, &st.best_events);
     if let Some(g) = &o.gantt {
         let title = format!(

@@ -228,7 +228,14 @@ fn serve(
         }
     }
     let t0 = Instant::now();
-    let mut built = match cellc::api::schedulers::build(o.scheduler, &aut, &ev, o.episodes, o.seed, &crate::progress::Terminal) {
+    let mut built = match cellc::api::schedulers::build(
+        o.scheduler,
+        &aut,
+        &ev,
+        o.episodes,
+        o.seed,
+        &crate::progress::Terminal,
+    ) {
         Ok(b) => b,
         Err(e) => return usage_error(stderr, &e),
     };
@@ -432,7 +439,14 @@ fn compile_reload(c: &ReloadCtx) -> Result<Compiled, String> {
         }
     };
     let ev = Arc::new(cell_runtime::sched::Evaluator::new(&aut));
-    let built = cellc::api::schedulers::build(&c.scheduler, &aut, &ev, c.episodes, c.seed, &crate::progress::Terminal)?;
+    let built = cellc::api::schedulers::build(
+        &c.scheduler,
+        &aut,
+        &ev,
+        c.episodes,
+        c.seed,
+        &crate::progress::Terminal,
+    )?;
     Ok(Compiled {
         aut,
         ev,

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use codespan_reporting::term::termcolor::WriteColor;
 
-use cellc::geometry::show::ConflictForm;
 use crate::common::{report_diagnostics, usage_error};
+use cellc::geometry::show::ConflictForm;
 use cellc::pipeline::load;
 use cellc::source::Sources;
 

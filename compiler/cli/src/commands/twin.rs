@@ -1128,12 +1128,7 @@ impl<'a> Twin<'a> {
     }
 }
 
-fn play(
-    path: &Path,
-    o: &TwinOptions,
-    stdout: &mut dyn Write,
-    stderr: &mut dyn WriteColor,
-) -> i32 {
+fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
     if !(o.speed > 0.0 && o.speed.is_finite()) {
         return usage_error(
             stderr,

@@ -79,7 +79,7 @@ pub struct Args {
     pub json: bool,
     /// Simulate only paths A..B and print their partial statistics as JSON, for
     /// `cellc merge` (sharded runs: Slurm or Kubernetes array jobs)
-    #[arg(long, value_name = "A..B", value_parser = super::merge::parse_range, requires = "json")]
+    #[arg(long, value_name = "A..B", value_parser = parse_range, requires = "json")]
     pub paths: Option<(u64, u64)>,
 }
 
@@ -142,10 +142,17 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
     let sched = Deployed(built.sched);
     if let Some((from, to)) = a.paths {
         let part = cellc::api::shard::part(&aut, &sched, &cell, &o, from..to, None);
-        return super::merge::write_part(&part, stdout);
+        return write_part(&part, stdout);
     }
     let reports = verify_cell(&aut, &sched, &cell, &o);
-    let code = report(&cell.name, &reports, &o, (built.train_s, a.json), stdout, stderr);
+    let code = report(
+        &cell.name,
+        &reports,
+        &o,
+        (built.train_s, a.json),
+        stdout,
+        stderr,
+    );
     if cell.properties.is_empty() {
         let _ = writeln!(stderr, "warning: cell `{}` has no properties", cell.name);
     }
@@ -295,4 +302,30 @@ fn print_table(
     for row in &rows {
         line(row.iter().map(String::as_str).collect(), out);
     }
+}
+
+/// Parse `A..B` (`A < B`) for `--paths`.
+pub fn parse_range(s: &str) -> Result<(u64, u64), String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("`{s}` is not a range `A..B`"))?;
+    let a: u64 = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{a}` is not a path number"))?;
+    let b: u64 = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{b}` is not a path number"))?;
+    if a >= b {
+        return Err(format!("the range {a}..{b} is empty"));
+    }
+    Ok((a, b))
+}
+
+/// `cellc verify --paths A..B`: write the part as JSON.
+pub fn write_part(p: &cellc::api::shard::Part, stdout: &mut dyn Write) -> i32 {
+    let _ = serde_json::to_writer(&mut *stdout, p);
+    let _ = writeln!(stdout);
+    0
 }

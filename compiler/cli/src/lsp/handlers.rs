@@ -14,7 +14,8 @@ use lsp_types::{
 use serde::de::DeserializeOwned;
 use serde_json::Value;
 
-use super::{Server, convert};
+use super::convert;
+use super::doc::{Doc, Docs};
 use cellc::ide::{self, CompletionKind, SymKind};
 
 type Answer = Result<Value, (ErrorCode, String)>;
@@ -36,7 +37,7 @@ fn unknown(uri: &Url) -> (ErrorCode, String) {
 }
 
 /// Answer one request (`shutdown` is handled by the connection).
-pub fn request(s: &mut Server, r: Request) -> Answer {
+pub fn request(s: &mut Docs, r: Request) -> Answer {
     match r.method.as_str() {
         req::HoverRequest::METHOD => hover(s, params(r)?),
         req::GotoDefinition::METHOD => definition(s, params(r)?),
@@ -57,18 +58,17 @@ pub fn request(s: &mut Server, r: Request) -> Answer {
 
 /// The document and the byte offset of a position in it.
 fn at<'s>(
-    s: &'s mut Server,
+    s: &'s mut Docs,
     p: &TextDocumentPositionParams,
-) -> Result<(&'s mut super::Doc, usize), (ErrorCode, String)> {
+) -> Result<(&'s mut Doc, usize), (ErrorCode, String)> {
     let doc = s
-        .docs
         .get_mut(&p.text_document.uri)
         .ok_or_else(|| unknown(&p.text_document.uri))?;
     let offset = convert::offset(doc.analysis(), p.position);
     Ok((doc, offset))
 }
 
-fn hover(s: &mut Server, p: HoverParams) -> Answer {
+fn hover(s: &mut Docs, p: HoverParams) -> Answer {
     let (doc, offset) = at(s, &p.text_document_position_params)?;
     let stale = doc.last_good.clone();
     let a = doc.analysis();
@@ -84,7 +84,7 @@ fn hover(s: &mut Server, p: HoverParams) -> Answer {
     })
 }
 
-fn definition(s: &mut Server, p: GotoDefinitionParams) -> Answer {
+fn definition(s: &mut Docs, p: GotoDefinitionParams) -> Answer {
     let uri = p.text_document_position_params.text_document.uri.clone();
     let (doc, offset) = at(s, &p.text_document_position_params)?;
     let a = doc.analysis();
@@ -97,7 +97,7 @@ fn definition(s: &mut Server, p: GotoDefinitionParams) -> Answer {
     }
 }
 
-fn references(s: &mut Server, p: ReferenceParams) -> Answer {
+fn references(s: &mut Docs, p: ReferenceParams) -> Answer {
     let uri = p.text_document_position.text_document.uri.clone();
     let (doc, offset) = at(s, &p.text_document_position)?;
     let a = doc.analysis();
@@ -109,7 +109,7 @@ fn references(s: &mut Server, p: ReferenceParams) -> Answer {
     json(locs)
 }
 
-fn prepare_rename(s: &mut Server, p: TextDocumentPositionParams) -> Answer {
+fn prepare_rename(s: &mut Docs, p: TextDocumentPositionParams) -> Answer {
     let (doc, offset) = at(s, &p)?;
     let a = doc.analysis();
     match a.symbol_at(offset) {
@@ -126,7 +126,7 @@ fn prepare_rename(s: &mut Server, p: TextDocumentPositionParams) -> Answer {
     }
 }
 
-fn rename(s: &mut Server, p: RenameParams) -> Answer {
+fn rename(s: &mut Docs, p: RenameParams) -> Answer {
     let uri = p.text_document_position.text_document.uri.clone();
     let (doc, offset) = at(s, &p.text_document_position)?;
     let a = doc.analysis();
@@ -141,7 +141,7 @@ fn rename(s: &mut Server, p: RenameParams) -> Answer {
     })
 }
 
-fn completion(s: &mut Server, p: CompletionParams) -> Answer {
+fn completion(s: &mut Docs, p: CompletionParams) -> Answer {
     let (doc, offset) = at(s, &p.text_document_position)?;
     let items: Vec<CompletionItem> = ide::completions(doc.analysis(), offset)
         .into_iter()
@@ -188,9 +188,8 @@ fn symbol_kind(k: SymKind) -> SymbolKind {
     }
 }
 
-fn symbols(s: &mut Server, p: DocumentSymbolParams) -> Answer {
+fn symbols(s: &mut Docs, p: DocumentSymbolParams) -> Answer {
     let doc = s
-        .docs
         .get_mut(&p.text_document.uri)
         .ok_or_else(|| unknown(&p.text_document.uri))?;
     let a = doc.analysis();
@@ -216,9 +215,8 @@ fn symbols(s: &mut Server, p: DocumentSymbolParams) -> Answer {
     json(DocumentSymbolResponse::Nested(out))
 }
 
-fn formatting(s: &mut Server, p: DocumentFormattingParams) -> Answer {
+fn formatting(s: &mut Docs, p: DocumentFormattingParams) -> Answer {
     let doc = s
-        .docs
         .get_mut(&p.text_document.uri)
         .ok_or_else(|| unknown(&p.text_document.uri))?;
     match cellc::format::format(cellc::source::FileId(0), &doc.text) {
@@ -237,9 +235,9 @@ fn formatting(s: &mut Server, p: DocumentFormattingParams) -> Answer {
     }
 }
 
-fn code_actions(s: &mut Server, p: CodeActionParams) -> Answer {
+fn code_actions(s: &mut Docs, p: CodeActionParams) -> Answer {
     let uri = p.text_document.uri.clone();
-    let doc = s.docs.get_mut(&uri).ok_or_else(|| unknown(&uri))?;
+    let doc = s.get_mut(&uri).ok_or_else(|| unknown(&uri))?;
     let a = doc.analysis();
     let mut out = Vec::new();
     for d in &a.diagnostics {
@@ -276,9 +274,8 @@ fn code_actions(s: &mut Server, p: CodeActionParams) -> Answer {
     json(out)
 }
 
-fn inlay_hints(s: &mut Server, p: InlayHintParams) -> Answer {
+fn inlay_hints(s: &mut Docs, p: InlayHintParams) -> Answer {
     let doc = s
-        .docs
         .get_mut(&p.text_document.uri)
         .ok_or_else(|| unknown(&p.text_document.uri))?;
     let stale = doc.last_good.clone();

@@ -21,10 +21,10 @@
 //! but `shutdown` and `exit`.
 
 mod convert;
+mod doc;
 mod handlers;
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, Sender, select};
@@ -37,45 +37,15 @@ use lsp_types::{
 };
 
 use cellc::diagnostics::Diagnostic;
-use cellc::ide::Analysis;
-use cellc::model::Cell;
+
+use doc::{Doc, Docs};
 
 /// How long after the last change geometry is derived.
 pub const GEOMETRY_DELAY: Duration = Duration::from_millis(300);
 
-/// One open document.
-pub(crate) struct Doc {
-    pub text: String,
-    pub version: i32,
-    pub path: Option<PathBuf>,
-    /// The analysis of `text`; `None` when the text changed since.
-    pub analysis: Option<Analysis>,
-    /// The last checked model of this document, for hovers while it has errors.
-    pub last_good: Option<Cell>,
-    /// Geometry's diagnostics for `version`, once derived.
-    pub geometry: Option<Vec<Diagnostic>>,
-    /// When geometry is due.
-    pub geometry_due: Option<Instant>,
-    /// Geometry is being derived on its own thread (for some version).
-    pub geometry_running: bool,
-}
-
-impl Doc {
-    pub fn analysis(&mut self) -> &Analysis {
-        if self.analysis.is_none() {
-            let a = Analysis::new(self.path.as_deref(), &self.text);
-            if let Some(c) = &a.cell {
-                self.last_good = Some(c.clone());
-            }
-            self.analysis = Some(a);
-        }
-        self.analysis.as_ref().expect("just set")
-    }
-}
-
 pub(crate) struct Server {
     conn: Connection,
-    pub docs: BTreeMap<Url, Doc>,
+    pub docs: Docs,
     /// Documents whose diagnostics are not yet published.
     dirty: Vec<Url>,
     /// Geometry's results: the document, the version it was derived for, diagnostics.
@@ -204,7 +174,7 @@ impl Server {
 
     fn request(&mut self, req: Request) {
         let id = req.id.clone();
-        let result = handlers::request(self, req);
+        let result = handlers::request(&mut self.docs, req);
         self.respond(id, result);
     }
 
