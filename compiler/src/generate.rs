@@ -179,7 +179,7 @@ fn round2(x: f64) -> f64 {
 }
 
 fn f(x: f64) -> String {
-    crate::check::fmt_num(x)
+    crate::text::fmt_num(x)
 }
 
 /// A generated cell compiled to the runtime's spec (check, geometry and lowering),

@@ -23,3 +23,4 @@ pub mod rewrite;
 pub mod source;
 pub mod stdlib;
 pub mod syntax;
+pub mod text;

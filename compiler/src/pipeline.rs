@@ -11,6 +11,7 @@ use crate::diagnostics::{self, Diagnostic};
 use crate::geometry::{self, Layout};
 use crate::model::Cell;
 use crate::source::{FileId, Origin, Sources};
+use crate::text::{count, plural_warnings};
 
 /// A checked cell with its derived layout. `cell` and `layout` are both `Some`
 /// exactly when no error was found; `diagnostics` holds every error and warning of
@@ -54,7 +55,7 @@ fn finish(
     // A cycle too long to count in ticks (E0206) stops the pipeline like any error.
     let too_long = layout
         .as_ref()
-        .and_then(|l| check::cycle::cycle_bound(&cell, l));
+        .and_then(|l| geometry::cycle::cycle_bound(&cell, l));
     let ok = layout.is_some() && too_long.is_none();
     diags.extend(too_long);
     diagnostics::sort(&mut diags);
@@ -154,30 +155,12 @@ pub fn report_compiled(
     errors
 }
 
-/// `n` and `word`, plural unless `n` is 1: "1 tick", "3 ticks", "0 robots". Words
-/// whose plural is not `word + s` pass it with a `|`: `count(2, "property|properties")`.
-pub fn count(n: u64, word: &str) -> String {
-    let (one, many) = match word.split_once('|') {
-        Some((a, b)) => (a.to_string(), b.to_string()),
-        None => (word.to_string(), format!("{word}s")),
-    };
-    format!("{n} {}", if n == 1 { one } else { many })
-}
-
 /// `wrote PATH`, with the size when it is large enough to matter (1 MB or more).
 pub fn wrote(path: &Path, bytes: usize) -> String {
     if bytes >= 1_000_000 {
         format!("wrote {} ({:.1} MB)", path.display(), bytes as f64 / 1e6)
     } else {
         format!("wrote {}", path.display())
-    }
-}
-
-pub fn plural_warnings(n: usize) -> String {
-    match n {
-        0 => String::new(),
-        1 => ", 1 warning".into(),
-        n => format!(", {n} warnings"),
     }
 }
 

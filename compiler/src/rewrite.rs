@@ -25,10 +25,10 @@ use cell_runtime::learn::{ParamKind, Parameter, to_ticks};
 use cell_runtime::spec::{CellSpec, LocalLoc};
 use codespan_reporting::term::termcolor::WriteColor;
 
-use crate::check::fmt_num;
 use crate::model::Cell;
 use crate::source::{FileId, Sources};
 use crate::syntax::{self, ast};
+use crate::text::fmt_num;
 
 /// The result of [`learned_text`].
 #[derive(Clone, Debug, PartialEq)]

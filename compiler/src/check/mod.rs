@@ -5,7 +5,6 @@
 //! diagnostic claims it is missing. When any file has syntax errors, only those are
 //! reported (a tree rebuilt after error recovery would give misleading follow-ups).
 
-pub mod cycle;
 pub mod fields;
 pub mod load;
 pub mod units;
@@ -22,6 +21,7 @@ use crate::model::{
 };
 use crate::source::{FileId, Sources, Span};
 use crate::syntax::ast::{self, Ident, Item};
+use crate::text::{count, fmt_num};
 use fields::{FieldMap, FieldVal};
 
 /// The result of checking one file: the cell (when the file holds one and no error was
@@ -204,7 +204,7 @@ impl<'a, 's> Checker<'a, 's> {
                     format!(
                         "{what} {} s is rounded up to {} ({} s)",
                         fmt_num(seconds),
-                        crate::pipeline::count(u64::from(t), "tick"),
+                        count(u64::from(t), "tick"),
                         fmt_num(t as f64 * self.tick_s)
                     ),
                 )
@@ -1260,14 +1260,4 @@ fn loc_text(l: Loc, names: &[&str]) -> String {
         Loc::Home => "home".to_string(),
         Loc::Task(t) => names[t].to_string(),
     }
-}
-
-/// A number without trailing zeros.
-pub fn fmt_num(x: f64) -> String {
-    if x.abs() >= 1e12 {
-        return format!("{x:e}");
-    }
-    let s = format!("{x:.6}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" { "0".into() } else { s.to_string() }
 }

@@ -11,8 +11,9 @@ use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 
 use crate::diagnostics::{self, Code, Severity};
-use crate::pipeline::{count, load, plural_warnings, usage_error};
+use crate::pipeline::{load, usage_error};
 use crate::source::Sources;
+use crate::text::{count, plural_warnings};
 
 #[derive(Serialize)]
 struct CheckJson {

@@ -178,7 +178,7 @@ pub fn run(
         stdout,
         "cell `{}`, {}, {}",
         aut.spec().name,
-        crate::pipeline::count(o.cycles, "cycle"),
+        crate::text::count(o.cycles, "cycle"),
         interrupt_header(&out.interrupt_per_robot)
     );
     let _ = writeln!(

@@ -642,7 +642,7 @@ pub fn run(
             let _ = writeln!(
                 stdout,
                 "  monitor     {}",
-                crate::pipeline::count(st.violations, "violation")
+                crate::text::count(st.violations, "violation")
             );
         }
         if st.completed > 0 {

@@ -8,7 +8,7 @@
 //!   ordered robot pair (A, B), with the count and an example, so that a large cell
 //!   does not print thousands.
 
-use super::{Layout, Motion};
+use super::layout::{Layout, Motion};
 use crate::diagnostics::{Code, Diagnostic};
 use crate::model::{Cell, Loc, RobotId};
 

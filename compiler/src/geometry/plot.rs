@@ -11,7 +11,8 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{Layout, plan};
+use super::layout::Layout;
+use super::plan;
 use crate::model::{Cell, Loc, Vec3};
 
 const W: u32 = 1200;

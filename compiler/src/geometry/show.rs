@@ -4,9 +4,9 @@ use std::fmt::Write;
 
 use serde::Serialize;
 
-use super::{Layout, Motion, MoveSource};
-use crate::check::fmt_num;
+use super::layout::{Layout, Motion, MoveSource, RobotLayout};
 use crate::model::{Cell, Loc, ReachSource};
+use crate::text::fmt_num;
 
 #[derive(Serialize)]
 pub struct ShowJson {
@@ -172,7 +172,7 @@ pub fn to_json(cell: &Cell, layout: &Layout, form: ConflictForm) -> ShowJson {
         .map(|blk| ConflictCountJson {
             a: cell.robots[blk.a].name.clone(),
             b: cell.robots[blk.b].name.clone(),
-            pairs: union_count(blk),
+            pairs: blk.union_count(),
             derived: blk.derived.count(),
             declared: blk.declared.count(),
         })
@@ -390,7 +390,7 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
             "  {} x {}: {} pairs ({} derived, {} declared)",
             ra.name,
             rb.name,
-            union_count(blk),
+            blk.union_count(),
             blk.derived.count(),
             blk.declared.count()
         );
@@ -400,7 +400,7 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
         let standing: Vec<(usize, usize)> = (0..la.len())
             .flat_map(|i| (0..lb.len()).map(move |j| (i, j)))
             .collect();
-        let at = |rl: &super::RobotLayout, k: usize| k * rl.len() + k;
+        let at = |rl: &RobotLayout, k: usize| k * rl.len() + k;
         let words: Vec<String> = standing
             .iter()
             .filter(|&&(i, j)| blk.derived.get(at(la, i), at(lb, j)))
@@ -447,16 +447,6 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
     );
     let _ = Loc::Home;
     s
-}
-
-/// Pairs of a block that are derived or declared.
-fn union_count(blk: &super::ConflictBlock) -> u64 {
-    blk.derived
-        .words()
-        .iter()
-        .zip(blk.declared.words())
-        .map(|(x, y)| u64::from((x | y).count_ones()))
-        .sum()
 }
 
 fn fmt_len(x: f64) -> String {

@@ -37,7 +37,7 @@ use parry3d::query::details::{distance_segment_segment, distance_support_map_sup
 use parry3d::shape::SupportMap;
 use parry3d::shape::{Segment, Triangle};
 
-use super::{BitMatrix, ToolPath};
+use super::layout::{BitMatrix, ToolPath};
 use crate::model::Vec3;
 
 /// Extra distance, in metres, added to every conflict threshold to cover `f32` rounding.

@@ -2,12 +2,13 @@
 //! diagnostics (code actions) and inlay hints.
 
 use super::{Analysis, SymKind};
-use crate::check::{fmt_num, units};
+use crate::check::units;
 use crate::diagnostics::{Code, Diagnostic};
 use crate::model::{Cell, ReachSource};
 use crate::source::{FileId, Span};
 use crate::syntax::ast::{self, Item, ValueKind};
 use crate::syntax::lexer::{self, Tok};
+use crate::text::fmt_num;
 
 /// The edits that rename the name under `offset` to `new`: every use and the
 /// declaration, all in the main file. Refused, with the reason, when the new name is

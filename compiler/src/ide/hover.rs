@@ -2,10 +2,11 @@
 
 use super::{Analysis, SymKind};
 use crate::check::fields::{self, Defs, Ty};
-use crate::check::{fmt_num, units};
+use crate::check::units;
 use crate::model::{Cell, ReachSource};
 use crate::source::Span;
 use crate::syntax::ast::{self, Item, ValueKind};
+use crate::text::fmt_num;
 
 /// The tick used to show ticks when the file sets none (the language's default).
 const DEFAULT_TICK_S: f64 = 0.1;

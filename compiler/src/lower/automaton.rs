@@ -38,13 +38,7 @@ pub fn spec(cell: &Cell, layout: &Layout) -> CellSpec {
     let mut conflicts = Conflicts::new();
     for blk in &layout.blocks {
         let (la, lb) = (layout.robots[blk.a].len(), layout.robots[blk.b].len());
-        let words: Vec<u64> = blk
-            .derived
-            .words()
-            .iter()
-            .zip(blk.declared.words())
-            .map(|(x, y)| x | y)
-            .collect();
+        let words: Vec<u64> = blk.union_words().collect();
         // The layout's blocks have the spec's shape (home, then the reach set in order)
         // by its invariants; a mismatch would be a bug of the geometry stage.
         conflicts

@@ -162,7 +162,7 @@ pub fn emit(
                     format!(
                         "property `{}` has a time bound ({} s), which PRISM cannot check",
                         p.name,
-                        crate::check::fmt_num(b)
+                        crate::text::fmt_num(b)
                     ),
                 )
                 .primary(p.span, "time-bounded")
@@ -299,7 +299,7 @@ impl Emitter<'_> {
         let _ = writeln!(
             o,
             "// One tick is {} s; every timing below is in ticks.",
-            crate::check::fmt_num(s.tick_s)
+            crate::text::fmt_num(s.tick_s)
         );
         let _ = writeln!(
             o,

@@ -3,12 +3,11 @@
 //! limit where it is converted (E0205); geometry-derived move times are checked here,
 //! as part of the cycle.
 
-use crate::check::fmt_num;
+use super::layout::Layout;
+use crate::check::units::MAX_TICKS;
 use crate::diagnostics::{Code, Diagnostic};
-use crate::geometry::Layout;
 use crate::model::{Cell, Loc};
-
-use super::units::MAX_TICKS;
+use crate::text::fmt_num;
 
 /// The time of a cycle done one task at a time: for each task, its slowest robot's
 /// longest move there, its work, one repair and its longest move on. Every schedule
