@@ -1,7 +1,7 @@
 //! Completion: what may be typed at the cursor, found from the tokens before it (so it
 //! works in a half-typed file) and the names of the last analysis.
 
-use super::{Analysis, SymKind};
+use super::analysis::{Analysis, SymKind};
 use crate::check::fields::{self, Defs};
 use crate::check::units::UNITS;
 use crate::source::FileId;

@@ -1,7 +1,7 @@
 //! Queries that propose edits or annotations: rename, the mechanical fixes of
 //! diagnostics (code actions) and inlay hints.
 
-use super::{Analysis, SymKind};
+use super::analysis::{Analysis, SymKind};
 use crate::check::units;
 use crate::diagnostics::{Code, Diagnostic};
 use crate::model::{Cell, ReachSource};

@@ -1,6 +1,6 @@
 //! Hover texts (Markdown): what a name, a field or a number under the cursor means.
 
-use super::{Analysis, SymKind};
+use super::analysis::{Analysis, SymKind};
 use crate::check::fields::{self, Defs, Ty};
 use crate::check::units;
 use crate::model::{Cell, ReachSource};
