@@ -1,0 +1,206 @@
+//! The checker's phase over the robots: each robot's kind merged under its own fields
+//! (E0103), its reach set as written or derived from `reach_radius` and `base`, its
+//! times in ticks, and the warning for a robot that reaches nothing (W0302).
+
+use std::collections::BTreeMap;
+
+use super::checker::{Checker, Names, unknown};
+use super::fields::{self, FieldMap, FieldVal};
+use super::tasks::TaskInfo;
+use crate::diagnostics::{Code, Diagnostic};
+use crate::model::{ReachSource, Robot, TaskId};
+use crate::source::Span;
+use crate::syntax::ast;
+
+/// The robots of the cell, with what the later phases need to know of each.
+pub(super) struct Robots {
+    pub(super) model: Vec<Robot>,
+    /// The robot's default duration in ticks, and whether it set one (valid or not).
+    pub(super) default_duration: Vec<(Option<u32>, bool)>,
+    /// Robots whose kind is unknown or that have an invalid field (both reported):
+    /// what is missing may have come from there, so no follow-up diagnostic about
+    /// their reach, move times or durations may blame them for it.
+    pub(super) kind_unknown: Vec<bool>,
+}
+
+impl<'a> Checker<'a, '_> {
+    /// Every robot of the cell, in declaration order.
+    pub(super) fn robots(
+        &mut self,
+        decls: &[&'a ast::RobotDecl],
+        tasks: &[&ast::TaskDecl],
+        tinfo: &[TaskInfo],
+        names: &Names<'a>,
+    ) -> Robots {
+        let mut out = Robots {
+            model: Vec::new(),
+            default_duration: Vec::new(),
+            kind_unknown: Vec::new(),
+        };
+        for r in decls {
+            let (robot, default_duration, kind_unknown) = self.robot(r, tasks, tinfo, names);
+            out.model.push(robot);
+            out.default_duration.push(default_duration);
+            out.kind_unknown.push(kind_unknown);
+        }
+        out
+    }
+
+    /// One robot: its fields over its kind's, its reach set, its times in ticks; its
+    /// default duration and whether its kind is unknown (see [`Robots`]).
+    fn robot(
+        &mut self,
+        r: &'a ast::RobotDecl,
+        tasks: &[&ast::TaskDecl],
+        tinfo: &[TaskInfo],
+        names: &Names<'a>,
+    ) -> (Robot, (Option<u32>, bool), bool) {
+        let what = format!("robot `{}`", r.name.name);
+        let own = fields::eval(&r.fields, &what, fields::ROBOT, self.diags);
+        let (mut merged, mut kind_unknown) = self.kind_fields(r);
+        for (k, v) in own {
+            merged.insert(k, v);
+        }
+        if merged.values().any(|f| f.val.is_none()) {
+            kind_unknown = true;
+        }
+        let num = |n: &str| merged.get(n).and_then(FieldVal::num);
+        let vec3 = |n: &str| merged.get(n).and_then(FieldVal::vec3);
+        let base = vec3("base");
+        let home = vec3("home");
+        let reach_radius_m = num("reach_radius");
+        let (reach_source, reach) = self.reach(&merged, reach_radius_m, base, tasks, tinfo, names);
+        let speed_mps = num("speed");
+        let reach_list: Vec<TaskId> = reach.keys().copied().collect();
+        let uses_geometry = base.is_some()
+            && home.is_some()
+            && speed_mps.is_some()
+            && reach_list.iter().all(|&t| tinfo[t].pos.is_some());
+        let move_time_ticks = merged
+            .get("move_time")
+            .and_then(|f| f.num().map(|x| (x, f.span)))
+            .map(|(x, s)| self.ticks(x, s, "move time").max(1));
+        let dur = merged.get("duration");
+        let duration_ticks = dur
+            .and_then(|f| f.num().map(|x| (x, f.span)))
+            .map(|(x, s)| self.ticks(x, s, "duration"));
+        let default_duration = (duration_ticks, dur.is_some());
+        let repair_ticks = merged
+            .get("repair")
+            .and_then(|f| f.num().map(|x| (x, f.span)))
+            .map(|(x, s)| self.ticks(x, s, "repair time"))
+            .unwrap_or(0);
+        if reach_list.is_empty() && !kind_unknown {
+            let why = match reach_source {
+                ReachSource::Explicit(_) => "its `reach` set is empty".to_string(),
+                ReachSource::Radius => "no task lies within its `reach_radius` of its `base`".to_string(),
+                ReachSource::None => {
+                    "it has no `reach` set, and none can be derived (that needs `reach_radius` and `base`)".to_string()
+                }
+            };
+            self.diags.push(
+                Diagnostic::new(Code::W0302, format!("robot `{}` can reach no task", r.name.name))
+                    .primary(r.name.span, why)
+                    .help("give it a `reach` set, or a `reach_radius` and `base`; otherwise it stays at home"),
+            );
+        }
+        let robot = Robot {
+            name: r.name.name.clone(),
+            span: r.name.span,
+            kind: r.kind.as_ref().map(|k| k.name.clone()),
+            base,
+            home,
+            home_span: merged.get("home").map(|f| f.span),
+            reach: reach_list,
+            reach_source,
+            reach_radius_m,
+            speed_mps,
+            arm_radius_m: num("arm_radius").unwrap_or(0.100),
+            shoulder_m: num("shoulder").unwrap_or(0.8),
+            move_time_ticks,
+            duration_ticks,
+            interrupt: num("interrupt").unwrap_or(0.0),
+            repair_ticks,
+            uses_geometry,
+        };
+        (robot, default_duration, kind_unknown)
+    }
+
+    /// The fields of the robot's kind (E0103 for an unknown kind), and whether what the
+    /// kind gives is in doubt (unknown, or declared twice).
+    fn kind_fields(&mut self, r: &ast::RobotDecl) -> (FieldMap<'a>, bool) {
+        let mut merged: FieldMap<'a> = BTreeMap::new();
+        let mut kind_unknown = false;
+        if let Some(k) = &r.kind {
+            match self.kinds.iter().find(|x| x.decl.name.name == k.name) {
+                Some(info) => {
+                    merged = info.fields.clone();
+                    if info.ambiguous {
+                        kind_unknown = true;
+                    }
+                }
+                None => {
+                    let names: Vec<&str> = self
+                        .kinds
+                        .iter()
+                        .map(|x| x.decl.name.name.as_str())
+                        .collect();
+                    let mut d = unknown(Code::E0103, "kind", k, &names);
+                    if d.help.is_none()
+                        && ["spot_welder", "gluer", "handler"].contains(&k.name.as_str())
+                    {
+                        d = d.help(
+                            "the standard kinds need `import std.robots;` at the top of the file",
+                        );
+                    } else if d.help.is_none() {
+                        d = d.help(
+                            "declare it with `kind NAME { … }` or import a library that does",
+                        );
+                    }
+                    self.diags.push(d);
+                    kind_unknown = true;
+                }
+            }
+        }
+        (merged, kind_unknown)
+    }
+
+    /// The reach set: as written (names resolved), or every task within `reach_radius`
+    /// of `base`; where it came from.
+    fn reach(
+        &mut self,
+        merged: &FieldMap<'a>,
+        reach_radius_m: Option<f64>,
+        base: Option<[f64; 3]>,
+        tasks: &[&ast::TaskDecl],
+        tinfo: &[TaskInfo],
+        names: &Names<'a>,
+    ) -> (ReachSource, BTreeMap<TaskId, Span>) {
+        let mut reach_source = ReachSource::None;
+        let mut reach: BTreeMap<TaskId, Span> = BTreeMap::new();
+        if let Some(fv) = merged.get("reach") {
+            reach_source = ReachSource::Explicit(fv.span);
+            if let Some(set) = fv.set() {
+                for id in set {
+                    if let Some(t) = names.resolve_task(id, self.diags) {
+                        reach.entry(t).or_insert(id.span);
+                    }
+                }
+            }
+        } else if let (Some(radius), Some(b)) = (reach_radius_m, base) {
+            reach_source = ReachSource::Radius;
+            for (i, t) in tinfo.iter().enumerate() {
+                if let Some(p) = t.pos {
+                    if dist(p, b) <= radius + 1e-12 {
+                        reach.insert(i, tasks[i].name.span);
+                    }
+                }
+            }
+        }
+        (reach_source, reach)
+    }
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
