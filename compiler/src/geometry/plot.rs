@@ -9,6 +9,8 @@
 //! why. Declared conflicts of standing arms are drawn in violet.
 
 use plotters::coord::Shift;
+use plotters::coord::cartesian::Cartesian2d;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::layout::Layout;
@@ -130,6 +132,10 @@ fn equal_aspect(
 type DrawResult<'a> =
     Result<(), DrawingAreaErrorKind<<SVGBackend<'a> as DrawingBackend>::ErrorType>>;
 
+/// A view's chart, in metres on both axes.
+type Chart<'a, 'b> = ChartContext<'b, SVGBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// One view: the chart and its mesh, then the layers from the bottom up.
 fn draw<'a>(
     cell: &Cell,
     layout: &Layout,
@@ -156,8 +162,19 @@ fn draw<'a>(
         .y_labels(12)
         .label_style(("sans-serif", 12))
         .draw()?;
+    draw_obstacles(&mut chart, cell, view)?;
+    draw_paths(&mut chart, layout, view)?;
+    draw_conflicts(&mut chart, cell, layout, view)?;
+    draw_robots(&mut chart, cell, view, xs, w)?;
+    draw_tasks(&mut chart, cell, view)?;
+    if view == View::Top {
+        draw_legend(&mut chart, xs, ys)?;
+    }
+    Ok(())
+}
 
-    // Obstacles: the box, and its outline grown by the largest inflation.
+/// Obstacles: the box, and its outline grown by the largest inflation.
+fn draw_obstacles<'a>(chart: &mut Chart<'a, '_>, cell: &Cell, view: View) -> DrawResult<'a> {
     let inflation = cell
         .robots
         .iter()
@@ -202,8 +219,11 @@ fn draw<'a>(
             ("sans-serif", 13).into_font().color(&RGBColor(90, 90, 90)),
         )))?;
     }
+    Ok(())
+}
 
-    // Tool paths (every unordered location pair once).
+/// Tool paths (every unordered location pair once).
+fn draw_paths<'a>(chart: &mut Chart<'a, '_>, layout: &Layout, view: View) -> DrawResult<'a> {
     for (ri, rl) in layout.robots.iter().enumerate() {
         let n = rl.len();
         if rl.paths.is_empty() {
@@ -224,8 +244,16 @@ fn draw<'a>(
             }
         }
     }
+    Ok(())
+}
 
-    // Conflicts of standing arms: the closest points of the two arms.
+/// Conflicts of standing arms: the closest points of the two arms.
+fn draw_conflicts<'a>(
+    chart: &mut Chart<'a, '_>,
+    cell: &Cell,
+    layout: &Layout,
+    view: View,
+) -> DrawResult<'a> {
     for blk in &layout.blocks {
         let (ra, rb) = (&cell.robots[blk.a], &cell.robots[blk.b]);
         let (la, lb) = (&layout.robots[blk.a], &layout.robots[blk.b]);
@@ -259,8 +287,17 @@ fn draw<'a>(
             }
         }
     }
+    Ok(())
+}
 
-    // Robots: reach circle, base, the arm at home, home.
+/// Robots: reach circle, base, the arm at home, home.
+fn draw_robots<'a>(
+    chart: &mut Chart<'a, '_>,
+    cell: &Cell,
+    view: View,
+    xs: (f64, f64),
+    w: u32,
+) -> DrawResult<'a> {
     for (ri, r) in cell.robots.iter().enumerate() {
         let c = color(ri);
         let (Some(b), Some(s)) = (r.base, r.shoulder_point()) else {
@@ -303,8 +340,11 @@ fn draw<'a>(
             ("sans-serif", 15).into_font().color(&c),
         )))?;
     }
+    Ok(())
+}
 
-    // Tasks.
+/// Tasks: a dot each, labelled (in the side view only when there are few).
+fn draw_tasks<'a>(chart: &mut Chart<'a, '_>, cell: &Cell, view: View) -> DrawResult<'a> {
     for t in &cell.tasks {
         let Some(p) = t.pos else { continue };
         let q = view.project(p);
@@ -317,28 +357,29 @@ fn draw<'a>(
             )))?;
         }
     }
+    Ok(())
+}
 
-    // Legend (top view only).
-    if view == View::Top {
-        let items: [(&str, RGBColor); 5] = [
-            ("tool paths (bold: detour around an obstacle)", PALETTE[0]),
-            ("arm at home (width = arm diameter)", PALETTE[1]),
-            (
-                "obstacle; dashed: grown by arm_radius + clearance",
-                RGBColor(120, 120, 120),
-            ),
-            ("arms standing too close: closest points joined", CONFLICT),
-            ("declared conflict of standing arms", DECLARED),
-        ];
-        let x = xs.0 + (xs.1 - xs.0) * 0.01;
-        for (k, (label, c)) in items.iter().enumerate() {
-            let y = ys.1 - (ys.1 - ys.0) * (0.03 + 0.035 * k as f64);
-            chart.draw_series(std::iter::once(Text::new(
-                format!("■ {label}"),
-                (x, y),
-                ("sans-serif", 13).into_font().color(c),
-            )))?;
-        }
+/// The legend (top view only).
+fn draw_legend<'a>(chart: &mut Chart<'a, '_>, xs: (f64, f64), ys: (f64, f64)) -> DrawResult<'a> {
+    let items: [(&str, RGBColor); 5] = [
+        ("tool paths (bold: detour around an obstacle)", PALETTE[0]),
+        ("arm at home (width = arm diameter)", PALETTE[1]),
+        (
+            "obstacle; dashed: grown by arm_radius + clearance",
+            RGBColor(120, 120, 120),
+        ),
+        ("arms standing too close: closest points joined", CONFLICT),
+        ("declared conflict of standing arms", DECLARED),
+    ];
+    let x = xs.0 + (xs.1 - xs.0) * 0.01;
+    for (k, (label, c)) in items.iter().enumerate() {
+        let y = ys.1 - (ys.1 - ys.0) * (0.03 + 0.035 * k as f64);
+        chart.draw_series(std::iter::once(Text::new(
+            format!("■ {label}"),
+            (x, y),
+            ("sans-serif", 13).into_font().color(c),
+        )))?;
     }
     Ok(())
 }

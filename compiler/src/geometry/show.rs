@@ -5,8 +5,9 @@ use std::fmt::Write;
 use serde::Serialize;
 
 use super::layout::{Layout, Motion, MoveSource, RobotLayout};
-use crate::model::{Cell, Loc, ReachSource};
-use crate::text::fmt_num;
+use super::plan;
+use crate::model::{Cell, ReachSource, Robot};
+use crate::text::{count, fmt_num};
 
 #[derive(Serialize)]
 pub struct ShowJson {
@@ -235,122 +236,143 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
         s,
         "cell {}: {}, {}, {}; tick {} ms, clearance {} mm",
         cell.name,
-        count(cell.robots.len(), "robot"),
-        count(cell.tasks.len(), "task"),
-        count(cell.obstacles.len(), "obstacle"),
+        count(cell.robots.len() as u64, "robot"),
+        count(cell.tasks.len() as u64, "task"),
+        count(cell.obstacles.len() as u64, "obstacle"),
         fmt_num(cell.tick_s * 1000.0),
         fmt_num(cell.clearance_m * 1000.0)
     );
-    for (ri, (r, rl)) in cell.robots.iter().zip(&layout.robots).enumerate() {
-        let _ = writeln!(s);
-        let kind = r
-            .kind
-            .as_deref()
-            .map(|k| format!(" : {k}"))
-            .unwrap_or_default();
-        let _ = write!(s, "robot {}{kind}", r.name);
-        if r.uses_geometry {
-            let _ = write!(
-                s,
-                " (geometry: speed {} m/s, arm_radius {} mm, shoulder {} m)",
-                fmt_num(r.speed_mps.unwrap_or(0.0)),
-                fmt_num(r.arm_radius_m * 1000.0),
-                fmt_num(r.shoulder_m)
-            );
-        } else {
-            let _ = write!(s, " (no geometry)");
-        }
-        let _ = writeln!(
-            s,
-            "\n  interrupt {}, repair {}",
-            fmt_num(r.interrupt),
-            count(r.repair_ticks as usize, "tick")
-        );
-        let how = match r.reach_source {
-            ReachSource::Explicit(_) => "explicit".to_string(),
-            ReachSource::Radius => format!(
-                "within reach_radius {} m",
-                fmt_num(r.reach_radius_m.unwrap_or(0.0))
-            ),
-            ReachSource::None => "none".to_string(),
-        };
-        let names: Vec<&str> = r
-            .reach
-            .iter()
-            .map(|&t| cell.tasks[t].name.as_str())
-            .collect();
-        let _ = writeln!(s, "  reach ({how}): {}", names.join(", "));
-        // The move-time table.
-        let labels: Vec<&str> = rl.locations.iter().map(|&l| cell.loc_name(l)).collect();
-        // Wide enough for the longest label and the longest entry (ticks and a mark),
-        // with a space between columns.
-        let widest_ticks = rl
-            .move_ticks
-            .iter()
-            .max()
-            .map_or(1, |t| t.to_string().len())
-            + 1;
-        let w = labels
-            .iter()
-            .map(|l| l.len())
-            .max()
-            .unwrap_or(4)
-            .max(4)
-            .max(widest_ticks)
-            + 1;
-        let _ = writeln!(
-            s,
-            "  move ticks (row: from, column: to; d = declared move, * = detour, m = move_time):"
-        );
-        let _ = write!(s, "    {:w$}", "");
-        for l in &labels {
-            let _ = write!(s, "{l:>w$}");
-        }
-        let _ = writeln!(s);
-        let n = rl.len();
-        for (i, li) in labels.iter().enumerate() {
-            let _ = write!(s, "    {li:w$}");
-            for j in 0..n {
-                let m = i * n + j;
-                let cellv = if i == j {
-                    "-".to_string()
-                } else {
-                    let mark = match rl.move_source[m] {
-                        MoveSource::Declared => "d",
-                        MoveSource::MoveTime => "m",
-                        MoveSource::Geometry if rl.paths[m].detour => "*",
-                        MoveSource::Geometry => "",
-                    };
-                    format!("{}{mark}", rl.move_ticks[m])
-                };
-                let _ = write!(s, "{cellv:>w$}");
-            }
-            let _ = writeln!(s);
-        }
-        let detours: Vec<String> = (0..n)
-            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
-            .filter(|&(i, j)| rl.paths.get(i * n + j).is_some_and(|p| p.detour))
-            .map(|(i, j)| {
-                let p = &rl.paths[i * n + j];
-                let a = p.points[0];
-                let b = p.points[p.points.len() - 1];
-                format!(
-                    "{} <-> {} {} m (straight {} m)",
-                    labels[i],
-                    labels[j],
-                    fmt_len(p.length_m),
-                    fmt_len(super::plan::dist(a, b))
-                )
-            })
-            .collect();
-        if !detours.is_empty() {
-            let _ = writeln!(s, "  detours around obstacles:");
-            for d in detours {
-                let _ = writeln!(s, "    {d}");
-            }
-        }
-        let _ = ri;
+    for (r, rl) in cell.robots.iter().zip(&layout.robots) {
+        robot_report(&mut s, cell, r, rl);
     }
+    tasks_report(&mut s, cell);
+    conflicts_report(&mut s, cell, layout);
+    let _ = writeln!(
+        s,
+        "\n(`cellc show --json` lists every conflicting pair, `--json --conflicts grouped` the same grouped by motion, `--json --conflicts counts` only the counts; time per tick {} s)",
+        ticks_s(cell, 1)
+    );
+    s
+}
+
+/// A robot: its kind, geometry, interruptions and reach, then its moves.
+fn robot_report(s: &mut String, cell: &Cell, r: &Robot, rl: &RobotLayout) {
+    let _ = writeln!(s);
+    let kind = r
+        .kind
+        .as_deref()
+        .map(|k| format!(" : {k}"))
+        .unwrap_or_default();
+    let _ = write!(s, "robot {}{kind}", r.name);
+    if r.uses_geometry {
+        let _ = write!(
+            s,
+            " (geometry: speed {} m/s, arm_radius {} mm, shoulder {} m)",
+            fmt_num(r.speed_mps.unwrap_or(0.0)),
+            fmt_num(r.arm_radius_m * 1000.0),
+            fmt_num(r.shoulder_m)
+        );
+    } else {
+        let _ = write!(s, " (no geometry)");
+    }
+    let _ = writeln!(
+        s,
+        "\n  interrupt {}, repair {}",
+        fmt_num(r.interrupt),
+        count(u64::from(r.repair_ticks), "tick")
+    );
+    let how = match r.reach_source {
+        ReachSource::Explicit(_) => "explicit".to_string(),
+        ReachSource::Radius => format!(
+            "within reach_radius {} m",
+            fmt_num(r.reach_radius_m.unwrap_or(0.0))
+        ),
+        ReachSource::None => "none".to_string(),
+    };
+    let names: Vec<&str> = r
+        .reach
+        .iter()
+        .map(|&t| cell.tasks[t].name.as_str())
+        .collect();
+    let _ = writeln!(s, "  reach ({how}): {}", names.join(", "));
+    moves_report(s, cell, rl);
+}
+
+/// A robot's move-time table and its detours around obstacles.
+fn moves_report(s: &mut String, cell: &Cell, rl: &RobotLayout) {
+    // The move-time table.
+    let labels: Vec<&str> = rl.locations.iter().map(|&l| cell.loc_name(l)).collect();
+    // Wide enough for the longest label and the longest entry (ticks and a mark),
+    // with a space between columns.
+    let widest_ticks = rl
+        .move_ticks
+        .iter()
+        .max()
+        .map_or(1, |t| t.to_string().len())
+        + 1;
+    let w = labels
+        .iter()
+        .map(|l| l.len())
+        .max()
+        .unwrap_or(4)
+        .max(4)
+        .max(widest_ticks)
+        + 1;
+    let _ = writeln!(
+        s,
+        "  move ticks (row: from, column: to; d = declared move, * = detour, m = move_time):"
+    );
+    let _ = write!(s, "    {:w$}", "");
+    for l in &labels {
+        let _ = write!(s, "{l:>w$}");
+    }
+    let _ = writeln!(s);
+    let n = rl.len();
+    for (i, li) in labels.iter().enumerate() {
+        let _ = write!(s, "    {li:w$}");
+        for j in 0..n {
+            let m = i * n + j;
+            let cellv = if i == j {
+                "-".to_string()
+            } else {
+                let mark = match rl.move_source[m] {
+                    MoveSource::Declared => "d",
+                    MoveSource::MoveTime => "m",
+                    MoveSource::Geometry if rl.paths[m].detour => "*",
+                    MoveSource::Geometry => "",
+                };
+                format!("{}{mark}", rl.move_ticks[m])
+            };
+            let _ = write!(s, "{cellv:>w$}");
+        }
+        let _ = writeln!(s);
+    }
+    let detours: Vec<String> = (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| rl.paths.get(i * n + j).is_some_and(|p| p.detour))
+        .map(|(i, j)| {
+            let p = &rl.paths[i * n + j];
+            let a = p.points[0];
+            let b = p.points[p.points.len() - 1];
+            format!(
+                "{} <-> {} {} m (straight {} m)",
+                labels[i],
+                labels[j],
+                fmt_len(p.length_m),
+                fmt_len(plan::dist(a, b))
+            )
+        })
+        .collect();
+    if !detours.is_empty() {
+        let _ = writeln!(s, "  detours around obstacles:");
+        for d in detours {
+            let _ = writeln!(s, "    {d}");
+        }
+    }
+}
+
+/// The tasks: durations per robot and dependencies.
+fn tasks_report(s: &mut String, cell: &Cell) {
     let _ = writeln!(s, "\ntasks (duration in ticks per robot):");
     let tw = cell.tasks.iter().map(|t| t.name.len()).max().unwrap_or(1);
     for t in &cell.tasks {
@@ -371,7 +393,10 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
         }
         let _ = writeln!(s);
     }
-    // Conflicts: counts per robot pair, the standing pairs spelled out, declared ones.
+}
+
+/// The conflicts: counts per robot pair, the standing pairs spelled out, declared ones.
+fn conflicts_report(s: &mut String, cell: &Cell, layout: &Layout) {
     let st = &layout.stats;
     let _ = writeln!(
         s,
@@ -440,19 +465,8 @@ pub fn report(cell: &Cell, layout: &Layout) -> String {
             }
         }
     }
-    let _ = writeln!(
-        s,
-        "\n(`cellc show --json` lists every conflicting pair, `--json --conflicts grouped` the same grouped by motion, `--json --conflicts counts` only the counts; time per tick {} s)",
-        ticks_s(cell, 1)
-    );
-    let _ = Loc::Home;
-    s
 }
 
 fn fmt_len(x: f64) -> String {
     format!("{x:.3}")
-}
-
-fn count(n: usize, what: &str) -> String {
-    format!("{n} {what}{}", if n == 1 { "" } else { "s" })
 }
