@@ -5,16 +5,18 @@
 //! diagnostic claims it is missing. When any file has syntax errors, only those are
 //! reported (a tree rebuilt after error recovery would give misleading follow-ups).
 //!
-//! The checker runs in phases, each a file: [`declarations`](declarations.rs) (kinds,
-//! items, cell fields, obstacles), [`tasks`](tasks.rs) and [`robots`](robots.rs) (kinds
-//! merged, reach sets, times in ticks, durations), [`dependencies`](dependencies.rs),
-//! [`moves`](moves.rs) (moves, move times, conflicts) and
-//! [`properties`](properties.rs); [`checker`](checker.rs) holds what they share. No
-//! phase uses this module; none uses a later stage (geometry, lowering).
+//! The checker runs in phases, a file each, in this order: `declarations.rs` (library
+//! kinds, the cell's items, its own fields), `tasks.rs` (the tasks' fields), `robots.rs`
+//! (kinds merged, reach sets, times in ticks), `durations.rs` (every task reached, its
+//! durations), `dependencies.rs`, `moves.rs` (moves, move times, conflicts), the
+//! obstacles (in `declarations.rs`) and `properties.rs`; `checker.rs` holds what they
+//! share. No phase uses this module, and nothing here uses a later stage (geometry,
+//! lowering, the pipeline).
 
 mod checker;
 mod declarations;
 mod dependencies;
+mod durations;
 pub mod fields;
 pub mod load;
 mod moves;

@@ -64,20 +64,6 @@ pub fn completions(a: &Analysis, offset: usize) -> Vec<Completion> {
     }
     let kinds: Vec<Tok<'_>> = toks.iter().map(|(_, t, _)| t.clone()).collect();
     let last = kinds.last();
-    let names = |k: SymKind| -> Vec<Completion> {
-        let mut seen = Vec::new();
-        a.symbols
-            .iter()
-            .filter(|s| s.kind == k)
-            .filter(|s| {
-                let new = !seen.contains(&s.name);
-                seen.push(s.name.clone());
-                new
-            })
-            .map(|s| plain(&s.name, CompletionKind::Name(k), k.noun()))
-            .collect()
-    };
-
     // After a number: its unit.
     if let Some((_, Tok::Number(_), r)) = toks.last() {
         if *r < end {
@@ -114,56 +100,26 @@ pub fn completions(a: &Analysis, offset: usize) -> Vec<Completion> {
     // Inside a property's `[ … ]`: atoms, predicates and names.
     let open_bracket = depth_of(&kinds, &Tok::LBracket, &Tok::RBracket);
     if open_bracket > 0 {
-        if let Some(Tok::LParen) = last {
-            let pred = kinds.len().checked_sub(2).map(|i| &kinds[i]);
-            return match pred {
-                Some(Tok::Ident("done")) => names(SymKind::Task),
-                _ => names(SymKind::Robot),
-            };
-        }
-        let mut out: Vec<Completion> = ["cycle_completed", "collision", "true", "false"]
-            .iter()
-            .map(|s| plain(s, CompletionKind::Atom, "atom"))
-            .collect();
-        for (p, arg) in [
-            ("done", "task"),
-            ("interrupted", "robot"),
-            ("idle", "robot"),
-            ("busy", "robot"),
-        ] {
-            out.push(Completion {
-                label: p.into(),
-                kind: CompletionKind::Atom,
-                detail: format!("{p}({arg})"),
-                snippet: Some(format!("{p}(${{1:{arg}}})")),
-            });
-        }
-        out.push(Completion {
-            label: "at".into(),
-            kind: CompletionKind::Atom,
-            detail: "at(robot, location)".into(),
-            snippet: Some("at(${1:robot}, ${2:home})".into()),
-        });
-        return out;
+        return property_completions(a, &kinds);
     }
     // Inside a set: task names (`reach`, `after`).
     let set_depth = set_open(&kinds);
     if set_depth {
-        return names(SymKind::Task);
+        return names(a, SymKind::Task);
     }
     match last {
-        Some(Tok::Colon) => return names(SymKind::Kind),
-        Some(Tok::Conflict) | Some(Tok::Move) => return names(SymKind::Robot),
+        Some(Tok::Colon) => return names(a, SymKind::Kind),
+        Some(Tok::Conflict) | Some(Tok::Move) => return names(a, SymKind::Robot),
         Some(Tok::Dot) if kinds.iter().rev().take(4).any(|t| *t == Tok::Conflict) => {
-            return names(SymKind::Task);
+            return names(a, SymKind::Task);
         }
         Some(Tok::BiArrow) if kinds.iter().rev().take(6).any(|t| *t == Tok::Conflict) => {
-            return names(SymKind::Robot);
+            return names(a, SymKind::Robot);
         }
         Some(Tok::Ident(_)) | Some(Tok::Arrow) | Some(Tok::BiArrow)
             if kinds.iter().rev().take(4).any(|t| *t == Tok::Move) =>
         {
-            let mut out = names(SymKind::Task);
+            let mut out = names(a, SymKind::Task);
             out.insert(
                 0,
                 plain("home", CompletionKind::Keyword, "the robot's home"),
@@ -180,7 +136,63 @@ pub fn completions(a: &Analysis, offset: usize) -> Vec<Completion> {
     if !at_statement {
         return Vec::new();
     }
-    match block(&kinds) {
+    statement_completions(&kinds)
+}
+
+/// The declared names of one sort, each once.
+fn names(a: &Analysis, k: SymKind) -> Vec<Completion> {
+    let mut seen = Vec::new();
+    a.symbols
+        .iter()
+        .filter(|s| s.kind == k)
+        .filter(|s| {
+            let new = !seen.contains(&s.name);
+            seen.push(s.name.clone());
+            new
+        })
+        .map(|s| plain(&s.name, CompletionKind::Name(k), k.noun()))
+        .collect()
+}
+
+/// Inside a property's `[ … ]`: atoms, predicates and names.
+fn property_completions(a: &Analysis, kinds: &[Tok<'_>]) -> Vec<Completion> {
+    let last = kinds.last();
+    if let Some(Tok::LParen) = last {
+        let pred = kinds.len().checked_sub(2).map(|i| &kinds[i]);
+        return match pred {
+            Some(Tok::Ident("done")) => names(a, SymKind::Task),
+            _ => names(a, SymKind::Robot),
+        };
+    }
+    let mut out: Vec<Completion> = ["cycle_completed", "collision", "true", "false"]
+        .iter()
+        .map(|s| plain(s, CompletionKind::Atom, "atom"))
+        .collect();
+    for (p, arg) in [
+        ("done", "task"),
+        ("interrupted", "robot"),
+        ("idle", "robot"),
+        ("busy", "robot"),
+    ] {
+        out.push(Completion {
+            label: p.into(),
+            kind: CompletionKind::Atom,
+            detail: format!("{p}({arg})"),
+            snippet: Some(format!("{p}(${{1:{arg}}})")),
+        });
+    }
+    out.push(Completion {
+        label: "at".into(),
+        kind: CompletionKind::Atom,
+        detail: "at(robot, location)".into(),
+        snippet: Some("at(${1:robot}, ${2:home})".into()),
+    });
+    out
+}
+
+/// At the start of a statement: the fields of the enclosing block, and declarations.
+fn statement_completions(kinds: &[Tok<'_>]) -> Vec<Completion> {
+    match block(kinds) {
         None => ["import", "cell", "kind"]
             .iter()
             .map(|k| keyword(k))

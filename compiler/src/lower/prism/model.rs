@@ -1,5 +1,5 @@
 //! The PRISM model's text: the header, the constants, the labels and the rewards, with
-//! the formulas ([`super::formulas`]) and the modules ([`super::modules`]) between them.
+//! the formulas (`formulas.rs`) and the modules (`modules.rs`) between them.
 
 use std::fmt::Write;
 
