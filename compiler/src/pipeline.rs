@@ -52,7 +52,7 @@ fn finish(
     // A cycle too long to count in ticks (E0206) stops the pipeline like any error.
     let too_long = layout
         .as_ref()
-        .and_then(|l| check::cycle::cycle_bound(&cell, l));
+        .and_then(|l| geometry::cycle::cycle_bound(&cell, l));
     let ok = layout.is_some() && too_long.is_none();
     diags.extend(too_long);
     diagnostics::sort(&mut diags);
@@ -77,24 +77,6 @@ pub fn load(sources: &mut Sources, path: &Path) -> Result<crate::source::FileId,
         String::from_utf8(text).map_err(|_| format!("`{}` is not UTF-8 text", path.display()))?;
     let canonical = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
     Ok(sources.add(path.display().to_string(), text, Origin::Disk(canonical)))
-}
-
-/// `n` and `word`, plural unless `n` is 1: "1 tick", "3 ticks", "0 robots". Words
-/// whose plural is not `word + s` pass it with a `|`: `count(2, "property|properties")`.
-pub fn count(n: u64, word: &str) -> String {
-    let (one, many) = match word.split_once('|') {
-        Some((a, b)) => (a.to_string(), b.to_string()),
-        None => (word.to_string(), format!("{word}s")),
-    };
-    format!("{n} {}", if n == 1 { one } else { many })
-}
-
-pub fn plural_warnings(n: usize) -> String {
-    match n {
-        0 => String::new(),
-        1 => ", 1 warning".into(),
-        n => format!(", {n} warnings"),
-    }
 }
 
 /// A digest of a compilation's own text: every file read from disk or handed over

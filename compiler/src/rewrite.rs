@@ -23,10 +23,10 @@ use cell_runtime::learn::estimate::Estimate;
 use cell_runtime::learn::{ParamKind, Parameter, to_ticks};
 use cell_runtime::spec::{CellSpec, LocalLoc};
 
-use crate::check::fmt_num;
 use crate::model::Cell;
 use crate::source::FileId;
 use crate::syntax::{self, ast};
+use crate::text::fmt_num;
 
 /// The result of [`learned_text`].
 #[derive(Clone, Debug, PartialEq)]

@@ -12,8 +12,8 @@ use cell_runtime::spec::CellSpec;
 use cellc::api::compile::{self, CompileError, NotRunnable};
 use cellc::diagnostics::{self, Diagnostic};
 use cellc::model::Cell;
-use cellc::pipeline::{count, plural_warnings};
 use cellc::source::Sources;
+use cellc::text::{count, plural_warnings};
 use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::progress::Terminal;

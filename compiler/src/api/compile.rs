@@ -144,7 +144,7 @@ pub fn runnable(spec: &CellSpec, interrupt_given: bool) -> Result<Automaton, Not
             1 => String::new(),
             n => format!(
                 "; neither can {} of the cell's {}",
-                pipeline::count(n as u64 - 1, "other task"),
+                crate::text::count(n as u64 - 1, "other task"),
                 spec.tasks.len()
             ),
         };

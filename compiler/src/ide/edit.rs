@@ -1,13 +1,14 @@
 //! Queries that propose edits or annotations: rename, the mechanical fixes of
 //! diagnostics (code actions) and inlay hints.
 
-use super::{Analysis, SymKind};
-use crate::check::{fmt_num, units};
+use super::analysis::{Analysis, SymKind};
+use crate::check::units;
 use crate::diagnostics::{Code, Diagnostic};
 use crate::model::{Cell, ReachSource};
 use crate::source::{FileId, Span};
 use crate::syntax::ast::{self, Item, ValueKind};
 use crate::syntax::lexer::{self, Tok};
+use crate::text::fmt_num;
 
 /// The edits that rename the name under `offset` to `new`: every use and the
 /// declaration, all in the main file. Refused, with the reason, when the new name is

@@ -12,8 +12,9 @@ use serde::Serialize;
 
 use crate::common::usage_error;
 use cellc::diagnostics::{self, Code, Severity};
-use cellc::pipeline::{count, load, plural_warnings};
+use cellc::pipeline::load;
 use cellc::source::Sources;
+use cellc::text::{count, plural_warnings};
 
 #[derive(Serialize)]
 struct CheckJson {

@@ -231,7 +231,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         stdout,
         "cell `{}`, {}, {}",
         aut.spec().name,
-        cellc::pipeline::count(o.cycles, "cycle"),
+        cellc::text::count(o.cycles, "cycle"),
         interrupt_header(&out.interrupt_per_robot)
     );
     let _ = writeln!(

@@ -151,7 +151,7 @@ pub fn run(o: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             let _ = writeln!(
                 stdout,
                 "  monitor     {}",
-                cellc::pipeline::count(st.violations, "violation")
+                cellc::text::count(st.violations, "violation")
             );
         }
         if st.completed > 0 {
