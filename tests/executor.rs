@@ -1,4 +1,4 @@
-//! The executor's core (`cell_runtime::executor`) on the underbody cell, driven line by
+//! The executor's core (`cell_runtime::control::executor`) on the underbody cell, driven line by
 //! line as the transports drive it: every documented message, the bad inputs of the
 //! protocol (each refused with an `error` that names it, the state unchanged), the
 //! journal (a resumed executor is the one that crashed), and a proptest fuzz of random
@@ -8,13 +8,13 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use cell_runtime::automaton::{Automaton, Phase};
-use cell_runtime::executor::journal::{self, Header};
-use cell_runtime::executor::protocol::{Event, Outgoing, parse};
-use cell_runtime::executor::{Config, Executor, Mode, Out, Session};
-use cell_runtime::monitor::Monitor;
+use cell_runtime::control::executor::journal::{self, Header};
+use cell_runtime::control::executor::protocol::{Event, Outgoing, parse};
+use cell_runtime::control::executor::{Config, Executor, Mode, Out, Session};
+use cell_runtime::model::automaton::{Automaton, Phase};
+use cell_runtime::model::spec::HOME;
 use cell_runtime::sched::Evaluator;
-use cell_runtime::spec::HOME;
+use cell_runtime::sim::monitor::Monitor;
 use codespan_reporting::term::termcolor::NoColor;
 use proptest::prelude::*;
 
@@ -465,7 +465,7 @@ fn a_resumed_executor_is_the_one_that_crashed() {
         assert!(y.resumed());
         assert_eq!(y.cycles(), *cycles);
         assert_eq!(y.now(), *now);
-        let strip = |s: &cell_runtime::automaton::State| {
+        let strip = |s: &cell_runtime::model::automaton::State| {
             s.robots()
                 .iter()
                 .map(|r| (r.phase, r.loc, r.tgt))
@@ -538,7 +538,7 @@ proptest! {
                 Step::WrongPlace(r, l) => {
                     let r = r % spec.robots.len();
                     let rs = x.state().robots()[r];
-                    let locs: Vec<_> = std::iter::once(HOME).chain(1..=spec.robots[r].reach.len() as cell_runtime::spec::LocalLoc).collect();
+                    let locs: Vec<_> = std::iter::once(HOME).chain(1..=spec.robots[r].reach.len() as cell_runtime::model::spec::LocalLoc).collect();
                     let l = locs[l % locs.len()];
                     if rs.phase.is_busy() && (rs.tgt == Some(l) || (rs.phase == Phase::Returning && l == HOME)) { continue; }
                     let at = spec.robots[r].task_at(l).map_or("home".to_string(), |t| spec.tasks[t].name.clone());

@@ -397,7 +397,7 @@ fn generated_cells_compile_without_errors() {
         let (cell, layout) = (c.cell.unwrap(), c.layout.unwrap());
         let spec = cellc::lower::automaton::spec(&cell, &layout);
         assert_eq!(spec.validate(), Ok(()));
-        let local = |m: Motion| cell_runtime::spec::Motion {
+        let local = |m: Motion| cell_runtime::model::spec::Motion {
             robot: m.robot,
             from: layout.robots[m.robot].index(m.from).unwrap() as u16,
             to: layout.robots[m.robot].index(m.to).unwrap() as u16,

@@ -1,12 +1,12 @@
-//! The search's local search ([`cell_runtime::lns`]) on generated cells: the schedule it
+//! The search's local search ([`cell_runtime::plan::lns`]) on generated cells: the schedule it
 //! finds is valid (replayed through the shield and the invariant monitor), never worse
 //! than the greedy seed, the same for a seed, a step budget and a thread count; and a
 //! cell the exact search proves at once is searched exactly as without it.
 
-use cell_runtime::automaton::{Action, Automaton};
-use cell_runtime::monitor::Monitor;
-use cell_runtime::search::{SearchOptions, SearchResult, optimal};
-use cell_runtime::spec::CellSpec;
+use cell_runtime::model::automaton::{Action, Automaton};
+use cell_runtime::model::spec::CellSpec;
+use cell_runtime::plan::search::{SearchOptions, SearchResult, optimal};
+use cell_runtime::sim::monitor::Monitor;
 use cellc::generate::{GenOptions, generate};
 use codespan_reporting::term::termcolor::NoColor;
 use std::path::Path;

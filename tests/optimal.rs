@@ -2,12 +2,12 @@
 //! the schedule through the shield and the invariant monitor, admissibility of the
 //! lower bound on examples and on generated small cells.
 
-use cell_runtime::automaton::{Action, Automaton};
-use cell_runtime::explore::{ExploreOptions, explore};
-use cell_runtime::monitor::Monitor;
-use cell_runtime::routes::RouteScratch;
-use cell_runtime::search::{Bound, SearchOptions, best_case, expected_lower_bound, optimal};
-use cell_runtime::spec::{CellSpec, Conflicts, Motion, RobotSpec, TaskSpec};
+use cell_runtime::analysis::explore::{ExploreOptions, explore};
+use cell_runtime::model::automaton::{Action, Automaton};
+use cell_runtime::model::spec::{CellSpec, Conflicts, Motion, RobotSpec, TaskSpec};
+use cell_runtime::plan::bounds::routes::RouteScratch;
+use cell_runtime::plan::search::{Bound, SearchOptions, best_case, expected_lower_bound, optimal};
+use cell_runtime::sim::monitor::Monitor;
 use codespan_reporting::term::termcolor::NoColor;
 use proptest::prelude::*;
 use std::path::Path;
@@ -273,7 +273,7 @@ fn the_partition_bound_proves_a_generated_line() {
         &aut,
         &SearchOptions {
             time_limit: None,
-            max_steps: Some(cell_runtime::search::default_steps(&aut)),
+            max_steps: Some(cell_runtime::plan::search::default_steps(&aut)),
             ..Default::default()
         },
     )

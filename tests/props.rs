@@ -22,10 +22,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::exact::{Exact, Values};
-use cell_runtime::explore::{ExploreOptions, explore};
-use cell_runtime::spec::CellSpec;
+use cell_runtime::analysis::exact::{Exact, Values};
+use cell_runtime::analysis::explore::{ExploreOptions, explore};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::model::spec::CellSpec;
 use cellc::commands::explore::exact_properties;
 use cellc::commands::verify::{VerifyOptions, verify_property, verify_property_with};
 use cellc::lower::prism::{self, Cycles, ModelType, PrismOptions};
@@ -530,8 +530,8 @@ fn no_exact_value_is_an_error_not_a_number() {
     let aut = Automaton::new(&case.spec).unwrap();
     let space = explore(&aut, &ExploreOptions::default()).unwrap();
     let ex = Exact::new(&aut, &space);
-    let gf = cell_runtime::props::PathFormula::GloballyEventually(
-        cell_runtime::props::StateExpr::CycleCompleted,
+    let gf = cell_runtime::sim::props::PathFormula::GloballyEventually(
+        cell_runtime::sim::props::StateExpr::CycleCompleted,
     );
     assert!(ex.probability(&gf).is_err());
 }

@@ -11,9 +11,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::explore::{ExploreOptions, explore};
-use cell_runtime::spec::CellSpec;
+use cell_runtime::analysis::explore::{ExploreOptions, explore};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::model::spec::CellSpec;
 use cellc::lower::prism::{self, ModelType, PrismOptions, PrismOutput};
 use cellc::pipeline;
 use cellc::source::{Origin, Sources};

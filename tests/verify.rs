@@ -5,13 +5,13 @@
 
 use std::path::{Path, PathBuf};
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::explore::{ExploreOptions, explore};
-use cell_runtime::monitor::Monitor;
-use cell_runtime::props::{PathFormula, StateExpr};
+use cell_runtime::analysis::explore::{ExploreOptions, explore};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::model::spec::CellSpec;
+use cell_runtime::sim::monitor::Monitor;
+use cell_runtime::sim::props::{PathFormula, StateExpr};
+use cell_runtime::sim::smc::{self, Comparison, SmcOptions, SprtParams};
 use cell_runtime::sim::{Random, Simulator, path_rng};
-use cell_runtime::smc::{self, Comparison, SmcOptions, SprtParams};
-use cell_runtime::spec::CellSpec;
 use cellc::commands::verify::{VerifyOptions, verify_property};
 use cellc::lower::props::{RtQuery, query};
 use cellc::model::Cell;

@@ -8,9 +8,9 @@
 //! `cargo bench -p cellc --bench bounds` (`-- quick`: seed 0 only; `-- size 10x40`: one
 //! size only; `-- search 10`).
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::routes::RouteScratch;
-use cell_runtime::search::{Bound, SearchOptions, optimal};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::plan::bounds::routes::RouteScratch;
+use cell_runtime::plan::search::{Bound, SearchOptions, optimal};
 use cellc::generate::{GenOptions, generated_spec};
 use std::time::{Duration, Instant};
 

@@ -11,8 +11,8 @@
 //! `--` keep only the sizes named, e.g. `cargo bench -p cellc --bench optimal -- 10x40
 //! 20x200`.
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::search::{SearchOptions, optimal};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::plan::search::{SearchOptions, optimal};
 use cellc::generate::{GenOptions, generate};
 use codespan_reporting::term::termcolor::NoColor;
 use std::time::Duration;

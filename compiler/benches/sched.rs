@@ -20,9 +20,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use cell_runtime::automaton::{Action, Automaton, State};
+use cell_runtime::model::automaton::{Action, Automaton, State};
+use cell_runtime::plan::search::{self, SearchOptions};
 use cell_runtime::sched::Evaluator;
-use cell_runtime::search::{self, SearchOptions};
 use cell_runtime::sim::{PathRng, Scheduler};
 use cellc::commands::compare::{CompareOptions, run as compare};
 use cellc::commands::run::{build, prepare, run_cycles};

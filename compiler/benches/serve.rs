@@ -1,4 +1,4 @@
-//! The model at run time, measured on its core (`cell_runtime::executor`, no I/O):
+//! The model at run time, measured on its core (`cell_runtime::control::executor`, no I/O):
 //!
 //! - decision latency: the time from an event line handed to the executor to the
 //!   commands it answers with (the shield, the ticks-left estimate, the scheduler's
@@ -19,14 +19,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use cell_runtime::automaton::{Automaton, Phase};
-use cell_runtime::executor::journal::{self, Header};
-use cell_runtime::executor::protocol::Event;
-use cell_runtime::executor::{Config, Executor, Mode, Session};
+use cell_runtime::control::executor::journal::{self, Header};
+use cell_runtime::control::executor::protocol::Event;
+use cell_runtime::control::executor::{Config, Executor, Mode, Session};
+use cell_runtime::model::automaton::{Automaton, Phase};
+use cell_runtime::model::spec::HOME;
 use cell_runtime::sched::Evaluator;
 use cell_runtime::sched::mcts::{Mcts, MctsConfig};
 use cell_runtime::sim::seeded_rng;
-use cell_runtime::spec::HOME;
 use cellc::commands::run::{build, prepare};
 use codespan_reporting::term::termcolor::NoColor;
 use rand::Rng;
@@ -303,7 +303,7 @@ fn main() {
         let out = x.handle_line(&mut session, l);
         if !matches!(
             out.last().map(|o| o.msg()),
-            Some(cell_runtime::executor::protocol::Outgoing::Error { .. })
+            Some(cell_runtime::control::executor::protocol::Outgoing::Error { .. })
         ) {
             applied += 1;
         }

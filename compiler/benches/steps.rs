@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use cell_runtime::automaton::Automaton;
+use cell_runtime::model::automaton::Automaton;
 use cell_runtime::sim::{Random, Simulator, path_rng, simulate_many};
 use cellc::generate::{GenOptions, generated_spec};
 use codespan_reporting::term::termcolor::NoColor;

@@ -7,10 +7,10 @@
 
 use std::time::Instant;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::props::{PathFormula, StateExpr};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::sim::props::{PathFormula, StateExpr};
+use cell_runtime::sim::smc::{self, Comparison, SmcOptions, SprtParams};
 use cell_runtime::sim::{Random, Simulator, path_rng, simulate_many};
-use cell_runtime::smc::{self, Comparison, SmcOptions, SprtParams};
 use cellc::generate::{GenOptions, generated_spec};
 
 const GRID: [(usize, usize); 21] = [

@@ -245,7 +245,7 @@ enum Command {
         seed: u64,
         /// Streams of the local search, one thread each. The result depends on it, on
         /// the seed and on the step budget, not on the machine
-        #[arg(long, default_value_t = cell_runtime::search::DEFAULT_THREADS,
+        #[arg(long, default_value_t = cell_runtime::plan::search::DEFAULT_THREADS,
               value_parser = commands::optimal::parse_threads)]
         threads: usize,
         /// Write a Gantt chart of the schedule as SVG here
@@ -719,8 +719,8 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
                 episodes,
                 seed,
                 mode: match mode {
-                    ServeMode::Control => cell_runtime::executor::Mode::Control,
-                    ServeMode::Advise => cell_runtime::executor::Mode::Advise,
+                    ServeMode::Control => cell_runtime::control::executor::Mode::Control,
+                    ServeMode::Advise => cell_runtime::control::executor::Mode::Advise,
                 },
                 journal: journal.as_deref(),
                 interrupt,

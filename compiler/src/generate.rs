@@ -184,7 +184,7 @@ fn f(x: f64) -> String {
 
 /// A generated cell compiled to the runtime's spec (check, geometry and lowering),
 /// for benchmarks and tests that need the automaton rather than the text.
-pub fn generated_spec(o: &GenOptions) -> Result<cell_runtime::spec::CellSpec, String> {
+pub fn generated_spec(o: &GenOptions) -> Result<cell_runtime::model::spec::CellSpec, String> {
     let text = generate(o)?;
     let mut sources = crate::source::Sources::new();
     let compiled = crate::pipeline::compile_text(&mut sources, "gen.cell", &text);

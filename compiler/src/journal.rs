@@ -1,5 +1,5 @@
 //! Feeding the journals that `cellc serve --journal` writes to the runtime's learner.
-//! The runtime's journal reader ([`cell_runtime::executor::journal::read`]) reads the
+//! The runtime's journal reader ([`cell_runtime::control::executor::journal::read`]) reads the
 //! lines; this module maps each record onto the cell (robot and location names to
 //! indices) and applies it to a [`Learner`], so that a journal of another cell, a line
 //! that is not a record, or an event that makes no sense for the cell is an error
@@ -9,10 +9,10 @@
 use std::collections::HashMap;
 use std::fmt;
 
-use cell_runtime::executor::journal::{self, Logged};
-use cell_runtime::executor::protocol::{Event as Msg, Outgoing};
-use cell_runtime::learn::{Change, Event, Learner};
-use cell_runtime::spec::{CellSpec, HOME, LocalLoc};
+use cell_runtime::control::executor::journal::{self, Logged};
+use cell_runtime::control::executor::protocol::{Event as Msg, Outgoing};
+use cell_runtime::control::learn::{Change, Event, Learner};
+use cell_runtime::model::spec::{CellSpec, HOME, LocalLoc};
 
 /// A journal that cannot be used: the file, the line (from 1, when known) and why.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -187,7 +187,14 @@ pub fn compile_spec(
     path: &Path,
     interrupt: Option<f64>,
     stderr: &mut dyn WriteColor,
-) -> Result<(Sources, crate::model::Cell, cell_runtime::spec::CellSpec), i32> {
+) -> Result<
+    (
+        Sources,
+        crate::model::Cell,
+        cell_runtime::model::spec::CellSpec,
+    ),
+    i32,
+> {
     if let Some(p) = interrupt {
         if !(0.0..=1.0).contains(&p) {
             return Err(usage_error(
@@ -229,17 +236,17 @@ pub fn source_digest(sources: &Sources) -> String {
         .filter(|&id| !matches!(sources.origin(id), crate::source::Origin::Std(_)))
         .map(|id| sources.text(id))
         .collect();
-    cell_runtime::spec::text_digest(&texts)
+    cell_runtime::model::spec::text_digest(&texts)
 }
 
 /// The runtime automaton of a compiled cell, or exit code 1 with a clear error when
 /// the cell cannot run (the checker accepts a cell without robots with a warning, but
 /// its tasks can never be done).
 pub fn automaton_of(
-    spec: &cell_runtime::spec::CellSpec,
+    spec: &cell_runtime::model::spec::CellSpec,
     stderr: &mut dyn WriteColor,
-) -> Result<cell_runtime::automaton::Automaton, i32> {
-    cell_runtime::automaton::Automaton::new(spec).map_err(|e| {
+) -> Result<cell_runtime::model::automaton::Automaton, i32> {
+    cell_runtime::model::automaton::Automaton::new(spec).map_err(|e| {
         let _ = writeln!(stderr, "error: cell `{}` cannot run: {}", spec.name, e.0);
         1
     })
@@ -247,13 +254,13 @@ pub fn automaton_of(
 
 /// [`automaton_of`] for the commands that run cycles (`run`, `compare`, `optimal`,
 /// `verify`): first exit 1 with the reason when a cheap structural analysis proves
-/// that no cycle can complete ([`cell_runtime::spec::CellSpec::never_done`]), instead
+/// that no cycle can complete ([`cell_runtime::model::spec::CellSpec::never_done`]), instead
 /// of simulating or searching for nothing.
 pub fn runnable_automaton(
-    spec: &cell_runtime::spec::CellSpec,
+    spec: &cell_runtime::model::spec::CellSpec,
     interrupt: Option<f64>,
     stderr: &mut dyn WriteColor,
-) -> Result<cell_runtime::automaton::Automaton, i32> {
+) -> Result<cell_runtime::model::automaton::Automaton, i32> {
     let never = spec.never_done();
     if let Some(&t) = never.first() {
         let robots: Vec<&str> = spec

@@ -20,9 +20,9 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use cell_runtime::learn::estimate::Estimate;
-use cell_runtime::learn::{ParamKind, Parameter, to_ticks};
-use cell_runtime::spec::{CellSpec, LocalLoc};
+use cell_runtime::control::learn::estimate::Estimate;
+use cell_runtime::control::learn::{ParamKind, Parameter, to_ticks};
+use cell_runtime::model::spec::{CellSpec, LocalLoc};
 use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::check::fmt_num;

@@ -11,10 +11,10 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::gym::{self, StepError};
+use cell_runtime::control::gym::{self, StepError};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::model::spec::CellSpec;
 use cell_runtime::sched::eval::Evaluator;
-use cell_runtime::spec::CellSpec;
 use cellc::commands::merge::{self, Merged, Part};
 use cellc::commands::run::{Deployed, build};
 use cellc::commands::verify::{Method, VerifyOptions, verify_property_with};

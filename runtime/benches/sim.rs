@@ -4,8 +4,8 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::explore::{ExploreOptions, explore};
+use cell_runtime::analysis::explore::{ExploreOptions, explore};
+use cell_runtime::model::automaton::Automaton;
 use cell_runtime::sim::{Random, Simulator, path_rng};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::time::Instant;

@@ -1,7 +1,7 @@
 mod common;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::explore::{ExploreError, ExploreOptions, Optimal, explore};
+use cell_runtime::analysis::explore::{ExploreError, ExploreOptions, Optimal, explore};
+use cell_runtime::model::automaton::Automaton;
 use cell_runtime::sim::{Simulator, path_rng};
 use common::*;
 
@@ -92,7 +92,7 @@ fn deadlock_is_found_and_avoided() {
     // A conflicts with B standing at its task and B with A standing at its task: if
     // both go out at once... they may not (the assign is guarded), but a robot home
     // that conflicts with another standing at a task can block the way home.
-    use cell_runtime::spec::Motion;
+    use cell_runtime::model::spec::Motion;
     let mut spec = turns(0.0);
     spec.conflicts.clear();
     // A's way home from its task conflicts with B standing at its task, and B's way
@@ -115,8 +115,8 @@ fn deadlock_is_found_and_avoided() {
 /// cell (with interruptions too), and a limit below it is refused before exploring.
 #[test]
 fn the_states_floor_is_a_lower_bound_and_refuses_at_once() {
-    use cell_runtime::explore::states_floor;
-    use cell_runtime::spec::Motion;
+    use cell_runtime::analysis::explore::states_floor;
+    use cell_runtime::model::spec::Motion;
     let mut blocked = two_by_eight(0.0);
     // Each robot standing at home conflicts with the other moving to its third
     // location: that task no longer counts (the compiler would reject this cell, E0503;

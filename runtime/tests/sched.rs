@@ -3,7 +3,7 @@
 
 mod common;
 
-use cell_runtime::automaton::{Action, Automaton};
+use cell_runtime::model::automaton::{Action, Automaton};
 use cell_runtime::sched::Evaluator;
 use cell_runtime::sched::eval::{DECISION_STEPS, RolloutMemo};
 use cell_runtime::sim::path_rng;
@@ -11,7 +11,7 @@ use common::*;
 use rand::Rng;
 
 /// States of random walks through `aut` (interruptions as the cell has them).
-fn walk_states(aut: &Automaton, walks: u64) -> Vec<cell_runtime::automaton::State> {
+fn walk_states(aut: &Automaton, walks: u64) -> Vec<cell_runtime::model::automaton::State> {
     let mut out = Vec::new();
     let mut allowed: Vec<Action> = Vec::new();
     for w in 0..walks {

@@ -1,7 +1,7 @@
 mod common;
 
-use cell_runtime::automaton::{Action, Automaton, Phase};
-use cell_runtime::monitor::Monitor;
+use cell_runtime::model::automaton::{Action, Automaton, Phase};
+use cell_runtime::sim::monitor::Monitor;
 use cell_runtime::sim::{PathEnd, Random, Simulator, TraceRecorder, path_rng, simulate_many};
 use common::*;
 

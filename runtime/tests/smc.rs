@@ -1,10 +1,10 @@
 mod common;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::explore::{ExploreOptions, explore};
-use cell_runtime::props::{PathFormula, StateExpr};
+use cell_runtime::analysis::explore::{ExploreOptions, explore};
+use cell_runtime::model::automaton::Automaton;
 use cell_runtime::sim::Random;
-use cell_runtime::smc::*;
+use cell_runtime::sim::props::{PathFormula, StateExpr};
+use cell_runtime::sim::smc::*;
 use common::*;
 
 fn completed() -> PathFormula {

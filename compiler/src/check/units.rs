@@ -282,8 +282,8 @@ pub fn require_probability(x: f64, span: Span, diags: &mut Vec<Diagnostic>) -> b
 }
 
 /// The longest single time, in ticks, that the cell may hold, and the longest cycle
-/// bound: the runtime's own limit ([`cell_runtime::spec::MAX_TICKS`]).
-pub const MAX_TICKS: u32 = cell_runtime::spec::MAX_TICKS;
+/// bound: the runtime's own limit ([`cell_runtime::model::spec::MAX_TICKS`]).
+pub const MAX_TICKS: u32 = cell_runtime::model::spec::MAX_TICKS;
 
 /// Convert seconds to whole ticks, rounding up. Returns the ticks and whether it
 /// rounded (a value within a relative 1e-9 of a whole number of ticks is taken as exact,

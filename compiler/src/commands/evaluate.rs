@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use cell_runtime::automaton::Action;
+use cell_runtime::model::automaton::Action;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 

@@ -2,7 +2,7 @@
 //! value of every property of the cell over one cycle (the in-house twin of Storm:
 //! `P =?` as the minimum and maximum over schedulers and under the random scheduler,
 //! `P >= p` decided for every scheduler, `R =?` likewise; see
-//! [`cell_runtime::exact`]).
+//! [`cell_runtime::analysis::exact`]).
 
 use std::io::Write;
 use std::path::Path;
@@ -42,11 +42,11 @@ fn holds_for_all(c: Cmp, p: f64, min: f64, max: f64) -> bool {
 /// The exact values of every property of `cell` on the explored `space`.
 pub fn exact_properties(
     aut: &cell_runtime::Automaton,
-    space: &cell_runtime::explore::StateSpace,
+    space: &cell_runtime::analysis::explore::StateSpace,
     cell: &crate::model::Cell,
-    spec: &cell_runtime::spec::CellSpec,
+    spec: &cell_runtime::model::spec::CellSpec,
 ) -> Vec<PropertyJson> {
-    let ex = cell_runtime::exact::Exact::new(aut, space);
+    let ex = cell_runtime::analysis::exact::Exact::new(aut, space);
     cell.properties
         .iter()
         .map(|p| {
@@ -101,20 +101,20 @@ pub struct ExploreJson {
 
 /// Explore `aut` and solve it: the report of `cellc explore`, without properties.
 pub fn analyse(
-    aut: &cell_runtime::automaton::Automaton,
+    aut: &cell_runtime::model::automaton::Automaton,
     max_states: usize,
-) -> Result<ExploreJson, cell_runtime::explore::ExploreError> {
+) -> Result<ExploreJson, cell_runtime::analysis::explore::ExploreError> {
     analyse_with_properties(aut, max_states, None)
 }
 
 /// Explore `aut` and solve it, with the exact value of every property of `cell` (whose
 /// runtime spec is `spec`) when given: the report of `cellc explore`.
 pub fn analyse_with_properties(
-    aut: &cell_runtime::automaton::Automaton,
+    aut: &cell_runtime::model::automaton::Automaton,
     max_states: usize,
-    cell: Option<(&crate::model::Cell, &cell_runtime::spec::CellSpec)>,
-) -> Result<ExploreJson, cell_runtime::explore::ExploreError> {
-    use cell_runtime::explore::{ExploreOptions, explore};
+    cell: Option<(&crate::model::Cell, &cell_runtime::model::spec::CellSpec)>,
+) -> Result<ExploreJson, cell_runtime::analysis::explore::ExploreError> {
+    use cell_runtime::analysis::explore::{ExploreOptions, explore};
     let space = explore(aut, &ExploreOptions { max_states })?;
     let t0 = std::time::Instant::now();
     let optimal = space.min_expected_time();

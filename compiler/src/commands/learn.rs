@@ -4,9 +4,9 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use cell_runtime::learn::estimate::{Estimate, LEVEL};
-use cell_runtime::learn::{Change, Learner, ParamKind, Parameter};
-use cell_runtime::spec::CellSpec;
+use cell_runtime::control::learn::estimate::{Estimate, LEVEL};
+use cell_runtime::control::learn::{Change, Learner, ParamKind, Parameter};
+use cell_runtime::model::spec::CellSpec;
 use codespan_reporting::term::termcolor::WriteColor;
 use serde::Serialize;
 

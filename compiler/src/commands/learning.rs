@@ -15,14 +15,14 @@ use std::sync::Arc;
 use std::sync::mpsc::{self, Receiver, TryRecvError};
 use std::time::{Duration, Instant};
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::executor::journal::Record;
-use cell_runtime::executor::protocol::Outgoing;
-use cell_runtime::executor::{Executor, Out};
-use cell_runtime::learn::{Change, Learner};
+use cell_runtime::control::executor::journal::Record;
+use cell_runtime::control::executor::protocol::Outgoing;
+use cell_runtime::control::executor::{Executor, Out};
+use cell_runtime::control::learn::{Change, Learner};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::model::spec::CellSpec;
 use cell_runtime::sched::Evaluator;
 use cell_runtime::sched::mcts::{Mcts, MctsConfig};
-use cell_runtime::spec::CellSpec;
 
 use super::run::Deployable;
 use crate::journal::Names;
@@ -93,10 +93,13 @@ impl Live {
     pub fn prime(&mut self, recs: &[Record]) -> usize {
         let mut skipped = 0;
         for rec in recs {
-            if let cell_runtime::executor::journal::Logged::In(_) = &rec.msg {
+            if let cell_runtime::control::executor::journal::Logged::In(_) = &rec.msg {
                 self.events += 1;
             }
-            if let cell_runtime::executor::journal::Logged::Out(Outgoing::Cycle { .. }) = &rec.msg {
+            if let cell_runtime::control::executor::journal::Logged::Out(Outgoing::Cycle {
+                ..
+            }) = &rec.msg
+            {
                 self.cycles += 1;
             }
             if self.names.apply(&mut self.learner, &rec.msg).is_err() {
@@ -119,11 +122,14 @@ impl Live {
         let mut out = Vec::new();
         let mut boundary = false;
         for rec in recs {
-            if let cell_runtime::executor::journal::Logged::Out(Outgoing::Cycle { .. }) = &rec.msg {
+            if let cell_runtime::control::executor::journal::Logged::Out(Outgoing::Cycle {
+                ..
+            }) = &rec.msg
+            {
                 self.cycles += 1;
                 boundary = true;
             }
-            if let cell_runtime::executor::journal::Logged::In(_) = &rec.msg {
+            if let cell_runtime::control::executor::journal::Logged::In(_) = &rec.msg {
                 self.events += 1;
                 self.since_replan += 1;
             }

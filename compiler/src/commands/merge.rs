@@ -23,11 +23,11 @@ use std::io::Write;
 use std::ops::Range;
 use std::path::PathBuf;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::monitor::Monitor;
-use cell_runtime::props::{PathChecker, PathFormula, RewardChecker, StateExpr};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::sim::monitor::Monitor;
+use cell_runtime::sim::props::{PathChecker, PathFormula, RewardChecker, StateExpr};
+use cell_runtime::sim::smc::{self, Comparison, Moments, SmcError, SmcOptions, Sprt, SprtParams};
 use cell_runtime::sim::{PathEnd, Scheduler, Simulator, path_rng};
-use cell_runtime::smc::{self, Comparison, Moments, SmcError, SmcOptions, Sprt, SprtParams};
 use codespan_reporting::term::termcolor::WriteColor;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -861,7 +861,7 @@ pub fn write_part(p: &Part, stdout: &mut dyn Write) -> i32 {
 /// [`Moments`] as JSON (the runtime has no serde): the 128-bit sums as decimal strings,
 /// which every JSON reader keeps exact.
 mod moments_serde {
-    use cell_runtime::smc::Moments;
+    use cell_runtime::sim::smc::Moments;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
     #[derive(Serialize, Deserialize)]

@@ -2,10 +2,10 @@
 //! optimum or to a lower bound.
 //!
 //! * Deterministic cell (no interruptions, or `--interrupt 0`): A* search
-//!   ([`cell_runtime::search`]) within the budget.
+//!   ([`cell_runtime::plan::search`]) within the budget.
 //! * Stochastic cell whose state space fits within [`super::run::exact_states`]: the exact optimal
 //!   policy of the MDP (`explore` + `min_expected_time`).
-//! * Larger stochastic cells: the re-planning policy ([`cell_runtime::replan`]),
+//! * Larger stochastic cells: the re-planning policy ([`cell_runtime::plan::replan`]),
 //!   its expected cycle time by simulation. The lower bound is the best case
 //!   ([`search::best_case`]): the least cycle time of any run, interruptions' outcomes
 //!   chosen as well, which no policy's expected cycle time can beat.
@@ -16,10 +16,10 @@ use std::io::Write;
 use std::path::Path;
 use std::time::Duration;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::explore::{ExploreOptions, explore};
-use cell_runtime::replan::Replanner;
-use cell_runtime::search::{self, SearchOptions, SearchResult};
+use cell_runtime::analysis::explore::{ExploreOptions, explore};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::plan::replan::Replanner;
+use cell_runtime::plan::search::{self, SearchOptions, SearchResult};
 
 use super::run::Row;
 use codespan_reporting::term::termcolor::WriteColor;
@@ -77,7 +77,7 @@ struct OptimalJson {
     /// Re-planning only: the best-case search's expanded states, steps, seconds and
     /// what stopped it.
     #[serde(skip)]
-    best_case_search: Option<(u64, u64, f64, Option<search::Limit>)>,
+    best_case_search: Option<(u64, u64, f64, Option<cell_runtime::plan::budget::Limit>)>,
     /// Re-planning only: the best case of any run (seconds), from which
     /// `lower_bound_s` follows ([`search::expected_lower_bound`]).
     #[serde(skip_serializing_if = "Option::is_none")]

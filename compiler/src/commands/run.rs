@@ -7,15 +7,15 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
-use cell_runtime::automaton::{Action, Automaton, State};
-use cell_runtime::explore::{ExploreOptions, StateSpace, explore};
-use cell_runtime::monitor::Monitor;
-use cell_runtime::replan::Replanner;
+use cell_runtime::analysis::explore::{ExploreOptions, StateSpace, explore};
+use cell_runtime::model::automaton::{Action, Automaton, State};
+use cell_runtime::plan::replan::Replanner;
+use cell_runtime::plan::search::{self, SearchOptions};
 use cell_runtime::sched::greedy::Greedy;
 use cell_runtime::sched::mcts::{Mcts, MctsConfig};
 use cell_runtime::sched::ql::{QLearning, QlConfig};
 use cell_runtime::sched::{Evaluator, Random};
-use cell_runtime::search::{self, SearchOptions};
+use cell_runtime::sim::monitor::Monitor;
 use cell_runtime::sim::{
     PathEnd, PathRng, Scheduler, Simulator, TraceEvent, TraceRecorder, path_rng,
 };

@@ -1,6 +1,6 @@
 //! `cellc serve`: the model at run time. It compiles the cell, builds (and trains)
 //! the scheduler, restores the state from `--journal` if the file holds one, and then
-//! runs the executor core ([`cell_runtime::executor`]) behind a transport: standard
+//! runs the executor core ([`cell_runtime::control::executor`]) behind a transport: standard
 //! input and output, or TCP with `--listen` (one cell connection at a time, any number
 //! of observers). The protocol is `docs/PROTOCOL.md`.
 //!
@@ -23,9 +23,9 @@ use std::path::Path;
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
-use cell_runtime::executor::journal::{self, Record};
-use cell_runtime::executor::protocol::Role;
-use cell_runtime::executor::{Config, Executor, Mode, Out, Session};
+use cell_runtime::control::executor::journal::{self, Record};
+use cell_runtime::control::executor::protocol::Role;
+use cell_runtime::control::executor::{Config, Executor, Mode, Out, Session};
 use cell_runtime::sched::mcts::{Mcts, MctsConfig};
 use codespan_reporting::term::termcolor::WriteColor;
 
@@ -327,7 +327,7 @@ struct ReloadCtx {
 
 /// A reload's file compiled and checked, and its scheduler built.
 struct Compiled {
-    aut: Arc<cell_runtime::automaton::Automaton>,
+    aut: Arc<cell_runtime::model::automaton::Automaton>,
     ev: Arc<cell_runtime::sched::Evaluator>,
     sched: Box<dyn super::run::Deployable>,
     /// The digest of the file's text ([`crate::pipeline::source_digest`]).
@@ -410,7 +410,7 @@ impl Server {
                     Ok(announced) => {
                         replies.extend(announced);
                         replies.push(Out::Reply(
-                            cell_runtime::executor::protocol::Outgoing::Ack {
+                            cell_runtime::control::executor::protocol::Outgoing::Ack {
                                 of: "reload".into(),
                                 robot: None,
                                 duplicate: false,
@@ -418,7 +418,7 @@ impl Server {
                         ));
                     }
                     Err(message) => replies.push(Out::Reply(
-                        cell_runtime::executor::protocol::Outgoing::Error {
+                        cell_runtime::control::executor::protocol::Outgoing::Error {
                             message,
                             input: l.clone(),
                         },
@@ -452,8 +452,10 @@ impl Server {
             log(stderr, &l);
         }
         for o in &out {
-            if let Out::Cell(cell_runtime::executor::protocol::Outgoing::Cycle { cycle, time_s }) =
-                o
+            if let Out::Cell(cell_runtime::control::executor::protocol::Outgoing::Cycle {
+                cycle,
+                time_s,
+            }) = o
             {
                 log(stderr, &format!("cycle {cycle}: {time_s:.3} s"));
             }
@@ -486,7 +488,7 @@ impl Server {
         compiled: Result<Compiled, String>,
         stderr: &mut dyn WriteColor,
     ) -> Result<Vec<Out>, i32> {
-        use cell_runtime::executor::protocol::Outgoing;
+        use cell_runtime::control::executor::protocol::Outgoing;
         let r = if n == self.reloads_started {
             self.apply_reload(compiled, stderr)
         } else {
@@ -577,11 +579,13 @@ impl Server {
         match self.exec.reload(aut, ev, sched, &digest) {
             Ok(when) => {
                 let what = match when {
-                    cell_runtime::executor::ReloadWhen::Now => "in effect from the next command",
-                    cell_runtime::executor::ReloadWhen::AfterConflicts => {
+                    cell_runtime::control::executor::ReloadWhen::Now => {
+                        "in effect from the next command"
+                    }
+                    cell_runtime::control::executor::ReloadWhen::AfterConflicts => {
                         "waiting for current motions that conflict under the new relation"
                     }
-                    cell_runtime::executor::ReloadWhen::NextCycle => {
+                    cell_runtime::control::executor::ReloadWhen::NextCycle => {
                         "in effect from the next cycle"
                     }
                 };

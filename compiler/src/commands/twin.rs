@@ -39,9 +39,9 @@ use std::path::Path;
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
-use cell_runtime::executor::protocol::{Event, Outgoing, PROTOCOL};
+use cell_runtime::control::executor::protocol::{Event, Outgoing, PROTOCOL};
+use cell_runtime::model::spec::{CellSpec, HOME, LocalLoc, Motion};
 use cell_runtime::sim::{PathRng, seeded_rng};
-use cell_runtime::spec::{CellSpec, HOME, LocalLoc, Motion};
 use codespan_reporting::term::termcolor::WriteColor;
 use rand::Rng;
 use serde::Serialize;

@@ -28,11 +28,11 @@ use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::monitor::Monitor;
-use cell_runtime::props::{PathChecker, PathFormula, RewardChecker, StateExpr};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::sim::monitor::Monitor;
+use cell_runtime::sim::props::{PathChecker, PathFormula, RewardChecker, StateExpr};
+use cell_runtime::sim::smc::{self, Estimate, SmcError, SmcOptions, SprtParams};
 use cell_runtime::sim::{PathEnd, Random, Scheduler, Simulator, path_rng};
-use cell_runtime::smc::{self, Estimate, SmcError, SmcOptions, SprtParams};
 use codespan_reporting::term::termcolor::WriteColor;
 use rayon::prelude::*;
 use serde::Serialize;

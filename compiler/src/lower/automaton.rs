@@ -1,6 +1,6 @@
 //! The runtime automaton's input, built from the checked model and its layout.
 
-use cell_runtime::spec::{CellSpec, Conflicts, RobotSpec, TaskSpec};
+use cell_runtime::model::spec::{CellSpec, Conflicts, RobotSpec, TaskSpec};
 
 use crate::geometry::Layout;
 use crate::model::Cell;

@@ -35,7 +35,7 @@
 
 use std::fmt::Write;
 
-use cell_runtime::spec::{CellSpec, LocalLoc, Motion, PairBlock};
+use cell_runtime::model::spec::{CellSpec, LocalLoc, Motion, PairBlock};
 
 use crate::diagnostics::{Code, Diagnostic};
 use crate::model::{Cell, Cmp, Loc, Path, Query, StateExpr};

@@ -1,11 +1,11 @@
 //! Lowering of the checked model's properties to the runtime's path and state formulas
-//! ([`cell_runtime::props`]). Robots and tasks keep their indices; `at(r, t)` becomes
+//! ([`cell_runtime::sim::props`]). Robots and tasks keep their indices; `at(r, t)` becomes
 //! robot `r`'s local location of `t` (its position in the reach set, after home), and a
 //! time bound becomes its whole number of ticks.
 
-use cell_runtime::props::{PathFormula, StateExpr as RtExpr};
-use cell_runtime::smc::Comparison;
-use cell_runtime::spec::{CellSpec, HOME};
+use cell_runtime::model::spec::{CellSpec, HOME};
+use cell_runtime::sim::props::{PathFormula, StateExpr as RtExpr};
+use cell_runtime::sim::smc::Comparison;
 
 use crate::model::{Cmp, Loc, Path, Query, StateExpr};
 

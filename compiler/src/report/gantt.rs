@@ -2,7 +2,7 @@
 //! (moving, working, returning, repairing in distinct colours; broken as a red mark),
 //! task names on the bars, a time axis in seconds.
 
-use cell_runtime::automaton::Phase;
+use cell_runtime::model::automaton::Phase;
 use cell_runtime::sim::TraceEvent;
 use plotters::prelude::*;
 

@@ -17,8 +17,9 @@
 //! an optimistic value is wanted (the Q-table's initial values, UCT's first visits).
 //! Neither searches: both stay cheap.
 
-use crate::automaton::{Action, Automaton, Phase, State};
-use crate::spec::HOME;
+use super::cache::{Map, new_map};
+use crate::model::automaton::{Action, Automaton, Phase, State};
+use crate::model::spec::HOME;
 
 /// Which estimate ranks actions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -582,8 +583,8 @@ pub fn base_rule(ev: &Evaluator, s: &State, allowed: &[Action]) -> usize {
 /// recent rollouts (the ones learning and search come back to) stay.
 #[derive(Clone)]
 pub struct RolloutMemo {
-    new: super::Map<u64, u64>,
-    old: super::Map<u64, u64>,
+    new: Map<u64, u64>,
+    old: Map<u64, u64>,
     trail: Vec<(u64, u64)>,
     order: Vec<(u64, u64, usize)>,
     values: Vec<(usize, u64, Option<u64>)>,
@@ -602,8 +603,8 @@ pub const MEMO_CAP: usize = 1 << 22;
 impl RolloutMemo {
     pub fn new(cap: usize) -> RolloutMemo {
         RolloutMemo {
-            new: super::new_map(),
-            old: super::new_map(),
+            new: new_map(),
+            old: new_map(),
             trail: Vec::new(),
             order: Vec::new(),
             values: Vec::new(),
@@ -622,7 +623,7 @@ impl RolloutMemo {
     fn insert(&mut self, h: u64, v: u64) {
         if self.new.len() >= self.cap / 2 {
             self.full = true;
-            self.old = std::mem::replace(&mut self.new, super::new_map());
+            self.old = std::mem::replace(&mut self.new, new_map());
         }
         self.new.insert(h, v);
     }

@@ -7,8 +7,8 @@
 //! on cells of tens of tasks this never binds; on hundreds it keeps a decision within
 //! milliseconds.
 
-use super::DecisionCache;
-use crate::automaton::{Action, State};
+use super::cache::DecisionCache;
+use crate::model::automaton::{Action, State};
 use crate::sched::eval::{DECISION_STEPS, Evaluator, RolloutMemo};
 use crate::sim::{PathRng, Scheduler};
 use std::sync::Arc;

@@ -19,8 +19,8 @@
 //! wall-clock limit (then results depend on the machine). Decisions are cached per
 //! exact state, so the scheduler is a fixed policy over a run of many cycles.
 
-use super::DecisionCache;
-use crate::automaton::{Action, State};
+use super::cache::DecisionCache;
+use crate::model::automaton::{Action, State};
 use crate::sched::eval::{Evaluator, NoRng, RolloutMemo};
 use crate::sim::{PathRng, Scheduler, path_rng};
 use std::sync::Arc;

@@ -14,8 +14,8 @@
 //!   the examples it matches or beats `ql-paper`; an optimistic start from the lower
 //!   bound was tried and learnt too slowly in 2000 episodes.
 
-use super::{Map, new_map};
-use crate::automaton::{Action, Automaton, State};
+use super::cache::{Map, new_map};
+use crate::model::automaton::{Action, Automaton, State};
 use crate::sched::eval::{EvalMode, Evaluator, NoRng, RolloutMemo};
 use crate::sim::{PathRng, Scheduler, path_rng};
 use rand::Rng;

@@ -1,7 +1,7 @@
 //! Hand-made cells with answers computed by hand.
 #![allow(dead_code)]
 
-use cell_runtime::spec::{CellSpec, Conflicts, LocalLoc, Motion, RobotSpec, TaskSpec};
+use cell_runtime::model::spec::{CellSpec, Conflicts, LocalLoc, Motion, RobotSpec, TaskSpec};
 
 /// A robot whose move time between local locations `a != b` is `dist[a][b]`.
 pub fn robot(

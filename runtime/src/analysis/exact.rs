@@ -1,0 +1,589 @@
+//! Exact values of the properties of a cell on its explored state space: the in-house
+//! twin of Storm on the emitted PRISM model.
+//!
+//! Every property is read over one cycle (docs/SEMANTICS.md, and [`crate::sim::props`] for
+//! the same reading on simulated paths): the explored MDP gives `cycle_completed` and
+//! deadlock states no choices, so a path ends there and its last state repeats for ever.
+//! For a path formula this module computes three probabilities from the initial state:
+//! the least and the greatest over all schedulers (`Pmin`, `Pmax` of the PRISM mdp), and
+//! the one under the uniform random scheduler (`P` of the PRISM dtmc); for
+//! `R =? [F ψ]` the same three expected times. This is what `cellc explore` prints and
+//! what the tests compare with Storm, property by property.
+//!
+//! # How
+//! Each formula becomes a reachability question on the graph:
+//! - `φ U ψ` (and `F ψ`): reach a `ψ` state through `φ` states; `X ψ`: one step;
+//! - `G φ = ¬F¬φ`: one minus the reachability of `¬φ` (min and max swap);
+//! - `G F φ`, `F G φ`: the path ends in a state with `φ` (the last state repeats). A
+//!   path that never ends (a robot interrupted with certainty on every arrival) has
+//!   neither; such cells get [`ExactError::Unsupported`] for these two operators;
+//! - a time bound `U<=T` (in ticks) adds the time left to the state: the values for a
+//!   budget `b` come from those for `b - dt` over each `advance` of `dt` ticks, and
+//!   within one budget the zero-time choices (`assign`, `home`, `recover`) form an
+//!   acyclic graph, solved in one pass in topological order.
+//!
+//! As PRISM and Storm do, the states with probability exactly 0 and 1 are found by
+//! graph analysis first (so that `P >= 1` is decided exactly), then the others by
+//! Gauss-Seidel value iteration over the strongly connected components in reverse
+//! topological order, until the largest relative change is below 1e-12. Expected times
+//! are infinite where the target is not reached with probability 1 (under the best
+//! scheduler for the minimum, under some scheduler for the maximum, under the uniform
+//! one for the random value). Every cycle of the state graph lets time pass (an
+//! interrupted robot returns and is repaired), so value iteration from zero converges
+//! to the expected times.
+
+use crate::analysis::explore::StateSpace;
+use crate::model::automaton::Automaton;
+use crate::sim::props::{PathFormula, StateExpr};
+
+/// The three values of a probability or an expected time (seconds, possibly infinite).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Values {
+    /// The least over all schedulers.
+    pub min: f64,
+    /// The greatest over all schedulers.
+    pub max: f64,
+    /// Under the uniform random scheduler (the PRISM dtmc).
+    pub random: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum ExactError {
+    /// The formula has no exact evaluation here (the message says why).
+    Unsupported(String),
+    /// A time-bounded formula would need more memory than allowed.
+    TooLarge { entries: u64 },
+}
+
+impl std::fmt::Display for ExactError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExactError::Unsupported(why) => write!(f, "{why}"),
+            ExactError::TooLarge { entries } => write!(
+                f,
+                "the time bound needs {entries} values (states times bound), more than exact analysis allows"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ExactError {}
+
+/// At most this many values (states × ticks of the largest step) for a time bound.
+const MAX_BOUNDED_ENTRIES: u64 = 200_000_000;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Opt {
+    Min,
+    Max,
+    Uniform,
+}
+
+const OPTS: [Opt; 3] = [Opt::Min, Opt::Max, Opt::Uniform];
+
+/// Exact evaluation of formulas on one explored state space.
+pub struct Exact<'a> {
+    aut: &'a Automaton,
+    space: &'a StateSpace,
+    /// A fixed memoryless policy (an action id per state, `None`: every choice stays
+    /// open), or `None` for the values over all schedulers.
+    policy: Option<&'a [Option<u32>]>,
+}
+
+type Bits = Vec<bool>;
+
+impl<'a> Exact<'a> {
+    pub fn new(aut: &'a Automaton, space: &'a StateSpace) -> Exact<'a> {
+        Exact { aut, space, policy: None }
+    }
+
+    /// Evaluation under a fixed memoryless policy: in each state with `policy[s] =
+    /// Some(id)` only the choice of action `id` is kept (as [`StateSpace::min_policy`]
+    /// gives them), so `min`, `max` and `random` are all the value of that policy where
+    /// it decides every state the path can reach.
+    pub fn with_policy(
+        aut: &'a Automaton,
+        space: &'a StateSpace,
+        policy: &'a [Option<u32>],
+    ) -> Exact<'a> {
+        Exact { aut, space, policy: Some(policy) }
+    }
+
+    /// The choices of state `s` that are kept (a range of the state space's choices).
+    fn choices(&self, s: usize) -> std::ops::Range<usize> {
+        let all = self.space.choices(s);
+        match self.policy.and_then(|p| p.get(s).copied().flatten()) {
+            Some(id) => {
+                all.clone().find(|&c| self.space.choice_action(c) == id).map_or(all, |c| c..c + 1)
+            }
+            None => all,
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.space.n_states()
+    }
+
+    /// For each state, whether `e` holds there.
+    fn sat(&self, e: &StateExpr) -> Bits {
+        (0..self.n())
+            .map(|i| self.space.state(self.aut, i).is_some_and(|s| e.eval(self.aut, &s)))
+            .collect()
+    }
+
+    /// States where a path ends (no choices: `cycle_completed` or a deadlock).
+    fn ends(&self) -> Bits {
+        (0..self.n()).map(|s| self.choices(s).is_empty()).collect()
+    }
+
+    /// The probability that `f` holds on the cycle from the initial state.
+    pub fn probability(&self, f: &PathFormula) -> Result<Values, ExactError> {
+        match f {
+            PathFormula::Next(e) => Ok(self.next(&self.sat(e))),
+            PathFormula::Until { left, right, bound } => {
+                let (l, r) = (self.sat(left), self.sat(right));
+                match bound {
+                    None => Ok(self.until(&l, &r)),
+                    Some(b) => self.bounded_until(&l, &r, *b),
+                }
+            }
+            PathFormula::Globally { expr, bound } => {
+                // G φ = ¬(true U ¬φ).
+                let not: Bits = self.sat(expr).iter().map(|&x| !x).collect();
+                let all = vec![true; self.n()];
+                let v = match bound {
+                    None => self.until(&all, &not),
+                    Some(b) => self.bounded_until(&all, &not, *b)?,
+                };
+                Ok(Values { min: 1.0 - v.max, max: 1.0 - v.min, random: 1.0 - v.random })
+            }
+            PathFormula::GloballyEventually(e) | PathFormula::EventuallyGlobally(e) => {
+                if self.aut.spec().robots.iter().any(|r| r.interrupt >= 1.0) {
+                    return Err(ExactError::Unsupported(
+                        "a robot is interrupted on every arrival, so a cycle may never end; `G F` and `F G` are evaluated only on cells whose cycles end".into(),
+                    ));
+                }
+                // With every interruption probability below 1, a path ends with
+                // probability 1 under every scheduler (every cycle of the graph passes
+                // an arrival that may succeed instead); it then ends in a state with φ.
+                let sat = self.sat(e);
+                let target: Bits = self.ends().iter().zip(&sat).map(|(&a, &b)| a && b).collect();
+                Ok(self.until(&vec![true; self.n()], &target))
+            }
+        }
+    }
+
+    /// `R =? [F target]`: expected seconds until `target` within the cycle (infinite
+    /// where it is not reached with probability 1).
+    pub fn expected_time(&self, target: &StateExpr) -> Values {
+        let t = self.sat(target);
+        let all = vec![true; self.n()];
+        let tick = self.aut.tick_s();
+        let mut out = [0.0; 3];
+        for (k, opt) in OPTS.into_iter().enumerate() {
+            // Where the target is reached with probability 1: under some scheduler for
+            // the minimum, under every one for the maximum, under the uniform one.
+            let sure = match opt {
+                Opt::Min => self.prob1_exists(&all, &t),
+                Opt::Max => self.prob1_all(&all, &t),
+                Opt::Uniform => self.prob1_uniform(&all, &t),
+            };
+            let fixed: Vec<Option<f64>> = (0..self.n())
+                .map(|s| {
+                    if t[s] {
+                        Some(0.0)
+                    } else if !sure[s] {
+                        Some(f64::INFINITY)
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            out[k] = self.iterate(&fixed, opt, true)[0] * tick;
+        }
+        Values { min: out[0], max: out[1], random: out[2] }
+    }
+
+    fn next(&self, sat: &Bits) -> Values {
+        let sp = self.space;
+        let cs = self.choices(0);
+        if cs.is_empty() {
+            let v = if sat.first().copied().unwrap_or(false) { 1.0 } else { 0.0 };
+            return Values { min: v, max: v, random: v };
+        }
+        let k = cs.len() as f64;
+        let (mut min, mut max, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for c in cs {
+            let x: f64 = sp
+                .branches(c)
+                .map(|b| {
+                    let (t, p) = sp.branch(b);
+                    if sat[t] { p } else { 0.0 }
+                })
+                .sum();
+            min = min.min(x);
+            max = max.max(x);
+            sum += x / k;
+        }
+        Values { min, max, random: sum }
+    }
+
+    /// `left U right`, unbounded.
+    fn until(&self, left: &Bits, right: &Bits) -> Values {
+        let mut out = [0.0; 3];
+        for (k, opt) in OPTS.into_iter().enumerate() {
+            let (zero, one) = match opt {
+                Opt::Min => (self.prob0_exists(left, right), self.prob1_all(left, right)),
+                Opt::Max => (self.prob0_all(left, right), self.prob1_exists(left, right)),
+                Opt::Uniform => (self.prob0_all(left, right), self.prob1_uniform(left, right)),
+            };
+            let fixed: Vec<Option<f64>> = (0..self.n())
+                .map(|s| {
+                    if one[s] {
+                        Some(1.0)
+                    } else if zero[s] {
+                        Some(0.0)
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            out[k] = self.iterate(&fixed, opt, false)[0];
+        }
+        Values { min: out[0], max: out[1], random: out[2] }
+    }
+
+    /// Whether state `s` continues a `left U right` path: not yet decided, with choices.
+    fn open(&self, left: &Bits, right: &Bits, s: usize) -> bool {
+        !right[s] && left[s] && !self.choices(s).is_empty()
+    }
+
+    /// States from which `right` is reached through `left` with positive probability
+    /// under some scheduler (the complement: probability 0 under every scheduler).
+    fn reach_some(&self, left: &Bits, right: &Bits) -> Bits {
+        let sp = self.space;
+        let mut yes = vec![false; self.n()];
+        for comp in sp.components() {
+            loop {
+                let mut added = false;
+                for &s in comp {
+                    let s = s as usize;
+                    if yes[s] {
+                        continue;
+                    }
+                    let hit = right[s]
+                        || self.open(left, right, s)
+                            && self.choices(s).any(|c| sp.branches(c).any(|b| yes[sp.branch(b).0]));
+                    if hit {
+                        yes[s] = true;
+                        added = true;
+                    }
+                }
+                if !added || comp.len() == 1 {
+                    break;
+                }
+            }
+        }
+        yes
+    }
+
+    /// Probability 0 under every scheduler.
+    fn prob0_all(&self, left: &Bits, right: &Bits) -> Bits {
+        self.reach_some(left, right).iter().map(|&x| !x).collect()
+    }
+
+    /// Probability 0 under some scheduler: the complement of the least set containing
+    /// `right` and every open state all of whose choices have a branch into the set.
+    fn prob0_exists(&self, left: &Bits, right: &Bits) -> Bits {
+        let sp = self.space;
+        let mut pos = vec![false; self.n()];
+        for comp in sp.components() {
+            loop {
+                let mut added = false;
+                for &s in comp {
+                    let s = s as usize;
+                    if pos[s] {
+                        continue;
+                    }
+                    let hit = right[s]
+                        || self.open(left, right, s)
+                            && self.choices(s).all(|c| sp.branches(c).any(|b| pos[sp.branch(b).0]));
+                    if hit {
+                        pos[s] = true;
+                        added = true;
+                    }
+                }
+                if !added || comp.len() == 1 {
+                    break;
+                }
+            }
+        }
+        pos.iter().map(|&x| !x).collect()
+    }
+
+    /// Probability 1 under every scheduler: no scheduler can reach, with positive
+    /// probability and before `right`, a state from which some scheduler avoids `right`
+    /// for sure (a minimising memoryless scheduler that misses `right` with positive
+    /// probability ends, with positive probability, among such states).
+    fn prob1_all(&self, left: &Bits, right: &Bits) -> Bits {
+        let zero = self.prob0_exists(left, right);
+        // Reach `zero` through open states.
+        let sp = self.space;
+        let mut bad = vec![false; self.n()];
+        for comp in sp.components() {
+            loop {
+                let mut added = false;
+                for &s in comp {
+                    let s = s as usize;
+                    if bad[s] {
+                        continue;
+                    }
+                    let hit = zero[s]
+                        || self.open(left, right, s)
+                            && self.choices(s).any(|c| sp.branches(c).any(|b| bad[sp.branch(b).0]));
+                    if hit {
+                        bad[s] = true;
+                        added = true;
+                    }
+                }
+                if !added || comp.len() == 1 {
+                    break;
+                }
+            }
+        }
+        bad.iter().map(|&x| !x).collect()
+    }
+
+    /// Probability 1 under the uniform scheduler: the chain cannot reach a state of
+    /// probability 0 before `right`.
+    fn prob1_uniform(&self, left: &Bits, right: &Bits) -> Bits {
+        // Under the uniform scheduler every choice has positive probability, so the
+        // probability-0 states are those that cannot reach `right` at all.
+        let zero = self.prob0_all(left, right);
+        let sp = self.space;
+        let mut bad = vec![false; self.n()];
+        for comp in sp.components() {
+            loop {
+                let mut added = false;
+                for &s in comp {
+                    let s = s as usize;
+                    if bad[s] {
+                        continue;
+                    }
+                    let hit = zero[s]
+                        || self.open(left, right, s)
+                            && self.choices(s).any(|c| sp.branches(c).any(|b| bad[sp.branch(b).0]));
+                    if hit {
+                        bad[s] = true;
+                        added = true;
+                    }
+                }
+                if !added || comp.len() == 1 {
+                    break;
+                }
+            }
+        }
+        bad.iter().map(|&x| !x).collect()
+    }
+
+    /// Probability 1 under some scheduler: the greatest set `u` such that from each of
+    /// its states some scheduler staying in `u` reaches `right` (nested fixed point).
+    fn prob1_exists(&self, left: &Bits, right: &Bits) -> Bits {
+        let sp = self.space;
+        let n = self.n();
+        let mut u = vec![true; n];
+        loop {
+            let mut r = vec![false; n];
+            for comp in sp.components() {
+                loop {
+                    let mut added = false;
+                    for &s in comp {
+                        let s = s as usize;
+                        if r[s] {
+                            continue;
+                        }
+                        let hit = right[s]
+                            || u[s]
+                                && self.open(left, right, s)
+                                && self.choices(s).any(|c| {
+                                    let mut any = false;
+                                    for b in sp.branches(c) {
+                                        let t = sp.branch(b).0;
+                                        if !u[t] {
+                                            return false;
+                                        }
+                                        any |= r[t];
+                                    }
+                                    any
+                                });
+                        if hit {
+                            r[s] = true;
+                            added = true;
+                        }
+                    }
+                    if !added || comp.len() == 1 {
+                        break;
+                    }
+                }
+            }
+            if r == u {
+                return u;
+            }
+            u = r;
+        }
+    }
+
+    /// Gauss-Seidel value iteration: `fixed` states keep their value, the others take
+    /// the `opt` over their choices of (ticks, if `reward`) plus the expected successor
+    /// value, component by component in reverse topological order, from 0.
+    fn iterate(&self, fixed: &[Option<f64>], opt: Opt, reward: bool) -> Vec<f64> {
+        let sp = self.space;
+        let mut v: Vec<f64> = fixed.iter().map(|f| f.unwrap_or(0.0)).collect();
+        for comp in sp.components() {
+            let mut rounds = 0u32;
+            loop {
+                let mut change = 0f64;
+                for &s in comp {
+                    let s = s as usize;
+                    if fixed[s].is_some() {
+                        continue;
+                    }
+                    let cs = self.choices(s);
+                    let k = cs.len() as f64;
+                    let mut acc = match opt {
+                        Opt::Min => f64::INFINITY,
+                        Opt::Max => f64::NEG_INFINITY,
+                        Opt::Uniform => 0.0,
+                    };
+                    for c in cs {
+                        let mut x = if reward { sp.reward(s, c) } else { 0.0 };
+                        for b in sp.branches(c) {
+                            let (t, p) = sp.branch(b);
+                            x += p * v[t];
+                        }
+                        acc = match opt {
+                            Opt::Min => acc.min(x),
+                            Opt::Max => acc.max(x),
+                            Opt::Uniform => acc + x / k,
+                        };
+                    }
+                    if acc.is_nan() {
+                        acc = 0.0;
+                    }
+                    let old = v[s];
+                    if acc != old {
+                        let d = (acc - old).abs() / acc.abs().max(old.abs());
+                        change = if d.is_nan() { f64::INFINITY } else { change.max(d) };
+                    }
+                    v[s] = acc;
+                }
+                rounds += 1;
+                if comp.len() == 1 || change < 1e-12 || rounds >= 1_000_000 {
+                    break;
+                }
+            }
+        }
+        v
+    }
+
+    /// `left U<=bound right`, the bound in ticks of time.
+    fn bounded_until(&self, left: &Bits, right: &Bits, bound: u64) -> Result<Values, ExactError> {
+        let sp = self.space;
+        let n = self.n();
+        // Steps of time are at most the largest dt; keep that many budgets back.
+        let mut max_dt = 1u64;
+        for s in 0..n {
+            for c in self.choices(s) {
+                max_dt = max_dt.max(sp.reward(s, c) as u64);
+            }
+        }
+        let window = max_dt.min(bound) + 1;
+        let entries = window.saturating_mul(n as u64) * 3;
+        if entries > MAX_BOUNDED_ENTRIES {
+            return Err(ExactError::TooLarge { entries });
+        }
+        let order = self.zero_time_order();
+        let w = window as usize;
+        // ring[b % w][s] for each optimisation.
+        let mut ring: Vec<Vec<[f64; 3]>> = vec![vec![[0.0; 3]; n]; w];
+        for b in 0..=bound {
+            let cur = (b % window) as usize;
+            for &s in &order {
+                let s = s as usize;
+                let val = if right[s] {
+                    [1.0; 3]
+                } else if !left[s] || self.choices(s).is_empty() {
+                    [0.0; 3]
+                } else {
+                    let cs = self.choices(s);
+                    let k = cs.len() as f64;
+                    let mut acc = [f64::INFINITY, f64::NEG_INFINITY, 0.0];
+                    for c in cs {
+                        let dt = sp.reward(s, c) as u64;
+                        let mut x = [0.0; 3];
+                        if dt <= b {
+                            let row = &ring[((b - dt) % window) as usize];
+                            for br in sp.branches(c) {
+                                let (t, p) = sp.branch(br);
+                                // A zero-time successor is already solved for budget b
+                                // (topological order), a timed one for budget b - dt.
+                                for j in 0..3 {
+                                    x[j] += p * row[t][j];
+                                }
+                            }
+                        }
+                        acc[0] = acc[0].min(x[0]);
+                        acc[1] = acc[1].max(x[1]);
+                        acc[2] += x[2] / k;
+                    }
+                    acc
+                };
+                ring[cur][s] = val;
+            }
+        }
+        let last = ring[(bound % window) as usize][0];
+        Ok(Values { min: last[0], max: last[1], random: last[2] })
+    }
+
+    /// The states in an order where every zero-time successor (over `assign`, `home`
+    /// and `recover`) comes first: a depth-first post-order of the zero-time graph,
+    /// which is acyclic (each such action makes a robot busy until time passes).
+    fn zero_time_order(&self) -> Vec<u32> {
+        let sp = self.space;
+        let n = self.n();
+        let mut seen = vec![false; n];
+        let mut order = Vec::with_capacity(n);
+        let mut stack: Vec<(usize, usize)> = Vec::new();
+        let zero_succ = |s: usize, i: usize| -> Option<usize> {
+            // The i-th zero-time successor of s, if any.
+            self.choices(s)
+                .filter(|&c| sp.choice_action(c) != 0)
+                .flat_map(|c| sp.branches(c))
+                .nth(i)
+                .map(|b| sp.branch(b).0)
+        };
+        for root in 0..n {
+            if seen[root] {
+                continue;
+            }
+            seen[root] = true;
+            stack.push((root, 0));
+            while let Some(&mut (s, ref mut i)) = stack.last_mut() {
+                match zero_succ(s, *i) {
+                    Some(t) => {
+                        *i += 1;
+                        if !seen[t] {
+                            seen[t] = true;
+                            stack.push((t, 0));
+                        }
+                    }
+                    None => {
+                        order.push(s as u32);
+                        stack.pop();
+                    }
+                }
+            }
+        }
+        order
+    }
+}

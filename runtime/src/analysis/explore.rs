@@ -1,0 +1,911 @@
+//! Explicit state-space exploration and exact analysis.
+//!
+//! [`explore`] builds the reachable MDP breadth-first from the initial state. States are
+//! kept as packed keys in one byte arena, found again through a hash table of `u32`
+//! indices (hashbrown's `HashTable`, hashing the key bytes with foldhash), and the
+//! transitions in compressed rows: per state a range of choices, per choice an action id
+//! and a range of branches, per branch a target index and the id of its probability in a
+//! small table of distinct probabilities. `cycle_completed` states end the cycle and get
+//! no choices here (in the PRISM model their only transition is the self-loop
+//! `[cycle_end]`: every property speaks of one cycle).
+//!
+//! # Memory
+//! The hash table is needed to find states again only while the graph is built; it is
+//! then as large as a quarter of the model (a power-of-two table at most 7/8 full), so
+//! it is dropped at the end of [`explore`] and rebuilt on the first [`StateSpace::index_of`]
+//! (the analyses never need it). The analyses allocate no predecessor lists: every
+//! graph computation walks the components in reverse topological order, so a peak
+//! during the values is the model, the component order (one `u32` per state) and the
+//! value vectors.
+//!
+//! # What is counted
+//! Counts follow Storm's for the PRISM model of the same cell:
+//! - `states`: reachable states;
+//! - `choices`: one per allowed action of each state, plus one for the `[cycle_end]`
+//!   self-loop of each `cycle_completed` state and one self-loop Storm adds to each
+//!   deadlock state;
+//! - `transitions` (MDP): one per (state, choice, successor), i.e. the non-zero entries
+//!   of Storm's MDP matrix, including those self-loops;
+//! - `dtmc_transitions`: the same for the `dtmc` reading, where all the choices of a
+//!   state are merged into one row (distinct successors per state).
+//!
+//! # Values
+//! The analyses decompose the graph into strongly connected components (Tarjan) and
+//! solve them in reverse topological order, so every successor outside a component is
+//! final when the component is solved. Without interruptions every component is a
+//! single state and one pass gives the exact values. A component with cycles (an
+//! interrupted robot repaired and back where it was) is solved by Gauss-Seidel sweeps
+//! until the largest relative change is below 1e-12. States from which the target is
+//! not reached with probability 1 (under the best scheduler for `Rmin`, under the
+//! uniform one for the dtmc) get an infinite expected time, found by graph analysis
+//! first, as PRISM and Storm do.
+
+use crate::model::automaton::{Action, Automaton, Outcomes, State};
+use crate::sim::{PathRng, Scheduler};
+use hashbrown::HashTable;
+use std::hash::BuildHasher;
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug)]
+pub struct ExploreOptions {
+    /// Stop with [`ExploreError::TooManyStates`] beyond this many states.
+    pub max_states: usize,
+}
+
+impl Default for ExploreOptions {
+    fn default() -> Self {
+        ExploreOptions { max_states: 50_000_000 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum ExploreError {
+    /// More than `limit` reachable states.
+    TooManyStates { limit: usize },
+    /// More than `limit` reachable states, known before exploring: robot `robot` alone
+    /// can do `tasks` tasks in any order ([`StatesFloor`]).
+    ProvablyTooMany { limit: usize, robot: String, tasks: usize },
+    /// Too many robots arrive at once in some state for exact branching.
+    TooManyBranches { arriving: usize },
+    /// More transitions than 32-bit indices can address.
+    TooLarge,
+}
+
+impl std::fmt::Display for ExploreError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExploreError::TooManyStates { limit } => {
+                write!(f, "more than {limit} reachable states")
+            }
+            ExploreError::ProvablyTooMany { limit, robot, tasks } => {
+                write!(
+                    f,
+                    "at least 2^{tasks} reachable states, more than {limit}: robot {robot} alone can do {tasks} tasks without dependencies in any order, and every set of them done is another state (known before exploring)"
+                )
+            }
+            ExploreError::TooManyBranches { arriving } => {
+                write!(f, "{arriving} robots may be interrupted in one step: too many branches")
+            }
+            ExploreError::TooLarge => {
+                write!(
+                    f,
+                    "more than 2^32 transitions, 2^16 actions or 2^16 distinct branch probabilities"
+                )
+            }
+        }
+    }
+}
+
+impl std::error::Error for ExploreError {}
+
+/// Sizes of the explored model (see the module documentation for what is counted).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ExploreStats {
+    pub states: u64,
+    pub choices: u64,
+    pub transitions: u64,
+    pub dtmc_transitions: u64,
+    pub deadlocks: u64,
+    pub collision_states: u64,
+    /// Wall time of the exploration.
+    pub seconds: f64,
+    /// Bytes held by the model's arrays at the end of the exploration (the hash table
+    /// of the build is dropped then, see the module documentation).
+    pub bytes: u64,
+}
+
+/// The reachable state space of a cell as an MDP.
+pub struct StateSpace {
+    key_len: usize,
+    keys: Vec<u8>,
+    /// Index of each key, for [`StateSpace::index_of`]; built on first use (see the
+    /// module documentation, "Memory").
+    table: std::sync::OnceLock<HashTable<u32>>,
+    hasher: foldhash::fast::FixedState,
+    choice_start: Vec<u32>,
+    /// The action id of each choice (16 bits: a cell small enough to explore has far
+    /// fewer than 65 536 actions; a larger one is `TooLarge`).
+    choice_action: Vec<u16>,
+    branch_start: Vec<u32>,
+    target: Vec<u32>,
+    /// Index into `probs` of each branch; few distinct probabilities occur (products of
+    /// the robots' p and 1 - p), so 16 bits suffice and halve the largest array but one.
+    prob_id: Vec<u16>,
+    probs: Vec<f64>,
+    /// Ticks of the `advance` of each state (0 if it has none).
+    advance_dt: Vec<u32>,
+    goal: Vec<u64>,
+    collision: Vec<u64>,
+    deadlocks: Vec<u32>,
+    tick_s: f64,
+    stats: ExploreStats,
+    sccs: std::sync::OnceLock<Sccs>,
+}
+
+/// A key of at most 8 bytes as a word.
+#[inline]
+fn word(key: &[u8]) -> u64 {
+    let mut b = [0u8; 8];
+    b[..key.len()].copy_from_slice(key);
+    u64::from_le_bytes(b)
+}
+
+fn bit(v: &[u64], i: usize) -> bool {
+    v[i / 64] >> (i % 64) & 1 == 1
+}
+
+fn set(v: &mut [u64], i: usize) {
+    v[i / 64] |= 1 << (i % 64);
+}
+
+/// A proved lower bound on the number of reachable states: robot `robot` alone (every
+/// other robot idle at home) can do each of `tasks` tasks in any order, so every one of
+/// the `2^tasks` sets of them is the done set of some reachable state.
+///
+/// The argument, from the semantics: the tasks counted have no `after` tasks, the
+/// robot reaches them and is interrupted with probability below 1 (so the branch where
+/// it works exists), and none of its motions from home or from one of them to one of
+/// them conflicts with another robot standing at home, which the others do throughout.
+/// So `assign` is allowed for each next task of any order, and `advance` brings it to
+/// done. Cheap (a pass over the robots' motions between these tasks), and it lets
+/// `cellc explore` refuse at once a cell whose state space is sure to exceed its limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StatesFloor {
+    pub robot: usize,
+    pub tasks: usize,
+}
+
+impl StatesFloor {
+    /// `2^tasks`, saturating.
+    pub fn states(&self) -> u128 {
+        if self.tasks >= 128 { u128::MAX } else { 1u128 << self.tasks }
+    }
+}
+
+/// The largest [`StatesFloor`] over the robots of `spec` (`None` without robots).
+pub fn states_floor(spec: &crate::model::spec::CellSpec) -> Option<StatesFloor> {
+    use crate::model::spec::{HOME, LocalLoc, Motion};
+    let n = spec.robots.len();
+    let mut best: Option<StatesFloor> = None;
+    for (r, robot) in spec.robots.iter().enumerate() {
+        // Local locations of the tasks without dependencies, then those whose every
+        // motion from home or from such a task is clear of the others standing home.
+        let free: Vec<LocalLoc> = robot
+            .reach
+            .iter()
+            .enumerate()
+            .filter(|&(_, &t)| spec.tasks[t].after.is_empty())
+            .map(|(k, _)| (k + 1) as LocalLoc)
+            .collect();
+        let clear = |from: LocalLoc, to: LocalLoc| {
+            let m = Motion { robot: r, from, to };
+            (0..n)
+                .filter(|&o| o != r)
+                .all(|o| !spec.conflicts.contains(m, Motion { robot: o, from: HOME, to: HOME }))
+        };
+        // A robot interrupted on every arrival never works: nothing counts for it.
+        let tasks = if robot.interrupt >= 1.0 {
+            0
+        } else {
+            free.iter()
+                .filter(|&&to| clear(HOME, to) && free.iter().all(|&from| clear(from, to)))
+                .count()
+        };
+        if best.is_none_or(|b| tasks > b.tasks) {
+            best = Some(StatesFloor { robot: r, tasks });
+        }
+    }
+    best
+}
+
+/// Explore the reachable states of `aut` (index 0 is the initial state).
+pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, ExploreError> {
+    if let Some(f) = states_floor(aut.spec()).filter(|f| f.states() > opts.max_states as u128) {
+        return Err(ExploreError::ProvablyTooMany {
+            limit: opts.max_states,
+            robot: aut.spec().robots[f.robot].name.clone(),
+            tasks: f.tasks,
+        });
+    }
+    let start = Instant::now();
+    let key_len = aut.key_len();
+    let mut sp = StateSpace {
+        key_len,
+        keys: Vec::new(),
+        table: std::sync::OnceLock::new(),
+        hasher: foldhash::fast::FixedState::with_seed(0x243f_6a88_85a3_08d3),
+        choice_start: vec![0],
+        choice_action: Vec::new(),
+        branch_start: vec![0],
+        target: Vec::new(),
+        prob_id: Vec::new(),
+        probs: vec![1.0],
+        advance_dt: Vec::new(),
+        goal: Vec::new(),
+        collision: Vec::new(),
+        deadlocks: Vec::new(),
+        tick_s: aut.tick_s(),
+        stats: ExploreStats::default(),
+        sccs: std::sync::OnceLock::new(),
+    };
+    // The dedup table of the build, dropped at its end.
+    let mut table = HashTable::new();
+    let mut prob_index: hashbrown::HashMap<u64, u16, foldhash::fast::FixedState> =
+        hashbrown::HashMap::with_hasher(foldhash::fast::FixedState::with_seed(1));
+    prob_index.insert(1f64.to_bits(), 0);
+    let mut key = vec![0u8; key_len];
+    let mut state = aut.initial();
+    let mut succ = aut.initial();
+    let mut actions = Vec::new();
+    let mut outcomes = Outcomes::new();
+    let mut succ_ids: Vec<u32> = Vec::new();
+    let mut extra_choices = 0u64;
+    let mut dtmc_transitions = 0u64;
+    aut.pack(&state, &mut key);
+    sp.intern(&mut table, &key, opts.max_states)?;
+    let mut i = 0usize;
+    while i < sp.n_states() {
+        aut.unpack(&sp.keys[i * key_len..(i + 1) * key_len], &mut state);
+        if sp.goal.len() * 64 <= i {
+            sp.goal.push(0);
+            sp.collision.push(0);
+        }
+        let mut dt = 0;
+        if aut.cycle_completed(&state) {
+            set(&mut sp.goal, i);
+            extra_choices += 1;
+            dtmc_transitions += 1;
+        } else {
+            if aut.collision(&state) {
+                set(&mut sp.collision, i);
+            }
+            aut.allowed(&state, &mut actions);
+            if actions.is_empty() {
+                sp.deadlocks.push(i as u32);
+                extra_choices += 1;
+                dtmc_transitions += 1;
+            }
+            succ_ids.clear();
+            for &a in &actions {
+                let id = aut.action_id(a).unwrap_or(0);
+                sp.choice_action.push(u16::try_from(id).map_err(|_| ExploreError::TooLarge)?);
+                if a == Action::Advance {
+                    dt = aut
+                        .advance_outcomes(&state, &mut outcomes)
+                        .map_err(|e| ExploreError::TooManyBranches { arriving: e.arriving })?;
+                    for (s, p) in outcomes.iter() {
+                        aut.pack(s, &mut key);
+                        let t = sp.intern(&mut table, &key, opts.max_states)?;
+                        let next =
+                            u16::try_from(prob_index.len()).map_err(|_| ExploreError::TooLarge)?;
+                        let pid = *prob_index.entry(p.to_bits()).or_insert(next);
+                        if pid == next {
+                            sp.probs.push(p);
+                        }
+                        sp.target.push(t);
+                        sp.prob_id.push(pid);
+                        succ_ids.push(t);
+                    }
+                } else {
+                    succ.clone_from(&state);
+                    aut.apply(&mut succ, a);
+                    aut.pack(&succ, &mut key);
+                    let t = sp.intern(&mut table, &key, opts.max_states)?;
+                    sp.target.push(t);
+                    sp.prob_id.push(0);
+                    succ_ids.push(t);
+                }
+                let b = u32::try_from(sp.target.len()).map_err(|_| ExploreError::TooLarge)?;
+                sp.branch_start.push(b);
+            }
+            succ_ids.sort_unstable();
+            succ_ids.dedup();
+            dtmc_transitions += succ_ids.len() as u64;
+        }
+        sp.advance_dt.push(dt);
+        let c = u32::try_from(sp.choice_action.len()).map_err(|_| ExploreError::TooLarge)?;
+        sp.choice_start.push(c);
+        i += 1;
+    }
+    drop(table);
+    let n = sp.n_states();
+    sp.goal.resize(n.div_ceil(64), 0);
+    sp.collision.resize(n.div_ceil(64), 0);
+    for v in [&mut sp.choice_start, &mut sp.branch_start, &mut sp.target] {
+        v.shrink_to_fit();
+    }
+    sp.prob_id.shrink_to_fit();
+    sp.choice_action.shrink_to_fit();
+    sp.keys.shrink_to_fit();
+    sp.advance_dt.shrink_to_fit();
+    sp.stats = ExploreStats {
+        states: n as u64,
+        choices: sp.choice_action.len() as u64 + extra_choices,
+        transitions: sp.target.len() as u64 + extra_choices,
+        dtmc_transitions,
+        deadlocks: sp.deadlocks.len() as u64,
+        collision_states: sp.collision.iter().map(|w| w.count_ones() as u64).sum(),
+        seconds: start.elapsed().as_secs_f64(),
+        bytes: 0,
+    };
+    sp.stats.bytes = sp.bytes() as u64;
+    Ok(sp)
+}
+
+impl StateSpace {
+    fn hash(&self, key: &[u8]) -> u64 {
+        self.hasher.hash_one(key)
+    }
+
+    /// The index of `key`, added as a new state if `table` does not hold it yet.
+    fn intern(
+        &mut self,
+        table: &mut HashTable<u32>,
+        key: &[u8],
+        max_states: usize,
+    ) -> Result<u32, ExploreError> {
+        let len = self.key_len;
+        let h = self.hash(key);
+        let keys = &self.keys;
+        let found = if len <= 8 {
+            // Short keys (the common case) compare as one word, not through memcmp.
+            let k = word(key);
+            table.find(h, |&i| word(&keys[i as usize * len..(i as usize + 1) * len]) == k)
+        } else {
+            table.find(h, |&i| &keys[i as usize * len..(i as usize + 1) * len] == key)
+        };
+        if let Some(&i) = found {
+            return Ok(i);
+        }
+        let n = self.n_states();
+        if n >= max_states || n >= u32::MAX as usize {
+            return Err(ExploreError::TooManyStates { limit: max_states });
+        }
+        self.keys.extend_from_slice(key);
+        let (keys, hasher) = (&self.keys, &self.hasher);
+        table.insert_unique(h, n as u32, |&i| {
+            hasher.hash_one(&keys[i as usize * len..(i as usize + 1) * len])
+        });
+        Ok(n as u32)
+    }
+
+    /// The table from keys to indices, built on the first call.
+    fn table(&self) -> &HashTable<u32> {
+        self.table.get_or_init(|| {
+            let (n, len) = (self.n_states(), self.key_len);
+            let key = |i: u32| &self.keys[i as usize * len..(i as usize + 1) * len];
+            let mut table = HashTable::with_capacity(n);
+            for i in 0..n as u32 {
+                table.insert_unique(self.hash(key(i)), i, |&j| self.hash(key(j)));
+            }
+            table
+        })
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.keys.len() / self.key_len
+    }
+
+    pub fn stats(&self) -> &ExploreStats {
+        &self.stats
+    }
+
+    /// Bytes held by the arrays: the model's, the component order once an analysis has
+    /// computed it, and the hash table once [`StateSpace::index_of`] has built it.
+    pub fn bytes(&self) -> usize {
+        let v4 = self.choice_start.capacity()
+            + self.branch_start.capacity()
+            + self.target.capacity()
+            + self.advance_dt.capacity()
+            + self.deadlocks.capacity();
+        self.keys.capacity()
+            + 4 * v4
+            + 2 * (self.prob_id.capacity() + self.choice_action.capacity())
+            + 8 * (self.probs.capacity() + self.goal.capacity() + self.collision.capacity())
+            + self.table.get().map_or(0, |t| t.allocation_size())
+            + 4 * self.sccs.get().map_or(0, |c| c.order.capacity())
+            + 8 * self.sccs.get().map_or(0, |c| c.starts.capacity())
+    }
+
+    /// The state with index `i`.
+    pub fn state(&self, aut: &Automaton, i: usize) -> Option<State> {
+        let key = self.keys.get(i * self.key_len..(i + 1) * self.key_len)?;
+        let mut s = aut.initial();
+        aut.unpack(key, &mut s);
+        Some(s)
+    }
+
+    /// The index of a state, if it is reachable.
+    pub fn index_of(&self, aut: &Automaton, s: &State) -> Option<usize> {
+        let key = aut.key(s);
+        let len = self.key_len;
+        self.table()
+            .find(self.hash(&key), |&i| {
+                self.keys[i as usize * len..(i as usize + 1) * len] == key[..]
+            })
+            .map(|&i| i as usize)
+    }
+
+    /// Indices of the deadlock states.
+    pub fn deadlocks(&self) -> &[u32] {
+        &self.deadlocks
+    }
+
+    pub fn is_goal(&self, i: usize) -> bool {
+        bit(&self.goal, i)
+    }
+
+    pub fn is_collision(&self, i: usize) -> bool {
+        bit(&self.collision, i)
+    }
+
+    pub(crate) fn choices(&self, s: usize) -> std::ops::Range<usize> {
+        self.choice_start[s] as usize..self.choice_start[s + 1] as usize
+    }
+
+    pub(crate) fn branches(&self, c: usize) -> std::ops::Range<usize> {
+        self.branch_start[c] as usize..self.branch_start[c + 1] as usize
+    }
+
+    /// All successors of state `s` (over all choices), as one slice.
+    fn successors(&self, s: usize) -> &[u32] {
+        let c = self.choices(s);
+        &self.target[self.branch_start[c.start] as usize..self.branch_start[c.end] as usize]
+    }
+
+    /// The ticks that pass on choice `c` of state `s` (its `advance`; 0 otherwise).
+    pub(crate) fn reward(&self, s: usize, c: usize) -> f64 {
+        if self.choice_action[c] == 0 { self.advance_dt[s] as f64 } else { 0.0 }
+    }
+
+    /// Branch `b`: its target state and probability.
+    #[inline]
+    pub(crate) fn branch(&self, b: usize) -> (usize, f64) {
+        (self.target[b] as usize, self.probs[self.prob_id[b] as usize])
+    }
+
+    /// The action id of choice `c` (0 is `advance`).
+    pub(crate) fn choice_action(&self, c: usize) -> u32 {
+        u32::from(self.choice_action[c])
+    }
+
+    /// The strongly connected components in reverse topological order (a component
+    /// after every component it can reach), computed on first use.
+    pub(crate) fn components(&self) -> impl Iterator<Item = &[u32]> + '_ {
+        self.sccs.get_or_init(|| self.sccs()).components()
+    }
+
+    /// Strongly connected components in reverse topological order (a component comes
+    /// after every component it can reach), as the states of each component in
+    /// `order`, each component starting where `starts` has a bit.
+    fn sccs(&self) -> Sccs {
+        let n = self.n_states();
+        const UNSEEN: u32 = u32::MAX;
+        let mut index = vec![UNSEEN; n];
+        let mut low = vec![0u32; n];
+        let mut on_stack = vec![0u64; n.div_ceil(64)];
+        let mut stack: Vec<u32> = Vec::new();
+        let mut call: Vec<(u32, u32)> = Vec::new();
+        let mut order = Vec::with_capacity(n);
+        let mut starts = vec![0u64; n.div_ceil(64)];
+        let mut counter = 0u32;
+        let edge_range = |v: usize| {
+            let c = self.choices(v);
+            (self.branch_start[c.start], self.branch_start[c.end])
+        };
+        for root in 0..n {
+            if index[root] != UNSEEN {
+                continue;
+            }
+            index[root] = counter;
+            low[root] = counter;
+            counter += 1;
+            stack.push(root as u32);
+            set(&mut on_stack, root);
+            call.push((root as u32, edge_range(root).0));
+            while let Some(&mut (v, ref mut pos)) = call.last_mut() {
+                let v = v as usize;
+                let end = edge_range(v).1;
+                if *pos < end {
+                    let w = self.target[*pos as usize] as usize;
+                    *pos += 1;
+                    if index[w] == UNSEEN {
+                        index[w] = counter;
+                        low[w] = counter;
+                        counter += 1;
+                        stack.push(w as u32);
+                        set(&mut on_stack, w);
+                        call.push((w as u32, edge_range(w).0));
+                    } else if bit(&on_stack, w) {
+                        low[v] = low[v].min(index[w]);
+                    }
+                } else {
+                    call.pop();
+                    if low[v] == index[v] {
+                        set(&mut starts, order.len());
+                        while let Some(w) = stack.pop() {
+                            on_stack[w as usize / 64] &= !(1 << (w % 64));
+                            order.push(w);
+                            if w as usize == v {
+                                break;
+                            }
+                        }
+                    }
+                    if let Some(&(p, _)) = call.last() {
+                        low[p as usize] = low[p as usize].min(low[v]);
+                    }
+                }
+            }
+        }
+        drop((index, low, on_stack, stack, call));
+        let mut sccs = Sccs { order, starts, cyclic: false };
+        let cyclic = sccs
+            .components()
+            .any(|comp| comp.len() > 1 || self.successors(comp[0] as usize).contains(&comp[0]));
+        sccs.cyclic = cyclic;
+        sccs
+    }
+
+    /// For each state: can it reach a state of `target` at all?
+    fn can_reach(&self, sccs: &Sccs, target: &[u64]) -> Vec<u64> {
+        let n = self.n_states();
+        let mut reach = vec![0u64; n.div_ceil(64)];
+        for comp in sccs.components() {
+            let yes = comp.iter().any(|&s| {
+                bit(target, s as usize)
+                    || self.successors(s as usize).iter().any(|&t| bit(&reach, t as usize))
+            });
+            if yes {
+                for &s in comp {
+                    set(&mut reach, s as usize);
+                }
+            }
+        }
+        reach
+    }
+
+    /// DTMC (uniform choices): states that reach the goal with probability 1.
+    fn prob1_uniform(&self, sccs: &Sccs) -> Vec<u64> {
+        let n = self.n_states();
+        let mut good = vec![0u64; n.div_ceil(64)];
+        let reach = self.can_reach(sccs, &self.goal);
+        // The states of the components already decided. A successor of a state of the
+        // current component is either in it or decided (reverse topological order), so
+        // "not decided" means "in the current component".
+        let mut decided = vec![0u64; n.div_ceil(64)];
+        for comp in sccs.components() {
+            let first = comp[0] as usize;
+            // Edges inside the component lead to states of the same verdict; edges out
+            // lead to states already decided.
+            let ok = bit(&reach, first)
+                && comp.iter().all(|&s| {
+                    bit(&self.goal, s as usize)
+                        || self.successors(s as usize).iter().all(|&t| {
+                            bit(&good, t as usize)
+                                || !bit(&decided, t as usize) && bit(&reach, t as usize)
+                        })
+                });
+            for &s in comp {
+                if ok {
+                    set(&mut good, s as usize);
+                }
+                set(&mut decided, s as usize);
+            }
+        }
+        good
+    }
+
+    /// MDP: states from which some scheduler reaches the goal with probability 1: the
+    /// greatest fixed point `u` of "reaches the goal with choices that stay in `u`".
+    /// Each round computes that backward reachability component by component in reverse
+    /// topological order (the successors outside a component are final), sweeping a
+    /// cyclic component until nothing is added; this needs no predecessor lists.
+    fn prob1_exists(&self, sccs: &Sccs) -> Vec<u64> {
+        let n = self.n_states();
+        let words = n.div_ceil(64);
+        let mut u = vec![!0u64; words];
+        // Clear the padding bits of the last word, so that `u` compares with `r`.
+        if n % 64 != 0 {
+            u[words - 1] &= (1u64 << (n % 64)) - 1;
+        }
+        loop {
+            let mut r = vec![0u64; words];
+            for comp in sccs.components() {
+                loop {
+                    let mut added = false;
+                    for &s in comp {
+                        let s = s as usize;
+                        if bit(&r, s) {
+                            continue;
+                        }
+                        // A choice counts if all its branches stay in `u` and one of
+                        // them is already in `r`.
+                        let yes = bit(&self.goal, s)
+                            || bit(&u, s)
+                                && self.choices(s).any(|c| {
+                                    let mut hit = false;
+                                    for b in self.branches(c) {
+                                        let t = self.target[b] as usize;
+                                        if !bit(&u, t) {
+                                            return false;
+                                        }
+                                        hit |= bit(&r, t);
+                                    }
+                                    hit
+                                });
+                        if yes {
+                            set(&mut r, s);
+                            added = true;
+                        }
+                    }
+                    // A single state is decided in one pass (a self-loop cannot add it).
+                    if !added || comp.len() == 1 {
+                        break;
+                    }
+                }
+            }
+            if r == u {
+                return u;
+            }
+            u = r;
+        }
+    }
+
+    #[allow(clippy::needless_range_loop)] // indices into several parallel arrays
+    fn solve(&self, kind: Kind) -> Solution {
+        let n = self.n_states();
+        let sccs = self.sccs.get_or_init(|| self.sccs());
+        let mut v = vec![0.0; n];
+        // Fixed states: not part of the iteration.
+        let mut fixed = vec![0u64; n.div_ceil(64)];
+        match kind {
+            Kind::MinTime | Kind::RandomTime => {
+                for s in 0..n {
+                    if bit(&self.goal, s) {
+                        set(&mut fixed, s);
+                    }
+                }
+                if sccs.cyclic {
+                    let good = if kind == Kind::MinTime {
+                        self.prob1_exists(sccs)
+                    } else {
+                        self.prob1_uniform(sccs)
+                    };
+                    for s in 0..n {
+                        if !bit(&good, s) {
+                            v[s] = f64::INFINITY;
+                            set(&mut fixed, s);
+                        }
+                    }
+                }
+            }
+            Kind::MaxCollision => {
+                let reach = self.can_reach(sccs, &self.collision);
+                for s in 0..n {
+                    if bit(&self.collision, s) {
+                        v[s] = 1.0;
+                        set(&mut fixed, s);
+                    } else if !bit(&reach, s) {
+                        set(&mut fixed, s);
+                    }
+                }
+            }
+        }
+        let mut converged = true;
+        let mut sweeps = 0u64;
+        for comp in sccs.components() {
+            let single = comp.len() == 1 && !self.successors(comp[0] as usize).contains(&comp[0]);
+            let mut rounds = 0u64;
+            loop {
+                let mut change = 0f64;
+                for &s in comp {
+                    let s = s as usize;
+                    if bit(&fixed, s) {
+                        continue;
+                    }
+                    let new = self.update(kind, s, &v);
+                    let old = v[s];
+                    if new != old {
+                        let d = (new - old).abs() / new.abs().max(old.abs());
+                        change = if d.is_nan() { f64::INFINITY } else { change.max(d) };
+                    }
+                    v[s] = new;
+                }
+                rounds += 1;
+                if single || change < 1e-12 {
+                    break;
+                }
+                if rounds >= MAX_SWEEPS {
+                    converged = false;
+                    break;
+                }
+            }
+            sweeps += rounds;
+        }
+        Solution { values: v, converged, sweeps, tick_s: self.tick_s }
+    }
+
+    #[inline]
+    fn update(&self, kind: Kind, s: usize, v: &[f64]) -> f64 {
+        let choices = self.choices(s);
+        if choices.is_empty() {
+            // A deadlock: the goal is never reached, a collision neither.
+            return if kind == Kind::MaxCollision { 0.0 } else { f64::INFINITY };
+        }
+        let k = choices.len() as f64;
+        let mut acc = match kind {
+            Kind::MinTime => f64::INFINITY,
+            Kind::RandomTime | Kind::MaxCollision => 0.0,
+        };
+        for c in choices {
+            let mut x = self.reward(s, c);
+            if kind == Kind::MaxCollision {
+                x = 0.0;
+            }
+            for b in self.branches(c) {
+                let p = self.probs[self.prob_id[b] as usize];
+                x += p * v[self.target[b] as usize];
+            }
+            acc = match kind {
+                Kind::MinTime => acc.min(x),
+                Kind::RandomTime => acc + x / k,
+                Kind::MaxCollision => acc.max(x),
+            };
+        }
+        acc
+    }
+
+    /// `Rmin=? [F cycle_completed]` with the time reward: the least expected cycle time
+    /// over all schedulers, per state, in ticks.
+    pub fn min_expected_time(&self) -> Solution {
+        self.solve(Kind::MinTime)
+    }
+
+    /// The expected cycle time under the uniform random scheduler (the `dtmc`).
+    pub fn random_expected_time(&self) -> Solution {
+        self.solve(Kind::RandomTime)
+    }
+
+    /// `Pmax=? [F "collision"]` within one cycle (`cycle_completed` absorbing, as in the
+    /// PRISM model).
+    pub fn max_collision_probability(&self) -> Solution {
+        self.solve(Kind::MaxCollision)
+    }
+
+    /// For each state, the id of an action attaining `values` for `Rmin` (the best
+    /// action), `None` for goal and deadlock states.
+    pub fn min_policy(&self, values: &Solution) -> Vec<Option<u32>> {
+        (0..self.n_states())
+            .map(|s| {
+                let mut best: Option<(f64, u32)> = None;
+                for c in self.choices(s) {
+                    let x = self.reward(s, c)
+                        + self
+                            .branches(c)
+                            .map(|b| {
+                                self.probs[self.prob_id[b] as usize]
+                                    * values.values[self.target[b] as usize]
+                            })
+                            .sum::<f64>();
+                    if best.is_none_or(|(y, _)| x < y) {
+                        best = Some((x, self.choice_action[c] as u32));
+                    }
+                }
+                best.map(|(_, a)| a)
+            })
+            .collect()
+    }
+}
+
+const MAX_SWEEPS: u64 = 10_000_000;
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Kind {
+    MinTime,
+    RandomTime,
+    MaxCollision,
+}
+
+/// The strongly connected components: `order` lists the states component by component,
+/// and bit `i` of `starts` is set where a component begins in `order`. (A bit per state
+/// rather than a `u32` bound per component: most components are single states.)
+struct Sccs {
+    order: Vec<u32>,
+    starts: Vec<u64>,
+    /// Whether some component has a cycle (more than one state, or a self-loop).
+    cyclic: bool,
+}
+
+impl Sccs {
+    /// The components, in reverse topological order.
+    fn components(&self) -> impl Iterator<Item = &[u32]> + '_ {
+        let n = self.order.len();
+        let mut at = 0;
+        std::iter::from_fn(move || {
+            if at >= n {
+                return None;
+            }
+            let start = at;
+            // The next set bit after `start`, or `n`.
+            let mut w = (start + 1) / 64;
+            let mut bits = self.starts.get(w).map_or(0, |&x| x & (!0u64 << ((start + 1) % 64)));
+            while bits == 0 && w + 1 < self.starts.len() {
+                w += 1;
+                bits = self.starts[w];
+            }
+            at = if bits == 0 { n } else { (w * 64 + bits.trailing_zeros() as usize).min(n) };
+            Some(&self.order[start..at])
+        })
+    }
+}
+
+/// Values per state of an analysis (expected ticks, or a probability).
+#[derive(Clone, Debug)]
+pub struct Solution {
+    pub values: Vec<f64>,
+    /// False if some component did not converge within the sweep limit.
+    pub converged: bool,
+    /// Gauss-Seidel sweeps over all components (one per acyclic state).
+    pub sweeps: u64,
+    tick_s: f64,
+}
+
+impl Solution {
+    /// The value in the initial state.
+    pub fn initial(&self) -> f64 {
+        self.values.first().copied().unwrap_or(0.0)
+    }
+
+    /// The value in the initial state, ticks converted to seconds.
+    pub fn initial_seconds(&self) -> f64 {
+        self.initial() * self.tick_s
+    }
+}
+
+/// The optimal (time-minimising) scheduler read off an explored state space.
+pub struct Optimal<'a> {
+    aut: &'a Automaton,
+    space: &'a StateSpace,
+    policy: Vec<Option<u32>>,
+}
+
+impl<'a> Optimal<'a> {
+    pub fn new(aut: &'a Automaton, space: &'a StateSpace) -> Optimal<'a> {
+        let v = space.min_expected_time();
+        Optimal { aut, space, policy: space.min_policy(&v) }
+    }
+}
+
+impl Scheduler for Optimal<'_> {
+    fn choose(&mut self, state: &State, allowed: &[Action], _: &mut PathRng) -> usize {
+        let best = self.space.index_of(self.aut, state).and_then(|i| self.policy[i]);
+        best.and_then(|id| allowed.iter().position(|&a| self.aut.action_id(a) == Some(id)))
+            .unwrap_or(0)
+    }
+}
+
+impl Clone for Optimal<'_> {
+    fn clone(&self) -> Self {
+        Optimal { aut: self.aut, space: self.space, policy: self.policy.clone() }
+    }
+}
