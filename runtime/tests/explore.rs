@@ -1,6 +1,7 @@
 mod common;
 
-use cell_runtime::analysis::explore::{ExploreError, ExploreOptions, Optimal, explore};
+use cell_runtime::analysis::explore::{ExploreError, ExploreOptions, explore};
+use cell_runtime::analysis::values::Optimal;
 use cell_runtime::model::automaton::Automaton;
 use cell_runtime::sim::{Simulator, path_rng};
 use common::*;

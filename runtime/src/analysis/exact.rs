@@ -258,24 +258,30 @@ impl<'a> Exact<'a> {
         !right[s] && left[s] && !self.choices(s).is_empty()
     }
 
-    /// States from which `right` is reached through `left` with positive probability
-    /// under some scheduler (the complement: probability 0 under every scheduler).
-    fn reach_some(&self, left: &Bits, right: &Bits) -> Bits {
-        let sp = self.space;
-        let mut yes = vec![false; self.n()];
-        for comp in sp.components() {
+    /// The least set holding every state where `seed` holds and every state that
+    /// continues a `left U right` path ([`Exact::open`]) for which `enters(s, set)`
+    /// holds, the set so far given: the backward fixed point of every graph analysis
+    /// below. Computed component by component, successors' components first (as
+    /// [`StateSpace::components`] lists them), a cyclic component swept until nothing
+    /// is added; no predecessor lists needed.
+    fn backward(
+        &self,
+        left: &Bits,
+        right: &Bits,
+        seed: impl Fn(usize) -> bool,
+        enters: impl Fn(usize, &Bits) -> bool,
+    ) -> Bits {
+        let mut set = vec![false; self.n()];
+        for comp in self.space.components() {
             loop {
                 let mut added = false;
                 for &s in comp {
                     let s = s as usize;
-                    if yes[s] {
+                    if set[s] {
                         continue;
                     }
-                    let hit = right[s]
-                        || self.open(left, right, s)
-                            && self.choices(s).any(|c| sp.branches(c).any(|b| yes[sp.branch(b).0]));
-                    if hit {
-                        yes[s] = true;
+                    if seed(s) || self.open(left, right, s) && enters(s, &set) {
+                        set[s] = true;
                         added = true;
                     }
                 }
@@ -284,7 +290,25 @@ impl<'a> Exact<'a> {
                 }
             }
         }
-        yes
+        set
+    }
+
+    /// Whether some choice of `s` has a branch into `set`.
+    fn some_choice_may_enter(&self, s: usize, set: &Bits) -> bool {
+        let sp = self.space;
+        self.choices(s).any(|c| sp.branches(c).any(|b| set[sp.branch(b).0]))
+    }
+
+    /// Whether every choice of `s` has a branch into `set`.
+    fn every_choice_may_enter(&self, s: usize, set: &Bits) -> bool {
+        let sp = self.space;
+        self.choices(s).all(|c| sp.branches(c).any(|b| set[sp.branch(b).0]))
+    }
+
+    /// States from which `right` is reached through `left` with positive probability
+    /// under some scheduler (the complement: probability 0 under every scheduler).
+    fn reach_some(&self, left: &Bits, right: &Bits) -> Bits {
+        self.backward(left, right, |s| right[s], |s, set| self.some_choice_may_enter(s, set))
     }
 
     /// Probability 0 under every scheduler.
@@ -295,30 +319,18 @@ impl<'a> Exact<'a> {
     /// Probability 0 under some scheduler: the complement of the least set containing
     /// `right` and every open state all of whose choices have a branch into the set.
     fn prob0_exists(&self, left: &Bits, right: &Bits) -> Bits {
-        let sp = self.space;
-        let mut pos = vec![false; self.n()];
-        for comp in sp.components() {
-            loop {
-                let mut added = false;
-                for &s in comp {
-                    let s = s as usize;
-                    if pos[s] {
-                        continue;
-                    }
-                    let hit = right[s]
-                        || self.open(left, right, s)
-                            && self.choices(s).all(|c| sp.branches(c).any(|b| pos[sp.branch(b).0]));
-                    if hit {
-                        pos[s] = true;
-                        added = true;
-                    }
-                }
-                if !added || comp.len() == 1 {
-                    break;
-                }
-            }
-        }
+        let pos =
+            self.backward(left, right, |s| right[s], |s, set| self.every_choice_may_enter(s, set));
         pos.iter().map(|&x| !x).collect()
+    }
+
+    /// The states that cannot reach `zero` with positive probability through open
+    /// states under any scheduler: the complement of the least set containing `zero`
+    /// and every open state with a choice that may enter the set.
+    fn never_reach(&self, left: &Bits, right: &Bits, zero: &Bits) -> Bits {
+        let bad =
+            self.backward(left, right, |s| zero[s], |s, set| self.some_choice_may_enter(s, set));
+        bad.iter().map(|&x| !x).collect()
     }
 
     /// Probability 1 under every scheduler: no scheduler can reach, with positive
@@ -328,30 +340,7 @@ impl<'a> Exact<'a> {
     fn prob1_all(&self, left: &Bits, right: &Bits) -> Bits {
         let zero = self.prob0_exists(left, right);
         // Reach `zero` through open states.
-        let sp = self.space;
-        let mut bad = vec![false; self.n()];
-        for comp in sp.components() {
-            loop {
-                let mut added = false;
-                for &s in comp {
-                    let s = s as usize;
-                    if bad[s] {
-                        continue;
-                    }
-                    let hit = zero[s]
-                        || self.open(left, right, s)
-                            && self.choices(s).any(|c| sp.branches(c).any(|b| bad[sp.branch(b).0]));
-                    if hit {
-                        bad[s] = true;
-                        added = true;
-                    }
-                }
-                if !added || comp.len() == 1 {
-                    break;
-                }
-            }
-        }
-        bad.iter().map(|&x| !x).collect()
+        self.never_reach(left, right, &zero)
     }
 
     /// Probability 1 under the uniform scheduler: the chain cannot reach a state of
@@ -360,72 +349,31 @@ impl<'a> Exact<'a> {
         // Under the uniform scheduler every choice has positive probability, so the
         // probability-0 states are those that cannot reach `right` at all.
         let zero = self.prob0_all(left, right);
-        let sp = self.space;
-        let mut bad = vec![false; self.n()];
-        for comp in sp.components() {
-            loop {
-                let mut added = false;
-                for &s in comp {
-                    let s = s as usize;
-                    if bad[s] {
-                        continue;
-                    }
-                    let hit = zero[s]
-                        || self.open(left, right, s)
-                            && self.choices(s).any(|c| sp.branches(c).any(|b| bad[sp.branch(b).0]));
-                    if hit {
-                        bad[s] = true;
-                        added = true;
-                    }
-                }
-                if !added || comp.len() == 1 {
-                    break;
-                }
-            }
-        }
-        bad.iter().map(|&x| !x).collect()
+        self.never_reach(left, right, &zero)
     }
 
     /// Probability 1 under some scheduler: the greatest set `u` such that from each of
-    /// its states some scheduler staying in `u` reaches `right` (nested fixed point).
+    /// its states some scheduler staying in `u` reaches `right` (nested fixed point:
+    /// each round the least set reaching `right` by choices whose branches all stay in
+    /// `u` and one of which is in the set).
     fn prob1_exists(&self, left: &Bits, right: &Bits) -> Bits {
         let sp = self.space;
-        let n = self.n();
-        let mut u = vec![true; n];
+        let mut u = vec![true; self.n()];
         loop {
-            let mut r = vec![false; n];
-            for comp in sp.components() {
-                loop {
-                    let mut added = false;
-                    for &s in comp {
-                        let s = s as usize;
-                        if r[s] {
-                            continue;
+            let stays = |s: usize, r: &Bits| {
+                u[s] && self.choices(s).any(|c| {
+                    let mut any = false;
+                    for b in sp.branches(c) {
+                        let t = sp.branch(b).0;
+                        if !u[t] {
+                            return false;
                         }
-                        let hit = right[s]
-                            || u[s]
-                                && self.open(left, right, s)
-                                && self.choices(s).any(|c| {
-                                    let mut any = false;
-                                    for b in sp.branches(c) {
-                                        let t = sp.branch(b).0;
-                                        if !u[t] {
-                                            return false;
-                                        }
-                                        any |= r[t];
-                                    }
-                                    any
-                                });
-                        if hit {
-                            r[s] = true;
-                            added = true;
-                        }
+                        any |= r[t];
                     }
-                    if !added || comp.len() == 1 {
-                        break;
-                    }
-                }
-            }
+                    any
+                })
+            };
+            let r = self.backward(left, right, |s| right[s], stays);
             if r == u {
                 return u;
             }

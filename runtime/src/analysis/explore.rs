@@ -1,4 +1,6 @@
-//! Explicit state-space exploration and exact analysis.
+//! Explicit state-space exploration: the reachable MDP of a cell, its strongly
+//! connected components, and how large it is bound to be. The values over it are
+//! [`super::values`].
 //!
 //! [`explore`] builds the reachable MDP breadth-first from the initial state. States are
 //! kept as packed keys in one byte arena, found again through a hash table of `u32`
@@ -28,20 +30,8 @@
 //!   of Storm's MDP matrix, including those self-loops;
 //! - `dtmc_transitions`: the same for the `dtmc` reading, where all the choices of a
 //!   state are merged into one row (distinct successors per state).
-//!
-//! # Values
-//! The analyses decompose the graph into strongly connected components (Tarjan) and
-//! solve them in reverse topological order, so every successor outside a component is
-//! final when the component is solved. Without interruptions every component is a
-//! single state and one pass gives the exact values. A component with cycles (an
-//! interrupted robot repaired and back where it was) is solved by Gauss-Seidel sweeps
-//! until the largest relative change is below 1e-12. States from which the target is
-//! not reached with probability 1 (under the best scheduler for `Rmin`, under the
-//! uniform one for the dtmc) get an infinite expected time, found by graph analysis
-//! first, as PRISM and Storm do.
 
 use crate::model::automaton::{Action, Automaton, Outcomes, State};
-use crate::sim::{PathRng, Scheduler};
 use hashbrown::HashTable;
 use std::hash::BuildHasher;
 use std::time::Instant;
@@ -125,21 +115,21 @@ pub struct StateSpace {
     choice_start: Vec<u32>,
     /// The action id of each choice (16 bits: a cell small enough to explore has far
     /// fewer than 65 536 actions; a larger one is `TooLarge`).
-    choice_action: Vec<u16>,
+    pub(super) choice_action: Vec<u16>,
     branch_start: Vec<u32>,
-    target: Vec<u32>,
+    pub(super) target: Vec<u32>,
     /// Index into `probs` of each branch; few distinct probabilities occur (products of
     /// the robots' p and 1 - p), so 16 bits suffice and halve the largest array but one.
-    prob_id: Vec<u16>,
-    probs: Vec<f64>,
+    pub(super) prob_id: Vec<u16>,
+    pub(super) probs: Vec<f64>,
     /// Ticks of the `advance` of each state (0 if it has none).
     advance_dt: Vec<u32>,
-    goal: Vec<u64>,
-    collision: Vec<u64>,
+    pub(super) goal: Vec<u64>,
+    pub(super) collision: Vec<u64>,
     deadlocks: Vec<u32>,
-    tick_s: f64,
+    pub(super) tick_s: f64,
     stats: ExploreStats,
-    sccs: std::sync::OnceLock<Sccs>,
+    pub(super) sccs: std::sync::OnceLock<Sccs>,
 }
 
 /// A key of at most 8 bytes as a word.
@@ -150,11 +140,11 @@ fn word(key: &[u8]) -> u64 {
     u64::from_le_bytes(b)
 }
 
-fn bit(v: &[u64], i: usize) -> bool {
+pub(super) fn bit(v: &[u64], i: usize) -> bool {
     v[i / 64] >> (i % 64) & 1 == 1
 }
 
-fn set(v: &mut [u64], i: usize) {
+pub(super) fn set(v: &mut [u64], i: usize) {
     v[i / 64] |= 1 << (i % 64);
 }
 
@@ -468,7 +458,7 @@ impl StateSpace {
     }
 
     /// All successors of state `s` (over all choices), as one slice.
-    fn successors(&self, s: usize) -> &[u32] {
+    pub(super) fn successors(&self, s: usize) -> &[u32] {
         let c = self.choices(s);
         &self.target[self.branch_start[c.start] as usize..self.branch_start[c.end] as usize]
     }
@@ -498,7 +488,7 @@ impl StateSpace {
     /// Strongly connected components in reverse topological order (a component comes
     /// after every component it can reach), as the states of each component in
     /// `order`, each component starting where `starts` has a bit.
-    fn sccs(&self) -> Sccs {
+    pub(super) fn sccs(&self) -> Sccs {
         let n = self.n_states();
         const UNSEEN: u32 = u32::MAX;
         let mut index = vec![UNSEEN; n];
@@ -565,280 +555,21 @@ impl StateSpace {
         sccs.cyclic = cyclic;
         sccs
     }
-
-    /// For each state: can it reach a state of `target` at all?
-    fn can_reach(&self, sccs: &Sccs, target: &[u64]) -> Vec<u64> {
-        let n = self.n_states();
-        let mut reach = vec![0u64; n.div_ceil(64)];
-        for comp in sccs.components() {
-            let yes = comp.iter().any(|&s| {
-                bit(target, s as usize)
-                    || self.successors(s as usize).iter().any(|&t| bit(&reach, t as usize))
-            });
-            if yes {
-                for &s in comp {
-                    set(&mut reach, s as usize);
-                }
-            }
-        }
-        reach
-    }
-
-    /// DTMC (uniform choices): states that reach the goal with probability 1.
-    fn prob1_uniform(&self, sccs: &Sccs) -> Vec<u64> {
-        let n = self.n_states();
-        let mut good = vec![0u64; n.div_ceil(64)];
-        let reach = self.can_reach(sccs, &self.goal);
-        // The states of the components already decided. A successor of a state of the
-        // current component is either in it or decided (reverse topological order), so
-        // "not decided" means "in the current component".
-        let mut decided = vec![0u64; n.div_ceil(64)];
-        for comp in sccs.components() {
-            let first = comp[0] as usize;
-            // Edges inside the component lead to states of the same verdict; edges out
-            // lead to states already decided.
-            let ok = bit(&reach, first)
-                && comp.iter().all(|&s| {
-                    bit(&self.goal, s as usize)
-                        || self.successors(s as usize).iter().all(|&t| {
-                            bit(&good, t as usize)
-                                || !bit(&decided, t as usize) && bit(&reach, t as usize)
-                        })
-                });
-            for &s in comp {
-                if ok {
-                    set(&mut good, s as usize);
-                }
-                set(&mut decided, s as usize);
-            }
-        }
-        good
-    }
-
-    /// MDP: states from which some scheduler reaches the goal with probability 1: the
-    /// greatest fixed point `u` of "reaches the goal with choices that stay in `u`".
-    /// Each round computes that backward reachability component by component in reverse
-    /// topological order (the successors outside a component are final), sweeping a
-    /// cyclic component until nothing is added; this needs no predecessor lists.
-    fn prob1_exists(&self, sccs: &Sccs) -> Vec<u64> {
-        let n = self.n_states();
-        let words = n.div_ceil(64);
-        let mut u = vec![!0u64; words];
-        // Clear the padding bits of the last word, so that `u` compares with `r`.
-        if n % 64 != 0 {
-            u[words - 1] &= (1u64 << (n % 64)) - 1;
-        }
-        loop {
-            let mut r = vec![0u64; words];
-            for comp in sccs.components() {
-                loop {
-                    let mut added = false;
-                    for &s in comp {
-                        let s = s as usize;
-                        if bit(&r, s) {
-                            continue;
-                        }
-                        // A choice counts if all its branches stay in `u` and one of
-                        // them is already in `r`.
-                        let yes = bit(&self.goal, s)
-                            || bit(&u, s)
-                                && self.choices(s).any(|c| {
-                                    let mut hit = false;
-                                    for b in self.branches(c) {
-                                        let t = self.target[b] as usize;
-                                        if !bit(&u, t) {
-                                            return false;
-                                        }
-                                        hit |= bit(&r, t);
-                                    }
-                                    hit
-                                });
-                        if yes {
-                            set(&mut r, s);
-                            added = true;
-                        }
-                    }
-                    // A single state is decided in one pass (a self-loop cannot add it).
-                    if !added || comp.len() == 1 {
-                        break;
-                    }
-                }
-            }
-            if r == u {
-                return u;
-            }
-            u = r;
-        }
-    }
-
-    #[allow(clippy::needless_range_loop)] // indices into several parallel arrays
-    fn solve(&self, kind: Kind) -> Solution {
-        let n = self.n_states();
-        let sccs = self.sccs.get_or_init(|| self.sccs());
-        let mut v = vec![0.0; n];
-        // Fixed states: not part of the iteration.
-        let mut fixed = vec![0u64; n.div_ceil(64)];
-        match kind {
-            Kind::MinTime | Kind::RandomTime => {
-                for s in 0..n {
-                    if bit(&self.goal, s) {
-                        set(&mut fixed, s);
-                    }
-                }
-                if sccs.cyclic {
-                    let good = if kind == Kind::MinTime {
-                        self.prob1_exists(sccs)
-                    } else {
-                        self.prob1_uniform(sccs)
-                    };
-                    for s in 0..n {
-                        if !bit(&good, s) {
-                            v[s] = f64::INFINITY;
-                            set(&mut fixed, s);
-                        }
-                    }
-                }
-            }
-            Kind::MaxCollision => {
-                let reach = self.can_reach(sccs, &self.collision);
-                for s in 0..n {
-                    if bit(&self.collision, s) {
-                        v[s] = 1.0;
-                        set(&mut fixed, s);
-                    } else if !bit(&reach, s) {
-                        set(&mut fixed, s);
-                    }
-                }
-            }
-        }
-        let mut converged = true;
-        let mut sweeps = 0u64;
-        for comp in sccs.components() {
-            let single = comp.len() == 1 && !self.successors(comp[0] as usize).contains(&comp[0]);
-            let mut rounds = 0u64;
-            loop {
-                let mut change = 0f64;
-                for &s in comp {
-                    let s = s as usize;
-                    if bit(&fixed, s) {
-                        continue;
-                    }
-                    let new = self.update(kind, s, &v);
-                    let old = v[s];
-                    if new != old {
-                        let d = (new - old).abs() / new.abs().max(old.abs());
-                        change = if d.is_nan() { f64::INFINITY } else { change.max(d) };
-                    }
-                    v[s] = new;
-                }
-                rounds += 1;
-                if single || change < 1e-12 {
-                    break;
-                }
-                if rounds >= MAX_SWEEPS {
-                    converged = false;
-                    break;
-                }
-            }
-            sweeps += rounds;
-        }
-        Solution { values: v, converged, sweeps, tick_s: self.tick_s }
-    }
-
-    #[inline]
-    fn update(&self, kind: Kind, s: usize, v: &[f64]) -> f64 {
-        let choices = self.choices(s);
-        if choices.is_empty() {
-            // A deadlock: the goal is never reached, a collision neither.
-            return if kind == Kind::MaxCollision { 0.0 } else { f64::INFINITY };
-        }
-        let k = choices.len() as f64;
-        let mut acc = match kind {
-            Kind::MinTime => f64::INFINITY,
-            Kind::RandomTime | Kind::MaxCollision => 0.0,
-        };
-        for c in choices {
-            let mut x = self.reward(s, c);
-            if kind == Kind::MaxCollision {
-                x = 0.0;
-            }
-            for b in self.branches(c) {
-                let p = self.probs[self.prob_id[b] as usize];
-                x += p * v[self.target[b] as usize];
-            }
-            acc = match kind {
-                Kind::MinTime => acc.min(x),
-                Kind::RandomTime => acc + x / k,
-                Kind::MaxCollision => acc.max(x),
-            };
-        }
-        acc
-    }
-
-    /// `Rmin=? [F cycle_completed]` with the time reward: the least expected cycle time
-    /// over all schedulers, per state, in ticks.
-    pub fn min_expected_time(&self) -> Solution {
-        self.solve(Kind::MinTime)
-    }
-
-    /// The expected cycle time under the uniform random scheduler (the `dtmc`).
-    pub fn random_expected_time(&self) -> Solution {
-        self.solve(Kind::RandomTime)
-    }
-
-    /// `Pmax=? [F "collision"]` within one cycle (`cycle_completed` absorbing, as in the
-    /// PRISM model).
-    pub fn max_collision_probability(&self) -> Solution {
-        self.solve(Kind::MaxCollision)
-    }
-
-    /// For each state, the id of an action attaining `values` for `Rmin` (the best
-    /// action), `None` for goal and deadlock states.
-    pub fn min_policy(&self, values: &Solution) -> Vec<Option<u32>> {
-        (0..self.n_states())
-            .map(|s| {
-                let mut best: Option<(f64, u32)> = None;
-                for c in self.choices(s) {
-                    let x = self.reward(s, c)
-                        + self
-                            .branches(c)
-                            .map(|b| {
-                                self.probs[self.prob_id[b] as usize]
-                                    * values.values[self.target[b] as usize]
-                            })
-                            .sum::<f64>();
-                    if best.is_none_or(|(y, _)| x < y) {
-                        best = Some((x, self.choice_action[c] as u32));
-                    }
-                }
-                best.map(|(_, a)| a)
-            })
-            .collect()
-    }
-}
-
-const MAX_SWEEPS: u64 = 10_000_000;
-
-#[derive(Clone, Copy, PartialEq, Eq, Debug)]
-enum Kind {
-    MinTime,
-    RandomTime,
-    MaxCollision,
 }
 
 /// The strongly connected components: `order` lists the states component by component,
 /// and bit `i` of `starts` is set where a component begins in `order`. (A bit per state
 /// rather than a `u32` bound per component: most components are single states.)
-struct Sccs {
+pub(super) struct Sccs {
     order: Vec<u32>,
     starts: Vec<u64>,
     /// Whether some component has a cycle (more than one state, or a self-loop).
-    cyclic: bool,
+    pub(super) cyclic: bool,
 }
 
 impl Sccs {
     /// The components, in reverse topological order.
-    fn components(&self) -> impl Iterator<Item = &[u32]> + '_ {
+    pub(super) fn components(&self) -> impl Iterator<Item = &[u32]> + '_ {
         let n = self.order.len();
         let mut at = 0;
         std::iter::from_fn(move || {
@@ -856,56 +587,5 @@ impl Sccs {
             at = if bits == 0 { n } else { (w * 64 + bits.trailing_zeros() as usize).min(n) };
             Some(&self.order[start..at])
         })
-    }
-}
-
-/// Values per state of an analysis (expected ticks, or a probability).
-#[derive(Clone, Debug)]
-pub struct Solution {
-    pub values: Vec<f64>,
-    /// False if some component did not converge within the sweep limit.
-    pub converged: bool,
-    /// Gauss-Seidel sweeps over all components (one per acyclic state).
-    pub sweeps: u64,
-    tick_s: f64,
-}
-
-impl Solution {
-    /// The value in the initial state.
-    pub fn initial(&self) -> f64 {
-        self.values.first().copied().unwrap_or(0.0)
-    }
-
-    /// The value in the initial state, ticks converted to seconds.
-    pub fn initial_seconds(&self) -> f64 {
-        self.initial() * self.tick_s
-    }
-}
-
-/// The optimal (time-minimising) scheduler read off an explored state space.
-pub struct Optimal<'a> {
-    aut: &'a Automaton,
-    space: &'a StateSpace,
-    policy: Vec<Option<u32>>,
-}
-
-impl<'a> Optimal<'a> {
-    pub fn new(aut: &'a Automaton, space: &'a StateSpace) -> Optimal<'a> {
-        let v = space.min_expected_time();
-        Optimal { aut, space, policy: space.min_policy(&v) }
-    }
-}
-
-impl Scheduler for Optimal<'_> {
-    fn choose(&mut self, state: &State, allowed: &[Action], _: &mut PathRng) -> usize {
-        let best = self.space.index_of(self.aut, state).and_then(|i| self.policy[i]);
-        best.and_then(|id| allowed.iter().position(|&a| self.aut.action_id(a) == Some(id)))
-            .unwrap_or(0)
-    }
-}
-
-impl Clone for Optimal<'_> {
-    fn clone(&self) -> Self {
-        Optimal { aut: self.aut, space: self.space, policy: self.policy.clone() }
     }
 }

@@ -1,3 +1,7 @@
+//! The learner on a one-robot cell: false alarms within the stated rate, changes of
+//! the interruption rate found and the estimate restarted, events turned into
+//! observations, nonsense refused.
+
 use super::change::{Direction, FALSE_ALARM_RATE};
 use super::*;
 use crate::model::spec::{RobotSpec, TaskSpec};

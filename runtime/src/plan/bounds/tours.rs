@@ -171,6 +171,20 @@ impl TourBound {
         if m == 0 {
             return lo;
         }
+        self.start(aut, sc, m);
+        let best = self.optimise(sc, m, iters);
+        if !best.is_finite() {
+            return lo;
+        }
+        let b = best - 1e-6 * (1.0 + best.abs());
+        lo.max(if b <= 0.0 { 0 } else { b.ceil() as u64 })
+    }
+
+    /// The optimiser's start for the `m` remaining tasks of the scratch: per robot its
+    /// local mask and linear costs, per zone its entry and exit, and the multipliers
+    /// (equal robot weights, each task's price its least weighted linear cost).
+    fn start(&self, aut: &Automaton, sc: &mut TourScratch, m: usize) {
+        let nr = self.robots.len();
         // Per robot: the local mask (table robots) and the linear costs (all robots:
         // they also seed the prices).
         sc.mask.clear();
@@ -224,6 +238,14 @@ impl TourBound {
                 }
             }
         }
+    }
+
+    /// The best `L(λ, μ)` of `iters` subgradient steps from the scratch's multipliers
+    /// (then half as many with the zones' weights free, from the best point), over the
+    /// `m` remaining tasks; `-inf` if none was finite.
+    fn optimise(&self, sc: &mut TourScratch, m: usize, iters: usize) -> f64 {
+        let nr = self.robots.len();
+        let nz = self.zones.len();
         let mut best = f64::NEG_INFINITY;
         let mut best_lambda = sc.lambda.clone();
         let mut best_mu = sc.mu.clone();
@@ -289,11 +311,7 @@ impl TourBound {
                 }
             }
         }
-        if !best.is_finite() {
-            return lo;
-        }
-        let b = best - 1e-6 * (1.0 + best.abs());
-        lo.max(if b <= 0.0 { 0 } else { b.ceil() as u64 })
+        best
     }
 
     /// `L(λ, μ)` at the scratch's multipliers (`λ` normalised), each robot's load and
