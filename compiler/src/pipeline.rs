@@ -88,7 +88,7 @@ pub fn source_digest(sources: &Sources) -> String {
         .filter(|&id| !matches!(sources.origin(id), crate::source::Origin::Std(_)))
         .map(|id| sources.text(id))
         .collect();
-    cell_runtime::spec::text_digest(&texts)
+    cell_runtime::model::spec::text_digest(&texts)
 }
 
 /// A duration on the command line: a number and any duration unit of the cell language

@@ -19,9 +19,9 @@
 
 use std::collections::BTreeMap;
 
-use cell_runtime::learn::estimate::Estimate;
-use cell_runtime::learn::{ParamKind, Parameter, to_ticks};
-use cell_runtime::spec::{CellSpec, LocalLoc};
+use cell_runtime::control::learn::estimate::Estimate;
+use cell_runtime::control::learn::{ParamKind, Parameter, to_ticks};
+use cell_runtime::model::spec::{CellSpec, LocalLoc};
 
 use crate::model::Cell;
 use crate::source::FileId;

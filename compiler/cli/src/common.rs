@@ -6,9 +6,9 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use cell_runtime::automaton::Automaton;
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::model::spec::CellSpec;
 use cell_runtime::sched::Evaluator;
-use cell_runtime::spec::CellSpec;
 use cellc::api::compile::{self, CompileError, NotRunnable};
 use cellc::diagnostics::{self, Diagnostic};
 use cellc::model::Cell;

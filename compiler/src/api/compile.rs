@@ -5,9 +5,9 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use cell_runtime::automaton::Automaton;
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::model::spec::CellSpec;
 use cell_runtime::sched::Evaluator;
-use cell_runtime::spec::CellSpec;
 
 use crate::diagnostics::Diagnostic;
 use crate::model::Cell;

@@ -4,9 +4,9 @@
 
 use std::time::Instant;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::monitor::Monitor;
-use cell_runtime::search;
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::plan::search;
+use cell_runtime::sim::monitor::Monitor;
 use cell_runtime::sim::{PathEnd, Scheduler, Simulator, TraceEvent, TraceRecorder, path_rng};
 use serde::Serialize;
 

@@ -2,10 +2,10 @@
 //! to a lower bound, as `cellc optimal` and Python's `Cell.optimal` report it.
 //!
 //! * Deterministic cell (no interruptions, or `--interrupt 0`): A* search
-//!   ([`cell_runtime::search`]) within the budget.
+//!   ([`cell_runtime::plan::search`]) within the budget.
 //! * Stochastic cell whose state space fits within [`super::scale::exact_states`]: the
 //!   exact optimal policy of the MDP (`explore` + `min_expected_time`).
-//! * Larger stochastic cells: the re-planning policy ([`cell_runtime::replan`]), its
+//! * Larger stochastic cells: the re-planning policy ([`cell_runtime::plan::replan`]), its
 //!   expected cycle time by simulation. The lower bound is the best case
 //!   ([`search::best_case`]): the least cycle time of any run, interruptions' outcomes
 //!   chosen as well, which no policy's expected cycle time can beat.
@@ -14,10 +14,10 @@
 
 use std::time::Duration;
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::explore::{ExploreOptions, explore};
-use cell_runtime::replan::Replanner;
-use cell_runtime::search::{self, SearchOptions, SearchResult};
+use cell_runtime::analysis::explore::{ExploreOptions, explore};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::plan::replan::Replanner;
+use cell_runtime::plan::search::{self, SearchOptions, SearchResult};
 use cell_runtime::sim::TraceEvent;
 use serde::Serialize;
 
@@ -85,7 +85,7 @@ pub struct OptimalReport {
     /// Re-planning only: the best-case search's expanded states, steps, seconds and
     /// what stopped it.
     #[serde(skip)]
-    pub best_case_search: Option<(u64, u64, f64, Option<search::Limit>)>,
+    pub best_case_search: Option<(u64, u64, f64, Option<cell_runtime::plan::budget::Limit>)>,
     /// Re-planning only: the best case of any run (seconds), from which
     /// `lower_bound_s` follows ([`search::expected_lower_bound`]).
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -3,7 +3,7 @@
 //! tasks, less past it, so that each phase takes seconds at 10 x 40 and stays bounded
 //! at 20 x 200. Sizes depend on the cell alone, never on the machine.
 
-use cell_runtime::automaton::Automaton;
+use cell_runtime::model::automaton::Automaton;
 
 /// Stochastic cells up to this many states get the exact MDP policy as `optimal`.
 pub const EXACT_STATES: usize = 2_000_000;

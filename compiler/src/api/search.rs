@@ -1,8 +1,8 @@
 //! The schedule search and the best-case search with their live figures reported to a
 //! [`Progress`]: expanded states, steps, the best schedule and the bound so far.
 
-use cell_runtime::automaton::Automaton;
-use cell_runtime::search::{self, SearchOptions, SearchResult};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::plan::search::{self, SearchOptions, SearchResult};
 
 use super::progress::Progress;
 

@@ -21,9 +21,9 @@
 
 use std::ops::Range;
 
-use cell_runtime::automaton::Automaton;
+use cell_runtime::model::automaton::Automaton;
 use cell_runtime::sim::Scheduler;
-use cell_runtime::smc::{self, Comparison, Moments, SmcError, SmcOptions, Sprt};
+use cell_runtime::sim::smc::{self, Comparison, Moments, SmcError, SmcOptions, Sprt};
 use serde::{Deserialize, Serialize};
 
 use super::verify::{
@@ -559,7 +559,7 @@ pub fn merge(parts: &[Part]) -> Result<Merge, String> {
 /// [`Moments`] as JSON (the runtime has no serde): the 128-bit sums as decimal strings,
 /// which every JSON reader keeps exact.
 mod moments_serde {
-    use cell_runtime::smc::Moments;
+    use cell_runtime::sim::smc::Moments;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
     #[derive(Serialize, Deserialize)]

@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use std::sync::Arc;
 
-use cell_runtime::automaton::Automaton;
+use cell_runtime::model::automaton::Automaton;
 use cell_runtime::sched::Evaluator;
 use cell_runtime::sim::TraceEvent;
 use cellc::api::cycles::{RunStats, run_cycles};

@@ -6,7 +6,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use cell_runtime::search::{self, SearchResult};
+use cell_runtime::plan::search::{self, SearchResult};
 use cellc::api::optimal::{OptimalOptions, OptimalReport, optimal};
 use codespan_reporting::term::termcolor::WriteColor;
 
@@ -37,7 +37,7 @@ pub struct Args {
     pub seed: u64,
     /// Streams of the local search, one thread each. The result depends on it, on
     /// the seed and on the step budget, not on the machine
-    #[arg(long, default_value_t = cell_runtime::search::DEFAULT_THREADS,
+    #[arg(long, default_value_t = cell_runtime::plan::search::DEFAULT_THREADS,
           value_parser = parse_threads)]
     pub threads: usize,
     /// Write a Gantt chart of the schedule as SVG here

@@ -3,7 +3,7 @@
 
 use std::fmt::Write;
 
-use cell_runtime::spec::{CellSpec, LocalLoc, Motion, PairBlock};
+use cell_runtime::model::spec::{CellSpec, LocalLoc, Motion, PairBlock};
 
 use super::options::PrismOptions;
 use crate::model::Cell;

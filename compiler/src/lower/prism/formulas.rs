@@ -3,7 +3,7 @@
 
 use std::fmt::Write;
 
-use cell_runtime::spec::{LocalLoc, Motion};
+use cell_runtime::model::spec::{LocalLoc, Motion};
 
 use super::emitter::Emitter;
 

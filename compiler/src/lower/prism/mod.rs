@@ -42,7 +42,7 @@ mod props;
 
 pub use options::{Cycles, ModelType, PrismOptions, PrismOutput};
 
-use cell_runtime::spec::{CellSpec, PairBlock};
+use cell_runtime::model::spec::{CellSpec, PairBlock};
 
 use crate::diagnostics::{Code, Diagnostic};
 use crate::model::Cell;

@@ -3,7 +3,7 @@
 
 use std::fmt::Write;
 
-use cell_runtime::spec::{LocalLoc, PairBlock};
+use cell_runtime::model::spec::{LocalLoc, PairBlock};
 
 use super::emitter::Emitter;
 use super::options::Cycles;

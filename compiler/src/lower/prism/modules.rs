@@ -3,7 +3,7 @@
 
 use std::fmt::Write;
 
-use cell_runtime::spec::LocalLoc;
+use cell_runtime::model::spec::LocalLoc;
 
 use super::emitter::Emitter;
 use super::options::Cycles;
