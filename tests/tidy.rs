@@ -433,10 +433,10 @@ fn graph(files: &[File]) -> BTreeMap<Vec<String>, BTreeSet<Vec<String>>> {
                 .rev()
                 .map(|n| p[..n].to_vec())
                 .find(|m| modules.contains(m));
-            if let Some(t) = target {
-                if t != f.module {
-                    edges.insert(t);
-                }
+            if let Some(t) = target
+                && t != f.module
+            {
+                edges.insert(t);
             }
         }
     }
@@ -582,10 +582,11 @@ fn doc() -> Doc {
             continue;
         }
         let ticks: Vec<&str> = line.split('`').skip(1).step_by(2).collect();
-        if in_exceptions && line.trim_start().starts_with("- ") {
-            if let Some(first) = ticks.first() {
-                exceptions.insert(first.to_string());
-            }
+        if in_exceptions
+            && line.trim_start().starts_with("- ")
+            && let Some(first) = ticks.first()
+        {
+            exceptions.insert(first.to_string());
         }
         if let Some(c) = &current {
             sections

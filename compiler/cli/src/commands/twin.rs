@@ -171,7 +171,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             noise: a.noise,
             seed: a.seed,
             interrupt: a.interrupt,
-            faults: a.faults.clone().unwrap_or_default(),
+            faults: a.faults.unwrap_or_default(),
             cycles: a.cycles,
             json: a.json,
             timeout_s: a.timeout,
