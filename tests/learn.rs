@@ -302,6 +302,51 @@ fn coverage_rate_over_many_seeds_is_95_percent() {
     }
 }
 
+/// The twin plays the cell as the file says, with ±20 % noise on every time: reading
+/// some hundred intervals at 95 % flags a few by chance, and `--write` must change
+/// none of them (the Holm–Bonferroni correction keeps the chance of writing any true
+/// value at 5 %), and say which it left alone.
+#[test]
+fn write_changes_nothing_where_the_twin_plays_the_file() {
+    let cell = example("underbody.cell");
+    let dir = scratch("write-true");
+    let journal = dir.join("run.journal");
+    // Seed 2: nine intervals of 82 exclude the file's value by chance (the journal is
+    // the same on every run: the twin's noise and the executor's choices are seeded).
+    play(&cell, &journal, 2, 300, &["--noise", "0.2"]);
+    let learned = learn_json(&cell, &[&journal]);
+    let params = learned["parameters"].as_array().unwrap();
+    let tested = params.iter().filter(|p| p["p_value"].is_number()).count();
+    assert!(tested >= 30, "{tested} parameters tested");
+    assert!(
+        params.iter().all(|p| p["significant"] == false),
+        "no value of the file is wrong, none may stand the correction: {:#?}",
+        params
+            .iter()
+            .filter(|p| p["significant"] == true)
+            .collect::<Vec<_>>()
+    );
+    let out = dir.join("learned.cell");
+    let (code, _, err) = cellc(&[
+        "learn",
+        &cell.display().to_string(),
+        &journal.display().to_string(),
+        "--write",
+        &out.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains(": 0 values changed"), "{err}");
+    let flagged = params.iter().filter(|p| p["flagged"] == true).count();
+    assert!(flagged > 0, "some intervals miss the true value by chance");
+    assert!(
+        err.contains("not significant after the Holm–Bonferroni correction"),
+        "{flagged} flagged by chance, and the note says why they were left: {err}"
+    );
+    let text = std::fs::read_to_string(&out).unwrap();
+    let original = std::fs::read_to_string(&cell).unwrap();
+    assert_eq!(text, original, "nothing changed");
+}
+
 #[test]
 fn write_gives_a_clean_cell_with_the_learned_values_and_nothing_else_changed() {
     let cell = example("underbody.cell");
@@ -328,10 +373,11 @@ fn write_gives_a_clean_cell_with_the_learned_values_and_nothing_else_changed() {
     let tick = shown["tick_s"].as_f64().unwrap();
     let ticks = |s: f64| (s / tick).round() as u64;
     let params = learned["parameters"].as_array().unwrap();
-    // Every flagged repair and duration is now its estimate rounded to ticks; every
-    // flagged interruption probability is its estimate to a hundredth of a percent.
+    // Every repair and duration that stands the correction for the number of
+    // parameters tested is now its estimate rounded to ticks; every such interruption
+    // probability is its estimate to a hundredth of a percent.
     let mut changed = 0;
-    for p in params.iter().filter(|p| p["flagged"] == true) {
+    for p in params.iter().filter(|p| p["significant"] == true) {
         let robot = p["robot"].as_str().unwrap();
         let est = p["estimate"].as_f64().unwrap();
         let r = shown["robots"]

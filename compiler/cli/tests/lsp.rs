@@ -596,3 +596,50 @@ proptest! {
         c.shutdown();
     }
 }
+
+/// An editor that quits closes its end of the pipes as it sends `shutdown` and `exit`
+/// (Neovim does): the server's last answers then meet a closed pipe, and it must still
+/// end with exit code 0, as after any clean shutdown and exit.
+#[test]
+fn a_client_that_stops_reading_still_gets_a_clean_exit() {
+    let frame = |v: Value| {
+        let body = v.to_string();
+        format!("Content-Length: {}\r\n\r\n{body}", body.len())
+    };
+    for close_output_first in [false, true] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_cellc"))
+            .arg("lsp")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start cellc lsp");
+        let mut stdin = child.stdin.take().unwrap();
+        let mut stdout = BufReader::new(child.stdout.take().unwrap());
+        let init = json!({"jsonrpc": "2.0", "id": 1, "method": "initialize",
+            "params": {"processId": null, "rootUri": null, "capabilities": {}}});
+        stdin.write_all(frame(init).as_bytes()).unwrap();
+        stdin.flush().unwrap();
+        let answer = read_message(&mut stdout).expect("an answer to initialize");
+        assert_eq!(answer["id"], 1);
+        if close_output_first {
+            drop(stdout);
+        }
+        for m in [
+            json!({"jsonrpc": "2.0", "method": "initialized", "params": {}}),
+            json!({"jsonrpc": "2.0", "id": 2, "method": "shutdown"}),
+            json!({"jsonrpc": "2.0", "method": "exit"}),
+        ] {
+            stdin.write_all(frame(m).as_bytes()).unwrap();
+        }
+        drop(stdin);
+        let out = child.wait_with_output().expect("cellc lsp ends");
+        assert!(
+            out.status.success(),
+            "exit {} with the output {}: {}",
+            out.status,
+            if close_output_first { "closed" } else { "open" },
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}

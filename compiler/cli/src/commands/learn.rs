@@ -61,10 +61,15 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         }
     }
     let params = learner.parameters();
+    let significant = significant(&params);
     if a.json {
         let out = LearnJson {
             journals: summaries.iter().map(JournalJson::of).collect(),
-            parameters: params.iter().map(|p| ParamJson::of(&spec, p)).collect(),
+            parameters: params
+                .iter()
+                .zip(&significant)
+                .map(|(p, &sig)| ParamJson::of(&spec, p, sig))
+                .collect(),
             changes: learner
                 .changes()
                 .iter()
@@ -77,13 +82,61 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         let _ = write!(
             stdout,
             "{}",
-            report(&spec, &summaries, &params, learner.changes())
+            report(&spec, &summaries, &params, &significant, learner.changes())
         );
     }
     if let Some(out) = a.write.as_deref() {
-        return write_learned(&sources, &cell, &spec, &params, &a.file, out, stderr);
+        // Only what stands the correction is written; the rest is said.
+        let left: Vec<String> = params
+            .iter()
+            .zip(&significant)
+            .filter(|(p, sig)| p.flagged && !**sig)
+            .map(|(p, _)| param_name(&spec, p))
+            .collect();
+        if !left.is_empty() {
+            let _ = writeln!(
+                stderr,
+                "note: left as they are, flagged but not significant after the Holm–Bonferroni correction over {} (family-wise {:.0} %): {}",
+                cellc::text::count(tested(&params) as u64, "tested parameter"),
+                100.0 * (1.0 - LEVEL),
+                left.join(", ")
+            );
+        }
+        let written: Vec<Parameter> = params
+            .iter()
+            .zip(&significant)
+            .map(|(p, &sig)| Parameter {
+                flagged: p.flagged && sig,
+                ..p.clone()
+            })
+            .collect();
+        return write_learned(&sources, &cell, &spec, &written, &a.file, out, stderr);
     }
     0
+}
+
+/// How many parameters have a test (enough data for a p-value).
+fn tested(params: &[Parameter]) -> usize {
+    params.iter().filter(|p| p.p_value.is_some()).count()
+}
+
+/// Per parameter, whether its cell value is rejected by Holm's correction over every
+/// parameter tested, at the family-wise rate of the intervals (5 %): what `--write`
+/// changes. Reading a hundred intervals at 95 % flags about five by chance alone; the
+/// correction keeps the chance of writing any true value at most 5 %.
+fn significant(params: &[Parameter]) -> Vec<bool> {
+    let tested: Vec<(usize, f64)> = params
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| p.p_value.map(|v| (i, v)))
+        .collect();
+    let p_values: Vec<f64> = tested.iter().map(|&(_, v)| v).collect();
+    let rejected = cell_runtime::control::learn::estimate::holm(&p_values, 1.0 - LEVEL);
+    let mut out = vec![false; params.len()];
+    for (&(i, _), r) in tested.iter().zip(rejected) {
+        out[i] = r && params[i].flagged;
+    }
+    out
 }
 
 /// A parameter's name: `interrupt R00`, `duration R00 t3`, `move R00 home -> t3`.
@@ -108,6 +161,7 @@ fn report(
     spec: &CellSpec,
     journals: &[JournalSummary],
     params: &[Parameter],
+    significant: &[bool],
     changes: &[Change],
 ) -> String {
     use std::fmt::Write as _;
@@ -143,7 +197,7 @@ fn report(
         "\n{:<w$}  {:>9}  {:>9}  {:<22}  {:>6}",
         "parameter", "declared", "estimate", level, "count"
     );
-    for (p, name) in params.iter().zip(&names) {
+    for (i, (p, name)) in params.iter().zip(&names).enumerate() {
         let declared = value(p.kind, p.declared);
         match p.estimate {
             Estimate::Value {
@@ -157,7 +211,11 @@ fn report(
                     s,
                     "{name:<w$}  {declared:>9}  {:>9}  {interval:<22}  {count:>6}{}",
                     value(p.kind, mean),
-                    if p.flagged { "  !" } else { "" }
+                    match (p.flagged, significant.get(i).copied().unwrap_or(false)) {
+                        (true, true) => "  !!",
+                        (true, false) => "  !",
+                        _ => "",
+                    }
                 );
             }
             Estimate::NotEnough { count, needed } => {
@@ -174,6 +232,13 @@ fn report(
         "\n! = the interval excludes the cell's value ({flagged} of {} parameters; at {:.0} %, about {:.0} in 100 are flagged by chance alone)",
         params.len(),
         100.0 * LEVEL,
+        100.0 * (1.0 - LEVEL)
+    );
+    let _ = writeln!(
+        s,
+        "!! = also significant after the Holm–Bonferroni correction over the {} tested ({} of them; family-wise {:.0} %): what --write changes",
+        tested(params),
+        significant.iter().filter(|&&x| x).count(),
         100.0 * (1.0 - LEVEL)
     );
     let with_outliers: Vec<_> = params
@@ -275,6 +340,12 @@ struct ParamJson {
     /// Observations used (outliers left out).
     count: u64,
     flagged: bool,
+    /// The two-sided p-value of the test that the cell's value is the true one
+    /// (`null` without enough data).
+    p_value: Option<f64>,
+    /// Flagged, and the cell's value rejected by the Holm–Bonferroni correction over
+    /// every tested parameter: what `--write` changes.
+    significant: bool,
     /// Every observation, outliers included.
     observed: u64,
     outliers: Vec<f64>,
@@ -284,7 +355,7 @@ struct ParamJson {
 }
 
 impl ParamJson {
-    fn of(spec: &CellSpec, p: &Parameter) -> ParamJson {
+    fn of(spec: &CellSpec, p: &Parameter, significant: bool) -> ParamJson {
         let r = &spec.robots[p.robot];
         let loc = |l| {
             r.task_at(l)
@@ -313,6 +384,8 @@ impl ParamJson {
             high,
             count: p.estimate.count(),
             flagged: p.flagged,
+            p_value: p.p_value,
+            significant,
             observed: p.observed,
             outliers: p.outliers.clone(),
             needed,

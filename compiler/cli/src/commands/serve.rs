@@ -227,6 +227,14 @@ fn serve(
             return usage_error(stderr, &format!("--decision-ms must be positive, not {ms}"));
         }
     }
+    // The port before the training: a port in use is said at once, not after it.
+    let listener = match o.listen {
+        None => None,
+        Some(addr) => match TcpListener::bind(addr) {
+            Ok(l) => Some((addr, l)),
+            Err(e) => return usage_error(stderr, &format!("cannot listen on {addr}: {e}")),
+        },
+    };
     let t0 = Instant::now();
     let mut built = match cellc::api::schedulers::build(
         o.scheduler,
@@ -353,9 +361,9 @@ fn serve(
         compile_tx: None,
         reloads_started: 0,
     };
-    match o.listen {
+    match listener {
         None => server.stdio(stdout, stderr),
-        Some(addr) => server.tcp(addr, stderr),
+        Some((addr, listener)) => server.tcp(addr, listener, stderr),
     }
 }
 
@@ -758,11 +766,7 @@ impl Server {
         0
     }
 
-    fn tcp(&mut self, addr: &str, stderr: &mut dyn WriteColor) -> i32 {
-        let listener = match TcpListener::bind(addr) {
-            Ok(l) => l,
-            Err(e) => return usage_error(stderr, &format!("cannot listen on {addr}: {e}")),
-        };
+    fn tcp(&mut self, addr: &str, listener: TcpListener, stderr: &mut dyn WriteColor) -> i32 {
         match listener.local_addr() {
             Ok(a) => log(stderr, &format!("listening on {a}")),
             Err(_) => log(stderr, &format!("listening on {addr}")),

@@ -58,7 +58,21 @@ pub(crate) struct Server {
 pub fn run() -> Result<(), String> {
     let (conn, io) = Connection::stdio();
     let served = serve(conn);
-    io.join().map_err(|e| e.to_string())?;
+    match io.join() {
+        // The session ended as the client asked (`shutdown` and `exit`, or its input
+        // closed), and the client closed its end of the pipes before every last
+        // message was written (Neovim does as it quits): not a failure of the server.
+        Err(e)
+            if served.is_ok()
+                && matches!(
+                    e.kind(),
+                    std::io::ErrorKind::BrokenPipe
+                        | std::io::ErrorKind::UnexpectedEof
+                        | std::io::ErrorKind::ConnectionReset
+                ) => {}
+        Err(e) => return Err(e.to_string()),
+        Ok(()) => {}
+    }
     served
 }
 

@@ -131,6 +131,19 @@ impl BetaEstimate {
         )
     }
 
+    /// How well the data agree with `value` as the true probability: twice the
+    /// posterior's smaller tail at `value` (1 at its median, small where `value` is far
+    /// in a tail), the Bayesian counterpart of a two-sided p-value; `None` below
+    /// [`MIN_ARRIVALS`].
+    pub fn p_value(&self, value: f64) -> Option<f64> {
+        if self.arrivals < MIN_ARRIVALS {
+            return None;
+        }
+        let (a, b) = self.posterior();
+        let c = Beta::new(a, b).ok()?.cdf(value.clamp(0.0, 1.0));
+        Some((2.0 * c.min(1.0 - c)).min(1.0))
+    }
+
     /// The posterior mean and its equal-tailed credible interval at [`LEVEL`].
     pub fn estimate(&self) -> Estimate {
         if self.arrivals < MIN_ARRIVALS {
@@ -158,6 +171,8 @@ pub struct TimeEstimate {
 #[derive(Clone, Debug, PartialEq)]
 pub struct TimeSummary {
     pub estimate: Estimate,
+    /// The standard error of the mean (with enough observations).
+    pub std_error: Option<f64>,
     /// The observations left out as outliers.
     pub outliers: Vec<f64>,
     /// Every observation, outliers included.
@@ -194,6 +209,7 @@ impl TimeEstimate {
         let cut = sorted.partition_point(|&x| x <= limit);
         let (kept, outliers) = sorted.split_at(cut);
         let k = kept.len() as u64;
+        let mut std_error = None;
         let estimate = if k < MIN_TIMES {
             Estimate::NotEnough { count: k, needed: MIN_TIMES }
         } else {
@@ -202,11 +218,53 @@ impl TimeEstimate {
             let t = StudentsT::new(0.0, 1.0, (k - 1) as f64)
                 .map(|d| d.inverse_cdf(1.0 - (1.0 - LEVEL) / 2.0))
                 .unwrap_or(f64::INFINITY);
-            let half = t * (var / k as f64).sqrt();
+            let se = (var / k as f64).sqrt();
+            std_error = Some(se);
+            let half = t * se;
             Estimate::Value { mean, low: (mean - half).max(0.0), high: mean + half, count: k }
         };
-        TimeSummary { estimate, outliers: outliers.to_vec(), observed: n as u64 }
+        TimeSummary { estimate, std_error, outliers: outliers.to_vec(), observed: n as u64 }
     }
+}
+
+impl TimeSummary {
+    /// The two-sided p-value of Student's t-test of the mean against `value` (the
+    /// tolerance of [`Estimate::excludes`] makes equal times agree); `None` without
+    /// enough observations.
+    pub fn p_value(&self, value: f64) -> Option<f64> {
+        let (Estimate::Value { mean, count, .. }, Some(se)) = (self.estimate, self.std_error)
+        else {
+            return None;
+        };
+        let diff = (mean - value).abs() - 1e-6 * value.abs().max(1.0);
+        if diff <= 0.0 {
+            return Some(1.0);
+        }
+        if se == 0.0 {
+            return Some(0.0);
+        }
+        let t = StudentsT::new(0.0, 1.0, (count - 1) as f64).ok()?;
+        Some((2.0 * (1.0 - t.cdf(diff / se))).clamp(0.0, 1.0))
+    }
+}
+
+/// Holm's step-down correction of the tests with these p-values, for a family-wise
+/// error rate of `alpha`: which of them are rejected (the value the cell declares is
+/// then wrong), with the chance that any true one is rejected at most `alpha` however
+/// many are tested. Sorted ascending, the i-th smallest (from 0) is rejected while
+/// every one before it was and it is at most `alpha / (m - i)`.
+pub fn holm(p_values: &[f64], alpha: f64) -> Vec<bool> {
+    let m = p_values.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| p_values[a].total_cmp(&p_values[b]));
+    let mut rejected = vec![false; m];
+    for (i, &k) in order.iter().enumerate() {
+        if p_values[k] > alpha / (m - i) as f64 {
+            break;
+        }
+        rejected[k] = true;
+    }
+    rejected
 }
 
 #[cfg(test)]
@@ -231,6 +289,39 @@ mod tests {
         // its density (midpoint rule, 2·10^5 points).
         assert!((low - 0.059626).abs() < 2e-5, "{low}");
         assert!((high - 0.155611).abs() < 2e-5, "{high}");
+    }
+
+    #[test]
+    fn holm_rejects_step_down_and_never_more_than_bonferroni_allows_at_first() {
+        // m = 4 at 5 %: thresholds 0.0125, 0.0167, 0.025, 0.05 for the sorted p-values.
+        assert_eq!(holm(&[0.01, 0.04, 0.03, 0.005], 0.05), vec![true, false, false, true]);
+        assert_eq!(holm(&[0.01, 0.015, 0.02, 0.04], 0.05), vec![true, true, true, true]);
+        // The smallest fails its threshold: nothing is rejected.
+        assert_eq!(holm(&[0.02, 0.018, 0.5], 0.05), vec![false, false, false]);
+        assert!(holm(&[], 0.05).is_empty());
+    }
+
+    #[test]
+    fn p_values_of_times_and_probabilities() {
+        let mut t = TimeEstimate::default();
+        for x in [1.0, 1.1, 0.9, 1.05, 0.95, 1.0] {
+            t.observe(x);
+        }
+        let s = t.summary(0.1);
+        assert!(s.p_value(1.0).unwrap() > 0.9);
+        assert!(s.p_value(2.0).unwrap() < 1e-4);
+        // Equal times: agree exactly with their value, disagree with any other.
+        let mut e = TimeEstimate::default();
+        (0..6).for_each(|_| e.observe(1.5));
+        assert_eq!(e.summary(0.1).p_value(1.5), Some(1.0));
+        assert_eq!(e.summary(0.1).p_value(1.0), Some(0.0));
+        let mut b = BetaEstimate::with_prior(0.1);
+        for i in 0..400 {
+            b.observe(i % 10 == 0);
+        }
+        assert!(b.p_value(0.1).unwrap() > 0.5);
+        assert!(b.p_value(0.3).unwrap() < 1e-6);
+        assert_eq!(BetaEstimate::with_prior(0.1).p_value(0.1), None);
     }
 
     #[test]

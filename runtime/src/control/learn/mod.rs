@@ -134,6 +134,11 @@ pub struct Parameter {
     pub observed: u64,
     /// The interval excludes the cell's value.
     pub flagged: bool,
+    /// How well the observations agree with the cell's value (the two-sided p-value
+    /// of its test: Student's t for a time, the posterior's tail for a probability);
+    /// `None` without enough data. `cellc learn --write` corrects these for the number
+    /// of parameters tested ([`estimate::holm`]).
+    pub p_value: Option<f64>,
 }
 
 /// Where a robot is in the learner's view.
@@ -465,6 +470,7 @@ impl Learner {
                     kind: ParamKind::Interrupt,
                     declared: rs.interrupt,
                     flagged: e.excludes(rs.interrupt),
+                    p_value: r.interrupt.p_value(rs.interrupt),
                     estimate: e,
                     outliers: Vec::new(),
                     observed: r.interrupt.arrivals(),
@@ -481,6 +487,7 @@ impl Learner {
                     kind,
                     declared,
                     flagged: s.estimate.excludes(declared),
+                    p_value: s.p_value(declared),
                     estimate: s.estimate,
                     outliers: s.outliers,
                     observed: s.observed,
