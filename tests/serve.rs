@@ -770,3 +770,26 @@ fn a_learned_scheduler_is_trained_before_the_first_command() {
     let (code, s) = summary(t);
     assert_clean(code, &s, 20, &serve.cycle_times());
 }
+
+/// A port already in use is said at once, before the scheduler is trained (a learned
+/// scheduler trains for seconds on a large cell): the error, exit code 2, and no
+/// training or "ready" line before it.
+#[test]
+fn a_port_in_use_is_refused_before_training() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let out = Command::new(CELLC)
+        .arg("serve")
+        .arg(underbody())
+        .args(["--listen", &addr, "--scheduler", "ql", "-q"])
+        .stdin(Stdio::null())
+        .output()
+        .expect("run cellc serve");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("cannot listen on {addr}")), "{err}");
+    assert!(
+        !err.contains("scheduler ql ready"),
+        "refused before the scheduler was built: {err}"
+    );
+}
