@@ -13,6 +13,8 @@ use std::fmt::Write;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
+use crate::model::dist;
+
 #[derive(Clone, Debug)]
 pub struct GenOptions {
     pub robots: usize,
@@ -168,10 +170,6 @@ pub fn generate(o: &GenOptions) -> Result<String, String> {
     let _ = writeln!(s, "  property cycle = R =? [ F cycle_completed ];");
     let _ = writeln!(s, "}}");
     Ok(s)
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 fn round2(x: f64) -> f64 {

@@ -17,6 +17,11 @@ pub type RobotId = usize;
 pub type TaskId = usize;
 pub type Vec3 = [f64; 3];
 
+/// The distance between two points, in metres.
+pub fn dist(a: Vec3, b: Vec3) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
 /// A location of a robot: its home, or one of the tasks it can reach.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Loc {

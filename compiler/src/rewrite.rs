@@ -77,14 +77,9 @@ pub fn write_learned(
     }
     let _ = writeln!(
         stderr,
-        "wrote {}: {} value{} changed{}",
+        "wrote {}: {} changed{}",
         out.display(),
-        rewritten.changed.len(),
-        if rewritten.changed.len() == 1 {
-            ""
-        } else {
-            "s"
-        },
+        crate::text::count(rewritten.changed.len() as u64, "value"),
         if rewritten.changed.is_empty() {
             ""
         } else {
@@ -198,20 +193,26 @@ fn unit_of(v: &ast::Value) -> Option<String> {
     }
 }
 
-fn plural(n: u64, one: &str) -> String {
-    if n == 1 {
-        format!("1 {one}")
-    } else {
-        format!("{n} {one}s")
-    }
-}
-
 impl<'a> Plan<'a> {
     fn robot_decl(&self, name: &str) -> Option<&'a ast::RobotDecl> {
         self.decl.items.iter().find_map(|i| match i {
             ast::Item::Robot(r) if r.name.name == name => Some(r),
             _ => None,
         })
+    }
+
+    /// The declaration of robot `r` in this file; without one, a note that its `what`
+    /// is left as it is.
+    fn declared_robot(&mut self, r: usize, what: &str) -> Option<&'a ast::RobotDecl> {
+        let spec = self.spec;
+        let name = &spec.robots[r].name;
+        let decl = self.robot_decl(name);
+        if decl.is_none() {
+            self.skipped.push(format!(
+                "{what} {name}: the robot is not declared in this file"
+            ));
+        }
+        decl
     }
 
     fn task_decl(&self, name: &str) -> Option<&'a ast::TaskDecl> {
@@ -232,11 +233,7 @@ impl<'a> Plan<'a> {
 
     fn interrupt(&mut self, r: usize, p: f64, count: u64) {
         let robot = &self.spec.robots[r];
-        let Some(decl) = self.robot_decl(&robot.name) else {
-            self.skipped.push(format!(
-                "interrupt {}: the robot is not declared in this file",
-                robot.name
-            ));
+        let Some(decl) = self.declared_robot(r, "interrupt") else {
             return;
         };
         let existing = field(&decl.fields, "interrupt");
@@ -255,7 +252,10 @@ impl<'a> Plan<'a> {
         if new == old {
             return;
         }
-        let note = format!("learned from {} (was {old})", plural(count, "arrival"));
+        let note = format!(
+            "learned from {} (was {old})",
+            crate::text::count(count, "arrival")
+        );
         self.changed
             .push(format!("interrupt {}: {old} -> {new}", robot.name));
         self.set_field(decl.span, &decl.fields, existing, "interrupt", new, note);
@@ -263,17 +263,16 @@ impl<'a> Plan<'a> {
 
     fn repair(&mut self, r: usize, ticks: u32, count: u64) {
         let robot = &self.spec.robots[r];
-        let Some(decl) = self.robot_decl(&robot.name) else {
-            self.skipped.push(format!(
-                "repair {}: the robot is not declared in this file",
-                robot.name
-            ));
+        let Some(decl) = self.declared_robot(r, "repair") else {
             return;
         };
         let existing = field(&decl.fields, "repair");
         let new = self.time_text(ticks, existing.map(|f| &f.value));
         let old = self.time_text(robot.repair_ticks, existing.map(|f| &f.value));
-        let note = format!("learned from {} (was {old})", plural(count, "repair"));
+        let note = format!(
+            "learned from {} (was {old})",
+            crate::text::count(count, "repair")
+        );
         self.changed
             .push(format!("repair {}: {old} -> {new}", robot.name));
         self.set_field(decl.span, &decl.fields, existing, "repair", new, note);
@@ -441,7 +440,7 @@ impl<'a> Plan<'a> {
         let old_text = self.time_text(old, existing.map(|f| &f.value));
         let note = format!(
             "learned from {} of {} (was {old_text})",
-            plural(count, "observation"),
+            crate::text::count(count, "observation"),
             who(&pooled)
         );
         self.changed
@@ -489,7 +488,10 @@ impl<'a> Plan<'a> {
             let new = self.time_text(k, decl.map(|m| &m.value));
             self.changed
                 .push(format!("move {} {an} -> {bn}: {old} -> {new}", robot.name));
-            let note = format!("learned from {} (was {old})", plural(count, "move"));
+            let note = format!(
+                "learned from {} (was {old})",
+                crate::text::count(count, "move")
+            );
             match decl {
                 Some(m) if !m.both => {
                     let v = m.value.span.range();
@@ -518,7 +520,7 @@ impl<'a> Plan<'a> {
                         let v = m.value.span.range();
                         let note = format!(
                             "learned from {} (was {old})",
-                            plural(count + count_b, "move")
+                            crate::text::count(count + count_b, "move")
                         );
                         self.edits.push(Edit {
                             start: v.start,
@@ -532,8 +534,8 @@ impl<'a> Plan<'a> {
                         let note = if back.is_some() {
                             format!(
                                 "learned from {} and {}",
-                                plural(count, "move"),
-                                plural(count_b, "move")
+                                crate::text::count(count, "move"),
+                                crate::text::count(count_b, "move")
                             )
                         } else {
                             note

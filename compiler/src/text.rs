@@ -11,6 +11,11 @@ pub fn fmt_num(x: f64) -> String {
     if s == "-0" { "0".into() } else { s.to_string() }
 }
 
+/// A length in metres to the millimetre, zeros kept: `0.350`.
+pub fn fmt_len(x: f64) -> String {
+    format!("{x:.3}")
+}
+
 /// `n` and `word`, plural unless `n` is 1: "1 tick", "3 ticks", "0 robots". Words
 /// whose plural is not `word + s` pass it with a `|`: `count(2, "property|properties")`.
 pub fn count(n: u64, word: &str) -> String {

@@ -8,7 +8,7 @@ use super::checker::{Checker, Names, unknown};
 use super::fields::{self, FieldMap, FieldVal};
 use super::tasks::TaskInfo;
 use crate::diagnostics::{Code, Diagnostic};
-use crate::model::{ReachSource, Robot, TaskId};
+use crate::model::{ReachSource, Robot, TaskId, dist};
 use crate::source::Span;
 use crate::syntax::ast;
 
@@ -199,8 +199,4 @@ impl<'a> Checker<'a, '_> {
         }
         (reach_source, reach)
     }
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }

@@ -42,7 +42,7 @@ use std::collections::BTreeMap;
 
 use crate::check::units::ticks;
 use crate::diagnostics::{Code, Diagnostic, has_errors};
-use crate::model::{Cell, Loc, RobotId, Vec3};
+use crate::model::{Cell, Loc, RobotId, Vec3, dist};
 use plan::{InflatedBox, Roadmap};
 
 /// Derive the layout of a checked cell. `None` when any error was found (the
@@ -176,7 +176,7 @@ fn plan_all(cell: &Cell, diags: &mut Vec<Diagnostic>) -> Vec<Option<Vec<ToolPath
                 if plan::segment_clear(&entry.0, pos[i], pos[j]) {
                     paths[i * n + j] = Some(ToolPath {
                         points: vec![pos[i], pos[j]],
-                        length_m: plan::dist(pos[i], pos[j]),
+                        length_m: dist(pos[i], pos[j]),
                         detour: false,
                     });
                 } else {

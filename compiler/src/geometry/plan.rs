@@ -13,7 +13,7 @@
 use petgraph::algo::astar;
 use petgraph::graph::{NodeIndex, UnGraph};
 
-use crate::model::{Obstacle, Vec3};
+use crate::model::{Obstacle, Vec3, dist};
 
 /// Points closer than this to the open interior of a box count as on its surface.
 const SURFACE_EPS: f64 = 1e-9;
@@ -90,10 +90,6 @@ pub fn inflate(obstacles: &[Obstacle], by: f64) -> Vec<InflatedBox> {
 /// Whether the straight segment `a`–`b` is clear of every box.
 pub fn segment_clear(boxes: &[InflatedBox], a: Vec3, b: Vec3) -> bool {
     boxes.iter().all(|bx| !bx.blocks(a, b))
-}
-
-pub fn dist(a: Vec3, b: Vec3) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// The roadmap for one set of inflated boxes: a visibility graph.

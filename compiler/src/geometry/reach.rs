@@ -6,7 +6,8 @@
 //! (W0505) where an explicit `reach` set names a task beyond the robot's radius.
 
 use crate::diagnostics::{Code, Diagnostic};
-use crate::model::{Cell, ReachSource, Vec3};
+use crate::model::{Cell, ReachSource, Vec3, dist};
+use crate::text::fmt_len;
 
 /// Slack on the radius comparison, so that a task written exactly at the radius is
 /// within it despite floating point.
@@ -14,7 +15,7 @@ pub const RADIUS_EPS: f64 = 1e-12;
 
 /// Whether `pos` is within `radius` of `base` (the boundary counts as within).
 pub fn within_radius(base: Vec3, pos: Vec3, radius: f64) -> bool {
-    super::plan::dist(base, pos) <= radius + RADIUS_EPS
+    dist(base, pos) <= radius + RADIUS_EPS
 }
 
 /// W0505: tasks in an explicit reach set that lie beyond the robot's `reach_radius`.
@@ -30,7 +31,7 @@ pub fn check_radius(cell: &Cell, diags: &mut Vec<Diagnostic>) {
             .iter()
             .filter_map(|&t| {
                 let p = cell.tasks[t].pos?;
-                (!within_radius(base, p, radius)).then(|| (t, super::plan::dist(base, p)))
+                (!within_radius(base, p, radius)).then(|| (t, dist(base, p)))
             })
             .collect();
         let Some(&(t0, d0)) = far.first() else {
@@ -38,7 +39,7 @@ pub fn check_radius(cell: &Cell, diags: &mut Vec<Diagnostic>) {
         };
         let names: Vec<String> = far
             .iter()
-            .map(|&(t, d)| format!("`{}` ({} m)", cell.tasks[t].name, fmt_m(d)))
+            .map(|&(t, d)| format!("`{}` ({} m)", cell.tasks[t].name, fmt_len(d)))
             .collect();
         let task = &cell.tasks[t0];
         let mut d = Diagnostic::new(
@@ -51,7 +52,7 @@ pub fn check_radius(cell: &Cell, diags: &mut Vec<Diagnostic>) {
                 } else {
                     format!("{} tasks", far.len())
                 },
-                fmt_m(radius)
+                fmt_len(radius)
             ),
         )
         .primary(set_span, "this reach set");
@@ -61,7 +62,7 @@ pub fn check_radius(cell: &Cell, diags: &mut Vec<Diagnostic>) {
                 format!(
                     "`{}` is {} m from `{}`'s base",
                     task.name,
-                    fmt_m(d0),
+                    fmt_len(d0),
                     r.name
                 ),
             );
@@ -73,8 +74,4 @@ pub fn check_radius(cell: &Cell, diags: &mut Vec<Diagnostic>) {
                 ),
         );
     }
-}
-
-fn fmt_m(x: f64) -> String {
-    format!("{x:.3}")
 }

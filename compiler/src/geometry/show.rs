@@ -5,9 +5,8 @@ use std::fmt::Write;
 use serde::Serialize;
 
 use super::layout::{Layout, Motion, MoveSource, RobotLayout};
-use super::plan;
-use crate::model::{Cell, ReachSource, Robot};
-use crate::text::{count, fmt_num};
+use crate::model::{Cell, ReachSource, Robot, dist};
+use crate::text::{count, fmt_len, fmt_num};
 
 #[derive(Serialize)]
 pub struct ShowJson {
@@ -359,7 +358,7 @@ fn moves_report(s: &mut String, cell: &Cell, rl: &RobotLayout) {
                 labels[i],
                 labels[j],
                 fmt_len(p.length_m),
-                fmt_len(plan::dist(a, b))
+                fmt_len(dist(a, b))
             )
         })
         .collect();
@@ -465,8 +464,4 @@ fn conflicts_report(s: &mut String, cell: &Cell, layout: &Layout) {
             }
         }
     }
-}
-
-fn fmt_len(x: f64) -> String {
-    format!("{x:.3}")
 }

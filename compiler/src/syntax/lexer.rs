@@ -220,8 +220,8 @@ impl Tok<'_> {
         }
     }
 
-    /// Whether this token is a reserved word (which cannot name anything).
-    pub fn is_reserved_word(&self) -> bool {
+    /// Whether this token starts an item (an import or a declaration).
+    pub fn is_item_keyword(&self) -> bool {
         matches!(
             self,
             Tok::Import
@@ -233,16 +233,24 @@ impl Tok<'_> {
                 | Tok::Conflict
                 | Tok::Move
                 | Tok::Property
-                | Tok::At
-                | Tok::True
-                | Tok::False
-                | Tok::P
-                | Tok::R
-                | Tok::F
-                | Tok::G
-                | Tok::U
-                | Tok::X
         )
+    }
+
+    /// Whether this token is a reserved word (which cannot name anything).
+    pub fn is_reserved_word(&self) -> bool {
+        self.is_item_keyword()
+            || matches!(
+                self,
+                Tok::At
+                    | Tok::True
+                    | Tok::False
+                    | Tok::P
+                    | Tok::R
+                    | Tok::F
+                    | Tok::G
+                    | Tok::U
+                    | Tok::X
+            )
     }
 }
 

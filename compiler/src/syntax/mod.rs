@@ -127,12 +127,12 @@ pub fn parse(file: FileId, text: &str) -> (Option<ast::File>, Vec<Diagnostic>) {
         let repair = if inserted.contains(&at) {
             None
         } else if wants("}")
-            && is_item_keyword(&tok)
+            && tok.is_item_keyword()
             && toks.get(idx + 1).is_none_or(|t| t.tok != Tok::Eq)
         {
             Some(Tok::RBrace)
         } else if wants(";")
-            && (new_line || is_item_keyword(&tok) || tok == Tok::RBrace || starts_field)
+            && (new_line || tok.is_item_keyword() || tok == Tok::RBrace || starts_field)
         {
             Some(Tok::Semi)
         } else {
@@ -184,21 +184,6 @@ fn find(toks: &[T<'_>], l: usize, r: usize) -> usize {
         .unwrap_or(from)
 }
 
-fn is_item_keyword(t: &Tok<'_>) -> bool {
-    matches!(
-        t,
-        Tok::Import
-            | Tok::Cell
-            | Tok::Kind
-            | Tok::Robot
-            | Tok::Task
-            | Tok::Obstacle
-            | Tok::Conflict
-            | Tok::Move
-            | Tok::Property
-    )
-}
-
 fn closes(open: &Tok<'_>, close: &Tok<'_>) -> bool {
     matches!(
         (open, close),
@@ -248,7 +233,7 @@ fn statement_start(toks: &[T<'_>], idx: usize) -> usize {
                     _ => return j + 1,
                 }
             }
-            t if is_item_keyword(t) => return j,
+            t if t.is_item_keyword() => return j,
             _ => {}
         }
     }
@@ -305,7 +290,7 @@ fn skip_statement(toks: &mut Vec<T<'_>>, idx: usize) {
             }
             // A keyword after the error, or at it where it begins a line, starts the
             // next declaration.
-            t if is_item_keyword(t) && (j > idx || (j == idx && j > s && line_start(toks, j))) => {
+            t if t.is_item_keyword() && (j > idx || (j == idx && j > s && line_start(toks, j))) => {
                 let b = blocks(&stack);
                 if b == 0 || (b == 1 && !in_cell) {
                     end = j;
