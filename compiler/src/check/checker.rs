@@ -133,34 +133,33 @@ impl<'a, 's> Checker<'a, 's> {
         t
     }
 
-    pub(super) fn resolve_robot(
-        &mut self,
-        id: &Ident,
-        index: &HashMap<&str, RobotId>,
-        names: &[&str],
-    ) -> Option<RobotId> {
-        let r = index.get(id.name.as_str()).copied();
+    /// The robot a name names; an unknown one is reported (E0101).
+    pub(super) fn resolve_robot(&mut self, id: &Ident, names: &Names<'_>) -> Option<RobotId> {
+        let r = names.robot_index.get(id.name.as_str()).copied();
         if r.is_none() {
-            self.diags.push(unknown(Code::E0101, "robot", id, names));
+            self.diags
+                .push(unknown(Code::E0101, "robot", id, &names.robots));
         }
         r
     }
 
+    /// A task that robot `r` reaches, named in a `what`: unknown (E0102) or out of its
+    /// reach (E0307) is reported.
     pub(super) fn resolve_reach_task(
         &mut self,
         id: &Ident,
         r: RobotId,
         robots: &[Robot],
-        index: &HashMap<&str, TaskId>,
-        names: &[&str],
+        names: &Names<'_>,
         what: &str,
     ) -> Option<TaskId> {
-        let Some(&t) = index.get(id.name.as_str()) else {
-            self.diags.push(unknown(Code::E0102, "task", id, names));
+        let Some(&t) = names.task_index.get(id.name.as_str()) else {
+            self.diags
+                .push(unknown(Code::E0102, "task", id, &names.tasks));
             return None;
         };
         if !robots[r].reaches(t) {
-            let reach: Vec<&str> = robots[r].reach.iter().map(|&t| names[t]).collect();
+            let reach: Vec<&str> = robots[r].reach.iter().map(|&t| names.tasks[t]).collect();
             let mut d = Diagnostic::new(
                 Code::E0307,
                 format!(
@@ -184,19 +183,19 @@ impl<'a, 's> Checker<'a, 's> {
         Some(t)
     }
 
+    /// A location of robot `r`: `home`, or a task it reaches ([`Self::resolve_reach_task`]).
     pub(super) fn resolve_loc(
         &mut self,
         id: &Ident,
         r: RobotId,
         robots: &[Robot],
-        index: &HashMap<&str, TaskId>,
-        names: &[&str],
+        names: &Names<'_>,
         what: &str,
     ) -> Option<Loc> {
         if id.name == "home" {
             return Some(Loc::Home);
         }
-        self.resolve_reach_task(id, r, robots, index, names, what)
+        self.resolve_reach_task(id, r, robots, names, what)
             .map(Loc::Task)
     }
 }

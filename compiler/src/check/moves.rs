@@ -20,25 +20,11 @@ impl<'a> Checker<'a, '_> {
     ) -> Vec<DeclaredMove> {
         let mut model_moves: Vec<DeclaredMove> = Vec::new();
         for m in moves {
-            let Some(r) = self.resolve_robot(&m.robot, &names.robot_index, &names.robots) else {
+            let Some(r) = self.resolve_robot(&m.robot, names) else {
                 continue;
             };
-            let from = self.resolve_loc(
-                &m.from,
-                r,
-                model_robots,
-                &names.task_index,
-                &names.tasks,
-                "move",
-            );
-            let to = self.resolve_loc(
-                &m.to,
-                r,
-                model_robots,
-                &names.task_index,
-                &names.tasks,
-                "move",
-            );
+            let from = self.resolve_loc(&m.from, r, model_robots, names, "move");
+            let to = self.resolve_loc(&m.to, r, model_robots, names, "move");
             let secs = fields::eval_value(
                 &m.value,
                 "the move time",
@@ -174,28 +160,12 @@ impl<'a> Checker<'a, '_> {
     ) -> Vec<DeclaredConflict> {
         let mut model_conflicts = Vec::new();
         for x in conflicts {
-            let ra = self.resolve_robot(&x.a.0, &names.robot_index, &names.robots);
-            let rb = self.resolve_robot(&x.b.0, &names.robot_index, &names.robots);
-            let ta = ra.and_then(|r| {
-                self.resolve_reach_task(
-                    &x.a.1,
-                    r,
-                    model_robots,
-                    &names.task_index,
-                    &names.tasks,
-                    "conflict",
-                )
-            });
-            let tb = rb.and_then(|r| {
-                self.resolve_reach_task(
-                    &x.b.1,
-                    r,
-                    model_robots,
-                    &names.task_index,
-                    &names.tasks,
-                    "conflict",
-                )
-            });
+            let ra = self.resolve_robot(&x.a.0, names);
+            let rb = self.resolve_robot(&x.b.0, names);
+            let ta = ra
+                .and_then(|r| self.resolve_reach_task(&x.a.1, r, model_robots, names, "conflict"));
+            let tb = rb
+                .and_then(|r| self.resolve_reach_task(&x.b.1, r, model_robots, names, "conflict"));
             if let (Some(ra), Some(rb)) = (ra, rb) {
                 if ra == rb {
                     self.diags.push(

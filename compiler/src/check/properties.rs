@@ -2,12 +2,10 @@
 //! names resolved (E0101, E0102, E0107, E0307), probabilities (E0202) and time bounds
 //! in ticks (E0201, W0604).
 
-use std::collections::HashMap;
-
-use super::checker::{Checker, Names, unknown};
+use super::checker::{Checker, Names};
 use super::units;
 use crate::diagnostics::{Code, Diagnostic, did_you_mean};
-use crate::model::{Cmp, Path, Property, Query, Robot, RobotId, StateExpr, TaskId, TimeBound};
+use crate::model::{Cmp, Path, Property, Query, Robot, StateExpr, TimeBound};
 use crate::syntax::ast;
 use crate::text::fmt_num;
 
@@ -23,10 +21,7 @@ impl<'a> Checker<'a, '_> {
         for p in props {
             let ctx = PropCtx {
                 robots: model_robots,
-                robot_index: &names.robot_index,
-                robot_names: &names.robots,
-                task_index: &names.task_index,
-                task_names: &names.tasks,
+                names,
             };
             if let Some(query) = self.query(&p.query, &ctx) {
                 model_props.push(Property {
@@ -160,7 +155,7 @@ impl<'a> Checker<'a, '_> {
                         Some(x) => d.help(format!("did you mean `{x}`?")),
                         None => d.help("the atoms are cycle_completed, collision, done(t), interrupted(R), idle(R), busy(R), at(R, loc)"),
                     };
-                    if ctx.task_index.contains_key(id.name.as_str()) {
+                    if ctx.names.task_index.contains_key(id.name.as_str()) {
                         d = d.help(format!(
                             "to say the task is done, write `done({})`",
                             id.name
@@ -172,15 +167,11 @@ impl<'a> Checker<'a, '_> {
             },
             ast::StateKind::Call(f, a) => match f.name.as_str() {
                 "done" => {
-                    let t = ctx.task_index.get(a.name.as_str()).copied();
-                    if t.is_none() {
-                        self.diags
-                            .push(unknown(Code::E0102, "task", a, ctx.task_names));
-                    }
+                    let t = ctx.names.resolve_task(a, self.diags);
                     StateExpr::Done(t?)
                 }
                 name if ROBOT_PREDICATES.contains(&name) => {
-                    let r = self.resolve_robot(a, ctx.robot_index, ctx.robot_names)?;
+                    let r = self.resolve_robot(a, ctx.names)?;
                     match name {
                         "interrupted" => StateExpr::Interrupted(r),
                         "idle" => StateExpr::Idle(r),
@@ -200,15 +191,8 @@ impl<'a> Checker<'a, '_> {
                 }
             },
             ast::StateKind::At(r, l) => {
-                let r = self.resolve_robot(r, ctx.robot_index, ctx.robot_names)?;
-                let loc = self.resolve_loc(
-                    l,
-                    r,
-                    ctx.robots,
-                    ctx.task_index,
-                    ctx.task_names,
-                    "`at` atom",
-                )?;
+                let r = self.resolve_robot(r, ctx.names)?;
+                let loc = self.resolve_loc(l, r, ctx.robots, ctx.names, "`at` atom")?;
                 StateExpr::At(r, loc)
             }
             ast::StateKind::Not(x) => StateExpr::Not(Box::new(self.state(x, ctx)?)),
@@ -226,10 +210,8 @@ impl<'a> Checker<'a, '_> {
     }
 }
 
+/// What a property's names resolve against.
 struct PropCtx<'c> {
     robots: &'c [Robot],
-    robot_index: &'c HashMap<&'c str, RobotId>,
-    robot_names: &'c [&'c str],
-    task_index: &'c HashMap<&'c str, TaskId>,
-    task_names: &'c [&'c str],
+    names: &'c Names<'c>,
 }
