@@ -1,5 +1,7 @@
-//! Values with units: dimensions, conversion to SI, and the field tables of each
-//! declaration.
+//! Values with units: dimensions, the units the language knows, conversion to SI, the
+//! checks of a value's sign and range, and seconds to ticks. It uses nothing else of
+//! the checker, so that the later stages (geometry's move times, the editor's hovers,
+//! the command line's durations) take their units from here without the checker.
 
 use crate::diagnostics::{Code, Diagnostic, did_you_mean};
 use crate::model::Vec3;

@@ -1,7 +1,7 @@
-//! The one check that needs the derived layout: whether the time of a cycle can be
-//! counted exactly in ticks (E0206). Each single time is checked against the same
-//! limit where it is converted (E0205); geometry-derived move times are checked here,
-//! as part of the cycle.
+//! The cycle bound (E0206), on the derived layout: whether the time of a cycle can be
+//! counted exactly in ticks. Each single time is checked against the same limit where
+//! the checker converts it (E0205); the move times geometry derives are checked here,
+//! as part of the cycle. The pipeline runs it after [`super::derive`].
 
 use super::layout::Layout;
 use crate::check::units::MAX_TICKS;
