@@ -449,14 +449,9 @@ fn write_learned(
     }
     let _ = writeln!(
         stderr,
-        "wrote {}: {} value{} changed{}",
+        "wrote {}: {} changed{}",
         out.display(),
-        rewritten.changed.len(),
-        if rewritten.changed.len() == 1 {
-            ""
-        } else {
-            "s"
-        },
+        cellc::text::count(rewritten.changed.len() as u64, "value"),
         if rewritten.changed.is_empty() {
             ""
         } else {
