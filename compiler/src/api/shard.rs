@@ -27,7 +27,7 @@ use cell_runtime::sim::smc::{self, Comparison, Moments, SmcError, SmcOptions, Sp
 use serde::{Deserialize, Serialize};
 
 use super::verify::{
-    Check, Method, PathLength, PathRec, PropertyReport, Stats, VerifyOptions, number, simulate,
+    Check, Method, PathRec, PropertyReport, Stats, VerifyOptions, number, simulate,
 };
 use crate::lower::props::RtQuery;
 use crate::model::Cell;
@@ -324,22 +324,12 @@ pub fn finish_property(p: &PartProperty, o: &VerifyOptions, tick_s: f64) -> Resu
             p.name, p.paths[0]
         ));
     }
-    let mut rep = PropertyReport {
-        name: p.name.clone(),
-        query: p.query.clone(),
-        method: Method::from_name(&p.method).map_or("sprt", Method::name),
-        result: serde_json::Value::Null,
-        confidence: 0.0,
-        iterations: 0,
-        path_length: PathLength::default(),
-        seconds: p.seconds,
-        interval: None,
-        cut_off: 0,
-        error: None,
-        violations: None,
-        first_violation: None,
-        failed: false,
-    };
+    let mut rep = PropertyReport::new(
+        &p.name,
+        &p.query,
+        Method::from_name(&p.method).map_or("sprt", Method::name),
+    );
+    rep.seconds = p.seconds;
     let stats = if let Some(e) = &p.error {
         rep.error = Some(e.clone());
         rep.failed = true;
@@ -457,13 +447,7 @@ pub fn finish_property(p: &PartProperty, o: &VerifyOptions, tick_s: f64) -> Resu
         }
         p.stats.clone().unwrap_or_default()
     };
-    rep.iterations = stats.paths;
-    rep.path_length = stats.length();
-    rep.cut_off = stats.cut_off;
-    if o.check {
-        rep.violations = Some(stats.violations);
-        rep.first_violation = stats.first_violation;
-    }
+    rep.set_paths(stats, o.check);
     Ok(Merged::Done(Box::new(rep)))
 }
 

@@ -185,6 +185,40 @@ pub struct PropertyReport {
     pub failed: bool,
 }
 
+impl PropertyReport {
+    /// The report of property `name` (its query `text`) before any answer.
+    pub(crate) fn new(name: &str, text: &str, method: &'static str) -> PropertyReport {
+        PropertyReport {
+            name: name.to_string(),
+            query: text.to_string(),
+            method,
+            result: serde_json::Value::Null,
+            confidence: 0.0,
+            iterations: 0,
+            path_length: PathLength::default(),
+            seconds: 0.0,
+            interval: None,
+            cut_off: 0,
+            error: None,
+            violations: None,
+            first_violation: None,
+            failed: false,
+        }
+    }
+
+    /// The paths' count, lengths and cut-offs, and with `check` the monitor's
+    /// violations.
+    pub(crate) fn set_paths(&mut self, st: Stats, check: bool) {
+        self.iterations = st.paths;
+        self.path_length = st.length();
+        self.cut_off = st.cut_off;
+        if check {
+            self.violations = Some(st.violations);
+            self.first_violation = st.first_violation;
+        }
+    }
+}
+
 /// What a path is checked for.
 pub(crate) enum Check<'a> {
     Path(&'a PathFormula),
@@ -371,22 +405,7 @@ pub fn verify_property_with<S: Scheduler + Clone + Send + Sync>(
         max_steps: o.max_path,
         ..SmcOptions::default()
     };
-    let mut rep = PropertyReport {
-        name: name.to_string(),
-        query: text.to_string(),
-        method: "sprt",
-        result: serde_json::Value::Null,
-        confidence: 0.0,
-        iterations: 0,
-        path_length: PathLength::default(),
-        seconds: 0.0,
-        interval: None,
-        cut_off: 0,
-        error: None,
-        violations: None,
-        first_violation: None,
-        failed: false,
-    };
+    let mut rep = PropertyReport::new(name, text, "sprt");
     let estimate = |f: &PathFormula, m: Method| -> Result<Estimate, SmcError> {
         let n = smc::apmc_samples(o.width, o.confidence)?;
         match m {
@@ -473,13 +492,7 @@ pub fn verify_property_with<S: Scheduler + Clone + Send + Sync>(
         a.merge(&b);
         a
     });
-    rep.iterations = st.paths;
-    rep.path_length = st.length();
-    rep.cut_off = st.cut_off;
-    if o.check {
-        rep.violations = Some(st.violations);
-        rep.first_violation = st.first_violation;
-    }
+    rep.set_paths(st, o.check);
     rep
 }
 
