@@ -227,17 +227,28 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         }
         return 0;
     }
+    print_table(&aut.spec().name, o.cycles, &out, stdout);
+    if let Some(w) = &wrote {
+        let _ = writeln!(stdout, "{w}");
+    }
+    0
+}
+
+/// "interruption probability 1.25 %" when every robot has the same, else the rates per
+/// robot (a range when there are many robots).
+/// The table of `cellc compare` (Markdown), with the optimum or the best bound.
+fn print_table(name: &str, cycles: u64, out: &CompareJson, stdout: &mut dyn Write) {
     let _ = writeln!(
         stdout,
         "cell `{}`, {}, {}",
-        aut.spec().name,
-        cellc::text::count(o.cycles, "cycle"),
+        name,
+        cellc::text::count(cycles, "cycle"),
         interrupt_header(&out.interrupt_per_robot)
     );
     let _ = writeln!(
         stdout,
         "| scheduler | overall (s) | average ± 95 % (s) | min (s) | max (s) | vs random | gap to {} | train (s) | run (s) |",
-        if optimal_cycle_s.is_some() {
+        if out.optimal_cycle_s.is_some() {
             "optimum"
         } else {
             "lower bound"
@@ -277,9 +288,9 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             r.run_s
         );
     }
-    if lower_bound_s.is_infinite() {
+    if out.lower_bound_s.is_infinite() {
         let _ = writeln!(stdout, "no cycle can complete (the search proves it)");
-    } else if let Some(x) = optimal_cycle_s {
+    } else if let Some(x) = out.optimal_cycle_s {
         let _ = writeln!(
             stdout,
             "optimum {x:.3} s (exact), the best bound on every scheduler's mean"
@@ -287,21 +298,16 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
     } else {
         let _ = writeln!(
             stdout,
-            "optimum unknown; best lower bound known {lower_bound_s:.3} s"
+            "optimum unknown; best lower bound known {:.3} s",
+            out.lower_bound_s
         );
     }
     let _ = writeln!(
         stdout,
         "(± : 95 % confidence interval of the average; within noise: the gap is inside it)"
     );
-    if let Some(w) = &wrote {
-        let _ = writeln!(stdout, "{w}");
-    }
-    0
 }
 
-/// "interruption probability 1.25 %" when every robot has the same, else the rates per
-/// robot (a range when there are many robots).
 fn interrupt_header(rates: &[(String, f64)]) -> String {
     let lo = rates.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
     let hi = rates.iter().map(|r| r.1).fold(0.0, f64::max);
