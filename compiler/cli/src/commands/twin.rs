@@ -385,7 +385,7 @@ fn spawn_reader<R: std::io::Read + Send + 'static>(r: R) -> Receiver<Line> {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         let mut rd = BufReader::new(r);
-        while let Ok(Some(lines)) = super::serve::read_batch(&mut rd) {
+        while let Ok(Some(lines)) = super::serve::lines::read_batch(&mut rd) {
             for l in lines {
                 if tx.send(Line::Text(l)).is_err() {
                     return;

@@ -1,473 +1,31 @@
-//! `cellc serve`: the model at run time. It compiles the cell, builds (and trains)
-//! the scheduler, restores the state from `--journal` if the file holds one, and then
-//! runs the executor core ([`cell_runtime::control::executor`]) behind a transport: standard
-//! input and output, or TCP with `--listen` (one cell connection at a time, any number
-//! of observers). The protocol is `docs/PROTOCOL.md`.
-//!
-//! Every batch of lines read is handled by the core; its journal records are written
-//! and synced to disk before any message it produced is sent and before the next line
-//! is read, so that a crash at any moment loses nothing the cell has seen.
-//!
-//! Threads: one per TCP connection reads lines and passes them, a batch at a time
-//! (the lines that arrived together), to the one thread that owns the executor and
-//! writes every reply. A reload's compile (and its scheduler's training) runs on a
-//! thread of its own and sends its result to that thread, which goes on answering the
-//! cell meanwhile. std threads and channels are enough for a handful of
-//! connections; an async runtime would add a dependency and nothing the cell needs.
+//! The executor behind its transports: every batch through the core, the journal,
+//! the learner and reloads, on standard input and output or over TCP (a thread per
+//! connection feeding the one thread that owns the executor and writes every reply).
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufReader, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
-use std::path::{Path, PathBuf};
 use std::sync::{Arc, mpsc};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use cell_runtime::control::executor::journal::{self, Record};
 use cell_runtime::control::executor::protocol::Role;
-use cell_runtime::control::executor::{Config, Executor, Mode, Out, Session};
-use cell_runtime::sched::mcts::{Mcts, MctsConfig};
+use cell_runtime::control::executor::{Executor, Out, Session};
 use codespan_reporting::term::termcolor::WriteColor;
 
-use crate::common::usage_error;
+use super::journal_file::JournalFile;
+use super::lines::{log, read_batch};
+use super::reload::{Compiled, ReloadCtx, compile_reload, is_reload};
 
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ServeMode {
-    Control,
-    Advise,
-}
-
-#[derive(clap::Args, Debug)]
-pub struct Args {
-    /// The cell file
-    pub file: PathBuf,
-    /// Accept TCP connections on HOST:PORT (one cell, any number of observers)
-    #[arg(long)]
-    pub listen: Option<String>,
-    /// random, greedy, mcts, ql-paper, ql or optimal (learned ones are trained first)
-    #[arg(long, default_value = "greedy")]
-    pub scheduler: String,
-    /// Training episodes of the learned schedulers
-    #[arg(long)]
-    pub episodes: Option<u64>,
-    /// Seed of every random choice
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// control: the scheduler commands; advise: push the allowed actions and wait
-    /// for `choose`
-    #[arg(long, value_enum, default_value_t = ServeMode::Control)]
-    pub mode: ServeMode,
-    /// Journal every applied event and command here (synced before the next
-    /// message is read), and resume from it if it holds one
-    #[arg(long)]
-    pub journal: Option<PathBuf>,
-    /// Override every robot's interruption probability, in [0, 1]
-    #[arg(long)]
-    pub interrupt: Option<f64>,
-    /// mcts only: stop each decision's search after this many milliseconds (or its
-    /// usual iterations, if sooner); decisions then depend on the machine's speed
-    #[arg(long)]
-    pub decision_ms: Option<f64>,
-    /// Learn durations, moves, repairs and interruption rates from the events, report
-    /// changes of behaviour, and re-plan the scheduler on what was learned
-    #[arg(long)]
-    pub learn: bool,
-    /// With --learn: re-plan every N applied events (default: at each cycle boundary)
-    #[arg(long, value_name = "N", requires = "learn", value_parser = crate::common::at_least_one)]
-    pub learn_every: Option<u64>,
-    /// With --learn: a re-plan that takes longer is dropped (the old scheduler stays)
-    #[arg(long, value_name = "DURATION", default_value = "1s", value_parser = cellc::pipeline::parse_duration)]
-    pub replan_budget: std::time::Duration,
-}
-
-/// `cellc serve FILE`.
-pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
-    serve(
-        &a.file,
-        &ServeOptions {
-            listen: a.listen.as_deref(),
-            scheduler: &a.scheduler,
-            episodes: a.episodes,
-            seed: a.seed,
-            mode: match a.mode {
-                ServeMode::Control => Mode::Control,
-                ServeMode::Advise => Mode::Advise,
-            },
-            journal: a.journal.as_deref(),
-            interrupt: a.interrupt,
-            decision_ms: a.decision_ms,
-            learn: a.learn.then_some(super::learning::LearnOptions {
-                every: a.learn_every,
-                budget: a.replan_budget,
-            }),
-        },
-        stdout,
-        stderr,
-    )
-}
-
-pub struct ServeOptions<'a> {
-    pub listen: Option<&'a str>,
-    pub scheduler: &'a str,
-    pub episodes: Option<u64>,
-    pub seed: u64,
-    pub mode: Mode,
-    pub journal: Option<&'a Path>,
-    pub interrupt: Option<f64>,
-    /// mcts: a wall-clock budget per decision (ms); the search stops at the budget or
-    /// after its usual iterations, whichever comes first.
-    pub decision_ms: Option<f64>,
-    /// `--learn`: learn from the events and re-plan on what was learned.
-    pub learn: Option<super::learning::LearnOptions>,
-}
-
-/// A line longer than this is refused (and the rest of it skipped).
-pub const MAX_LINE: usize = 1 << 20;
-
-/// Read the lines that are available together: one line (blocking), then every whole
-/// line already buffered. `None` at the end of the input. Lines are returned without
-/// their newline; bytes that are not UTF-8 are replaced (and then fail to parse or
-/// name nothing known). A line over [`MAX_LINE`] bytes becomes a short placeholder
-/// that the core refuses as not JSON.
-pub fn read_batch<R: Read>(rd: &mut BufReader<R>) -> std::io::Result<Option<Vec<String>>> {
-    let mut batch = Vec::new();
-    loop {
-        let mut buf = Vec::new();
-        let n = rd
-            .by_ref()
-            .take(MAX_LINE as u64 + 1)
-            .read_until(b'\n', &mut buf)?;
-        if n == 0 {
-            return Ok(if batch.is_empty() { None } else { Some(batch) });
-        }
-        if buf.len() > MAX_LINE && buf.last() != Some(&b'\n') {
-            // Skip the rest of the over-long line.
-            let mut rest = Vec::new();
-            rd.read_until(b'\n', &mut rest)?;
-            batch.push(format!("<a line of more than {MAX_LINE} bytes>"));
-        } else {
-            while matches!(buf.last(), Some(b'\n' | b'\r')) {
-                buf.pop();
-            }
-            if !buf.is_empty() {
-                batch.push(String::from_utf8_lossy(&buf).into_owned());
-            }
-        }
-        if !rd.buffer().contains(&b'\n') {
-            if batch.is_empty() {
-                continue;
-            }
-            return Ok(Some(batch));
-        }
-    }
-}
-
-/// The journal file, appended to and synced after every batch.
-struct JournalFile {
-    file: File,
-}
-
-impl JournalFile {
-    fn append(&mut self, records: &[Record]) -> std::io::Result<()> {
-        if records.is_empty() {
-            return Ok(());
-        }
-        let mut text = String::new();
-        for r in records {
-            text.push_str(&r.to_line());
-            text.push('\n');
-        }
-        self.file.write_all(text.as_bytes())?;
-        self.file.sync_data()
-    }
-}
-
-fn log(stderr: &mut dyn WriteColor, msg: &str) {
-    let _ = writeln!(stderr, "serve: {msg}");
-    let _ = stderr.flush();
-}
-
-fn serve(
-    path: &Path,
-    o: &ServeOptions,
-    stdout: &mut dyn Write,
-    stderr: &mut dyn WriteColor,
-) -> i32 {
-    let (aut, ev) = match crate::common::prepare(path, o.interrupt, stderr) {
-        Ok(x) => x,
-        Err(c) => return c,
-    };
-    // The journal first: a journal of another cell is refused before any training.
-    let mut old = None;
-    if let Some(p) = o.journal {
-        match std::fs::read(p) {
-            Ok(bytes) if !bytes.is_empty() => match journal::read(&bytes) {
-                Ok(j) => {
-                    if let Err(e) = j.check_cell(aut.spec()) {
-                        let _ = writeln!(stderr, "error: journal `{}`: {e}", p.display());
-                        return 1;
-                    }
-                    old = Some(j);
-                }
-                Err(e) => {
-                    let _ = writeln!(stderr, "error: journal `{}`: {e}", p.display());
-                    return 1;
-                }
-            },
-            Ok(_) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return usage_error(stderr, &format!("cannot read `{}`: {e}", p.display())),
-        }
-    }
-    if let Some(ms) = o.decision_ms {
-        if o.scheduler != "mcts" {
-            return usage_error(stderr, "--decision-ms is for --scheduler mcts");
-        }
-        if !(ms > 0.0 && ms.is_finite()) {
-            return usage_error(stderr, &format!("--decision-ms must be positive, not {ms}"));
-        }
-    }
-    // The port before the training: a port in use is said at once, not after it.
-    let listener = match o.listen {
-        None => None,
-        Some(addr) => match TcpListener::bind(addr) {
-            Ok(l) => Some((addr, l)),
-            Err(e) => return usage_error(stderr, &format!("cannot listen on {addr}: {e}")),
-        },
-    };
-    let t0 = Instant::now();
-    let mut built = match cellc::api::schedulers::build(
-        o.scheduler,
-        &aut,
-        &ev,
-        o.episodes,
-        o.seed,
-        &crate::progress::Terminal,
-    ) {
-        Ok(b) => b,
-        Err(e) => return usage_error(stderr, &e),
-    };
-    if let Some(ms) = o.decision_ms {
-        built.sched = Box::new(Mcts::new(
-            ev.clone(),
-            MctsConfig {
-                seed: o.seed,
-                time: Some(Duration::from_secs_f64(ms / 1000.0)),
-                ..Default::default()
-            },
-        ));
-    }
-    log(
-        stderr,
-        &format!(
-            "cell `{}`: scheduler {} ready in {:.3} s (training {:.3} s), {} mode",
-            aut.spec().name,
-            o.scheduler,
-            t0.elapsed().as_secs_f64(),
-            built.train_s,
-            o.mode.name()
-        ),
-    );
-    let cfg = Config {
-        mode: o.mode,
-        seed: o.seed,
-    };
-    let exec = match &old {
-        Some(j) => match Executor::resume(aut.clone(), ev.clone(), built.sched, cfg, j) {
-            Ok(x) => {
-                log(
-                    stderr,
-                    &format!(
-                        "resumed from the journal: {} records, {} cycles done, time {}{}",
-                        j.records.len(),
-                        x.cycles(),
-                        x.now(),
-                        match j.cut_off {
-                            Some(n) => format!(" (a cut-off last line of {n} bytes ignored)"),
-                            None => String::new(),
-                        }
-                    ),
-                );
-                x
-            }
-            Err(e) => {
-                let _ = writeln!(
-                    stderr,
-                    "error: journal `{}`: {e}",
-                    o.journal
-                        .map(|p| p.display().to_string())
-                        .unwrap_or_default()
-                );
-                return 1;
-            }
-        },
-        None => Executor::new(aut.clone(), ev.clone(), built.sched, cfg),
-    };
-    let journal = match o.journal {
-        None => None,
-        Some(p) => match open_journal(p, &exec, old.as_ref()) {
-            Ok(f) => Some(f),
-            Err(e) => {
-                return usage_error(stderr, &format!("cannot write `{}`: {e}", p.display()));
-            }
-        },
-    };
-    let live = o.learn.clone().map(|l| {
-        log(
-            stderr,
-            &format!(
-                "learning from the events; re-planning {} within {:.3} s",
-                match l.every {
-                    Some(n) => format!("every {n} events"),
-                    None => "at each cycle boundary".into(),
-                },
-                l.budget.as_secs_f64()
-            ),
-        );
-        let mut live = super::learning::Live::new(aut.spec(), l, o.scheduler, o.episodes, o.seed);
-        live.decision_ms = o.decision_ms;
-        if let Some(j) = &old {
-            // A resumed executor learns from what its journal already holds.
-            // Of the cell in effect: after the last change of robots or tasks.
-            let skipped = live.prime(&j.records[j.current_start()..]);
-            log(
-                stderr,
-                &format!(
-                    "learned from the {} records of the journal{}",
-                    j.records.len(),
-                    if skipped > 0 {
-                        format!(" ({skipped} not followed)")
-                    } else {
-                        String::new()
-                    }
-                ),
-            );
-        }
-        live
-    });
-    let reload = ReloadCtx {
-        path: path.to_path_buf(),
-        scheduler: o.scheduler.to_string(),
-        episodes: o.episodes,
-        seed: o.seed,
-        interrupt: o.interrupt,
-        learn: o.learn.clone(),
-    };
-    let mut server = Server {
-        exec,
-        journal,
-        live,
-        reload,
-        compile_tx: None,
-        reloads_started: 0,
-    };
-    match listener {
-        None => server.stdio(stdout, stderr),
-        Some((addr, listener)) => server.tcp(addr, listener, stderr),
-    }
-}
-
-/// Open the journal for appending: a new file gets the header; a resumed one is cut
-/// back to its last whole line.
-fn open_journal(
-    p: &Path,
-    exec: &Executor,
-    old: Option<&journal::Journal>,
-) -> std::io::Result<JournalFile> {
-    match old {
-        Some(j) => {
-            let file = std::fs::OpenOptions::new().append(true).open(p)?;
-            if j.cut_off.is_some() {
-                file.set_len(j.valid_len as u64)?;
-                file.sync_data()?;
-            }
-            Ok(JournalFile { file })
-        }
-        None => {
-            let mut file = File::create(p)?;
-            file.write_all((exec.header().to_line() + "\n").as_bytes())?;
-            file.sync_all()?;
-            Ok(JournalFile { file })
-        }
-    }
-}
-
-struct Server {
+pub(crate) struct Server {
     exec: Executor,
     journal: Option<JournalFile>,
-    live: Option<super::learning::Live>,
+    live: Option<crate::commands::learning::Live>,
     reload: ReloadCtx,
     /// Over TCP: reloads are compiled on a thread of their own, and the result comes
     /// back on this channel (the executor answers the cell meanwhile).
     compile_tx: Option<mpsc::Sender<Msg>>,
     /// The number of the last reload started off the thread: only its result applies.
     reloads_started: u64,
-}
-
-/// What a reload needs: the cell file, read again, and how its scheduler is built.
-#[derive(Clone)]
-struct ReloadCtx {
-    path: std::path::PathBuf,
-    scheduler: String,
-    episodes: Option<u64>,
-    seed: u64,
-    interrupt: Option<f64>,
-    learn: Option<super::learning::LearnOptions>,
-}
-
-/// A reload's file compiled and checked, and its scheduler built.
-struct Compiled {
-    aut: Arc<cell_runtime::model::automaton::Automaton>,
-    ev: Arc<cell_runtime::sched::Evaluator>,
-    sched: Box<dyn cellc::api::schedulers::Deployable>,
-    /// The digest of the file's text ([`cellc::pipeline::source_digest`]).
-    digest: String,
-}
-
-/// Read and compile the cell file of `c` and build its scheduler: the part of a reload
-/// that may take seconds (geometry, training), done off the executor's thread over
-/// TCP. `Err`: why the file cannot replace the running cell.
-fn compile_reload(c: &ReloadCtx) -> Result<Compiled, String> {
-    let mut diag = codespan_reporting::term::termcolor::NoColor::new(Vec::new());
-    let mut digest = String::new();
-    let compiled = crate::common::compile_spec(&c.path, c.interrupt, &mut diag)
-        .map_err(|_| ())
-        .and_then(|(sources, _, spec)| {
-            digest = cellc::pipeline::source_digest(&sources);
-            crate::common::runnable_automaton(&spec, c.interrupt, &mut diag).map_err(|_| ())
-        });
-    let text = String::from_utf8_lossy(diag.get_ref()).trim().to_string();
-    let aut = match compiled {
-        Ok(a) => Arc::new(a),
-        Err(()) => {
-            return Err(format!(
-                "`{}` does not check clean:\n{text}",
-                c.path.display()
-            ));
-        }
-    };
-    let ev = Arc::new(cell_runtime::sched::Evaluator::new(&aut));
-    let built = cellc::api::schedulers::build(
-        &c.scheduler,
-        &aut,
-        &ev,
-        c.episodes,
-        c.seed,
-        &crate::progress::Terminal,
-    )?;
-    Ok(Compiled {
-        aut,
-        ev,
-        sched: built.sched,
-        digest,
-    })
-}
-
-/// A `{"type":"reload"}` line (the cell file is read again).
-fn is_reload(line: &str) -> bool {
-    serde_json::from_str::<serde_json::Value>(line)
-        .ok()
-        .is_some_and(|v| v.get("type").and_then(serde_json::Value::as_str) == Some("reload"))
 }
 
 /// What the reader threads tell the executor's thread.
@@ -488,6 +46,23 @@ struct Conn {
 }
 
 impl Server {
+    /// The executor with its journal, learner and what its reloads need.
+    pub(crate) fn new(
+        exec: Executor,
+        journal: Option<JournalFile>,
+        live: Option<crate::commands::learning::Live>,
+        reload: ReloadCtx,
+    ) -> Server {
+        Server {
+            exec,
+            journal,
+            live,
+            reload,
+            compile_tx: None,
+            reloads_started: 0,
+        }
+    }
+
     /// Handle one batch: the core, then the journal on disk, then the log. The
     /// messages are returned for sending. `Err`: the journal cannot be written.
     fn batch(
@@ -691,7 +266,7 @@ impl Server {
                     &format!("reload of `{}` accepted: {what}", c.path.display()),
                 );
                 if let (Some(l), false) = (&c.learn, same) {
-                    self.live = Some(super::learning::Live::new(
+                    self.live = Some(crate::commands::learning::Live::new(
                         &spec,
                         l.clone(),
                         &c.scheduler,
@@ -713,7 +288,7 @@ impl Server {
         }
     }
 
-    fn stdio(&mut self, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    pub(crate) fn stdio(&mut self, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
         log(
             stderr,
             "speaking the cell protocol on standard input and output",
@@ -766,7 +341,12 @@ impl Server {
         0
     }
 
-    fn tcp(&mut self, addr: &str, listener: TcpListener, stderr: &mut dyn WriteColor) -> i32 {
+    pub(crate) fn tcp(
+        &mut self,
+        addr: &str,
+        listener: TcpListener,
+        stderr: &mut dyn WriteColor,
+    ) -> i32 {
         match listener.local_addr() {
             Ok(a) => log(stderr, &format!("listening on {a}")),
             Err(_) => log(stderr, &format!("listening on {addr}")),

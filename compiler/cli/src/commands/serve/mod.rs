@@ -1,0 +1,349 @@
+//! `cellc serve`: the model at run time. It compiles the cell, builds (and trains)
+//! the scheduler, restores the state from `--journal` if the file holds one, and then
+//! runs the executor core ([`cell_runtime::control::executor`]) behind a transport: standard
+//! input and output, or TCP with `--listen` (one cell connection at a time, any number
+//! of observers). The protocol is `docs/PROTOCOL.md`.
+//!
+//! Every batch of lines read is handled by the core; its journal records are written
+//! and synced to disk before any message it produced is sent and before the next line
+//! is read, so that a crash at any moment loses nothing the cell has seen.
+//!
+//! Threads: one per TCP connection reads lines and passes them, a batch at a time
+//! (the lines that arrived together), to the one thread that owns the executor and
+//! writes every reply. A reload's compile (and its scheduler's training) runs on a
+//! thread of its own and sends its result to that thread, which goes on answering the
+//! cell meanwhile. std threads and channels are enough for a handful of
+//! connections; an async runtime would add a dependency and nothing the cell needs.
+
+use std::io::Write;
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use cell_runtime::control::executor::journal;
+use cell_runtime::control::executor::{Config, Executor, Mode};
+use cell_runtime::model::automaton::Automaton;
+use cell_runtime::sched::Evaluator;
+use cell_runtime::sched::mcts::{Mcts, MctsConfig};
+use cellc::api::schedulers::Deployable;
+use codespan_reporting::term::termcolor::WriteColor;
+
+use crate::common::usage_error;
+
+mod journal_file;
+pub(crate) mod lines;
+mod reload;
+mod server;
+
+use journal_file::open_journal;
+use lines::log;
+use reload::ReloadCtx;
+use server::Server;
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ServeMode {
+    Control,
+    Advise,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The cell file
+    pub file: PathBuf,
+    /// Accept TCP connections on HOST:PORT (one cell, any number of observers)
+    #[arg(long)]
+    pub listen: Option<String>,
+    /// random, greedy, mcts, ql-paper, ql or optimal (learned ones are trained first)
+    #[arg(long, default_value = "greedy")]
+    pub scheduler: String,
+    /// Training episodes of the learned schedulers
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// Seed of every random choice
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// control: the scheduler commands; advise: push the allowed actions and wait
+    /// for `choose`
+    #[arg(long, value_enum, default_value_t = ServeMode::Control)]
+    pub mode: ServeMode,
+    /// Journal every applied event and command here (synced before the next
+    /// message is read), and resume from it if it holds one
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
+    /// Override every robot's interruption probability, in [0, 1]
+    #[arg(long)]
+    pub interrupt: Option<f64>,
+    /// mcts only: stop each decision's search after this many milliseconds (or its
+    /// usual iterations, if sooner); decisions then depend on the machine's speed
+    #[arg(long)]
+    pub decision_ms: Option<f64>,
+    /// Learn durations, moves, repairs and interruption rates from the events, report
+    /// changes of behaviour, and re-plan the scheduler on what was learned
+    #[arg(long)]
+    pub learn: bool,
+    /// With --learn: re-plan every N applied events (default: at each cycle boundary)
+    #[arg(long, value_name = "N", requires = "learn", value_parser = crate::common::at_least_one)]
+    pub learn_every: Option<u64>,
+    /// With --learn: a re-plan that takes longer is dropped (the old scheduler stays)
+    #[arg(long, value_name = "DURATION", default_value = "1s", value_parser = cellc::pipeline::parse_duration)]
+    pub replan_budget: std::time::Duration,
+}
+
+/// `cellc serve FILE`.
+pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    serve(
+        &a.file,
+        &ServeOptions {
+            listen: a.listen.as_deref(),
+            scheduler: &a.scheduler,
+            episodes: a.episodes,
+            seed: a.seed,
+            mode: match a.mode {
+                ServeMode::Control => Mode::Control,
+                ServeMode::Advise => Mode::Advise,
+            },
+            journal: a.journal.as_deref(),
+            interrupt: a.interrupt,
+            decision_ms: a.decision_ms,
+            learn: a.learn.then_some(crate::commands::learning::LearnOptions {
+                every: a.learn_every,
+                budget: a.replan_budget,
+            }),
+        },
+        stdout,
+        stderr,
+    )
+}
+
+pub struct ServeOptions<'a> {
+    pub listen: Option<&'a str>,
+    pub scheduler: &'a str,
+    pub episodes: Option<u64>,
+    pub seed: u64,
+    pub mode: Mode,
+    pub journal: Option<&'a Path>,
+    pub interrupt: Option<f64>,
+    /// mcts: a wall-clock budget per decision (ms); the search stops at the budget or
+    /// after its usual iterations, whichever comes first.
+    pub decision_ms: Option<f64>,
+    /// `--learn`: learn from the events and re-plan on what was learned.
+    pub learn: Option<crate::commands::learning::LearnOptions>,
+}
+
+fn serve(
+    path: &Path,
+    o: &ServeOptions,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let (aut, ev) = match crate::common::prepare(path, o.interrupt, stderr) {
+        Ok(x) => x,
+        Err(c) => return c,
+    };
+    // The journal first: a journal of another cell is refused before any training.
+    let old = match read_journal(o, &aut, stderr) {
+        Ok(j) => j,
+        Err(code) => return code,
+    };
+    if let Some(ms) = o.decision_ms {
+        if o.scheduler != "mcts" {
+            return usage_error(stderr, "--decision-ms is for --scheduler mcts");
+        }
+        if !(ms > 0.0 && ms.is_finite()) {
+            return usage_error(stderr, &format!("--decision-ms must be positive, not {ms}"));
+        }
+    }
+    // The port before the training: a port in use is said at once, not after it.
+    let listener = match o.listen {
+        None => None,
+        Some(addr) => match TcpListener::bind(addr) {
+            Ok(l) => Some((addr, l)),
+            Err(e) => return usage_error(stderr, &format!("cannot listen on {addr}: {e}")),
+        },
+    };
+    let t0 = Instant::now();
+    let mut built = match cellc::api::schedulers::build(
+        o.scheduler,
+        &aut,
+        &ev,
+        o.episodes,
+        o.seed,
+        &crate::progress::Terminal,
+    ) {
+        Ok(b) => b,
+        Err(e) => return usage_error(stderr, &e),
+    };
+    if let Some(ms) = o.decision_ms {
+        built.sched = Box::new(Mcts::new(
+            ev.clone(),
+            MctsConfig {
+                seed: o.seed,
+                time: Some(Duration::from_secs_f64(ms / 1000.0)),
+                ..Default::default()
+            },
+        ));
+    }
+    log(
+        stderr,
+        &format!(
+            "cell `{}`: scheduler {} ready in {:.3} s (training {:.3} s), {} mode",
+            aut.spec().name,
+            o.scheduler,
+            t0.elapsed().as_secs_f64(),
+            built.train_s,
+            o.mode.name()
+        ),
+    );
+    let exec = match executor(o, (&aut, &ev), built.sched, old.as_ref(), stderr) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let journal = match o.journal {
+        None => None,
+        Some(p) => match open_journal(p, &exec, old.as_ref()) {
+            Ok(f) => Some(f),
+            Err(e) => {
+                return usage_error(stderr, &format!("cannot write `{}`: {e}", p.display()));
+            }
+        },
+    };
+    let live = live(o, aut.spec(), old.as_ref(), stderr);
+    let reload = ReloadCtx {
+        path: path.to_path_buf(),
+        scheduler: o.scheduler.to_string(),
+        episodes: o.episodes,
+        seed: o.seed,
+        interrupt: o.interrupt,
+        learn: o.learn.clone(),
+    };
+    let mut server = Server::new(exec, journal, live, reload);
+    match listener {
+        None => server.stdio(stdout, stderr),
+        Some((addr, listener)) => server.tcp(addr, listener, stderr),
+    }
+}
+
+/// The journal of `--journal`, if the file holds one: refused (exit code 1) when it
+/// is of another cell, before any training.
+fn read_journal(
+    o: &ServeOptions,
+    aut: &Automaton,
+    stderr: &mut dyn WriteColor,
+) -> Result<Option<journal::Journal>, i32> {
+    let mut old = None;
+    if let Some(p) = o.journal {
+        match std::fs::read(p) {
+            Ok(bytes) if !bytes.is_empty() => match journal::read(&bytes) {
+                Ok(j) => {
+                    if let Err(e) = j.check_cell(aut.spec()) {
+                        let _ = writeln!(stderr, "error: journal `{}`: {e}", p.display());
+                        return Err(1);
+                    }
+                    old = Some(j);
+                }
+                Err(e) => {
+                    let _ = writeln!(stderr, "error: journal `{}`: {e}", p.display());
+                    return Err(1);
+                }
+            },
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => {
+                return Err(usage_error(
+                    stderr,
+                    &format!("cannot read `{}`: {e}", p.display()),
+                ));
+            }
+        }
+    }
+    Ok(old)
+}
+
+/// The executor: resumed from the journal `old` when there is one.
+fn executor(
+    o: &ServeOptions,
+    (aut, ev): (&Arc<Automaton>, &Arc<Evaluator>),
+    sched: Box<dyn Deployable>,
+    old: Option<&journal::Journal>,
+    stderr: &mut dyn WriteColor,
+) -> Result<Executor, i32> {
+    let cfg = Config {
+        mode: o.mode,
+        seed: o.seed,
+    };
+    Ok(match old {
+        Some(j) => match Executor::resume(aut.clone(), ev.clone(), sched, cfg, j) {
+            Ok(x) => {
+                log(
+                    stderr,
+                    &format!(
+                        "resumed from the journal: {} records, {} cycles done, time {}{}",
+                        j.records.len(),
+                        x.cycles(),
+                        x.now(),
+                        match j.cut_off {
+                            Some(n) => format!(" (a cut-off last line of {n} bytes ignored)"),
+                            None => String::new(),
+                        }
+                    ),
+                );
+                x
+            }
+            Err(e) => {
+                let _ = writeln!(
+                    stderr,
+                    "error: journal `{}`: {e}",
+                    o.journal
+                        .map(|p| p.display().to_string())
+                        .unwrap_or_default()
+                );
+                return Err(1);
+            }
+        },
+        None => Executor::new(aut.clone(), ev.clone(), sched, cfg),
+    })
+}
+
+/// `--learn`: the live learner, primed with what a resumed journal holds.
+fn live(
+    o: &ServeOptions,
+    spec: &cell_runtime::model::spec::CellSpec,
+    old: Option<&journal::Journal>,
+    stderr: &mut dyn WriteColor,
+) -> Option<crate::commands::learning::Live> {
+    o.learn.clone().map(|l| {
+        log(
+            stderr,
+            &format!(
+                "learning from the events; re-planning {} within {:.3} s",
+                match l.every {
+                    Some(n) => format!("every {n} events"),
+                    None => "at each cycle boundary".into(),
+                },
+                l.budget.as_secs_f64()
+            ),
+        );
+        let mut live =
+            crate::commands::learning::Live::new(spec, l, o.scheduler, o.episodes, o.seed);
+        live.decision_ms = o.decision_ms;
+        if let Some(j) = old {
+            // A resumed executor learns from what its journal already holds.
+            // Of the cell in effect: after the last change of robots or tasks.
+            let skipped = live.prime(&j.records[j.current_start()..]);
+            log(
+                stderr,
+                &format!(
+                    "learned from the {} records of the journal{}",
+                    j.records.len(),
+                    if skipped > 0 {
+                        format!(" ({skipped} not followed)")
+                    } else {
+                        String::new()
+                    }
+                ),
+            );
+        }
+        live
+    })
+}
