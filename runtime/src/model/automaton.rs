@@ -1416,6 +1416,28 @@ pub(crate) mod tests {
         (0..n).map(|t| TaskSpec { name: format!("t{t}"), after: vec![] }).collect()
     }
 
+    /// Two robots that can both do both tasks; declared conflicts between robot A at
+    /// task 0 and robot B at task 1 (every motion ending there); task 1 does not wait
+    /// for task 0 (they may run at once when not in conflict). Shared by the monitor's
+    /// and the executor's tests.
+    pub(crate) fn conflicting() -> CellSpec {
+        let ends =
+            |r: usize, at: LocalLoc| (0..3).map(move |from| Motion { robot: r, from, to: at });
+        let conflicts = ends(0, 1).flat_map(|a| ends(1, 2).map(move |b| (a, b)));
+        let mut spec = CellSpec {
+            name: "conflicting".into(),
+            tick_s: 0.5,
+            robots: vec![
+                robot("A", vec![0, 1], &[2, 3], vec![4, 1], 0.2, 3),
+                robot("B", vec![0, 1], &[3, 2], vec![1, 4], 0.2, 3),
+            ],
+            tasks: tasks(2),
+            conflicts: Conflicts::new(),
+        };
+        spec.add_conflicts(conflicts).unwrap();
+        spec
+    }
+
     fn two_robots() -> CellSpec {
         let mut spec = CellSpec {
             name: "two".into(),

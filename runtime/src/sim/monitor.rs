@@ -306,28 +306,8 @@ impl Observer for Monitor {
 mod tests {
     use super::*;
     use crate::model::automaton::Automaton;
-    use crate::model::automaton::tests::{robot, tasks};
+    use crate::model::automaton::tests::conflicting;
     use crate::sim::{Random, Simulator, path_rng};
-
-    /// Two robots that can both do both tasks; declared conflicts between R0 at task 0
-    /// and R1 at task 1 (every motion ending there).
-    pub(crate) fn conflicting() -> CellSpec {
-        let ends =
-            |r: usize, at: LocalLoc| (0..3).map(move |from| Motion { robot: r, from, to: at });
-        let conflicts = ends(0, 1).flat_map(|a| ends(1, 2).map(move |b| (a, b)));
-        let mut spec = CellSpec {
-            name: "conflicting".into(),
-            tick_s: 0.5,
-            robots: vec![
-                robot("A", vec![0, 1], &[2, 3], vec![4, 1], 0.2, 3),
-                robot("B", vec![0, 1], &[3, 2], vec![1, 4], 0.2, 3),
-            ],
-            tasks: tasks(2),
-            conflicts: Conflicts::new(),
-        };
-        spec.add_conflicts(conflicts).unwrap();
-        spec
-    }
 
     #[test]
     fn shield_keeps_the_monitor_quiet() {

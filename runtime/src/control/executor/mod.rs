@@ -708,29 +708,10 @@ impl Executor {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::model::automaton::tests::{robot, tasks};
-    use crate::model::spec::{CellSpec, Conflicts, Motion};
 
-    /// Two robots that both reach both tasks; every motion of A ending at task 0
-    /// conflicts with every motion of B ending at task 1; task 1 after task 0 is not
-    /// required (they may run at once when not in conflict).
-    pub(crate) fn cell() -> CellSpec {
-        let ends =
-            |r: usize, at: LocalLoc| (0..3).map(move |from| Motion { robot: r, from, to: at });
-        let conflicts = ends(0, 1).flat_map(|a| ends(1, 2).map(move |b| (a, b)));
-        let mut spec = CellSpec {
-            name: "conflicting".into(),
-            tick_s: 0.5,
-            robots: vec![
-                robot("A", vec![0, 1], &[2, 3], vec![4, 1], 0.2, 3),
-                robot("B", vec![0, 1], &[3, 2], vec![1, 4], 0.2, 3),
-            ],
-            tasks: tasks(2),
-            conflicts: Conflicts::new(),
-        };
-        spec.add_conflicts(conflicts).unwrap();
-        spec
-    }
+    /// The cell of the executor's tests (and its journal's and reloads'): two robots
+    /// in conflict at their tasks.
+    pub(crate) use crate::model::automaton::tests::conflicting as cell;
 
     fn executor(mode: Mode) -> Executor {
         let aut = Arc::new(Automaton::new(&cell()).unwrap());
