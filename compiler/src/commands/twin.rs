@@ -10,15 +10,15 @@
 //! command that arrives unasked (advise mode) starts at the wall clock's cell time.
 //!
 //! It keeps its own ground truth, independently of the executor's shield: every arm's
-//! current motion (moving from one location to another, or standing where it stopped)
-//! over continuous time, and it checks with the compiled conflict relation (the cell's
-//! bit matrices per robot pair, not the automaton's tables) that no two
-//! conflicting motions are ever current at once. Every motion is checked when it
-//! becomes current against those current then; two intervals overlap exactly when one
-//! begins while the other is current, so this sees every overlap. It also checks that
-//! each task is done once per cycle, that every command is for a robot that can take
-//! it, and that the executor's cycle times agree with its own. It exits 1 on any
-//! violation.
+//! current motion over continuous time, checked with the compiled conflict relation,
+//! each task done once per cycle, every command for a robot that can take it, and the
+//! executor's cycle times against its own. It exits 1 on any violation.
+//!
+//! The plant (the physics, the truth and the faults' draws, the ground-truth check,
+//! the plant's side of reloads) is the runtime's [`cell_runtime::twin::plant::Plant`];
+//! this module is its transport: the connection to the executor, the pacing by the
+//! wall clock, the faults of the dialogue, reading the cell file again on a reload,
+//! and the summary.
 //!
 //! Reloads: the twin is the physical cell, and a reload is what follows a change of
 //! it. On the executor's `reloaded` the twin reads its own cell file again (the same
@@ -32,7 +32,7 @@
 //! connection every N events and reconnect; send an event twice; hold a batch of
 //! events back for a while; reject a command; send a malformed line first.
 
-use std::collections::{HashMap, HashSet, VecDeque};
+use std::collections::VecDeque;
 use std::io::{BufReader, Write};
 use std::net::TcpStream;
 use std::path::Path;
@@ -40,28 +40,12 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
 use cell_runtime::control::executor::protocol::{Event, Outgoing, PROTOCOL};
-use cell_runtime::model::spec::{CellSpec, HOME, LocalLoc, Motion};
-use cell_runtime::sim::{PathRng, seeded_rng};
+use cell_runtime::twin::plant::{Plant, PlantOptions};
+pub use cell_runtime::twin::truth::{Faults, InterruptChange, Truth};
 use codespan_reporting::term::termcolor::WriteColor;
-use rand::Rng;
 use serde::Serialize;
 
 use crate::pipeline::usage_error;
-
-/// The faults to inject.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Faults {
-    /// Drop the connection after every this many events, and reconnect.
-    pub drop_every: Option<u64>,
-    /// Probability of sending an event twice.
-    pub dup: f64,
-    /// Probability of holding a batch of events back (for up to 20 ms of wall time).
-    pub delay: f64,
-    /// Probability of rejecting a command.
-    pub reject: f64,
-    /// Probability of sending a malformed line before a batch.
-    pub malformed: f64,
-}
 
 /// Parse `--faults`: comma-separated `drop=N`, `dup=P`, `delay=P`, `reject=P`,
 /// `malformed=P`, or `all` (drop=25, each probability 0.05).
@@ -127,29 +111,6 @@ pub struct TwinOptions<'a> {
     pub truth: Truth,
 }
 
-/// Where the twin's robots behave otherwise than the cell file says: the truth that
-/// `cellc learn` and `serve --learn` must find. The default is the cell file's.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Truth {
-    /// Every work duration is the model's times this (`--work-factor`).
-    pub work_factor: f64,
-    /// Every move time is the model's times this (`--move-factor`).
-    pub move_factor: f64,
-    /// Every repair takes this many seconds instead of the model's (`--repair`).
-    pub repair_s: Option<f64>,
-    /// A change of behaviour while running (`--interrupt-change`).
-    pub interrupt_change: Option<InterruptChange>,
-}
-
-/// From its `after`-th arrival at a task on, a robot (`robot`, or every robot) is
-/// interrupted with probability `p`: the change that `serve --learn` must detect.
-#[derive(Clone, Debug, PartialEq)]
-pub struct InterruptChange {
-    pub after: u64,
-    pub p: f64,
-    pub robot: Option<String>,
-}
-
 /// Parse `--interrupt-change N:P[:ROBOT]`.
 pub fn parse_interrupt_change(s: &str) -> Result<InterruptChange, String> {
     let parts: Vec<&str> = s.split(':').map(str::trim).collect();
@@ -166,93 +127,6 @@ pub fn parse_interrupt_change(s: &str) -> Result<InterruptChange, String> {
         _ => return Err(format!("`{p}` is not a probability in [0, 1)")),
     };
     Ok(InterruptChange { after, p, robot })
-}
-
-impl Default for Truth {
-    fn default() -> Self {
-        Truth {
-            work_factor: 1.0,
-            move_factor: 1.0,
-            repair_s: None,
-            interrupt_change: None,
-        }
-    }
-}
-
-impl Truth {
-    /// Refuse factors and times that are not positive and finite.
-    pub fn validate(&self) -> Result<(), String> {
-        for (name, v) in [
-            ("--work-factor", self.work_factor),
-            ("--move-factor", self.move_factor),
-            ("--repair", self.repair_s.unwrap_or(1.0)),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be a positive number, not {v}"));
-            }
-        }
-        Ok(())
-    }
-}
-
-/// What an arm is doing.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Body {
-    Idle,
-    Moving {
-        to: LocalLoc,
-        recover: bool,
-        end: f64,
-    },
-    Working {
-        end: f64,
-    },
-    Broken,
-    Repairing {
-        end: f64,
-    },
-}
-
-#[derive(Clone, Copy, Debug)]
-struct Arm {
-    loc: LocalLoc,
-    body: Body,
-    /// Arrivals at tasks so far (for `--interrupt-change`).
-    arrivals: u64,
-    /// Commands started so far (a job lasts from one command to the next).
-    job: u64,
-}
-
-impl Arm {
-    fn at_home() -> Arm {
-        Arm {
-            loc: HOME,
-            body: Body::Idle,
-            arrivals: 0,
-            job: 0,
-        }
-    }
-}
-
-impl Arm {
-    fn motion(&self, r: usize) -> Motion {
-        let to = match self.body {
-            Body::Moving { to, .. } => to,
-            _ => self.loc,
-        };
-        Motion {
-            robot: r,
-            from: self.loc,
-            to,
-        }
-    }
-
-    fn end(&self) -> Option<f64> {
-        match self.body {
-            Body::Moving { end, .. } | Body::Working { end } | Body::Repairing { end } => Some(end),
-            Body::Idle | Body::Broken => None,
-        }
-    }
 }
 
 /// The summary the twin prints.
@@ -332,106 +206,31 @@ enum Expect {
     Dup(usize),
 }
 
+/// The transport around the plant.
 struct Twin<'a> {
-    /// The physical cell as it is now (it changes when the executor reloads the file).
-    spec: CellSpec,
+    plant: Plant,
     /// The cell file, read again when the executor reloads it.
     path: &'a Path,
     o: &'a TwinOptions<'a>,
-    robot_ix: HashMap<String, usize>,
-    task_ix: HashMap<String, usize>,
-    arms: Vec<Arm>,
-    /// A reload of other robots or tasks, accepted by the executor and waiting for its
-    /// `switched` at a cycle boundary: the digest and the new cell.
-    pending: Option<(String, CellSpec)>,
-    /// The digest of the last reload followed.
-    reloaded: Option<String>,
-    /// Pairs of robots whose motions, current at a change of geometry, conflict under
-    /// the new relation, with the jobs they were on: not the executor's doing, so not
-    /// a violation while both are on those jobs.
-    excused: Vec<(usize, u64, usize, u64)>,
-    now: f64,
     /// Cell time at the wall-clock instant `wall0`.
     t0: f64,
     wall0: Instant,
-    rng: PathRng,
-    fault_rng: PathRng,
     outbox: VecDeque<Event>,
-    seen_cmds: HashSet<u64>,
     /// The executor's applied-event count as far as this twin knows.
     applied: u64,
     connected_once: bool,
-    done_count: Vec<u32>,
-    cycle_start: f64,
-    cycle_times: Vec<f64>,
-    /// The executor's cycle number at the twin's first welcome.
-    cycle_base: u64,
-    exec_cycles: Vec<(u64, f64)>,
     events_since_drop: u64,
-    sum: Summary,
+    /// The dialogue's counts (the plant keeps its own, [`Plant::tally`]).
+    events: u64,
+    duplicates: u64,
+    malformed: u64,
+    delayed: u64,
+    reconnects: u64,
 }
 
 impl<'a> Twin<'a> {
     fn violation(&mut self, msg: String) {
-        self.sum.violations += 1;
-        if self.sum.first_violations.len() < 20 {
-            self.sum.first_violations.push(msg);
-        }
-    }
-
-    fn rname(&self, r: usize) -> &str {
-        &self.spec.robots[r].name
-    }
-
-    fn lname(&self, r: usize, l: LocalLoc) -> String {
-        match self.spec.robots[r].task_at(l) {
-            Some(t) => self.spec.tasks[t].name.clone(),
-            None => "home".into(),
-        }
-    }
-
-    fn factor(&mut self) -> f64 {
-        if self.o.noise > 0.0 {
-            1.0 + self.rng.random_range(-self.o.noise..=self.o.noise)
-        } else {
-            1.0
-        }
-    }
-
-    fn ticks(&mut self, t: u32) -> f64 {
-        t as f64 * self.spec.tick_s * self.factor()
-    }
-
-    /// Check robot `r`'s motion, which has just become current, against every other
-    /// robot's current motion.
-    fn check(&mut self, r: usize) {
-        let m = self.arms[r].motion(r);
-        for o in 0..self.arms.len() {
-            if o == r {
-                continue;
-            }
-            let n = self.arms[o].motion(o);
-            if self.spec.conflicts.contains(m, n) {
-                let (jr, jo) = (self.arms[r].job, self.arms[o].job);
-                if self.excused.iter().any(|&(a, ja, b, jb)| {
-                    (a, ja, b, jb) == (r, jr, o, jo) || (a, ja, b, jb) == (o, jo, r, jr)
-                }) {
-                    self.sum.excused += 1;
-                    continue;
-                }
-                let msg = format!(
-                    "at {:.3} s: {} {}->{} overlaps {} {}->{} (conflicting motions)",
-                    self.now,
-                    self.rname(r),
-                    self.lname(r, m.from),
-                    self.lname(r, m.to),
-                    self.rname(o),
-                    self.lname(o, n.from),
-                    self.lname(o, n.to)
-                );
-                self.violation(msg);
-            }
-        }
+        self.plant.violation(msg);
     }
 
     /// The cell time of the wall clock now.
@@ -441,179 +240,6 @@ impl<'a> Twin<'a> {
 
     fn wall_at(&self, t: f64) -> Instant {
         self.wall0 + Duration::from_secs_f64(((t - self.t0) / self.o.speed).max(0.0))
-    }
-
-    /// Start command `id` at `self.now` (or reject it).
-    fn command(&mut self, id: u64, robot: &str, to: &str) {
-        if !self.seen_cmds.insert(id) {
-            return; // re-sent after a reconnection: already running or done
-        }
-        self.sum.commands += 1;
-        let Some(&r) = self.robot_ix.get(robot) else {
-            self.violation(format!("command {id} names an unknown robot `{robot}`"));
-            return;
-        };
-        let l = if to == "home" {
-            Some(HOME)
-        } else {
-            self.task_ix
-                .get(to)
-                .and_then(|&t| self.spec.robots[r].local(t))
-        };
-        let Some(l) = l else {
-            self.violation(format!(
-                "command {id}: `{to}` is no location of robot `{robot}`"
-            ));
-            return;
-        };
-        let time = Some(self.now);
-        if self.o.faults.reject > 0.0 && self.fault_rng.random::<f64>() < self.o.faults.reject {
-            self.sum.rejected += 1;
-            self.outbox.push_back(Event::Reject {
-                id,
-                reason: "fault injected by the twin".into(),
-                time,
-            });
-            return;
-        }
-        let arm = self.arms[r];
-        let recover = match arm.body {
-            Body::Idle => false,
-            Body::Broken if l == HOME => true,
-            _ => {
-                let msg = format!(
-                    "at {:.3} s: command {id} sends {robot} to {to} while it is {:?}",
-                    self.now, arm.body
-                );
-                self.violation(msg);
-                self.outbox.push_back(Event::Reject {
-                    id,
-                    reason: "the robot is busy".into(),
-                    time,
-                });
-                return;
-            }
-        };
-        let ticks = self.spec.robots[r].move_time(arm.loc, l);
-        let end = self.now + self.ticks(ticks) * self.o.truth.move_factor;
-        self.arms[r].job += 1;
-        self.arms[r].body = Body::Moving {
-            to: l,
-            recover,
-            end,
-        };
-        self.check(r);
-    }
-
-    /// Finish every phase that ends at `self.now`, queueing the events.
-    fn finish_due(&mut self) {
-        let now = self.now;
-        for r in 0..self.arms.len() {
-            if self.arms[r].end() != Some(now) {
-                continue;
-            }
-            let name = self.rname(r).to_string();
-            let arm = self.arms[r];
-            match arm.body {
-                Body::Moving { to, recover, .. } => {
-                    self.arms[r].loc = to;
-                    let at = self.lname(r, to);
-                    if to == HOME {
-                        self.arms[r].body = if recover {
-                            let end = now
-                                + match self.o.truth.repair_s {
-                                    Some(s) => s * self.factor(),
-                                    None => self.ticks(self.spec.robots[r].repair_ticks),
-                                };
-                            Body::Repairing { end }
-                        } else {
-                            Body::Idle
-                        };
-                        self.outbox.push_back(Event::Arrived {
-                            robot: name,
-                            at,
-                            time: now,
-                        });
-                    } else {
-                        self.arms[r].arrivals += 1;
-                        let p = match &self.o.truth.interrupt_change {
-                            Some(c)
-                                if self.arms[r].arrivals > c.after
-                                    && c.robot.as_ref().is_none_or(|n| *n == name) =>
-                            {
-                                c.p
-                            }
-                            _ => self.spec.robots[r].interrupt,
-                        };
-                        let hit = p > 0.0 && self.rng.random::<f64>() < p;
-                        if hit {
-                            self.sum.interruptions += 1;
-                            self.arms[r].body = Body::Broken;
-                            self.outbox.push_back(Event::Interrupted {
-                                robot: name,
-                                at,
-                                time: now,
-                            });
-                        } else {
-                            let work = self.spec.robots[r].work_ticks[to as usize - 1];
-                            let end = now + self.ticks(work) * self.o.truth.work_factor;
-                            self.arms[r].body = Body::Working { end };
-                            self.outbox.push_back(Event::Arrived {
-                                robot: name,
-                                at,
-                                time: now,
-                            });
-                        }
-                    }
-                    self.check(r);
-                }
-                Body::Working { .. } => {
-                    self.arms[r].body = Body::Idle;
-                    if let Some(t) = self.spec.robots[r].task_at(arm.loc) {
-                        self.done_count[t] += 1;
-                        let task = self.spec.tasks[t].name.clone();
-                        self.outbox.push_back(Event::Done {
-                            robot: name,
-                            task,
-                            time: now,
-                        });
-                    }
-                }
-                Body::Repairing { .. } => {
-                    self.arms[r].body = Body::Idle;
-                    self.outbox.push_back(Event::Repaired {
-                        robot: name,
-                        time: now,
-                    });
-                }
-                Body::Idle | Body::Broken => {}
-            }
-        }
-        // Zero-length phases that began just now end now too.
-        if self.arms.iter().any(|a| a.end() == Some(now)) {
-            self.finish_due();
-            return;
-        }
-        let complete = self.done_count.iter().all(|&c| c >= 1)
-            && self
-                .arms
-                .iter()
-                .all(|a| a.body == Body::Idle && a.loc == HOME);
-        if complete {
-            let c = self.cycle_times.len() as u64 + 1;
-            for t in 0..self.done_count.len() {
-                if self.done_count[t] != 1 {
-                    let msg = format!(
-                        "cycle {c}: task {} was done {} times",
-                        self.spec.tasks[t].name, self.done_count[t]
-                    );
-                    self.violation(msg);
-                }
-            }
-            self.done_count.iter_mut().for_each(|c| *c = 0);
-            self.cycle_times.push(now - self.cycle_start);
-            self.cycle_start = now;
-        }
     }
 
     fn connect(&mut self) -> Result<Link, String> {
@@ -659,14 +285,13 @@ impl<'a> Twin<'a> {
 
     /// Handle a message that is not a reply to one of the twin's lines.
     fn unsolicited(&mut self, msg: &Outgoing) {
-        match msg {
-            Outgoing::Command { id, robot, to } => self.command(*id, robot, to),
-            Outgoing::Cycle { cycle, time_s } => self.exec_cycles.push((*cycle, *time_s)),
-            Outgoing::Reloaded {
-                digest, structure, ..
-            } => self.reloaded(digest, structure),
-            Outgoing::Switched { digest, .. } => self.switched(digest),
-            _ => {}
+        if let Outgoing::Reloaded {
+            digest, structure, ..
+        } = msg
+        {
+            self.reloaded(digest, structure);
+        } else if let Some(e) = self.plant.message(msg) {
+            self.outbox.push_back(e);
         }
     }
 
@@ -698,95 +323,14 @@ impl<'a> Twin<'a> {
                 return;
             }
         };
-        if new.structure_digest() != structure {
-            let msg = format!(
-                "reload {digest}: structure digest {structure} from the executor, {} here",
-                new.structure_digest()
-            );
-            self.violation(msg);
-            return;
-        }
-        self.sum.reloads += 1;
-        self.reloaded = Some(digest.to_string());
-        if new.structure_digest() == self.spec.structure_digest() {
-            // Geometry or timings only: the new cell is physical from now on.
-            self.pending = None;
-            self.adopt(new);
-            // Current motions in conflict under the new relation were not the
-            // executor's doing; what starts from now on is.
-            let n = self.arms.len();
-            for r in 0..n {
-                for o in r + 1..n {
-                    let (m, k) = (self.arms[r].motion(r), self.arms[o].motion(o));
-                    if self.spec.conflicts.contains(m, k) {
-                        self.excused
-                            .push((r, self.arms[r].job, o, self.arms[o].job));
-                    }
-                }
-            }
-        } else {
-            // Other robots or tasks: installed between two cycles, when the executor
-            // says it switches.
-            self.pending = Some((digest.to_string(), new));
-        }
-    }
-
-    /// The executor's new cell decides from here on.
-    fn switched(&mut self, digest: &str) {
-        if self.reloaded.as_deref() != Some(digest) {
-            self.violation(format!(
-                "the executor switched to reload {digest}, which it never announced"
-            ));
-            return;
-        }
-        self.sum.switches += 1;
-        let Some((d, new)) = self.pending.take() else {
-            return; // geometry only: physical since `reloaded`
-        };
-        if d != digest {
-            self.violation(format!("switched to {digest} while {d} was pending"));
-            return;
-        }
-        let at_rest = self
-            .arms
-            .iter()
-            .all(|a| a.body == Body::Idle && a.loc == HOME)
-            && self.done_count.iter().all(|&c| c == 0);
-        if !at_rest {
-            let msg = format!(
-                "at {:.3} s: the executor switched to other robots or tasks in the middle of a                  cycle",
-                self.now
-            );
-            self.violation(msg);
-        }
-        self.arms.resize(new.robots.len(), Arm::at_home());
-        self.done_count = vec![0; new.tasks.len()];
-        self.adopt(new);
-    }
-
-    /// Make `spec` the physical cell.
-    fn adopt(&mut self, spec: CellSpec) {
-        self.robot_ix = spec
-            .robots
-            .iter()
-            .enumerate()
-            .map(|(i, r)| (r.name.clone(), i))
-            .collect();
-        self.task_ix = spec
-            .tasks
-            .iter()
-            .enumerate()
-            .map(|(i, t)| (t.name.clone(), i))
-            .collect();
-        self.excused.clear();
-        self.spec = spec;
+        self.plant.reloaded(digest, structure, new);
     }
 
     /// Say hello and read up to its ack. `Err(fatal message)` when refused.
     fn hello(&mut self, link: &mut Link) -> Result<bool, String> {
         let hello = format!(
             "{{\"type\":\"hello\",\"protocol\":{PROTOCOL},\"role\":\"cell\",\"cell\":{}}}\n",
-            serde_json::to_string(&self.spec.name).unwrap_or_default()
+            serde_json::to_string(&self.plant.spec().name).unwrap_or_default()
         );
         if link
             .writer
@@ -817,10 +361,8 @@ impl<'a> Twin<'a> {
                     if !self.connected_once {
                         self.connected_once = true;
                         self.t0 = time;
-                        self.now = time;
-                        self.cycle_start = time;
+                        self.plant.begin(time, cycle);
                         self.applied = events;
-                        self.cycle_base = cycle;
                         self.wall0 = Instant::now();
                     } else {
                         // Events of the outbox the executor applied before the break.
@@ -859,14 +401,13 @@ impl<'a> Twin<'a> {
     /// Send the outbox as one batch (with faults) and read the replies. `Ok(false)`:
     /// the connection broke (the outbox keeps what was not acknowledged).
     fn send_outbox(&mut self, link: &mut Link) -> Result<bool, String> {
-        let f = self.o.faults;
         let mut text = String::new();
         let mut expect = VecDeque::new();
         // The batch leaves the outbox: commands answered meanwhile may queue new events
         // (rejects) there, which go in the next batch.
         let batch: Vec<Event> = self.outbox.drain(..).collect();
-        if f.malformed > 0.0 && self.fault_rng.random::<f64>() < f.malformed {
-            self.sum.malformed += 1;
+        if self.plant.faults().malformed() {
+            self.malformed += 1;
             text.push_str("{\"type\":\"arrived\",\"robot\":\n");
             expect.push_back(Expect::Malformed);
         }
@@ -874,15 +415,14 @@ impl<'a> Twin<'a> {
             let line = e.to_line() + "\n";
             text.push_str(&line);
             expect.push_back(Expect::Event(i));
-            if f.dup > 0.0 && self.fault_rng.random::<f64>() < f.dup {
-                self.sum.duplicates += 1;
+            if self.plant.faults().dup() {
+                self.duplicates += 1;
                 text.push_str(&line);
                 expect.push_back(Expect::Dup(i));
             }
         }
-        if f.delay > 0.0 && self.fault_rng.random::<f64>() < f.delay {
-            self.sum.delayed += 1;
-            let ms = self.fault_rng.random_range(1..=20);
+        if let Some(ms) = self.plant.faults().delay_ms() {
+            self.delayed += 1;
             std::thread::sleep(Duration::from_millis(ms));
         }
         if link
@@ -951,7 +491,7 @@ impl<'a> Twin<'a> {
             self.outbox.push_front(e);
         }
         let sent = acked.iter().filter(|&&a| a).count() as u64;
-        self.sum.events += sent;
+        self.events += sent;
         self.events_since_drop += sent;
         Ok(ok)
     }
@@ -975,7 +515,7 @@ impl<'a> Twin<'a> {
                         self.events_since_drop = 0;
                     }
                     drop(link);
-                    self.sum.reconnects += 1;
+                    self.reconnects += 1;
                     if self.o.connect.is_none() {
                         return Err("the executor closed standard input".into());
                     }
@@ -984,16 +524,12 @@ impl<'a> Twin<'a> {
                 last_progress = Instant::now();
                 continue;
             }
-            if self.cycle_times.len() as u64 >= self.o.cycles {
+            if self.plant.cycle_times().len() as u64 >= self.o.cycles {
                 let _ = link.writer.write_all(b"{\"type\":\"bye\"}\n");
                 let _ = link.writer.flush();
                 return Ok(());
             }
-            let next = self
-                .arms
-                .iter()
-                .filter_map(Arm::end)
-                .fold(f64::INFINITY, f64::min);
+            let next = self.plant.next_end();
             let deadline = if next.is_finite() {
                 self.wall_at(next)
             } else {
@@ -1014,7 +550,8 @@ impl<'a> Twin<'a> {
                             let command = matches!(msg, Outgoing::Command { .. });
                             if command {
                                 // Asked for by someone else (advise mode): it starts now.
-                                self.now = self.wall_time().max(self.now).min(next);
+                                let t = self.wall_time().max(self.plant.now()).min(next);
+                                self.plant.set_now(t);
                                 last_progress = Instant::now();
                             }
                             self.unsolicited(&msg);
@@ -1028,7 +565,7 @@ impl<'a> Twin<'a> {
                 }
             }
             if broke {
-                self.sum.reconnects += 1;
+                self.reconnects += 1;
                 if self.o.connect.is_none() {
                     return Err("the executor closed standard input".into());
                 }
@@ -1039,13 +576,13 @@ impl<'a> Twin<'a> {
                 continue;
             }
             if next.is_finite() {
-                self.now = next;
-                self.finish_due();
+                let events = self.plant.advance_to(next);
+                self.outbox.extend(events);
             } else if Instant::now() >= deadline {
                 return Err(format!(
                     "stalled: no robot is busy and no command came for {} s (cycle {} of {})",
                     self.o.timeout_s,
-                    self.cycle_times.len() + 1,
+                    self.plant.cycle_times().len() + 1,
                     self.o.cycles
                 ));
             }
@@ -1090,63 +627,63 @@ pub fn run(
         }
     }
     let wall = Instant::now();
+    let cell = spec.name.clone();
+    let plant = Plant::new(
+        spec,
+        PlantOptions {
+            noise: o.noise,
+            seed: o.seed,
+            truth: o.truth.clone(),
+            faults: o.faults,
+        },
+    );
     let mut twin = Twin {
-        robot_ix: HashMap::new(),
-        task_ix: HashMap::new(),
-        arms: vec![Arm::at_home(); spec.robots.len()],
-        pending: None,
-        reloaded: None,
-        excused: Vec::new(),
+        plant,
         path,
         o,
-        now: 0.0,
         t0: 0.0,
         wall0: Instant::now(),
-        rng: seeded_rng(o.seed),
-        fault_rng: seeded_rng(o.seed ^ 0x6661_756c_7473),
         outbox: VecDeque::new(),
-        seen_cmds: HashSet::new(),
         applied: 0,
         connected_once: false,
-        done_count: vec![0; spec.tasks.len()],
-        spec: spec.clone(),
-        cycle_start: 0.0,
-        cycle_times: Vec::new(),
-        cycle_base: 0,
-        exec_cycles: Vec::new(),
         events_since_drop: 0,
-        sum: Summary {
-            cell: spec.name.clone(),
-            ..Default::default()
-        },
+        events: 0,
+        duplicates: 0,
+        malformed: 0,
+        delayed: 0,
+        reconnects: 0,
     };
-    twin.adopt(spec);
     let result = twin.run();
     if let Err(e) = &result {
         twin.violation(e.clone());
     }
     // The executor's cycle times against the twin's own.
-    let mut exec_sum = 0.0;
-    for &(c, t) in &twin.exec_cycles.clone() {
-        exec_sum += t;
-        let k = c.saturating_sub(twin.cycle_base + 1) as usize;
-        match twin.cycle_times.get(k) {
-            Some(&mine) if (mine - t).abs() <= 1e-5 * mine.max(1.0) => {}
-            Some(&mine) => twin.violation(format!(
-                "cycle {c}: the executor says {t} s, the twin {mine} s"
-            )),
-            None => twin.violation(format!(
-                "cycle {c}: reported by the executor, not seen here"
-            )),
-        }
-    }
-    let s = &mut twin.sum;
-    s.cycles = twin.cycle_times.len() as u64;
-    s.mean_cycle_s = twin.cycle_times.iter().fold(0.0, |a, b| a + b) / s.cycles.max(1) as f64;
-    s.executor_cycles_seen = twin.exec_cycles.len() as u64;
-    s.executor_mean_cycle_s = exec_sum / s.executor_cycles_seen.max(1) as f64;
-    s.wall_s = wall.elapsed().as_secs_f64();
-    let s = &twin.sum;
+    let exec = twin.plant.check_executor_cycles();
+    let times = twin.plant.cycle_times();
+    let cycles = times.len() as u64;
+    let tally = twin.plant.tally().clone();
+    let summary = Summary {
+        cell,
+        cycles,
+        mean_cycle_s: times.iter().fold(0.0, |a, b| a + b) / cycles.max(1) as f64,
+        executor_mean_cycle_s: exec.mean_s,
+        executor_cycles_seen: exec.seen,
+        violations: tally.violations,
+        first_violations: tally.first_violations,
+        events: twin.events,
+        commands: tally.commands,
+        interruptions: tally.interruptions,
+        rejected: tally.rejected,
+        duplicates: twin.duplicates,
+        malformed: twin.malformed,
+        delayed: twin.delayed,
+        reconnects: twin.reconnects,
+        reloads: tally.reloads,
+        switches: tally.switches,
+        excused: tally.excused,
+        wall_s: wall.elapsed().as_secs_f64(),
+    };
+    let s = &summary;
     // On --stdio the protocol owns standard output: the summary goes to stderr.
     let mut text = String::new();
     if o.json {
