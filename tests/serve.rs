@@ -793,3 +793,35 @@ fn a_port_in_use_is_refused_before_training() {
         "refused before the scheduler was built: {err}"
     );
 }
+
+/// The twin's exit codes tell a collision from a setup problem and a stall: nobody
+/// listening is exit 2 with what to start first (no violation, no summary); an
+/// executor in advise mode that nobody advises stalls the cell, exit 3 with the reason
+/// in the summary and no violation.
+#[test]
+fn the_twin_tells_unreachable_and_stalled_from_a_violation() {
+    let free = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = free.local_addr().unwrap().to_string();
+    drop(free);
+    let out = twin(&addr, &["--timeout", "0.5", "-q"])
+        .wait_with_output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("cannot connect to {addr}")), "{err}");
+    assert!(err.contains("start the executor first"), "{err}");
+    assert!(out.stdout.is_empty(), "no summary of nothing");
+
+    let serve = Serve::start("127.0.0.1:0", &["--mode", "advise", "-q"]);
+    let (code, s) = summary(twin(
+        &serve.addr,
+        &["--timeout", "1", "--cycles", "2", "-q"],
+    ));
+    assert_eq!(code, 3, "{s}");
+    assert_eq!(s["violations"], 0, "{s}");
+    assert!(
+        s["stopped"].as_str().is_some_and(|m| m.contains("stalled")),
+        "{s}"
+    );
+    drop(serve);
+}

@@ -117,10 +117,18 @@ fn the_merge_refuses_gaps_overlaps_and_mixed_options_and_asks_for_more_sprt_path
     let (code, _, err) = sharded(&file, opts, &["0..300", "200..1500"], "overlap");
     assert_eq!(code, 1);
     assert!(err.contains("in two parts"), "{err}");
-    // The SPRT of `safe` (P >= 1) needs 458 paths: 100 are not enough.
-    let (code, _, err) = sharded(&file, &["--width", "0.5"], &["0..50", "50..100"], "short");
-    assert_eq!(code, 1);
-    assert!(err.contains("add parts from path 100 on"), "{err}");
+    // The SPRT of `safe` (P >= 1) needs 458 paths: 100 are not enough, and the merge
+    // says which to run next (exit code 3: incomplete, not wrong).
+    let (code, out, err) = sharded(&file, &["--width", "0.5"], &["0..50", "50..100"], "short");
+    assert_eq!(code, 3, "{err}");
+    assert!(
+        err.contains("the SPRT has not decided on paths 0..100"),
+        "{err}"
+    );
+    assert!(err.contains("--paths 100.."), "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["complete"], false);
+    assert_eq!(v["next_paths"][0], 100);
     // Parts with different seeds.
     let dir = temp_dir("seeds");
     let mut files = Vec::new();
@@ -151,4 +159,40 @@ fn the_merge_refuses_gaps_overlaps_and_mixed_options_and_asks_for_more_sprt_path
     let f = file.to_str().unwrap();
     assert_eq!(cellc(&["verify", f, "--json", "--paths", "5..5"]).0, 2);
     assert_eq!(cellc(&["verify", f, "--paths", "0..5"]).0, 2);
+}
+
+/// The workflow of docs/SHARDING.md and of the README's tour, as written: a first part
+/// of 5000 paths, a merge that says which paths to run next (here the estimate of
+/// `cycle` needs 26,492), that part, and a merge that gives the unsharded report.
+#[test]
+fn a_merge_says_which_paths_to_run_next_and_then_gives_the_unsharded_report() {
+    let file = example("underbody");
+    let f = file.to_str().unwrap();
+    let dir = temp_dir("next");
+    let part = |range: &str, name: &str| {
+        let (code, out, err) = cellc(&["verify", f, "--json", "--paths", range, "-q"]);
+        assert_eq!(code, 0, "{err}");
+        let p = dir.join(name);
+        std::fs::write(&p, out).unwrap();
+        p.display().to_string()
+    };
+    let p0 = part("0..5000", "part0.json");
+    let (code, out, err) = cellc(&["merge", "--json", &p0]);
+    assert_eq!(code, 3, "incomplete: {err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let (from, to) = (
+        v["next_paths"][0].as_u64().unwrap(),
+        v["next_paths"][1].as_u64().unwrap(),
+    );
+    assert_eq!(from, 5000);
+    assert!(err.contains(&format!("--paths {from}..{to}")), "{err}");
+    assert!(err.contains("paths 5000..26492 are in no part"), "{err}");
+    let p1 = part(&format!("{from}..{to}"), "part1.json");
+    let (code, out, err) = cellc(&["merge", "--json", &p0, &p1]);
+    let (wcode, wout, werr) = cellc(&["verify", f, "--json", "-q"]);
+    assert_eq!(code, wcode, "{err} / {werr}");
+    let merged = strip_seconds(serde_json::from_str(&out).unwrap());
+    let whole = strip_seconds(serde_json::from_str(&wout).unwrap());
+    assert_eq!(merged, whole);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -590,8 +590,8 @@ pub(crate) fn _rebuild(
 }
 
 /// Merge parts (JSON texts): JSON `{"cell", "seed", "properties": [report | null],
-/// "more": [{"index", "from", "suggested"}]}`; `more` lists the SPRT properties that
-/// need paths from `from` on.
+/// "more": [{"index", "from", "suggested"}]}`; `more` lists the properties that need
+/// paths from `from` on (an estimate's missing paths, or an SPRT not yet decided).
 #[pyfunction]
 pub(crate) fn merge_parts(py: Python<'_>, parts: Vec<String>) -> PyResult<String> {
     let parsed: Vec<Part> = parts
@@ -604,7 +604,9 @@ pub(crate) fn merge_parts(py: Python<'_>, parts: Vec<String>) -> PyResult<String
     for (i, p) in m.properties.into_iter().enumerate() {
         match p {
             Merged::Done(r) => reports.push(serde_json::to_value(*r).unwrap_or_default()),
-            Merged::More { from, suggested } => {
+            Merged::More {
+                from, suggested, ..
+            } => {
                 reports.push(serde_json::Value::Null);
                 more.push(serde_json::json!({ "index": i, "from": from, "suggested": suggested }));
             }

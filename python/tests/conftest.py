@@ -18,7 +18,7 @@ def cellc_binary() -> pathlib.Path:
         if c.is_file():
             return c
     raise RuntimeError(
-        "no cellc binary to compare with: build it (cargo build -p cellc) or set CELLC_BIN"
+        "no cellc binary to compare with: build it (cargo build -p cellc-cli) or set CELLC_BIN"
     )
 
 

@@ -279,3 +279,29 @@ fn generated_cells_check_clean_and_are_deterministic() {
     }
     assert!(Path::new("fixtures").is_dir());
 }
+
+/// The README's first command runs on the flagship example, which prints warnings:
+/// each of their codes is explained before the reader meets the table, with the way
+/// to read more (`cellc explain CODE`).
+#[test]
+fn the_readme_explains_the_warnings_of_its_first_command() {
+    let readme = std::fs::read_to_string("../README.md").expect("the README");
+    let first = &readme[..readme.find("## A short tour").expect("the tour's heading")];
+    let (code, out, err) = run(&["check", "--json", "../examples/underbody.cell"]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let mut codes: Vec<String> = v["diagnostics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|d| d["code"].as_str().map(str::to_string))
+        .collect();
+    codes.dedup();
+    for c in &codes {
+        assert!(
+            first.contains(&format!("warning[{c}]"))
+                && first.contains(&format!("cellc explain {c}")),
+            "the README's first section does not explain {c}, which its first command prints"
+        );
+    }
+}

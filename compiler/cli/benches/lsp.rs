@@ -1,5 +1,5 @@
 //! Language-server speed on a large cell: `cellc gen --robots 20 --tasks 200`, edited.
-//! Run with `cargo bench -p cellc --bench lsp`; it prints one table of medians with the
+//! Run with `cargo bench -p cellc-cli --bench lsp`; it prints one table of medians with the
 //! targets (diagnostics within 50 ms of a change, hover and completion within 5 ms).
 //!
 //! "change → diagnostics" is measured end to end through the server (an in-memory

@@ -12,7 +12,7 @@
 //!   the median and largest time of one decision of greedy and of ql (after its bounded
 //!   training), and the time of one cycle of mcts and of ql (`run --cycles 1`).
 //!
-//! Medians over the seeds close each table. Run with `cargo bench -p cellc --bench
+//! Medians over the seeds close each table. Run with `cargo bench -p cellc-cli --bench
 //! sched`; arguments after `--` keep only the tables named, e.g. `-- 10x40 compare`.
 //! Everything is deterministic but the times.
 

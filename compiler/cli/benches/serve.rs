@@ -12,7 +12,7 @@
 //!
 //! The cell is played in-process by a small discrete-event loop: every phase takes the
 //! model's duration, interruptions are drawn with the cell's probabilities.
-//! Run with `cargo bench -p cellc --bench serve`; prints a table. Targets: p99 below
+//! Run with `cargo bench -p cellc-cli --bench serve`; prints a table. Targets: p99 below
 //! 1 ms for greedy and ql, below 20 ms for mcts; replay above 10^5 events/s.
 
 use std::path::{Path, PathBuf};

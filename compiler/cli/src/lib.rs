@@ -74,13 +74,17 @@ enum Command {
     /// saw an invariant violation
     Verify(commands::verify::Args),
     /// Merge the parts written by `cellc verify --paths A..B --json` into the report of
-    /// the unsharded `cellc verify` (the same numbers, path for path)
+    /// the unsharded `cellc verify` (the same numbers, path for path); exit 3 when more
+    /// paths are needed, with the `--paths` range to run next
     Merge(commands::merge::Args),
     /// The model at run time: run the cell under the shield, driven by events from a
     /// running cell (docs/PROTOCOL.md), on standard input and output or over TCP
     Serve(commands::serve::Args),
     /// The digital twin: play the cell in (scaled) real time against `cellc serve`,
-    /// check independently that no conflicting motions overlap, exit 1 on a violation
+    /// check independently that no conflicting motions overlap. Exit codes: 0 all
+    /// cycles played; 1 a safety violation (or the executor disagrees with the plant);
+    /// 2 a usage error, or the executor cannot be reached; 3 a stall (no progress
+    /// within --timeout, or the executor gone) before the cycles were played
     Twin(commands::twin::Args),
 }
 

@@ -2,7 +2,7 @@
 //! `scripts/test` installs when it is missing) opens an example with an error through
 //! its built-in LSP client and `cellc lsp`, must receive the diagnostic, then asks for a
 //! hover and a definition. The Lua script writes a transcript, which the test checks
-//! and prints (`cargo test -p cellc --test nvim -- --nocapture` shows it).
+//! and prints (`cargo test -p cellc-cli --test nvim -- --nocapture` shows it).
 //!
 //! Without `nvim` on the `PATH` (or at `CELLC_NVIM`) the test fails, unless
 //! `CELLC_SKIP_NVIM=1` says to skip it (and it says so).

@@ -311,9 +311,31 @@ fn merge_property(parts: &[&PartProperty]) -> Result<PartProperty, String> {
 pub enum Merged {
     /// The report `cellc verify` gives.
     Done(Box<PropertyReport>),
-    /// The SPRT has not decided on the paths so far: paths from `from` on are needed
-    /// (`suggested` of them is a good next round).
-    More { from: u64, suggested: u64 },
+    /// More paths are needed, from `from` on: an estimate lacks paths `from..needed`
+    /// (`needed` is the count its width and confidence ask for, and `suggested` is
+    /// exactly what it lacks); the SPRT (`needed` is `None`) has not decided on the
+    /// paths so far, and `suggested` is a good next round.
+    More {
+        from: u64,
+        suggested: u64,
+        needed: Option<u64>,
+    },
+}
+
+impl Merge {
+    /// The paths to simulate next when some property needs more: from the first path
+    /// any property lacks to the last any asks for; `None` when every property is done.
+    pub fn next_paths(&self) -> Option<(u64, u64)> {
+        self.properties
+            .iter()
+            .filter_map(|p| match p {
+                Merged::More {
+                    from, suggested, ..
+                } => Some((*from, from + suggested.max(&1))),
+                Merged::Done(_) => None,
+            })
+            .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)))
+    }
 }
 
 /// The report of one property from its merged part (which must start at path 0).
@@ -383,6 +405,7 @@ pub fn finish_property(p: &PartProperty, o: &VerifyOptions, tick_s: f64) -> Resu
             return Ok(Merged::More {
                 from: p.paths[1],
                 suggested: test.next_batch(),
+                needed: None,
             });
         };
         let mut st = Stats::default();
@@ -410,10 +433,11 @@ pub fn finish_property(p: &PartProperty, o: &VerifyOptions, tick_s: f64) -> Resu
     } else {
         let needed = p.needed.unwrap_or(0);
         if p.paths[1] < needed {
-            return Err(format!(
-                "property `{}`: paths {}..{needed} are in no part",
-                p.name, p.paths[1]
-            ));
+            return Ok(Merged::More {
+                from: p.paths[1],
+                suggested: needed - p.paths[1],
+                needed: Some(needed),
+            });
         }
         let m = p.moments.unwrap_or_default();
         let e = if p.undecided > 0 {

@@ -4,7 +4,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use cellc::api::shard::{Merged, Part, merge};
+use cellc::api::shard::{Merge, Merged, Part, merge};
 use codespan_reporting::term::termcolor::WriteColor;
 
 #[derive(clap::Args, Debug)]
@@ -48,19 +48,68 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             return 1;
         }
     };
-    let mut reports = Vec::new();
-    for (p, r) in m.properties.into_iter().zip(&parts[0].properties) {
-        match p {
-            Merged::Done(rep) => reports.push(*rep),
-            Merged::More { from, .. } => {
-                let _ = writeln!(
-                    stderr,
-                    "error: property `{}`: the SPRT has not decided on paths 0..{from}; add parts from path {from} on",
-                    r.name
-                );
-                return 1;
-            }
-        }
+    if let Some((from, to)) = m.next_paths() {
+        return incomplete(&m, &parts[0], (from, to), json, stdout, stderr);
     }
+    let reports: Vec<_> = m
+        .properties
+        .into_iter()
+        .filter_map(|p| match p {
+            Merged::Done(rep) => Some(*rep),
+            Merged::More { .. } => None,
+        })
+        .collect();
     super::verify::report(&m.cell, &reports, &m.options, (0.0, json), stdout, stderr)
+}
+
+/// The parts fit but do not cover what the properties need: say what each lacks and
+/// the one range to run next (as JSON with `--json`); exit code 3.
+fn incomplete(
+    m: &Merge,
+    first: &Part,
+    (from, to): (u64, u64),
+    json: bool,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let mut more = Vec::new();
+    for (p, r) in m.properties.iter().zip(&first.properties) {
+        let Merged::More {
+            from,
+            suggested,
+            needed,
+        } = p
+        else {
+            continue;
+        };
+        let why = match needed {
+            Some(n) => format!("the estimate needs paths 0..{n}; paths {from}..{n} are in no part"),
+            None => format!(
+                "the SPRT has not decided on paths 0..{from}; about {suggested} more may decide it"
+            ),
+        };
+        let _ = writeln!(stderr, "note: property `{}`: {why}", r.name);
+        more.push(serde_json::json!({
+            "property": r.name,
+            "from": from,
+            "suggested": suggested,
+            "needed": needed,
+        }));
+    }
+    let _ = writeln!(
+        stderr,
+        "incomplete: run `cellc verify CELL --json --paths {from}..{to}` with the parts' options (seed {}, scheduler {}) and merge every part again",
+        m.options.seed, m.options.scheduler
+    );
+    if json {
+        let out = serde_json::json!({
+            "cell": m.cell,
+            "complete": false,
+            "next_paths": [from, to],
+            "more": more,
+        });
+        let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
+        let _ = writeln!(stdout);
+    }
+    3
 }

@@ -12,7 +12,9 @@
 //! It keeps its own ground truth, independently of the executor's shield: every arm's
 //! current motion over continuous time, checked with the compiled conflict relation,
 //! each task done once per cycle, every command for a robot that can take it, and the
-//! executor's cycle times against its own. It exits 1 on any violation.
+//! executor's cycle times against its own. It exits 1 on any violation, 2 on a usage
+//! error or when the executor cannot be reached, and 3 when the cell stops short of its
+//! cycles without a violation (a stall, or the executor gone).
 //!
 //! The plant (the physics, the truth and the faults' draws, the ground-truth check,
 //! the plant's side of reloads) is the runtime's [`cell_runtime::twin::plant::Plant`];
@@ -124,7 +126,8 @@ pub struct Args {
     /// Stop after this many completed cycles
     #[arg(long, default_value_t = 10)]
     pub cycles: u64,
-    /// Wall seconds without an answer or progress before giving up (a violation)
+    /// Wall seconds without an answer or progress before giving up (a stall, exit 3),
+    /// and to wait for the executor when connecting (then exit 2)
     #[arg(long, default_value_t = 10.0)]
     pub timeout: f64,
     /// The true work durations: the model's times this factor
@@ -230,6 +233,9 @@ pub struct Summary {
     /// Conflicts under a new relation between motions that were already current when
     /// the geometry changed (not counted as violations).
     pub excused: u64,
+    /// Why the twin stopped before its cycles (a stall, the executor gone), if it did:
+    /// not a violation.
+    pub stopped: Option<String>,
     pub wall_s: f64,
 }
 
@@ -317,7 +323,7 @@ impl<'a> Twin<'a> {
         self.wall0 + Duration::from_secs_f64(((t - self.t0) / self.o.speed).max(0.0))
     }
 
-    fn connect(&mut self) -> Result<Link, String> {
+    fn connect(&mut self) -> Result<Link, Stop> {
         match self.o.connect {
             None => Ok(Link {
                 writer: Box::new(std::io::stdout()),
@@ -330,7 +336,9 @@ impl<'a> Twin<'a> {
                     match TcpStream::connect(addr) {
                         Ok(s) => {
                             let _ = s.set_nodelay(true);
-                            let r = s.try_clone().map_err(|e| e.to_string())?;
+                            let r = s
+                                .try_clone()
+                                .map_err(|e| Stop::Unreachable(e.to_string()))?;
                             let tcp = s.try_clone().ok();
                             return Ok(Link {
                                 writer: Box::new(s),
@@ -339,7 +347,10 @@ impl<'a> Twin<'a> {
                             });
                         }
                         Err(e) if start.elapsed().as_secs_f64() > self.o.timeout_s => {
-                            return Err(format!("cannot connect to {addr}: {e}"));
+                            return Err(Stop::Unreachable(format!(
+                                "cannot connect to {addr} within {} s: {e}; start the executor first (`cellc serve CELL --listen {addr}`), or give its address with --connect",
+                                self.o.timeout_s
+                            )));
                         }
                         Err(_) => std::thread::sleep(Duration::from_millis(50)),
                     }
@@ -402,7 +413,7 @@ impl<'a> Twin<'a> {
     }
 
     /// Say hello and read up to its ack. `Err(fatal message)` when refused.
-    fn hello(&mut self, link: &mut Link) -> Result<bool, String> {
+    fn hello(&mut self, link: &mut Link) -> Result<bool, Stop> {
         let hello = format!(
             "{{\"type\":\"hello\",\"protocol\":{PROTOCOL},\"role\":\"cell\",\"cell\":{}}}\n",
             serde_json::to_string(&self.plant.spec().name).unwrap_or_default()
@@ -421,7 +432,7 @@ impl<'a> Twin<'a> {
                 return Ok(false);
             };
             let Some(line) = line else {
-                return Err("no answer to hello".into());
+                return Err(Stop::Stalled("no answer to hello".into()));
             };
             let Ok(msg) = serde_json::from_str::<Outgoing>(&line) else {
                 continue;
@@ -448,7 +459,9 @@ impl<'a> Twin<'a> {
                         self.applied = events;
                     }
                 }
-                Outgoing::Error { message, .. } => return Err(format!("hello refused: {message}")),
+                Outgoing::Error { message, .. } => {
+                    return Err(Stop::Refused(format!("hello refused: {message}")));
+                }
                 Outgoing::Ack { of, .. } if of == "hello" => return Ok(true),
                 other => self.unsolicited(&other),
             }
@@ -458,14 +471,15 @@ impl<'a> Twin<'a> {
     /// Connect again and say hello, until the executor takes the twin back. An executor
     /// that has not yet seen the old connection close refuses the hello as a second
     /// cell: the twin tries again for up to `--timeout` seconds.
-    fn reconnect(&mut self) -> Result<Link, String> {
+    fn reconnect(&mut self) -> Result<Link, Stop> {
         let until = Instant::now() + Duration::from_secs_f64(self.o.timeout_s);
         loop {
             let mut link = self.connect()?;
             match self.hello(&mut link) {
                 Ok(true) => return Ok(link),
                 Ok(false) => {}
-                Err(e) if e.contains("another cell is connected") && Instant::now() < until => {}
+                Err(Stop::Refused(e))
+                    if e.contains("another cell is connected") && Instant::now() < until => {}
                 Err(e) => return Err(e),
             }
             drop(link);
@@ -475,7 +489,7 @@ impl<'a> Twin<'a> {
 
     /// Send the outbox as one batch (with faults) and read the replies. `Ok(false)`:
     /// the connection broke (the outbox keeps what was not acknowledged).
-    fn send_outbox(&mut self, link: &mut Link) -> Result<bool, String> {
+    fn send_outbox(&mut self, link: &mut Link) -> Result<bool, Stop> {
         let mut text = String::new();
         let mut expect = VecDeque::new();
         // The batch leaves the outbox: commands answered meanwhile may queue new events
@@ -521,7 +535,9 @@ impl<'a> Twin<'a> {
                     ok = false;
                     break;
                 }
-                Ok(None) => return Err("the executor did not answer in time".into()),
+                Ok(None) => {
+                    return Err(Stop::Stalled("the executor did not answer in time".into()));
+                }
                 Ok(Some(l)) => l,
             };
             let msg = match serde_json::from_str::<Outgoing>(&line) {
@@ -571,10 +587,12 @@ impl<'a> Twin<'a> {
         Ok(ok)
     }
 
-    fn run(&mut self) -> Result<(), String> {
+    fn run(&mut self) -> Result<(), Stop> {
         let mut link = self.connect()?;
         if !self.hello(&mut link)? {
-            return Err("the executor closed the connection at hello".into());
+            return Err(Stop::Stalled(
+                "the executor closed the connection at hello".into(),
+            ));
         }
         let mut last_progress = Instant::now();
         loop {
@@ -592,7 +610,7 @@ impl<'a> Twin<'a> {
                     drop(link);
                     self.reconnects += 1;
                     if self.o.connect.is_none() {
-                        return Err("the executor closed standard input".into());
+                        return Err(Stop::Stalled("the executor closed standard input".into()));
                     }
                     link = self.reconnect()?;
                 }
@@ -642,7 +660,7 @@ impl<'a> Twin<'a> {
             if broke {
                 self.reconnects += 1;
                 if self.o.connect.is_none() {
-                    return Err("the executor closed standard input".into());
+                    return Err(Stop::Stalled("the executor closed standard input".into()));
                 }
                 link = self.reconnect()?;
                 continue;
@@ -654,13 +672,34 @@ impl<'a> Twin<'a> {
                 let events = self.plant.advance_to(next);
                 self.outbox.extend(events);
             } else if Instant::now() >= deadline {
-                return Err(format!(
+                return Err(Stop::Stalled(format!(
                     "stalled: no robot is busy and no command came for {} s (cycle {} of {})",
                     self.o.timeout_s,
                     self.plant.cycle_times().len() + 1,
                     self.o.cycles
-                ));
+                )));
             }
+        }
+    }
+}
+
+/// Why the twin stopped before it played its cycles.
+#[derive(Clone, Debug)]
+enum Stop {
+    /// The executor could not be reached (or went away and could not be reached again).
+    Unreachable(String),
+    /// No progress: no answer, or no command, within `--timeout`; or the executor
+    /// closed the connection.
+    Stalled(String),
+    /// The executor refused the twin's hello (another cell is connected, or it runs
+    /// another cell): counted with the violations, as before.
+    Refused(String),
+}
+
+impl Stop {
+    fn message(&self) -> &str {
+        match self {
+            Stop::Unreachable(m) | Stop::Stalled(m) | Stop::Refused(m) => m,
         }
     }
 }
@@ -723,9 +762,15 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
         delayed: 0,
         reconnects: 0,
     };
-    let result = twin.run();
-    if let Err(e) = &result {
-        twin.violation(e.clone());
+    let stop = twin.run().err();
+    match &stop {
+        // Nobody to play against: say what to start, no summary of nothing.
+        Some(Stop::Unreachable(m)) if !twin.connected_once => {
+            let _ = writeln!(stderr, "error: {m}");
+            return 2;
+        }
+        Some(Stop::Refused(m)) => twin.violation(m.clone()),
+        _ => {}
     }
     // The executor's cycle times against the twin's own.
     let exec = twin.plant.check_executor_cycles();
@@ -751,6 +796,10 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
         reloads: tally.reloads,
         switches: tally.switches,
         excused: tally.excused,
+        stopped: match &stop {
+            Some(Stop::Refused(_)) | None => None,
+            Some(s) => Some(s.message().to_string()),
+        },
         wall_s: wall.elapsed().as_secs_f64(),
     };
     let s = &summary;
@@ -767,6 +816,9 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
         text += &format!("  violations   {}\n", s.violations);
         for v in &s.first_violations {
             text += &format!("    {v}\n");
+        }
+        if let Some(m) = &s.stopped {
+            text += &format!("  stopped      {m}\n");
         }
         text += &format!(
             "  events {}, commands {}, interruptions {}, rejected {}, duplicates {}, \
@@ -787,8 +839,12 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
     } else {
         let _ = write!(stderr, "{text}");
     }
-    if s.violations > 0 || s.cycles < o.cycles {
+    // 1: the twin's own check failed (a safety violation, or the executor disagrees
+    // with the plant); 3: no violation, but the cell stopped short of its cycles.
+    if s.violations > 0 {
         1
+    } else if s.stopped.is_some() || s.cycles < o.cycles {
+        3
     } else {
         0
     }
