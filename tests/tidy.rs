@@ -796,3 +796,35 @@ fn report() {
         );
     }
 }
+
+/// The test command builds once: nothing is compiled again after the workspace's tests
+/// (a `cargo build -p …` resolves features otherwise and recompiles the workspace; the
+/// Python tests use the debug binary the tests built), and every `apt-get` waits for
+/// the package lock instead of failing when another one holds it.
+#[test]
+fn the_test_script_builds_once_and_waits_for_the_package_lock() {
+    let script = fs::read_to_string(repo().join("scripts/test")).expect("scripts/test");
+    let code: Vec<&str> = script
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.starts_with('#'))
+        .collect();
+    let tests = code
+        .iter()
+        .position(|l| l.starts_with("cargo test --workspace"))
+        .expect("scripts/test runs the workspace's tests");
+    for l in &code[tests + 1..] {
+        assert!(
+            !(l.contains("cargo build") || l.contains("cargo run")),
+            "scripts/test builds again after the tests: {l}"
+        );
+    }
+    let apt: Vec<&&str> = code
+        .iter()
+        .filter(|l| l.contains("apt-get ") && !l.starts_with("echo "))
+        .collect();
+    assert!(!apt.is_empty(), "scripts/test installs Neovim with apt-get");
+    for l in apt {
+        assert!(l.contains("DPkg::Lock::Timeout="), "apt-get without a lock timeout: {l}");
+    }
+}
