@@ -1,5 +1,5 @@
-//! The one account of work that every phase of the search spends ([`Budget`]: steps,
-//! reproducible, and a deadline, not), what stopped it ([`Limit`]), and [`take`], one
+//! The one account of work that every phase of the search spends (`Budget`: steps,
+//! reproducible, and a deadline, not), what stopped it ([`Limit`]), and `take`, one
 //! action of a schedule taken in a state. Shared by the exact search
 //! ([`crate::plan::search`]) and its local search ([`crate::plan::lns`]), so that both
 //! count in the same steps.

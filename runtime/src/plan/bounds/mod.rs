@@ -17,15 +17,15 @@
 //! * [`routes`]: the route bound, a min–max sharing of the remaining tasks over the
 //!   robots' exact tours.
 //!
-//! What they share: [`robots`] (each robot's figures, when it is next free) and
-//! [`tables`] (the Held–Karp tour tables); [`ring`] is the partition bound's
+//! What they share: `robots` (each robot's figures, when it is next free) and
+//! [`tables`] (the Held–Karp tour tables); `ring` is the partition bound's
 //! arithmetic. The bounds' scratch space is [`routes::RouteScratch`], which the search
 //! keeps one of.
 
 pub mod assign;
 pub mod partition;
 mod ring;
-pub mod robots;
+pub(crate) mod robots;
 pub mod routes;
 pub mod tables;
 pub mod tours;

@@ -1,7 +1,7 @@
 //! Per robot, its tour table: by Held–Karp over the subsets of its reach set, the
 //! least time from each location through a subset of its tasks (working at each) and
-//! home ([`RobotTours`]); built once per automaton where reach sets are small enough
-//! ([`tour_tables`]) and shared by the route bound ([`super::routes`]), the tour
+//! home (`RobotTours`); built once per automaton where reach sets are small enough
+//! (`tour_tables`) and shared by the route bound ([`super::routes`]), the tour
 //! relaxation ([`super::tours`]) and the partition bound ([`super::partition`]).
 
 use crate::model::automaton::Automaton;

@@ -53,8 +53,8 @@
 //! first; only a time limit (which cuts an epoch short) makes it depend on the machine.
 //!
 //! # The parts
-//! [`decode`] (the compact form and its decoder), [`start`] (the start plans),
-//! [`moves`] (the neighbourhoods), [`streams`] (the seeded streams, their epochs and
+//! `decode` (the compact form and its decoder), `start` (the start plans),
+//! `moves` (the neighbourhoods), `streams` (the seeded streams, their epochs and
 //! the merge).
 
 mod decode;

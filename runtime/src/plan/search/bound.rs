@@ -345,7 +345,7 @@ pub fn lower_bound(aut: &Automaton, s: &State) -> u64 {
 
 /// A lower bound on the expected cycle time of every policy, in ticks, from
 /// `best_ticks`, a bound on the cycle time of every run (such as
-/// [`best_case`]'s `lower_bound_ticks`).
+/// [`super::best_case`]'s `lower_bound_ticks`).
 ///
 /// Every completed cycle has exactly one successful arrival per task (a successful
 /// arrival is followed by the work that completes the task, and only tasks not done are

@@ -1,7 +1,7 @@
 //! The minimum cycle time of a deterministic cell (no interruptions) by best-first
 //! search (A*) over the automaton's actions, anytime within a budget.
 //!
-//! * Actions come from the shield only ([`Automaton::allowed`]).
+//! * Actions come from the shield only ([`crate::Automaton::allowed`]).
 //! * The cost `g` is elapsed ticks; only `advance` adds to it. Between two advances the
 //!   scheduler takes zero-time actions (assign, home, recover), each robot at most once
 //!   (an acting robot becomes busy: every move takes at least one tick).
@@ -11,7 +11,7 @@
 //!   gets every bound with its one-off budget ([`Bound::eval_root`]), the Lagrangian
 //!   relaxations of [`crate::plan::bounds`] included. All are admissible on every path,
 //!   interruptions included.
-//! * Duplicate detection: a hash table from the packed state ([`Automaton::pack`]) plus
+//! * Duplicate detection: a hash table from the packed state ([`crate::Automaton::pack`]) plus
 //!   the last robot that acted in the current instant to the least `g` seen.
 //! * Anytime: the search is seeded with a greedy schedule, dives from the expanded
 //!   states now and then (the bound-greedy schedule and the controller's rollout in
@@ -21,9 +21,9 @@
 //!   `advance` as a successor; [`expected_lower_bound`] turns its result into a bound
 //!   on every policy's mean.
 //!
-//! The parts: [`options`] (what a search may spend, and what it returns), [`bound`]
-//! (the admissible bounds it prunes with), [`seed`] (the schedules followed greedily
-//! from a state: seeds and dives), [`astar`] (the best-first loop), [`replay`]
+//! The parts: `options` (what a search may spend, and what it returns), `bound`
+//! (the admissible bounds it prunes with), `seed` (the schedules followed greedily
+//! from a state: seeds and dives), `astar` (the best-first loop), `replay`
 //! (schedules through the shield, as traces and tables).
 
 mod astar;

@@ -145,7 +145,7 @@ pub struct SearchResult {
     pub lower_bound_ticks: u64,
     /// Whether `cycle_ticks` is the optimum.
     pub proven: bool,
-    /// The lower bound of the start state alone ([`lower_bound`]).
+    /// The lower bound of the start state alone ([`super::lower_bound`]).
     pub root_bound_ticks: u64,
     /// The cycle time of the greedy seed schedule, if it completed.
     pub greedy_ticks: Option<u64>,
@@ -173,7 +173,7 @@ impl SearchResult {
         }
     }
 
-    /// For a [`best_case`] result of `aut`: the bound on every policy's mean cycle
+    /// For a [`super::best_case`] result of `aut`: the bound on every policy's mean cycle
     /// time in seconds ([`expected_lower_bound`]; infinite when no cycle can complete).
     pub fn mean_lower_bound_s(&self, aut: &Automaton) -> f64 {
         let b = self.lower_bound_s(aut.tick_s());
