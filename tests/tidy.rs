@@ -825,6 +825,9 @@ fn the_test_script_builds_once_and_waits_for_the_package_lock() {
         .collect();
     assert!(!apt.is_empty(), "scripts/test installs Neovim with apt-get");
     for l in apt {
-        assert!(l.contains("DPkg::Lock::Timeout="), "apt-get without a lock timeout: {l}");
+        assert!(
+            l.contains("DPkg::Lock::Timeout="),
+            "apt-get without a lock timeout: {l}"
+        );
     }
 }
