@@ -101,7 +101,11 @@ fn capabilities() -> ServerCapabilities {
 /// Serve one connection (stdio, or an in-memory one in tests).
 pub fn serve(conn: Connection) -> Result<(), String> {
     let caps = serde_json::to_value(capabilities()).map_err(|e| e.to_string())?;
-    let (id, params) = conn.initialize_start().map_err(|e| e.to_string())?;
+    let (id, params) = conn.initialize_start().map_err(|e| {
+        format!(
+            "no `initialize` from the client ({e}): `cellc lsp` speaks the Language Server Protocol on standard input and output, for an editor to start (docs/EDITORS.md)"
+        )
+    })?;
     let _: Option<InitializeParams> = serde_json::from_value(params).ok();
     let result = serde_json::json!({
         "capabilities": caps,
