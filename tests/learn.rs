@@ -302,6 +302,19 @@ fn coverage_rate_over_many_seeds_is_95_percent() {
     }
 }
 
+/// `cellc learn CELL JOURNAL --write OUT`, which must succeed; its standard error.
+fn write_learned(cell: &Path, journal: &Path, out: &Path) -> String {
+    let (code, _, err) = cellc(&[
+        "learn",
+        &cell.display().to_string(),
+        &journal.display().to_string(),
+        "--write",
+        &out.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    err
+}
+
 /// The twin plays the cell as the file says, with ±20 % noise on every time: reading
 /// some hundred intervals at 95 % flags a few by chance, and `--write` must change
 /// none of them (the Holm–Bonferroni correction keeps the chance of writing any true
@@ -327,14 +340,7 @@ fn write_changes_nothing_where_the_twin_plays_the_file() {
             .collect::<Vec<_>>()
     );
     let out = dir.join("learned.cell");
-    let (code, _, err) = cellc(&[
-        "learn",
-        &cell.display().to_string(),
-        &journal.display().to_string(),
-        "--write",
-        &out.display().to_string(),
-    ]);
-    assert_eq!(code, 0, "{err}");
+    let err = write_learned(&cell, &journal, &out);
     assert!(err.contains(": 0 values changed"), "{err}");
     let flagged = params.iter().filter(|p| p["flagged"] == true).count();
     assert!(flagged > 0, "some intervals miss the true value by chance");
@@ -357,14 +363,7 @@ fn write_gives_a_clean_cell_with_the_learned_values_and_nothing_else_changed() {
     // Written next to the examples' folder layout: the import of the standard library
     // resolves the same way from anywhere.
     let out = dir.join("learned.cell");
-    let (code, _, err) = cellc(&[
-        "learn",
-        &cell.display().to_string(),
-        &journal.display().to_string(),
-        "--write",
-        &out.display().to_string(),
-    ]);
-    assert_eq!(code, 0, "{err}");
+    let err = write_learned(&cell, &journal, &out);
     let (code, _, check_err) = cellc(&["check", &out.display().to_string()]);
     assert_eq!(code, 0, "the written cell checks clean: {check_err}");
     assert!(!check_err.contains("error"), "{check_err}");
