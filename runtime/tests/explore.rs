@@ -31,6 +31,10 @@ fn interruptions_give_a_geometric_series() {
         for sol in [sp.min_expected_time(), sp.random_expected_time()] {
             assert!(sol.converged);
             assert!((sol.initial() - exact).abs() <= 1e-9 * exact, "{} vs {exact}", sol.initial());
+            // The proved interval holds the closed form, within the promised error.
+            let upper = sol.upper[0];
+            assert!(sol.initial() <= exact * (1.0 + 1e-12) && exact <= upper * (1.0 + 1e-12));
+            assert!(sol.error() <= 1e-6, "{}", sol.error());
         }
     }
 }
@@ -69,6 +73,7 @@ fn interrupting_turns_converge() {
     let min = sp.min_expected_time();
     let rnd = sp.random_expected_time();
     assert!(min.converged && rnd.converged);
+    assert!(min.error() <= 1e-6 && rnd.error() <= 1e-6, "{} {}", min.error(), rnd.error());
     assert!(min.initial() > 19.0 && min.initial() <= rnd.initial());
     assert_eq!(sp.max_collision_probability().initial(), 0.0);
 }

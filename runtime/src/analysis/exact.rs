@@ -25,7 +25,10 @@
 //! As PRISM and Storm do, the states with probability exactly 0 and 1 are found by
 //! graph analysis first (so that `P >= 1` is decided exactly), then the others by
 //! Gauss-Seidel value iteration over the strongly connected components in reverse
-//! topological order, until the largest relative change is below 1e-12. Expected times
+//! topological order, until the largest relative change is below 1e-12, with a proved
+//! upper bound beside it ([`crate::analysis::interval`]): the `*_bounded` methods give
+//! each value's guaranteed error (absolute for probabilities, relative for times; the
+//! value is the lower bound). Expected times
 //! are infinite where the target is not reached with probability 1 (under the best
 //! scheduler for the minimum, under some scheduler for the maximum, under the uniform
 //! one for the random value). Every cycle of the state graph lets time pass (an
@@ -33,6 +36,8 @@
 //! to the expected times.
 
 use crate::analysis::explore::StateSpace;
+use crate::analysis::interval::{self, Problem, Scale};
+use crate::analysis::values::SLACK;
 use crate::model::automaton::Automaton;
 use crate::sim::props::{PathFormula, StateExpr};
 
@@ -45,6 +50,16 @@ pub struct Values {
     pub max: f64,
     /// Under the uniform random scheduler (the PRISM dtmc).
     pub random: f64,
+}
+
+/// The three values with their guaranteed errors: the true value lies within
+/// `error` of the value, absolutely for a probability, relatively (a fraction of the
+/// value) for an expected time; 0 where the value is computed in finitely many steps
+/// (`X`, time bounds, graph analysis), infinite where no bound was proved.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounded {
+    pub values: Values,
+    pub error: Values,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -92,6 +107,18 @@ pub struct Exact<'a> {
 
 type Bits = Vec<bool>;
 
+/// Values computed in finitely many exact steps: no error.
+fn exact(values: Values) -> Bounded {
+    Bounded { values, error: Values { min: 0.0, max: 0.0, random: 0.0 } }
+}
+
+fn bounded(v: [f64; 3], e: [f64; 3]) -> Bounded {
+    Bounded {
+        values: Values { min: v[0], max: v[1], random: v[2] },
+        error: Values { min: e[0], max: e[1], random: e[2] },
+    }
+}
+
 impl<'a> Exact<'a> {
     pub fn new(aut: &'a Automaton, space: &'a StateSpace) -> Exact<'a> {
         Exact { aut, space, policy: None }
@@ -138,24 +165,32 @@ impl<'a> Exact<'a> {
 
     /// The probability that `f` holds on the cycle from the initial state.
     pub fn probability(&self, f: &PathFormula) -> Result<Values, ExactError> {
+        self.probability_bounded(f).map(|b| b.values)
+    }
+
+    /// [`Exact::probability`] with its errors.
+    pub fn probability_bounded(&self, f: &PathFormula) -> Result<Bounded, ExactError> {
         match f {
-            PathFormula::Next(e) => Ok(self.next(&self.sat(e))),
+            PathFormula::Next(e) => Ok(exact(self.next(&self.sat(e)))),
             PathFormula::Until { left, right, bound } => {
                 let (l, r) = (self.sat(left), self.sat(right));
                 match bound {
                     None => Ok(self.until(&l, &r)),
-                    Some(b) => self.bounded_until(&l, &r, *b),
+                    Some(b) => self.bounded_until(&l, &r, *b).map(exact),
                 }
             }
             PathFormula::Globally { expr, bound } => {
                 // G φ = ¬(true U ¬φ).
                 let not: Bits = self.sat(expr).iter().map(|&x| !x).collect();
                 let all = vec![true; self.n()];
-                let v = match bound {
+                let Bounded { values: v, error: e } = match bound {
                     None => self.until(&all, &not),
-                    Some(b) => self.bounded_until(&all, &not, *b)?,
+                    Some(b) => exact(self.bounded_until(&all, &not, *b)?),
                 };
-                Ok(Values { min: 1.0 - v.max, max: 1.0 - v.min, random: 1.0 - v.random })
+                Ok(Bounded {
+                    values: Values { min: 1.0 - v.max, max: 1.0 - v.min, random: 1.0 - v.random },
+                    error: Values { min: e.max, max: e.min, random: e.random },
+                })
             }
             PathFormula::GloballyEventually(e) | PathFormula::EventuallyGlobally(e) => {
                 if self.aut.spec().robots.iter().any(|r| r.interrupt >= 1.0) {
@@ -176,10 +211,15 @@ impl<'a> Exact<'a> {
     /// `R =? [F target]`: expected seconds until `target` within the cycle (infinite
     /// where it is not reached with probability 1).
     pub fn expected_time(&self, target: &StateExpr) -> Values {
+        self.expected_time_bounded(target).values
+    }
+
+    /// [`Exact::expected_time`] with its (relative) errors.
+    pub fn expected_time_bounded(&self, target: &StateExpr) -> Bounded {
         let t = self.sat(target);
         let all = vec![true; self.n()];
         let tick = self.aut.tick_s();
-        let mut out = [0.0; 3];
+        let (mut out, mut err) = ([0.0; 3], [0.0; 3]);
         for (k, opt) in OPTS.into_iter().enumerate() {
             // Where the target is reached with probability 1: under some scheduler for
             // the minimum, under every one for the maximum, under the uniform one.
@@ -199,9 +239,10 @@ impl<'a> Exact<'a> {
                     }
                 })
                 .collect();
-            out[k] = self.iterate(&fixed, opt, true)[0] * tick;
+            let (v, e) = self.iterate(&fixed, opt, true);
+            (out[k], err[k]) = (v * tick, e);
         }
-        Values { min: out[0], max: out[1], random: out[2] }
+        bounded(out, err)
     }
 
     fn next(&self, sat: &Bits) -> Values {
@@ -229,8 +270,8 @@ impl<'a> Exact<'a> {
     }
 
     /// `left U right`, unbounded.
-    fn until(&self, left: &Bits, right: &Bits) -> Values {
-        let mut out = [0.0; 3];
+    fn until(&self, left: &Bits, right: &Bits) -> Bounded {
+        let (mut out, mut err) = ([0.0; 3], [0.0; 3]);
         for (k, opt) in OPTS.into_iter().enumerate() {
             let (zero, one) = match opt {
                 Opt::Min => (self.prob0_exists(left, right), self.prob1_all(left, right)),
@@ -248,9 +289,9 @@ impl<'a> Exact<'a> {
                     }
                 })
                 .collect();
-            out[k] = self.iterate(&fixed, opt, false)[0];
+            (out[k], err[k]) = self.iterate(&fixed, opt, false);
         }
-        Values { min: out[0], max: out[1], random: out[2] }
+        bounded(out, err)
     }
 
     /// Whether state `s` continues a `left U right` path: not yet decided, with choices.
@@ -381,57 +422,44 @@ impl<'a> Exact<'a> {
         }
     }
 
-    /// Gauss-Seidel value iteration: `fixed` states keep their value, the others take
-    /// the `opt` over their choices of (ticks, if `reward`) plus the expected successor
-    /// value, component by component in reverse topological order, from 0.
-    fn iterate(&self, fixed: &[Option<f64>], opt: Opt, reward: bool) -> Vec<f64> {
+    /// Value iteration with proved bounds ([`interval::solve`]): `fixed` states keep
+    /// their value, the others take the `opt` over their choices of (ticks, if
+    /// `reward`) plus the expected successor value, component by component in reverse
+    /// topological order, the lower bound from 0. The initial state's lower bound (the
+    /// value reported) and its error (relative for times, absolute for probabilities).
+    fn iterate(&self, fixed: &[Option<f64>], opt: Opt, reward: bool) -> (f64, f64) {
         let sp = self.space;
-        let mut v: Vec<f64> = fixed.iter().map(|f| f.unwrap_or(0.0)).collect();
-        for comp in sp.components() {
-            let mut rounds = 0u32;
-            loop {
-                let mut change = 0f64;
-                for &s in comp {
-                    let s = s as usize;
-                    if fixed[s].is_some() {
-                        continue;
-                    }
-                    let cs = self.choices(s);
-                    let k = cs.len() as f64;
-                    let mut acc = match opt {
-                        Opt::Min => f64::INFINITY,
-                        Opt::Max => f64::NEG_INFINITY,
-                        Opt::Uniform => 0.0,
-                    };
-                    for c in cs {
-                        let mut x = if reward { sp.reward(s, c) } else { 0.0 };
-                        for b in sp.branches(c) {
-                            let (t, p) = sp.branch(b);
-                            x += p * v[t];
-                        }
-                        acc = match opt {
-                            Opt::Min => acc.min(x),
-                            Opt::Max => acc.max(x),
-                            Opt::Uniform => acc + x / k,
-                        };
-                    }
-                    if acc.is_nan() {
-                        acc = 0.0;
-                    }
-                    let old = v[s];
-                    if acc != old {
-                        let d = (acc - old).abs() / acc.abs().max(old.abs());
-                        change = if d.is_nan() { f64::INFINITY } else { change.max(d) };
-                    }
-                    v[s] = acc;
+        let (scale, top) =
+            if reward { (Scale::Relative, f64::INFINITY) } else { (Scale::Absolute, 1.0) };
+        let problem = Problem { scale, tolerance: 1e-12, max_sweeps: 1_000_000, slack: SLACK, top };
+        let acyclic = |comp: &[u32]| {
+            let s = comp[0] as usize;
+            comp.len() == 1 && !self.choices(s).any(|c| sp.branches(c).any(|b| sp.branch(b).0 == s))
+        };
+        let update = |s: usize, v: &[f64]| {
+            let cs = self.choices(s);
+            let k = cs.len() as f64;
+            let mut acc = match opt {
+                Opt::Min => f64::INFINITY,
+                Opt::Max => f64::NEG_INFINITY,
+                Opt::Uniform => 0.0,
+            };
+            for c in cs {
+                let mut x = if reward { sp.reward(s, c) } else { 0.0 };
+                for b in sp.branches(c) {
+                    let (t, p) = sp.branch(b);
+                    x += p * v[t];
                 }
-                rounds += 1;
-                if comp.len() == 1 || change < 1e-12 || rounds >= 1_000_000 {
-                    break;
-                }
+                acc = match opt {
+                    Opt::Min => acc.min(x),
+                    Opt::Max => acc.max(x),
+                    Opt::Uniform => acc + x / k,
+                };
             }
-        }
-        v
+            if acc.is_nan() { 0.0 } else { acc }
+        };
+        let b = interval::solve(sp.components(), acyclic, fixed, &problem, update);
+        (b.lower[0], interval::error(b.lower[0], b.upper[0], scale))
     }
 
     /// `left U<=bound right`, the bound in ticks of time.

@@ -1,8 +1,10 @@
 //! Exact analysis over the explicit state space: [`explore`] builds it, [`values`]
 //! solves it for the minimum expected time, the random scheduler's time and the
 //! maximum collision probability (and reads the optimal scheduler off), and [`exact`]
-//! computes every property's value over one cycle on it.
+//! computes every property's value over one cycle on it; [`interval`] gives both their
+//! iterations a proved upper bound, so that every value carries its error.
 
 pub mod exact;
 pub mod explore;
+pub mod interval;
 pub mod values;

@@ -7,12 +7,15 @@
 //! final when the component is solved. Without interruptions every component is a
 //! single state and one pass gives the exact values. A component with cycles (an
 //! interrupted robot repaired and back where it was) is solved by Gauss-Seidel sweeps
-//! until the largest relative change is below 1e-12. States from which the target is
+//! until the largest relative change is below 1e-12: the lower bound, the value
+//! reported; [`crate::analysis::interval`] proves an upper bound beside it, so that
+//! [`Solution::error`] is a guaranteed error. States from which the target is
 //! not reached with probability 1 (under the best scheduler for `Rmin`, under the
 //! uniform one for the dtmc) get an infinite expected time, found by graph analysis
 //! first, as PRISM and Storm do.
 
 use super::explore::{Sccs, StateSpace, bit, set};
+use super::interval::{self, Problem, Scale};
 use crate::model::automaton::{Action, Automaton, State};
 use crate::sim::{PathRng, Scheduler};
 
@@ -162,38 +165,27 @@ impl StateSpace {
                 }
             }
         }
-        let mut converged = true;
-        let mut sweeps = 0u64;
-        for comp in sccs.components() {
-            let single = comp.len() == 1 && !self.successors(comp[0] as usize).contains(&comp[0]);
-            let mut rounds = 0u64;
-            loop {
-                let mut change = 0f64;
-                for &s in comp {
-                    let s = s as usize;
-                    if bit(&fixed, s) {
-                        continue;
-                    }
-                    let new = self.update(kind, s, &v);
-                    let old = v[s];
-                    if new != old {
-                        let d = (new - old).abs() / new.abs().max(old.abs());
-                        change = if d.is_nan() { f64::INFINITY } else { change.max(d) };
-                    }
-                    v[s] = new;
-                }
-                rounds += 1;
-                if single || change < 1e-12 {
-                    break;
-                }
-                if rounds >= MAX_SWEEPS {
-                    converged = false;
-                    break;
-                }
-            }
-            sweeps += rounds;
+        let fixed: Vec<Option<f64>> =
+            (0..n).map(|s| if bit(&fixed, s) { Some(v[s]) } else { None }).collect();
+        let (scale, top) = match kind {
+            Kind::MaxCollision => (Scale::Absolute, 1.0),
+            Kind::MinTime | Kind::RandomTime => (Scale::Relative, f64::INFINITY),
+        };
+        let problem =
+            Problem { scale, tolerance: 1e-12, max_sweeps: MAX_SWEEPS, slack: SLACK, top };
+        let acyclic =
+            |comp: &[u32]| comp.len() == 1 && !self.successors(comp[0] as usize).contains(&comp[0]);
+        let b = interval::solve(sccs.components(), acyclic, &fixed, &problem, |s, v| {
+            self.update(kind, s, v)
+        });
+        Solution {
+            values: b.lower,
+            upper: b.upper,
+            scale,
+            converged: b.converged,
+            sweeps: b.sweeps,
+            tick_s: self.tick_s,
         }
-        Solution { values: v, converged, sweeps, tick_s: self.tick_s }
     }
 
     #[inline]
@@ -269,6 +261,11 @@ impl StateSpace {
 }
 
 const MAX_SWEEPS: u64 = 10_000_000;
+/// The first candidate upper bound's slack (relative for times, absolute for
+/// probabilities): well inside the default error of 1e-6.
+pub const SLACK: f64 = 1e-9;
+/// The error [`Solution::error`] is checked against by the tests and the docs' claim.
+pub const EPSILON: f64 = 1e-6;
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Kind {
@@ -280,7 +277,14 @@ enum Kind {
 /// Values per state of an analysis (expected ticks, or a probability).
 #[derive(Clone, Debug)]
 pub struct Solution {
+    /// The lower bounds (value iteration from 0): the values reported.
     pub values: Vec<f64>,
+    /// Proved upper bounds: the true value of state `s` lies in
+    /// `[values[s], upper[s]]`.
+    pub upper: Vec<f64>,
+    /// How [`Solution::error`] is measured: relative for times, absolute for
+    /// probabilities.
+    pub scale: Scale,
     /// False if some component did not converge within the sweep limit.
     pub converged: bool,
     /// Gauss-Seidel sweeps over all components (one per acyclic state).
@@ -292,6 +296,15 @@ impl Solution {
     /// The value in the initial state.
     pub fn initial(&self) -> f64 {
         self.values.first().copied().unwrap_or(0.0)
+    }
+
+    /// The guaranteed error of [`Solution::initial`]: the true value lies in
+    /// `[initial, initial + error]` (absolute for probabilities) or
+    /// `[initial, initial * (1 + error)]` (relative for times); infinite when no upper
+    /// bound was proved.
+    pub fn error(&self) -> f64 {
+        let upper = self.upper.first().copied().unwrap_or(0.0);
+        interval::error(self.initial(), upper, self.scale)
     }
 
     /// The value in the initial state, ticks converted to seconds.
