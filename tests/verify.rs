@@ -255,6 +255,22 @@ fn explore_json_has_every_property() {
     // The expected cycle time: Rmin and the random scheduler's, as explore prints them.
     assert_eq!(props[3]["min"], v["optimal_cycle_s"]);
     assert_eq!(props[3]["random"], v["random_cycle_s"]);
+    // Every number carries its proved error, within the promised 1e-6.
+    for key in [
+        "optimal_cycle_error",
+        "random_cycle_error",
+        "max_collision_probability_error",
+    ] {
+        let e = v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"));
+        assert!((0.0..=1e-6).contains(&e), "{key} = {e}");
+    }
+    for p in props {
+        for key in ["min_error", "max_error", "random_error"] {
+            let e = p[key].as_f64().unwrap_or_else(|| panic!("no {key} in {p}"));
+            assert!((0.0..=1e-6).contains(&e), "{key} = {e} in {p}");
+        }
+    }
+    assert_eq!(props[3]["min_error"], v["optimal_cycle_error"]);
 }
 
 #[test]

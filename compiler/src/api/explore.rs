@@ -20,6 +20,13 @@ pub struct PropertyJson {
     pub max: Option<f64>,
     /// Under the uniform random scheduler (the PRISM dtmc).
     pub random: Option<f64>,
+    /// The guaranteed error of `min`, `max` and `random`: the true value lies within
+    /// this much of the value, absolutely for a probability, as a fraction of the value
+    /// for an expected time (docs/SEMANTICS.md); `null` when there is no value, or no
+    /// bound was proved.
+    pub min_error: Option<f64>,
+    pub max_error: Option<f64>,
+    pub random_error: Option<f64>,
     /// For `P ⋈ p`: whether the bound holds for every scheduler; `null` otherwise.
     pub holds: Option<bool>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -51,15 +58,22 @@ pub fn exact_properties(
                 min: None,
                 max: None,
                 random: None,
+                min_error: None,
+                max_error: None,
+                random_error: None,
                 holds: None,
                 error: None,
             };
             let values = match query(spec, &p.query) {
-                RtQuery::Bound(_, _, f) | RtQuery::Prob(f) => ex.probability(&f),
-                RtQuery::Reward(t) => Ok(ex.expected_time(&t)),
+                RtQuery::Bound(_, _, f) | RtQuery::Prob(f) => ex.probability_bounded(&f),
+                RtQuery::Reward(t) => Ok(ex.expected_time_bounded(&t)),
             };
             match values {
-                Ok(v) => {
+                Ok(b) => {
+                    let (v, e) = (b.values, b.error);
+                    out.min_error = finite(v.min).and(finite(e.min));
+                    out.max_error = finite(v.max).and(finite(e.max));
+                    out.random_error = finite(v.random).and(finite(e.random));
                     out.min = finite(v.min);
                     out.max = finite(v.max);
                     out.random = finite(v.random);
@@ -84,6 +98,15 @@ pub struct ExploreJson {
     pub optimal_cycle_s: Option<f64>,
     pub random_cycle_s: Option<f64>,
     pub max_collision_probability: f64,
+    /// The guaranteed relative error of `optimal_cycle_s`: the true value lies in
+    /// `[v, v * (1 + error)]`; `null` when no bound was proved (0 for an infinite time,
+    /// decided by graph analysis).
+    pub optimal_cycle_error: Option<f64>,
+    /// The same for `random_cycle_s`.
+    pub random_cycle_error: Option<f64>,
+    /// The guaranteed absolute error of `max_collision_probability`: the true value
+    /// lies in `[p, p + error]`.
+    pub max_collision_probability_error: Option<f64>,
     pub explore_seconds: f64,
     pub solve_seconds: f64,
     pub model_bytes: u64,
@@ -128,6 +151,9 @@ pub fn analyse_with_properties(
         optimal_cycle_s: finite(optimal.initial_seconds()),
         random_cycle_s: finite(random.initial_seconds()),
         max_collision_probability: collision.initial(),
+        optimal_cycle_error: finite(optimal.error()),
+        random_cycle_error: finite(random.error()),
+        max_collision_probability_error: finite(collision.error()),
         explore_seconds: st.seconds,
         solve_seconds,
         model_bytes: st.bytes,

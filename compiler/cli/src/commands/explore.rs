@@ -66,7 +66,12 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
         let _ = writeln!(stdout);
     } else {
-        let show = |x: Option<f64>| x.map_or("infinite".to_string(), |v| format!("{v:.6} s"));
+        // A time and its relative error, printed as an absolute `± bound` in seconds.
+        let show = |x: Option<f64>, e: Option<f64>| match (x, e) {
+            (None, _) => "infinite".to_string(),
+            (Some(v), Some(e)) => format!("{v:.6} s ± {:.1e} s", v * e),
+            (Some(v), None) => format!("{v:.6} s ± unbounded"),
+        };
         let _ = writeln!(stdout, "cell `{}`: exact analysis", spec.name);
         let _ = writeln!(stdout, "  reachable states       {}", out.states);
         let _ = writeln!(
@@ -78,17 +83,19 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         let _ = writeln!(
             stdout,
             "  optimal cycle time     {} (Rmin, best scheduler)",
-            show(out.optimal_cycle_s)
+            show(out.optimal_cycle_s, out.optimal_cycle_error)
         );
         let _ = writeln!(
             stdout,
             "  random cycle time      {} (uniform scheduler, the PRISM dtmc)",
-            show(out.random_cycle_s)
+            show(out.random_cycle_s, out.random_cycle_error)
         );
         let _ = writeln!(
             stdout,
-            "  max P(collision)       {}",
-            out.max_collision_probability
+            "  max P(collision)       {} ± {}",
+            out.max_collision_probability,
+            out.max_collision_probability_error
+                .map_or("unbounded".into(), |e| format!("{e:.1e}"))
         );
         let _ = writeln!(
             stdout,
@@ -112,20 +119,25 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
 
 /// The properties as a table: min and max over schedulers, random, and the verdict.
 fn print_properties(props: &[PropertyJson], out: &mut dyn Write) {
-    let num = |x: Option<f64>, err: bool| match (x, err) {
+    // A value and its error (relative for an expected time, printed absolute).
+    let num = |x: Option<f64>, e: Option<f64>, time: bool, err: bool| match (x, err) {
         (_, true) => "-".to_string(),
-        (Some(v), _) => format!("{v:.6}"),
+        (Some(v), _) => match e {
+            Some(e) => format!("{v:.6} ± {:.1e}", if time { v * e } else { e }),
+            None => format!("{v:.6} ± unbounded"),
+        },
         (None, _) => "infinite".to_string(),
     };
     let rows: Vec<[String; 5]> = props
         .iter()
         .map(|p| {
             let err = p.error.is_some();
+            let time = p.query.starts_with('R');
             [
                 format!("{} = {}", p.name, p.query),
-                num(p.min, err),
-                num(p.max, err),
-                num(p.random, err),
+                num(p.min, p.min_error, time, err),
+                num(p.max, p.max_error, time, err),
+                num(p.random, p.random_error, time, err),
                 match (&p.error, p.holds) {
                     (Some(e), _) => format!("no exact value: {e}"),
                     (None, Some(h)) => h.to_string(),
