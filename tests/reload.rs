@@ -405,8 +405,12 @@ fn reload_mid_cycle_with_a_moved_obstacle() {
         std::fs::write(&cell, if k % 2 == 0 { &moved } else { &text }).unwrap();
         let r = run.reload();
         assert_eq!(r["type"], "ack", "{r}");
+        // Two cycles on: the one under way may end on events the twin sent before it
+        // read the reloaded file, and the next flip must not rewrite the file before
+        // the twin has read it (it reads its own copy when the executor announces the
+        // reload, and the digests must agree).
         let at = run.cycles_seen();
-        run.until(|v| v["type"] == "cycle" && v["cycle"].as_u64() > Some(at));
+        run.until(|v| v["type"] == "cycle" && v["cycle"].as_u64() > Some(at + 1));
         let m = run
             .lines
             .iter()
