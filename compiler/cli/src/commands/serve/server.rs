@@ -8,6 +8,7 @@ use std::net::{Shutdown, TcpListener, TcpStream};
 use std::sync::{Arc, mpsc};
 use std::time::Duration;
 
+use cell_runtime::control::executor::journal::Record;
 use cell_runtime::control::executor::protocol::Role;
 use cell_runtime::control::executor::{Executor, Out, Session};
 use codespan_reporting::term::termcolor::WriteColor;
@@ -106,13 +107,7 @@ impl Server {
             self.exec.handle_batch(session, &refs)
         };
         out.splice(0..0, replies);
-        let recs = self.exec.take_journal();
-        if let Some(j) = &mut self.journal {
-            if let Err(e) = j.append(&recs) {
-                let _ = writeln!(stderr, "error: cannot write the journal: {e}");
-                return Err(2);
-            }
-        }
+        let recs = self.write_journal(stderr)?;
         if let Some(live) = &mut self.live {
             let (lines, msgs) = live.observe(&mut self.exec, &recs);
             for l in lines {
@@ -187,14 +182,21 @@ impl Server {
                 },
             }));
         }
-        let recs = self.exec.take_journal();
-        if let Some(j) = &mut self.journal {
-            if let Err(e) = j.append(&recs) {
-                let _ = writeln!(stderr, "error: cannot write the journal: {e}");
-                return Err(2);
-            }
-        }
+        self.write_journal(stderr)?;
         Ok(out)
+    }
+
+    /// The executor's new journal records, appended and synced to the journal file
+    /// before any message they go with is sent; exit code 2 when it cannot be written.
+    fn write_journal(&mut self, stderr: &mut dyn WriteColor) -> Result<Vec<Record>, i32> {
+        let recs = self.exec.take_journal();
+        if let Some(j) = &mut self.journal
+            && let Err(e) = j.append(&recs)
+        {
+            let _ = writeln!(stderr, "error: cannot write the journal: {e}");
+            return Err(2);
+        }
+        Ok(recs)
     }
 
     /// SIGHUP: [`Server::reload_file`], then the journal written as after a batch.
@@ -202,13 +204,7 @@ impl Server {
     fn reload_signal(&mut self, stderr: &mut dyn WriteColor) -> Result<Vec<Out>, i32> {
         log(stderr, "SIGHUP: reading the cell file again");
         let out = self.reload_file(stderr).unwrap_or_default();
-        let recs = self.exec.take_journal();
-        if let Some(j) = &mut self.journal {
-            if let Err(e) = j.append(&recs) {
-                let _ = writeln!(stderr, "error: cannot write the journal: {e}");
-                return Err(2);
-            }
-        }
+        self.write_journal(stderr)?;
         Ok(out)
     }
 
