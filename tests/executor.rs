@@ -192,8 +192,20 @@ fn every_documented_message_on_the_core() {
     assert!(actions.iter().all(|a| a.lower_bound_s >= 0.0));
     let out = x.handle_line(&mut obs, r#"{"type":"query","what":"everything"}"#);
     assert!(error_of(&out).contains("`what` must be"));
-    // choose is for advise mode.
+    // choose is an operator's, and for advise mode.
     let out = x.handle_line(&mut obs, r#"{"type":"choose","action":"advance"}"#);
+    assert!(
+        error_of(&out).contains("permission denied: the role `observer` may not send `choose`")
+    );
+    let mut op = Session::default();
+    last_ack(
+        &x.handle_line(
+            &mut op,
+            r#"{"type":"hello","protocol":1,"role":"operator"}"#,
+        ),
+        "hello",
+    );
+    let out = x.handle_line(&mut op, r#"{"type":"choose","action":"advance"}"#);
     assert!(error_of(&out).contains("advise mode"));
 
     // Drive a robot through arrived, interrupted, recover (a command home), arrived
@@ -353,7 +365,7 @@ fn bad_input_is_refused_and_changes_nothing() {
         ),
         (
             r#"{"type":"choose","action":"advance"}"#.into(),
-            "advise mode",
+            "the role `cell` may not send `choose` (only the operator may)",
         ),
     ];
     if let Some(i) = &idle {
@@ -406,7 +418,13 @@ fn bad_input_is_refused_and_changes_nothing() {
         };
         assert_eq!(input, line);
         assert_eq!(x.state(), &before, "{line}");
-        assert!(x.take_journal().is_empty(), "{line}");
+        // Nothing applied is journaled; a refusal for want of a permission is.
+        let j = x.take_journal();
+        assert!(
+            j.iter()
+                .all(|r| r.to_line().contains(r#""dir":"op""#) && r.to_line().contains("refused")),
+            "{line}: {j:?}"
+        );
     }
     // An observer may not report events.
     let mut obs = Session::default();
@@ -415,7 +433,19 @@ fn bad_input_is_refused_and_changes_nothing() {
         r#"{"type":"hello","protocol":1,"role":"observer"}"#,
     );
     let done = format!(r#"{{"type":"done","robot":"{robot}","task":"{to}","time":6}}"#);
-    assert!(error_of(&x.handle_line(&mut obs, &done)).contains("observers may not"));
+    assert!(
+        error_of(&x.handle_line(&mut obs, &done))
+            .contains("the role `observer` may not report events (only the cell may)")
+    );
+    // The refusal is journaled (who, and why), and nothing else is.
+    let j = x.take_journal();
+    assert_eq!(j.len(), 1, "{j:?}");
+    assert!(
+        j[0].to_line()
+            .contains(r#""dir":"op","msg":{"type":"done","role":"observer""#),
+        "{}",
+        j[0].to_line()
+    );
     last_ack(&x.handle_line(&mut cell, &done), "done");
 }
 

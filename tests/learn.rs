@@ -707,7 +707,7 @@ fn reload_during_cycles_refuses_a_broken_file_and_applies_good_ones() {
     let log = std::thread::spawn(move || rd.lines().map_while(Result::ok).collect::<Vec<_>>());
     let mut obs = BufReader::new(TcpStream::connect(&addr).unwrap());
     obs.get_mut()
-        .write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"observer\"}\n")
+        .write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"operator\"}\n")
         .unwrap();
     // A slow twin (a cycle is a few wall milliseconds), so that reloads land mid-cycle.
     let twin = Command::new(CELLC)

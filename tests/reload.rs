@@ -111,7 +111,7 @@ impl Run {
             first
         });
         let mut obs = TcpStream::connect(&addr).unwrap();
-        obs.write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"observer\"}\n")
+        obs.write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"operator\"}\n")
             .unwrap();
         let (tx, seen) = mpsc::channel();
         let rd = BufReader::new(obs.try_clone().unwrap());

@@ -544,7 +544,7 @@ fn a_journal_of_another_cell_or_cut_off_mid_line() {
 const HELLO: &str = r#"{"type":"hello","protocol":1,"role":"cell","cell":"underbody"}"#;
 
 #[test]
-fn advise_mode_an_observer_chooses_and_an_unsafe_choose_is_refused() {
+fn advise_mode_an_operator_chooses_and_an_unsafe_choose_is_refused() {
     let serve = Serve::start("127.0.0.1:0", &["--mode", "advise"]);
     let mut t = twin(
         &serve.addr,
@@ -554,7 +554,7 @@ fn advise_mode_an_observer_chooses_and_an_unsafe_choose_is_refused() {
     obs.wr
         .set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
-    obs.send(r#"{"type":"hello","protocol":1,"role":"observer"}"#);
+    obs.send(r#"{"type":"hello","protocol":1,"role":"operator"}"#);
     let mut chosen = 0;
     let mut refused = Vec::new();
     let mut last_choice: Option<String> = None;

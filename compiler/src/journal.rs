@@ -86,7 +86,7 @@ impl Names {
         let event = match msg {
             Logged::In(e) => self.event(e)?,
             Logged::Out(Outgoing::Command { id, robot, to }) => self.command(*id, robot, to)?,
-            Logged::Out(_) | Logged::Other(_) => return Ok(None),
+            Logged::Out(_) | Logged::Op(_) | Logged::Other(_) => return Ok(None),
         };
         learner.apply(&event).map_err(|e| e.0)
     }
@@ -230,7 +230,7 @@ pub fn read(
                 sum.cycles += 1;
                 continue;
             }
-            Logged::Out(_) | Logged::Other(_) => {
+            Logged::Out(_) | Logged::Op(_) | Logged::Other(_) => {
                 sum.ignored += 1;
                 continue;
             }

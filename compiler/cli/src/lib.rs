@@ -16,6 +16,7 @@ use codespan_reporting::term::termcolor::WriteColor;
 pub mod commands;
 pub mod common;
 pub mod lsp;
+pub mod net;
 pub mod progress;
 
 #[derive(Parser, Debug)]

@@ -43,6 +43,10 @@ impl Executor {
     /// until it waits; advise mode pushes the allowed actions when they changed.
     pub(super) fn decide(&mut self, out: &mut Vec<Out>) {
         self.undecided = false;
+        if self.run.holds() {
+            // Paused or stopped by an operator: nothing new starts (`operator.rs`).
+            return;
+        }
         self.try_reload();
         out.extend(self.take_announced().into_iter().map(Out::Cell));
         if self.cfg.mode == Mode::Advise {
@@ -186,6 +190,7 @@ impl Executor {
             cycle: self.cycle,
             time: self.now,
             mode: self.cfg.mode.name().into(),
+            run: self.run.name().into(),
             robots,
             done: (0..spec.tasks.len())
                 .filter(|&t| self.state.is_done(t))

@@ -63,8 +63,29 @@ pub enum Logged {
     In(Event),
     /// A command or cycle message as sent, `"dir":"out"`.
     Out(Outgoing),
+    /// What a connection asked that is not an event: an operator's action, or a
+    /// refusal for want of a permission or a token, `"dir":"op"`.
+    Op(OpRecord),
     /// A record of a kind this version does not know (kept, not interpreted).
     Other(Value),
+}
+
+/// An operator's action or a refused request, as journaled (`"dir":"op"`):
+/// `{"type":"pause","role":"operator","by":"127.0.0.1:50310 (connection 3)"}`, with
+/// `"refused":"why"` when it was not applied. Tokens are never journaled.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OpRecord {
+    /// What was asked: `pause`, `resume`, `stop`, `reload`, `choose`, `hello`, or an
+    /// event's type.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// The role of the connection (`none` before an accepted hello).
+    pub role: String,
+    /// The connection: its peer address and number.
+    pub by: String,
+    /// Why it was refused; absent when it was applied.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
 }
 
 /// One record after the header.
@@ -82,6 +103,7 @@ impl Record {
         let (dir, msg) = match &self.msg {
             Logged::In(e) => ("in", e.to_line()),
             Logged::Out(o) => ("out", o.to_line()),
+            Logged::Op(o) => ("op", serde_json::to_string(o).unwrap_or_default()),
             Logged::Other(v) => return v.to_string(),
         };
         format!("{{\"seq\":{},\"dir\":\"{dir}\",\"msg\":{msg}}}", self.seq)
@@ -176,6 +198,10 @@ pub fn read(bytes: &[u8]) -> Result<Journal, JournalError> {
             (Some("in"), None) => return err(format!("line {n}: an `in` record needs a `msg`")),
             (Some("out"), Some(m)) => match serde_json::from_str::<Outgoing>(m.get()) {
                 Ok(o) => Logged::Out(o),
+                Err(_) => other(),
+            },
+            (Some("op"), Some(m)) => match serde_json::from_str::<OpRecord>(m.get()) {
+                Ok(o) => Logged::Op(o),
                 Err(_) => other(),
             },
             _ => other(),

@@ -35,6 +35,7 @@
 
 mod decide;
 pub mod journal;
+pub mod operator;
 mod pending;
 pub mod protocol;
 mod reload;
@@ -46,7 +47,7 @@ use crate::model::spec::{HOME, LocalLoc};
 use crate::sched::Evaluator;
 use crate::sim::{PathRng, Scheduler, path_rng};
 use journal::{Header, Journal, Logged, Record};
-use protocol::{Event, Incoming, Outgoing, PROTOCOL, Role};
+use protocol::{Event, Incoming, Outgoing, PROTOCOL, Role, Run};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -104,6 +105,9 @@ pub struct Session {
     pub other_cell: bool,
     /// The executor asks the transport to close this connection (after sending).
     pub close: bool,
+    /// Who is on the other end, in the journal's words (set by the transport: the
+    /// peer address and the connection's number).
+    pub peer: String,
 }
 
 /// Per robot, what the automaton's state does not hold.
@@ -150,6 +154,8 @@ pub struct Executor {
     /// `reloaded` and `switched` messages made outside a decision (journaled already),
     /// for the transport to send to the cell and the observers.
     announced: Vec<Outgoing>,
+    /// Operators' hold on the run (`operator.rs`).
+    run: Run,
 }
 
 fn phase_word(p: Phase) -> &'static str {
@@ -190,6 +196,7 @@ impl Executor {
             log: Vec::new(),
             pending_reload: None,
             announced: Vec::new(),
+            run: Run::default(),
             aut,
             ev,
             sched,
@@ -225,6 +232,7 @@ impl Executor {
                     x.last_event = Some(e.clone());
                 }
                 Logged::Out(Outgoing::Command { id, .. }) => x.next_id = x.next_id.max(id + 1),
+                Logged::Op(op) => x.replay_op(op),
                 Logged::Out(Outgoing::Switched { cycle, time, .. }) => {
                     x.cycle = *cycle;
                     x.now = *time;
@@ -245,7 +253,10 @@ impl Executor {
                     if x.last_event.as_ref() == Some(e) {
                         continue;
                     }
-                    x.apply_event(e).map_err(|m| bad(rec.seq, m))?;
+                    let cycle = x.apply_event(e).map_err(|m| bad(rec.seq, m))?;
+                    if cycle.is_some() && x.run == Run::Stopping {
+                        x.run = Run::Stopped;
+                    }
                     x.events += 1;
                     x.last_event = Some(e.clone());
                 }
@@ -260,6 +271,7 @@ impl Executor {
                     x.start(a, *id);
                     x.next_id = x.next_id.max(id + 1);
                 }
+                Logged::Op(op) => x.replay_op(op),
                 Logged::Out(_) | Logged::Other(_) => {}
             }
         }
@@ -389,9 +401,7 @@ impl Executor {
                     .into())
             }
             Incoming::Event(e) => {
-                if session.role != Some(Role::Cell) {
-                    return Err("observers may not report events".into());
-                }
+                self.permit(session, e.kind())?;
                 let robot = e.robot().map(str::to_string);
                 let of = e.kind().to_string();
                 if self.last_event.as_ref() == Some(&e) {
@@ -405,6 +415,9 @@ impl Executor {
                 if let Some(c) = cycle {
                     self.log_record(Logged::Out(c.clone()));
                     out.push(Out::Cell(c));
+                    if let Some(m) = self.cycle_ended() {
+                        out.push(Out::Cell(m));
+                    }
                 }
                 self.undecided = true;
                 if !defer {
@@ -418,7 +431,21 @@ impl Executor {
                 out.push(Out::Reply(msg));
                 Ok(())
             }
-            Incoming::Choose { action } => self.choose(&action, out),
+            Incoming::Choose { action } => {
+                self.permit(session, "choose")?;
+                if self.run.holds() {
+                    return Err(format!(
+                        "the run is {}: nothing is commanded until an operator's `resume`",
+                        self.run.name()
+                    ));
+                }
+                self.choose(&action, out)
+            }
+            Incoming::Operator(a) => self.operator(session, a, out),
+            Incoming::Reload => {
+                self.permit(session, "reload")?;
+                Err("`reload` needs a transport that can read the cell file again".into())
+            }
             Incoming::Bye => {
                 session.close = true;
                 Ok(())
@@ -430,10 +457,11 @@ impl Executor {
         &mut self,
         session: &mut Session,
         protocol: u64,
-        role: Role,
+        role: Option<Role>,
         cell: Option<String>,
         out: &mut Vec<Out>,
     ) -> Result<(), String> {
+        let role = role.unwrap_or(Role::Cell);
         let name = &self.aut.spec().name;
         if protocol != PROTOCOL {
             session.close = true;
@@ -468,6 +496,7 @@ impl Executor {
             time: self.now,
             events: self.events,
             mode: self.cfg.mode.name().into(),
+            run: self.run.name().into(),
         }));
         match role {
             Role::Cell => {
@@ -485,7 +514,7 @@ impl Executor {
                 self.undecided = true;
                 self.decide(out);
             }
-            Role::Observer => {
+            Role::Operator | Role::Observer => {
                 if self.cfg.mode == Mode::Advise {
                     out.push(Out::Reply(self.actions_report()));
                 }

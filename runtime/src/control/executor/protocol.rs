@@ -78,8 +78,86 @@ impl Event {
 pub enum Role {
     /// The running cell: it reports events and receives commands (one at a time).
     Cell,
-    /// Anyone else: it may query, and in advise mode `choose`; it sees the commands.
+    /// Someone who runs the cell: in advise mode `choose`, and `reload`, `pause`,
+    /// `resume`, `stop`; sees what observers see. An addition of this project.
+    Operator,
+    /// Anyone else: it may query; it sees the commands and cycles.
     Observer,
+}
+
+impl Role {
+    /// The role's word in a `hello` (`cell`, `operator`, `observer`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Cell => "cell",
+            Role::Operator => "operator",
+            Role::Observer => "observer",
+        }
+    }
+
+    /// The role named `word` in a `hello` or a token file.
+    pub fn parse(word: &str) -> Option<Role> {
+        match word {
+            "cell" => Some(Role::Cell),
+            "operator" => Some(Role::Operator),
+            "observer" => Some(Role::Observer),
+            _ => None,
+        }
+    }
+}
+
+/// What an operator asks of the run (`pause`, `resume`, `stop`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OperatorAction {
+    /// Send no new command; motions under way finish.
+    Pause,
+    /// Decide again (after a pause or a stop).
+    Resume,
+    /// Finish the cycle under way, then send nothing more.
+    StopAtCycleEnd,
+}
+
+impl OperatorAction {
+    /// The message type that asks for it.
+    pub fn name(self) -> &'static str {
+        match self {
+            OperatorAction::Pause => "pause",
+            OperatorAction::Resume => "resume",
+            OperatorAction::StopAtCycleEnd => "stop",
+        }
+    }
+}
+
+/// Whether the executor sends commands.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Run {
+    /// Deciding as usual.
+    #[default]
+    Running,
+    /// An operator paused: no new command; events are applied as they come.
+    Paused,
+    /// An operator asked to stop at the end of the cycle under way: deciding until
+    /// then.
+    Stopping,
+    /// Stopped between two cycles: nothing is sent until `resume`.
+    Stopped,
+}
+
+impl Run {
+    /// `running`, `paused`, `stopping` or `stopped`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Run::Running => "running",
+            Run::Paused => "paused",
+            Run::Stopping => "stopping",
+            Run::Stopped => "stopped",
+        }
+    }
+
+    /// No command may be sent now.
+    pub fn holds(self) -> bool {
+        matches!(self, Run::Paused | Run::Stopped)
+    }
 }
 
 /// A parsed message from a connection.
@@ -87,7 +165,8 @@ pub enum Role {
 pub enum Incoming {
     Hello {
         protocol: u64,
-        role: Role,
+        /// `None`: the hello names no role (a cell, unless a token says otherwise).
+        role: Option<Role>,
         cell: Option<String>,
     },
     Event(Event),
@@ -99,6 +178,11 @@ pub enum Incoming {
     Choose {
         action: String,
     },
+    /// `pause`, `resume` or `stop` (an operator's).
+    Operator(OperatorAction),
+    /// Something a transport answers itself (`reload`), passed on so that the core
+    /// can refuse it to a connection without the permission.
+    Reload,
     Bye,
 }
 
@@ -122,6 +206,10 @@ pub enum Outgoing {
         events: u64,
         #[serde(default)]
         mode: String,
+        /// An addition: `running`, `paused`, `stopping` or `stopped` (operators'
+        /// `pause`, `resume`, `stop`).
+        #[serde(default = "running")]
+        run: String,
     },
     /// Start the motion of `robot` from where it stands to `to` (a task or `home`).
     Command { id: u64, robot: String, to: String },
@@ -140,7 +228,21 @@ pub enum Outgoing {
         duplicate: bool,
     },
     /// The answer to `{"type":"query","what":"state"}`.
-    State { cycle: u64, time: f64, mode: String, robots: Vec<RobotReport>, done: Vec<String> },
+    State {
+        cycle: u64,
+        time: f64,
+        mode: String,
+        /// An addition: as in `welcome`.
+        #[serde(default = "running")]
+        run: String,
+        robots: Vec<RobotReport>,
+        done: Vec<String>,
+    },
+    /// An addition of this project (to the cell and the observers): the run changed,
+    /// to `state` (`running`, `paused`, `stopping`, `stopped`), by an operator's
+    /// `action` (`pause`, `resume`, `stop`; `cycle_end` when a stop took effect), as
+    /// `by` (the role and connection).
+    Run { state: String, action: String, by: String },
     /// The shield's allowed actions with the controller's evaluations.
     Actions { actions: Vec<ActionInfo> },
     /// An addition of this project (`cellc serve --learn`, sent to observers): the
@@ -179,6 +281,10 @@ pub enum Outgoing {
     /// cell's. `cycle` counts the cycles completed before it, `time` is the cell's
     /// clock. A structural change is in effect only between two cycles.
     Switched { digest: String, structure: String, cycle: u64, time: f64 },
+}
+
+fn running() -> String {
+    "running".into()
 }
 
 impl Outgoing {
@@ -255,12 +361,12 @@ pub fn parse(line: &str) -> Result<Incoming, String> {
                 }
             };
             let role = match obj.get("role") {
-                None => Role::Cell,
-                Some(Value::String(r)) if r == "cell" => Role::Cell,
-                Some(Value::String(r)) if r == "observer" => Role::Observer,
+                None | Some(Value::Null) => None,
+                Some(Value::String(r)) if Role::parse(r).is_some() => Role::parse(r),
                 Some(other) => {
                     return Err(format!(
-                        "`hello`: `role` must be \"cell\" or \"observer\", not {other}"
+                        "`hello`: `role` must be \"cell\", \"operator\" or \"observer\", not \
+                         {other}"
                     ));
                 }
             };
@@ -289,9 +395,22 @@ pub fn parse(line: &str) -> Result<Incoming, String> {
         }
         "choose" => Ok(Incoming::Choose { action: text(obj, kind, "action")? }),
         "bye" => Ok(Incoming::Bye),
+        "pause" => Ok(Incoming::Operator(OperatorAction::Pause)),
+        "resume" => Ok(Incoming::Operator(OperatorAction::Resume)),
+        "stop" => match obj.get("at") {
+            None | Some(Value::Null) => Ok(Incoming::Operator(OperatorAction::StopAtCycleEnd)),
+            Some(Value::String(a)) if a == "cycle_end" => {
+                Ok(Incoming::Operator(OperatorAction::StopAtCycleEnd))
+            }
+            Some(other) => Err(format!(
+                "`stop`: `at` must be \"cycle_end\" (finish the cycle, then send nothing more), \
+                 not {other}"
+            )),
+        },
+        "reload" => Ok(Incoming::Reload),
         other => Err(format!(
             "unknown message type `{other}` (the cell sends hello, arrived, interrupted, done, \
-             repaired, reject, query, choose, bye)"
+             repaired, reject, query, bye; an operator choose, reload, pause, resume, stop)"
         )),
     }
 }

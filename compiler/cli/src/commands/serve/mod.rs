@@ -31,6 +31,11 @@ use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::common::usage_error;
 
+mod auth;
+mod conn;
+// The web view (`web/`) opens its connections through the hub.
+#[allow(dead_code)]
+pub(crate) mod hub;
 mod journal_file;
 pub(crate) mod lines;
 mod reload;
@@ -50,7 +55,8 @@ pub enum ServeMode {
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The cell file
-    pub file: PathBuf,
+    #[arg(required_unless_present = "new_token")]
+    pub file: Option<PathBuf>,
     /// Accept TCP connections on HOST:PORT (one cell, any number of observers)
     #[arg(long)]
     pub listen: Option<String>,
@@ -88,14 +94,45 @@ pub struct Args {
     /// With --learn: a re-plan that takes longer is dropped (the old scheduler stays)
     #[arg(long, value_name = "DURATION", default_value = "1s", value_parser = cellc::pipeline::parse_duration)]
     pub replan_budget: std::time::Duration,
+    /// Admit only connections whose hello carries a token of this file (TOML
+    /// `[[token]]` entries: `role` and the token's `sha256`); the role is the token's
+    #[arg(long, value_name = "FILE")]
+    pub auth: Option<PathBuf>,
+    /// Print a fresh random token for ROLE (cell, operator or observer) and its entry
+    /// for an --auth file, and exit
+    #[arg(long, value_name = "ROLE", conflicts_with_all = ["file", "listen"])]
+    pub new_token: Option<String>,
+    /// TLS: the executor's certificate chain (PEM), with --tls-key
+    #[arg(long, value_name = "PEM", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// TLS: the private key of --tls-cert (PEM)
+    #[arg(long, value_name = "PEM", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Listen on an address other than loopback without --auth and TLS (a warning says
+    /// so at every start)
+    #[arg(long)]
+    pub insecure: bool,
+    /// At most this many connections at once (one place is kept for the cell)
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(2..=100_000))]
+    pub max_connections: u64,
 }
 
 /// `cellc serve FILE`.
 pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    if let Some(role) = &a.new_token {
+        return new_token(role, stdout, stderr);
+    }
+    let Some(file) = &a.file else {
+        return usage_error(stderr, "give the cell file");
+    };
     serve(
-        &a.file,
+        file,
         &ServeOptions {
             listen: a.listen.as_deref(),
+            auth: a.auth.as_deref(),
+            tls: a.tls_cert.as_deref().zip(a.tls_key.as_deref()),
+            insecure: a.insecure,
+            max_connections: a.max_connections as usize,
             scheduler: &a.scheduler,
             episodes: a.episodes,
             seed: a.seed,
@@ -118,6 +155,12 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
 
 pub struct ServeOptions<'a> {
     pub listen: Option<&'a str>,
+    /// `--auth`: the token file.
+    pub auth: Option<&'a Path>,
+    /// `--tls-cert`, `--tls-key`.
+    pub tls: Option<(&'a Path, &'a Path)>,
+    pub insecure: bool,
+    pub max_connections: usize,
     pub scheduler: &'a str,
     pub episodes: Option<u64>,
     pub seed: u64,
@@ -155,12 +198,9 @@ fn serve(
         }
     }
     // The port before the training: a port in use is said at once, not after it.
-    let listener = match o.listen {
-        None => None,
-        Some(addr) => match TcpListener::bind(addr) {
-            Ok(l) => Some((addr, l)),
-            Err(e) => return usage_error(stderr, &format!("cannot listen on {addr}: {e}")),
-        },
+    let (listener, tokens) = match plant_network(o, stderr) {
+        Ok(x) => x,
+        Err(code) => return code,
     };
     let t0 = Instant::now();
     let mut built = match cellc::api::schedulers::build(
@@ -217,11 +257,100 @@ fn serve(
         interrupt: o.interrupt,
         learn: o.learn.clone(),
     };
-    let mut server = Server::new(exec, journal, live, reload);
+    let mut server = Server::new(exec, journal, live, reload, tokens);
     match listener {
         None => server.stdio(stdout, stderr),
-        Some((addr, listener)) => server.tcp(addr, listener, stderr),
+        Some((addr, listen)) => server.tcp(addr, listen, stderr),
     }
+}
+
+/// `--new-token ROLE`: a fresh token and its entry, on standard output.
+fn new_token(role: &str, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    let Some(r) = cell_runtime::control::executor::protocol::Role::parse(role) else {
+        return usage_error(
+            stderr,
+            &format!("--new-token: `{role}` is not a role (cell, operator or observer)"),
+        );
+    };
+    match auth::new_token(r) {
+        Ok((token, entry)) => {
+            let _ = writeln!(
+                stdout,
+                "# the token (give it to the client, e.g. in a --token-file; it is shown \
+                 only now):\n# {token}\n# its entry for the --auth file:\n{entry}"
+            );
+            0
+        }
+        Err(e) => usage_error(stderr, &e),
+    }
+}
+
+/// The listening socket with its TLS and its places, and the tokens: what a plant
+/// network needs. A listener on an address other than loopback without tokens and TLS
+/// is refused, unless `--insecure` (then a warning says so).
+#[allow(clippy::type_complexity)]
+fn plant_network<'a>(
+    o: &ServeOptions<'a>,
+    stderr: &mut dyn WriteColor,
+) -> Result<(Option<(&'a str, server::Listen)>, Option<auth::Tokens>), i32> {
+    let tokens = match o.auth {
+        None => None,
+        Some(p) => Some(auth::Tokens::load(p).map_err(|e| usage_error(stderr, &e))?),
+    };
+    let tls = match o.tls {
+        None => None,
+        Some((cert, key)) => {
+            Some(crate::net::tls::server_config(cert, key).map_err(|e| usage_error(stderr, &e))?)
+        }
+    };
+    let Some(addr) = o.listen else {
+        if tokens.is_some() || tls.is_some() {
+            return Err(usage_error(
+                stderr,
+                "--auth and --tls-cert are for --listen",
+            ));
+        }
+        return Ok((None, None));
+    };
+    let listener = TcpListener::bind(addr)
+        .map_err(|e| usage_error(stderr, &format!("cannot listen on {addr}: {e}")))?;
+    let local = listener
+        .local_addr()
+        .map(|a| a.ip().is_loopback())
+        .unwrap_or(false);
+    if !local && (tokens.is_none() || tls.is_none()) {
+        let missing = match (tokens.is_none(), tls.is_none()) {
+            (true, true) => "--auth and TLS (--tls-cert, --tls-key)",
+            (true, false) => "--auth",
+            _ => "TLS (--tls-cert, --tls-key)",
+        };
+        if !o.insecure {
+            return Err(usage_error(
+                stderr,
+                &format!(
+                    "{addr} is not a loopback address: a plant network needs {missing} \
+                     (or --insecure, to run without them anyway)"
+                ),
+            ));
+        }
+        let _ = writeln!(
+            stderr,
+            "warning: listening on {addr} without {missing} (--insecure): anyone who can \
+             reach this address can command the cell"
+        );
+    }
+    let places = conn::Places::new(o.max_connections);
+    Ok((
+        Some((
+            addr,
+            server::Listen {
+                listener,
+                tls,
+                places,
+            },
+        )),
+        tokens,
+    ))
 }
 
 /// The journal of `--journal`, if the file holds one: refused (exit code 1) when it

@@ -4,15 +4,19 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufReader, Write};
-use std::net::{Shutdown, TcpListener, TcpStream};
-use std::sync::{Arc, mpsc};
-use std::time::Duration;
+use std::net::TcpListener;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 use cell_runtime::control::executor::journal::Record;
-use cell_runtime::control::executor::protocol::Role;
+use cell_runtime::control::executor::protocol::{Outgoing, Role};
 use cell_runtime::control::executor::{Executor, Out, Session};
 use codespan_reporting::term::termcolor::WriteColor;
+use crossbeam_channel::{Receiver, Sender, unbounded};
 
+use super::auth::{Admit, Tokens, admit};
+use super::conn::{HELLO_TIMEOUT, Inbox, Msg, Outbox, Places, accept};
+use super::hub::Hub;
 use super::journal_file::JournalFile;
 use super::lines::{log, read_batch};
 use super::reload::{Compiled, ReloadCtx, compile_reload, is_reload};
@@ -22,27 +26,20 @@ pub(crate) struct Server {
     journal: Option<JournalFile>,
     live: Option<crate::commands::learning::Live>,
     reload: ReloadCtx,
+    /// `--auth`: the tokens that admit a hello (none: the role claimed is granted).
+    tokens: Option<Tokens>,
     /// Over TCP: reloads are compiled on a thread of their own, and the result comes
     /// back on this channel (the executor answers the cell meanwhile).
-    compile_tx: Option<mpsc::Sender<Msg>>,
+    compile_tx: Option<Sender<Msg>>,
     /// The number of the last reload started off the thread: only its result applies.
     reloads_started: u64,
-}
-
-/// What the reader threads tell the executor's thread.
-enum Msg {
-    Open(u64, TcpStream),
-    Lines(u64, Vec<String>),
-    Closed(u64),
-    /// SIGHUP: read the cell file again.
-    Reload,
-    /// A reload compiled off this thread: its number, the connection that asked for it
-    /// and its line (none for SIGHUP), and the result.
-    Compiled(u64, Option<(u64, String)>, Box<Result<Compiled, String>>),
+    inbox: Inbox,
+    cell_rx: Receiver<Msg>,
+    main_rx: Receiver<Msg>,
 }
 
 struct Conn {
-    stream: TcpStream,
+    outbox: Outbox,
     session: Session,
 }
 
@@ -53,14 +50,24 @@ impl Server {
         journal: Option<JournalFile>,
         live: Option<crate::commands::learning::Live>,
         reload: ReloadCtx,
+        tokens: Option<Tokens>,
     ) -> Server {
+        let (cell_tx, cell_rx) = unbounded();
+        let (main_tx, main_rx) = unbounded();
         Server {
             exec,
             journal,
             live,
             reload,
+            tokens,
             compile_tx: None,
             reloads_started: 0,
+            inbox: Inbox {
+                cell: cell_tx,
+                main: main_tx,
+            },
+            cell_rx,
+            main_rx,
         }
     }
 
@@ -76,26 +83,32 @@ impl Server {
         let mut replies = Vec::new();
         let mut refs: Vec<&str> = Vec::new();
         for l in lines {
+            if is_reload(l) && session.role.is_some() {
+                if let Err(message) = self.exec.permit(session, "reload") {
+                    replies.push(Out::Reply(Outgoing::Error {
+                        message,
+                        input: l.clone(),
+                    }));
+                    continue;
+                }
+                self.exec.journal_op(session, "reload");
+            }
             if is_reload(l) && session.role.is_some() && self.compile_tx.is_some() {
                 self.start_reload(conn.map(|c| (c, l.clone())));
             } else if is_reload(l) && session.role.is_some() {
                 match self.reload_file(stderr) {
                     Ok(announced) => {
                         replies.extend(announced);
-                        replies.push(Out::Reply(
-                            cell_runtime::control::executor::protocol::Outgoing::Ack {
-                                of: "reload".into(),
-                                robot: None,
-                                duplicate: false,
-                            },
-                        ));
+                        replies.push(Out::Reply(Outgoing::Ack {
+                            of: "reload".into(),
+                            robot: None,
+                            duplicate: false,
+                        }));
                     }
-                    Err(message) => replies.push(Out::Reply(
-                        cell_runtime::control::executor::protocol::Outgoing::Error {
-                            message,
-                            input: l.clone(),
-                        },
-                    )),
+                    Err(message) => replies.push(Out::Reply(Outgoing::Error {
+                        message,
+                        input: l.clone(),
+                    })),
                 }
             } else {
                 refs.push(l);
@@ -119,11 +132,7 @@ impl Server {
             log(stderr, &l);
         }
         for o in &out {
-            if let Out::Cell(cell_runtime::control::executor::protocol::Outgoing::Cycle {
-                cycle,
-                time_s,
-            }) = o
-            {
+            if let Out::Cell(Outgoing::Cycle { cycle, time_s }) = o {
                 log(stderr, &format!("cycle {cycle}: {time_s:.3} s"));
             }
         }
@@ -155,7 +164,6 @@ impl Server {
         compiled: Result<Compiled, String>,
         stderr: &mut dyn WriteColor,
     ) -> Result<Vec<Out>, i32> {
-        use cell_runtime::control::executor::protocol::Outgoing;
         let r = if n == self.reloads_started {
             self.apply_reload(compiled, stderr)
         } else {
@@ -291,7 +299,10 @@ impl Server {
         );
         let stdin = std::io::stdin();
         let mut rd = BufReader::new(stdin.lock());
-        let mut session = Session::default();
+        let mut session = Session {
+            peer: "standard input".into(),
+            ..Session::default()
+        };
         #[cfg(unix)]
         let hup = {
             let flag = Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -337,21 +348,32 @@ impl Server {
         0
     }
 
-    pub(crate) fn tcp(
-        &mut self,
-        addr: &str,
-        listener: TcpListener,
-        stderr: &mut dyn WriteColor,
-    ) -> i32 {
-        match listener.local_addr() {
-            Ok(a) => log(stderr, &format!("listening on {a}")),
+    /// A handle for in-process connections (the web view's).
+    #[allow(dead_code)]
+    pub(crate) fn hub(&self, places: &Places) -> Hub {
+        Hub {
+            inbox: self.inbox.clone(),
+            places: places.clone(),
+        }
+    }
+
+    /// Serve TCP connections (and in-process ones from [`Server::hub`]) until the
+    /// process ends. The cell's lines are always handled before anyone else's.
+    pub(crate) fn tcp(&mut self, addr: &str, listen: Listen, stderr: &mut dyn WriteColor) -> i32 {
+        match listen.listener.local_addr() {
+            Ok(a) => log(
+                stderr,
+                &format!(
+                    "listening on {a}{}",
+                    if listen.tls.is_some() { " (TLS)" } else { "" }
+                ),
+            ),
             Err(_) => log(stderr, &format!("listening on {addr}")),
         }
-        let (tx, rx) = mpsc::channel::<Msg>();
-        self.compile_tx = Some(tx.clone());
+        self.compile_tx = Some(self.inbox.main.clone());
         #[cfg(unix)]
         {
-            let tx = tx.clone();
+            let tx = self.inbox.main.clone();
             match signal_hook::iterator::Signals::new([signal_hook::consts::SIGHUP]) {
                 Ok(mut signals) => {
                     std::thread::spawn(move || {
@@ -365,147 +387,235 @@ impl Server {
                 Err(e) => log(stderr, &format!("SIGHUP will not reload: {e}")),
             }
         }
-        std::thread::spawn(move || accept(listener, tx));
-        let mut conns: BTreeMap<u64, Conn> = BTreeMap::new();
-        let mut cell: Option<u64> = None;
-        for msg in rx {
-            match msg {
-                Msg::Open(id, stream) => {
-                    let _ = stream.set_write_timeout(Some(Duration::from_secs(10)));
-                    let _ = stream.set_nodelay(true);
-                    conns.insert(
-                        id,
-                        Conn {
-                            stream,
-                            session: Session::default(),
-                        },
+        {
+            let (inbox, places) = (self.inbox.clone(), listen.places.clone());
+            let (listener, tls) = (listen.listener, listen.tls);
+            std::thread::spawn(move || accept(listener, tls, inbox, places));
+        }
+        let (cell_rx, main_rx) = (self.cell_rx.clone(), self.main_rx.clone());
+        let mut net = Net {
+            conns: BTreeMap::new(),
+            cell: None,
+            max: listen.places.max,
+        };
+        loop {
+            let msg = match cell_rx.try_recv() {
+                Ok(m) => Ok(m),
+                Err(_) => crossbeam_channel::select_biased! {
+                    recv(cell_rx) -> m => m,
+                    recv(main_rx) -> m => m,
+                },
+            };
+            let Ok(msg) = msg else { return 0 };
+            if let Err(code) = self.on_msg(msg, &mut net, stderr) {
+                return code;
+            }
+        }
+    }
+
+    /// One message from a connection's thread, a reload's or SIGHUP.
+    fn on_msg(&mut self, msg: Msg, net: &mut Net, stderr: &mut dyn WriteColor) -> Result<(), i32> {
+        match msg {
+            Msg::Open(id, peer) => {
+                let mut session = Session {
+                    peer: peer.label,
+                    ..Session::default()
+                };
+                if peer.observe {
+                    session.role = Some(Role::Observer);
+                    peer.outbox.flags.welcomed.store(true, Ordering::SeqCst);
+                }
+                net.conns.insert(
+                    id,
+                    Conn {
+                        outbox: peer.outbox,
+                        session,
+                    },
+                );
+            }
+            Msg::Reload => {
+                log(stderr, "SIGHUP: reading the cell file again");
+                self.start_reload(None);
+            }
+            Msg::Compiled(n, from, compiled) => {
+                let out = self.finish_reload(n, &from, *compiled, stderr)?;
+                net.send(from.map(|(c, _)| c), &out, stderr);
+            }
+            Msg::Closed(id) => {
+                if net.conns.remove(&id).is_some() && net.cell == Some(id) {
+                    net.cell = None;
+                    log(
+                        stderr,
+                        "the cell disconnected; state kept for a reconnection",
                     );
                 }
-                Msg::Reload => {
-                    log(stderr, "SIGHUP: reading the cell file again");
-                    self.start_reload(None);
-                }
-                Msg::Compiled(n, from, compiled) => {
-                    let out = match self.finish_reload(n, &from, *compiled, stderr) {
-                        Ok(o) => o,
-                        Err(c) => return c,
-                    };
-                    let from = from.map(|(c, _)| c);
-                    for k in send(&mut conns, cell, from, &out) {
-                        if let Some(c) = conns.remove(&k) {
-                            let _ = c.stream.shutdown(Shutdown::Both);
-                            if cell == Some(k) {
-                                cell = None;
-                                log(stderr, "the cell left; state kept for a reconnection");
-                            }
-                        }
-                    }
-                }
-                Msg::Closed(id) => {
-                    if conns.remove(&id).is_some() && cell == Some(id) {
-                        cell = None;
-                        log(
-                            stderr,
-                            "the cell disconnected; state kept for a reconnection",
-                        );
-                    }
-                }
-                Msg::Lines(id, lines) => {
-                    let Some(conn) = conns.get_mut(&id) else {
-                        continue;
-                    };
-                    let mut session = std::mem::take(&mut conn.session);
-                    session.other_cell = cell.is_some_and(|c| c != id);
-                    let was = session.role;
-                    let out = match self.batch(&mut session, Some(id), &lines, stderr) {
-                        Ok(o) => o,
-                        Err(c) => return c,
-                    };
-                    if session.role == Some(Role::Cell) && was.is_none() {
-                        cell = Some(id);
-                        log(stderr, &format!("cell connected (connection {id})"));
-                    }
-                    let close = session.close;
-                    if let Some(c) = conns.get_mut(&id) {
-                        c.session = session;
-                    }
-                    let mut dead = send(&mut conns, cell, Some(id), &out);
-                    if close {
-                        dead.push(id);
-                    }
-                    for k in dead {
-                        if let Some(c) = conns.remove(&k) {
-                            let _ = c.stream.shutdown(Shutdown::Both);
-                            if cell == Some(k) {
-                                cell = None;
-                                log(stderr, "the cell left; state kept for a reconnection");
-                            }
-                        }
-                    }
+            }
+            Msg::Expired(id) => {
+                if let Some(c) = net.conns.get_mut(&id)
+                    && c.session.role.is_none()
+                {
+                    let why = format!("no hello within {} s", HELLO_TIMEOUT.as_secs());
+                    self.exec.journal_refusal(&c.session, "hello", &why);
+                    c.outbox.kick(why);
+                    net.conns.remove(&id);
+                    self.write_journal(stderr)?;
                 }
             }
+            Msg::Lines(id, lines) => self.on_lines(id, lines, net, stderr)?,
         }
-        0
+        Ok(())
+    }
+
+    /// A batch of lines from connection `id`: its hello admitted (tokens, roles, the
+    /// places of observers), then the batch through the core, and the messages sent.
+    fn on_lines(
+        &mut self,
+        id: u64,
+        mut lines: Vec<String>,
+        net: &mut Net,
+        stderr: &mut dyn WriteColor,
+    ) -> Result<(), i32> {
+        let observers = net.observers();
+        let Some(conn) = net.conns.get_mut(&id) else {
+            return Ok(());
+        };
+        let mut session = std::mem::take(&mut conn.session);
+        session.other_cell = net.cell.is_some_and(|c| c != id);
+        let was = session.role;
+        let mut refused = None;
+        for l in lines.iter_mut() {
+            if !l.contains("hello") {
+                continue;
+            }
+            match admit(
+                l,
+                if was.is_none() {
+                    self.tokens.as_ref()
+                } else {
+                    None
+                },
+            ) {
+                Admit::NotHello(_) => {}
+                Admit::Hello(h) => {
+                    let cell = !h.contains("\"role\":\"operator\"")
+                        && !h.contains("\"role\":\"observer\"");
+                    if was.is_none() && !cell && observers + 1 >= net.max {
+                        refused = Some(format!(
+                            "too many observers and operators (at most {}: one place is kept \
+                             for the cell)",
+                            net.max.saturating_sub(1)
+                        ));
+                    }
+                    *l = h;
+                }
+                Admit::Refused(why) if was.is_none() => refused = Some(why),
+                Admit::Refused(_) => {}
+            }
+            break;
+        }
+        let out = match refused {
+            Some(why) => {
+                log(stderr, &format!("hello refused ({}): {why}", session.peer));
+                self.exec.journal_refusal(&session, "hello", &why);
+                self.write_journal(stderr)?;
+                session.close = true;
+                vec![Out::Reply(Outgoing::Error {
+                    message: format!("hello refused: {why}"),
+                    input: String::new(),
+                })]
+            }
+            None => self.batch(&mut session, Some(id), &lines, stderr)?,
+        };
+        if session.role.is_some() && was.is_none() {
+            conn_flags(net, id).welcomed.store(true, Ordering::SeqCst);
+            if session.role == Some(Role::Cell) {
+                net.cell = Some(id);
+                conn_flags(net, id).cell.store(true, Ordering::SeqCst);
+                log(stderr, &format!("cell connected ({})", session.peer));
+            }
+        }
+        let close = session.close;
+        if let Some(c) = net.conns.get_mut(&id) {
+            c.session = session;
+        }
+        net.send(Some(id), &out, stderr);
+        if close && let Some(mut c) = net.conns.remove(&id) {
+            c.outbox.close();
+            if net.cell == Some(id) {
+                net.cell = None;
+                log(stderr, "the cell left; state kept for a reconnection");
+            }
+        }
+        Ok(())
     }
 }
 
-/// Write `out` to the connections: replies to `from`, cell messages to the cell and
-/// every observer, observer messages to the observers. The connections that could not
-/// be written to are returned.
-fn send(
-    conns: &mut BTreeMap<u64, Conn>,
+fn conn_flags(net: &Net, id: u64) -> Arc<super::conn::Flags> {
+    net.conns
+        .get(&id)
+        .map(|c| c.outbox.flags.clone())
+        .unwrap_or_default()
+}
+
+/// The listening socket and its limits.
+pub(crate) struct Listen {
+    pub(crate) listener: TcpListener,
+    pub(crate) tls: Option<Arc<rustls::ServerConfig>>,
+    pub(crate) places: Places,
+}
+
+/// The open connections, as the executor's thread keeps them.
+struct Net {
+    conns: BTreeMap<u64, Conn>,
     cell: Option<u64>,
-    from: Option<u64>,
-    out: &[Out],
-) -> Vec<u64> {
-    let mut dead = Vec::new();
-    for o in out {
-        let line = o.msg().to_line() + "\n";
-        let targets: Vec<u64> = match o {
-            Out::Reply(_) => from.into_iter().collect(),
-            Out::Cell(_) => conns
-                .iter()
-                .filter(|(k, c)| Some(**k) == cell || c.session.role == Some(Role::Observer))
-                .map(|(k, _)| *k)
-                .collect(),
-            Out::Observers(_) => conns
-                .iter()
-                .filter(|(_, c)| c.session.role == Some(Role::Observer))
-                .map(|(k, _)| *k)
-                .collect(),
-        };
-        for k in targets {
-            if let Some(c) = conns.get_mut(&k) {
-                if c.stream.write_all(line.as_bytes()).is_err() {
-                    dead.push(k);
-                }
-            }
-        }
-    }
-    dead
+    max: usize,
 }
 
-fn accept(listener: TcpListener, tx: mpsc::Sender<Msg>) {
-    let mut next = 0u64;
-    for stream in listener.incoming() {
-        let Ok(stream) = stream else { continue };
-        next += 1;
-        let id = next;
-        let Ok(writer) = stream.try_clone() else {
-            continue;
-        };
-        if tx.send(Msg::Open(id, writer)).is_err() {
-            return;
-        }
-        let tx = tx.clone();
-        std::thread::spawn(move || {
-            let mut rd = BufReader::new(stream);
-            while let Ok(Some(lines)) = read_batch(&mut rd) {
-                if tx.send(Msg::Lines(id, lines)).is_err() {
-                    return;
+impl Net {
+    /// Observers and operators welcomed.
+    fn observers(&self) -> usize {
+        self.conns
+            .values()
+            .filter(|c| matches!(c.session.role, Some(Role::Observer | Role::Operator)))
+            .count()
+    }
+
+    /// Queue `out`: replies to `from`, cell messages to the cell and every observer
+    /// and operator, observer messages to the observers and operators. A connection
+    /// that is gone or falls behind is dropped (the cell's state is kept).
+    fn send(&mut self, from: Option<u64>, out: &[Out], stderr: &mut dyn WriteColor) {
+        let mut dead = Vec::new();
+        for o in out {
+            let line: Arc<str> = o.msg().to_line().into();
+            for (k, c) in self.conns.iter_mut() {
+                let to = match o {
+                    Out::Reply(_) => from == Some(*k),
+                    Out::Cell(_) => Some(*k) == self.cell || watches(c),
+                    Out::Observers(_) => watches(c),
+                };
+                if to && !c.outbox.push(&line) {
+                    dead.push(*k);
                 }
             }
-            let _ = tx.send(Msg::Closed(id));
-        });
+        }
+        dead.sort_unstable();
+        dead.dedup();
+        for k in dead {
+            if let Some(mut c) = self.conns.remove(&k) {
+                c.outbox.close();
+                log(
+                    stderr,
+                    &format!("{} dropped: it is gone or fell behind", c.session.peer),
+                );
+                if self.cell == Some(k) {
+                    self.cell = None;
+                    log(stderr, "the cell left; state kept for a reconnection");
+                }
+            }
+        }
     }
+}
+
+fn watches(c: &Conn) -> bool {
+    matches!(c.session.role, Some(Role::Observer | Role::Operator))
 }
