@@ -332,6 +332,14 @@ impl Server {
                     break;
                 }
             };
+            // A token in a hello is never passed on (the core logs what it refuses).
+            let lines: Vec<String> = lines
+                .into_iter()
+                .map(|l| match admit(&l, None) {
+                    Admit::Hello(h) if l.contains("\"token\"") => h,
+                    _ => l,
+                })
+                .collect();
             let out = match self.batch(&mut session, None, &lines, stderr) {
                 Ok(o) => o,
                 Err(c) => return c,

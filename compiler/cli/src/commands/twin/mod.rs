@@ -64,6 +64,15 @@ pub struct Args {
     /// Speak the protocol on standard input and output (the summary goes to stderr)
     #[arg(long)]
     pub stdio: bool,
+    /// Connect with TLS, trusting the system's root certificates (or --tls-ca)
+    #[arg(long, requires = "connect")]
+    pub tls: bool,
+    /// Connect with TLS, trusting the certificates of this PEM file
+    #[arg(long, value_name = "PEM", requires = "connect")]
+    pub tls_ca: Option<PathBuf>,
+    /// The cell's token (first line of the file), for an executor with --auth
+    #[arg(long, value_name = "FILE", requires = "connect")]
+    pub token_file: Option<PathBuf>,
     /// How many times faster than real time the cell runs
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
@@ -106,10 +115,19 @@ pub struct Args {
 
 /// `cellc twin FILE`.
 pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    let auth = match crate::net::ClientAuth::from_args(
+        a.tls,
+        a.tls_ca.as_deref(),
+        a.token_file.as_deref(),
+    ) {
+        Ok(x) => x,
+        Err(e) => return usage_error(stderr, &e),
+    };
     play(
         &a.file,
         &TwinOptions {
             connect: a.connect.as_deref(),
+            auth,
             speed: a.speed,
             noise: a.noise,
             seed: a.seed,
@@ -187,6 +205,7 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
         malformed: 0,
         delayed: 0,
         reconnects: 0,
+        held: false,
     };
     let stop = twin.run().err();
     match &stop {

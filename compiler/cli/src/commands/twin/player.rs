@@ -7,6 +7,7 @@ use std::io::{BufReader, Write};
 use std::net::TcpStream;
 use std::path::Path;
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use cell_runtime::control::executor::protocol::{Event, Outgoing, PROTOCOL};
@@ -20,11 +21,13 @@ enum Line {
 
 /// A connection to the executor.
 struct Link {
-    writer: Box<dyn Write>,
+    writer: Box<dyn Write + Send>,
     rx: Receiver<Line>,
     /// The socket of a TCP link, shut down when the link is dropped (the reader thread
     /// holds a clone of it, which would keep the connection open).
     tcp: Option<TcpStream>,
+    /// Why reading failed, if it did (a TLS certificate the twin does not trust, …).
+    failure: Arc<Mutex<Option<String>>>,
 }
 
 impl Drop for Link {
@@ -35,20 +38,37 @@ impl Drop for Link {
     }
 }
 
-fn spawn_reader<R: std::io::Read + Send + 'static>(r: R) -> Receiver<Line> {
+fn spawn_reader<R: std::io::Read + Send + 'static>(
+    r: R,
+) -> (Receiver<Line>, Arc<Mutex<Option<String>>>) {
     let (tx, rx) = mpsc::channel();
+    let failure = Arc::new(Mutex::new(None));
+    let failed = failure.clone();
     std::thread::spawn(move || {
         let mut rd = BufReader::new(r);
-        while let Ok(Some(lines)) = crate::commands::serve::lines::read_batch(&mut rd) {
-            for l in lines {
-                if tx.send(Line::Text(l)).is_err() {
-                    return;
+        loop {
+            match crate::commands::serve::lines::read_batch(&mut rd) {
+                Ok(Some(lines)) => {
+                    for l in lines {
+                        if tx.send(Line::Text(l)).is_err() {
+                            return;
+                        }
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    // A refused TLS session (InvalidData) is no break a reconnection
+                    // mends; a reset one is.
+                    if e.kind() == std::io::ErrorKind::InvalidData {
+                        *failed.lock().unwrap_or_else(|e| e.into_inner()) = Some(e.to_string());
+                    }
+                    break;
                 }
             }
         }
         let _ = tx.send(Line::Eof);
     });
-    rx
+    (rx, failure)
 }
 
 /// What a reply line was expected for.
@@ -81,6 +101,8 @@ pub(crate) struct Twin<'a> {
     pub(crate) malformed: u64,
     pub(crate) delayed: u64,
     pub(crate) reconnects: u64,
+    /// The executor's run is paused or stopped by an operator (`run` messages).
+    pub(crate) held: bool,
 }
 
 impl<'a> Twin<'a> {
@@ -99,25 +121,28 @@ impl<'a> Twin<'a> {
 
     fn connect(&mut self) -> Result<Link, Stop> {
         match self.o.connect {
-            None => Ok(Link {
-                writer: Box::new(std::io::stdout()),
-                rx: spawn_reader(std::io::stdin()),
-                tcp: None,
-            }),
+            None => {
+                let (rx, failure) = spawn_reader(std::io::stdin());
+                Ok(Link {
+                    writer: Box::new(std::io::stdout()),
+                    rx,
+                    tcp: None,
+                    failure,
+                })
+            }
             Some(addr) => {
                 let start = Instant::now();
                 loop {
                     match TcpStream::connect(addr) {
                         Ok(s) => {
-                            let _ = s.set_nodelay(true);
-                            let r = s
-                                .try_clone()
+                            let d = crate::net::client(s, addr, &self.o.auth)
                                 .map_err(|e| Stop::Unreachable(e.to_string()))?;
-                            let tcp = s.try_clone().ok();
+                            let (rx, failure) = spawn_reader(d.reader);
                             return Ok(Link {
-                                writer: Box::new(s),
-                                rx: spawn_reader(r),
-                                tcp,
+                                writer: d.writer,
+                                rx,
+                                tcp: Some(d.sock),
+                                failure,
                             });
                         }
                         Err(e) if start.elapsed().as_secs_f64() > self.o.timeout_s => {
@@ -145,7 +170,10 @@ impl<'a> Twin<'a> {
 
     /// Handle a message that is not a reply to one of the twin's lines.
     fn unsolicited(&mut self, msg: &Outgoing) {
-        if let Outgoing::Reloaded {
+        if let Outgoing::Run { state, .. } = msg {
+            // An operator holds the run: no command comes, and that is no stall.
+            self.held = state == "paused" || state == "stopped";
+        } else if let Outgoing::Reloaded {
             digest, structure, ..
         } = msg
         {
@@ -189,8 +217,9 @@ impl<'a> Twin<'a> {
     /// Say hello and read up to its ack. `Err(fatal message)` when refused.
     fn hello(&mut self, link: &mut Link) -> Result<bool, Stop> {
         let hello = format!(
-            "{{\"type\":\"hello\",\"protocol\":{PROTOCOL},\"role\":\"cell\",\"cell\":{}}}\n",
-            serde_json::to_string(&self.plant.spec().name).unwrap_or_default()
+            "{{\"type\":\"hello\",\"protocol\":{PROTOCOL},\"role\":\"cell\",\"cell\":{}{}}}\n",
+            serde_json::to_string(&self.plant.spec().name).unwrap_or_default(),
+            self.o.auth.hello_field()
         );
         if link
             .writer
@@ -203,6 +232,18 @@ impl<'a> Twin<'a> {
         let until = Instant::now() + Duration::from_secs_f64(self.o.timeout_s);
         loop {
             let Ok(line) = self.recv(link, until) else {
+                let failure = link
+                    .failure
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .take();
+                if let Some(why) = failure {
+                    // Not a break a reconnection mends (TLS refused, …): say why.
+                    return Err(Stop::Unreachable(format!(
+                        "{}: {why}",
+                        self.o.connect.unwrap_or("the executor")
+                    )));
+                }
                 return Ok(false);
             };
             let Some(line) = line else {
@@ -216,8 +257,10 @@ impl<'a> Twin<'a> {
                     time,
                     events,
                     cycle,
+                    run,
                     ..
                 } => {
+                    self.held = run == "paused" || run == "stopped";
                     if !self.connected_once {
                         self.connected_once = true;
                         self.t0 = time;
@@ -445,6 +488,8 @@ impl<'a> Twin<'a> {
             if next.is_finite() {
                 let events = self.plant.advance_to(next);
                 self.outbox.extend(events);
+            } else if self.held {
+                last_progress = Instant::now();
             } else if Instant::now() >= deadline {
                 return Err(Stop::Stalled(format!(
                     "stalled: no robot is busy and no command came for {} s (cycle {} of {})",
@@ -480,6 +525,8 @@ impl Stop {
 
 pub struct TwinOptions<'a> {
     pub connect: Option<&'a str>,
+    /// TLS and the token of the hello.
+    pub auth: crate::net::ClientAuth,
     pub speed: f64,
     pub noise: f64,
     pub seed: u64,
