@@ -264,7 +264,7 @@ fn serve(
     }
 }
 
-/// `--new-token ROLE`: a fresh token and its entry, on standard output.
+/// `--new-token ROLE`: a fresh token (standard error) and its entry (standard output).
 fn new_token(role: &str, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
     let Some(r) = cell_runtime::control::executor::protocol::Role::parse(role) else {
         return usage_error(
@@ -274,10 +274,14 @@ fn new_token(role: &str, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) ->
     };
     match auth::new_token(r) {
         Ok((token, entry)) => {
+            // The entry on standard output (to append to the --auth file), the token
+            // on standard error (for the client, and shown only now).
+            let _ = write!(stdout, "{entry}");
+            let _ = writeln!(stderr, "{token}");
             let _ = writeln!(
-                stdout,
-                "# the token (give it to the client, e.g. in a --token-file; it is shown \
-                 only now):\n# {token}\n# its entry for the --auth file:\n{entry}"
+                stderr,
+                "(the {role}'s token above is shown only now: give it to the client, e.g. \
+                 in a --token-file; the entry on standard output goes into the --auth file)"
             );
             0
         }
