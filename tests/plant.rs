@@ -196,13 +196,13 @@ fn tokens(dir: &Path) -> (PathBuf, [String; 3]) {
             .unwrap();
         assert!(out.status.success());
         let text = String::from_utf8(out.stdout).unwrap();
-        let token = text
-            .lines()
-            .nth(1)
-            .unwrap()
-            .trim_start_matches("# ")
-            .to_string();
-        assert_eq!(token.len(), 64, "{text}");
+        let err = String::from_utf8(out.stderr).unwrap();
+        let token = err.lines().next().unwrap_or_default().to_string();
+        assert_eq!(token.len(), 64, "{err}");
+        assert!(
+            text.starts_with("[[token]]") && !text.contains(&token),
+            "{text}"
+        );
         entries += &text;
         toks.push(token);
     }
