@@ -47,7 +47,7 @@ use crate::model::spec::{HOME, LocalLoc};
 use crate::sched::Evaluator;
 use crate::sim::{PathRng, Scheduler, path_rng};
 use journal::{Header, Journal, Logged, Record};
-use protocol::{Event, Incoming, Outgoing, PROTOCOL, Role, Run};
+use protocol::{Event, Incoming, Outgoing, Role, Run};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -451,77 +451,6 @@ impl Executor {
                 Ok(())
             }
         }
-    }
-
-    fn hello(
-        &mut self,
-        session: &mut Session,
-        protocol: u64,
-        role: Option<Role>,
-        cell: Option<String>,
-        out: &mut Vec<Out>,
-    ) -> Result<(), String> {
-        let role = role.unwrap_or(Role::Cell);
-        let name = &self.aut.spec().name;
-        if protocol != PROTOCOL {
-            session.close = true;
-            return Err(format!(
-                "protocol {protocol} is not supported (this executor speaks protocol {PROTOCOL})"
-            ));
-        }
-        if let Some(c) = cell.filter(|c| c != name) {
-            session.close = true;
-            return Err(format!("this executor runs cell `{name}`, not `{c}`"));
-        }
-        if session.role.is_some() {
-            return Err("hello was already received on this connection".into());
-        }
-        if role == Role::Cell && session.other_cell {
-            session.close = true;
-            return Err(
-                "another cell is connected (one cell connection at a time; others may join \
-                 with \"role\":\"observer\")"
-                    .into(),
-            );
-        }
-        session.role = Some(role);
-        let spec = self.aut.spec();
-        out.push(Out::Reply(Outgoing::Welcome {
-            protocol: PROTOCOL,
-            cell: spec.name.clone(),
-            robots: spec.robots.iter().map(|r| r.name.clone()).collect(),
-            tasks: spec.tasks.iter().map(|t| t.name.clone()).collect(),
-            cycle: self.cycle,
-            resumed: self.resumed,
-            time: self.now,
-            events: self.events,
-            mode: self.cfg.mode.name().into(),
-            run: self.run.name().into(),
-        }));
-        match role {
-            Role::Cell => {
-                // Commands sent and not yet answered, with their ids, in id order.
-                let mut pending: Vec<(u64, usize)> = (0..self.watch.len())
-                    .filter_map(|r| self.watch[r].cmd.map(|id| (id, r)))
-                    .collect();
-                pending.sort_unstable();
-                for (id, r) in pending {
-                    let rs = self.state.robots()[r];
-                    let to = self.loc_name(r, rs.tgt.unwrap_or(HOME));
-                    let robot = self.aut.spec().robots[r].name.clone();
-                    out.push(Out::Reply(Outgoing::Command { id, robot, to }));
-                }
-                self.undecided = true;
-                self.decide(out);
-            }
-            Role::Operator | Role::Observer => {
-                if self.cfg.mode == Mode::Advise {
-                    out.push(Out::Reply(self.actions_report()));
-                }
-            }
-        }
-        out.push(Out::Reply(Outgoing::Ack { of: "hello".into(), robot: None, duplicate: false }));
-        Ok(())
     }
 
     fn log_record(&mut self, msg: Logged) {
