@@ -3,6 +3,8 @@
 Usage: batch.py JOB.json
 
 JOB.json is {"models": [{"path": MODEL.prism, "properties": [{"name", "formula"}]}]}.
+A path ending in `.drn` is a model in Storm's explicit format (a chain cellc wrote
+with `prism --format drn`); its properties speak of its labels only.
 Each model is parsed and built once for all its properties, and every property is
 checked from the initial state. Prints one JSON object on stdout:
 {"models": [{"path", "states", "build_s", "results": {NAME: VALUE}}]}
@@ -20,13 +22,18 @@ import stormpy
 
 def check_model(job):
     start = time.time()
-    program = stormpy.parse_prism_program(job["path"])
     names = [p["name"] for p in job["properties"]]
     formulas = [p["formula"] for p in job["properties"]]
-    properties = stormpy.parse_properties(";\n".join(formulas), program)
+    if job["path"].endswith(".drn"):
+        model = stormpy.build_model_from_drn(job["path"])
+        properties = stormpy.parse_properties(";\n".join(formulas))
+    else:
+        program = stormpy.parse_prism_program(job["path"])
+        properties = stormpy.parse_properties(";\n".join(formulas), program)
     if len(properties) != len(formulas):
         raise ValueError(f"{job['path']}: {len(formulas)} formulas gave {len(properties)} properties")
-    model = stormpy.build_model(program, properties)
+    if not job["path"].endswith(".drn"):
+        model = stormpy.build_model(program, properties)
     build_s = time.time() - start
     init = model.initial_states[0]
     results = {}

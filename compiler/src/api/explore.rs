@@ -112,6 +112,26 @@ pub struct ExploreJson {
     pub model_bytes: u64,
     /// The exact value of every property of the cell (one cycle).
     pub properties: Vec<PropertyJson>,
+    /// With `--scheduler`: its name (the state space is then the chain it induces, and
+    /// `min`, `max` and `random` of each property are all its value; `optimal_cycle_s`
+    /// and `random_cycle_s` are `null` but for `random`, whose chain is the whole MDP).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scheduler: Option<String>,
+    /// The scheduler's expected cycle time, seconds (`null` when infinite).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scheduler_cycle_s: Option<f64>,
+    /// Its guaranteed relative error, as `optimal_cycle_error`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scheduler_cycle_error: Option<f64>,
+    /// Seconds spent building (training) the scheduler.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scheduler_train_s: Option<f64>,
+    /// The distribution of the scheduler's cycle time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cycle_distribution: Option<DistributionJson>,
+    /// P(cycle ≤ x) at every cycle time x found: `[x seconds, probability]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cycle_cdf: Option<Vec<[f64; 2]>>,
     /// Whether value iteration converged everywhere (not in the JSON).
     #[serde(skip)]
     pub converged: bool,
@@ -134,16 +154,161 @@ pub fn analyse_with_properties(
 ) -> Result<ExploreJson, cell_runtime::analysis::explore::ExploreError> {
     use cell_runtime::analysis::explore::{ExploreOptions, explore};
     let space = explore(aut, &ExploreOptions { max_states })?;
+    Ok(report(aut, &space, cell))
+}
+
+/// A finite number, or `None` for an infinite expectation (JSON has no infinity).
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// The cycle time's distribution under one scheduler (seconds), from
+/// [`cell_runtime::analysis::distribution`]: every number is exact up to `left`, the
+/// probability of the paths longer than the last cycle time found.
+#[derive(Serialize, Clone, Debug, PartialEq)]
+pub struct DistributionJson {
+    pub min: Option<f64>,
+    /// The mean of the completed cycles (with `stuck` 0 and `left` tiny, the expected
+    /// cycle time).
+    pub mean: Option<f64>,
+    pub std: Option<f64>,
+    pub p50: Option<f64>,
+    pub p90: Option<f64>,
+    pub p99: Option<f64>,
+    pub p999: Option<f64>,
+    /// `null` when the cycle time is unbounded (a robot may be interrupted again after
+    /// every repair).
+    pub max: Option<f64>,
+    /// The probability that the cycle never completes (a deadlock).
+    pub stuck: f64,
+    /// The probability not accounted for when the computation stopped.
+    pub left: f64,
+    /// Whether every quantile above is decided despite `left`.
+    pub quantiles_exact: bool,
+    /// Seconds per tick: every cycle time is a whole number of ticks.
+    pub tick_s: f64,
+}
+
+impl DistributionJson {
+    pub fn of(d: &cell_runtime::analysis::distribution::CycleDistribution) -> DistributionJson {
+        let qs = [0.5, 0.9, 0.99, 0.999];
+        DistributionJson {
+            min: d.min_s(),
+            mean: d.mean_s(),
+            std: d.std_s(),
+            p50: d.quantile_s(qs[0]),
+            p90: d.quantile_s(qs[1]),
+            p99: d.quantile_s(qs[2]),
+            p999: d.quantile_s(qs[3]),
+            max: d.max_s(),
+            stuck: d.stuck,
+            left: d.left,
+            quantiles_exact: qs.iter().all(|&q| d.quantile_exact(q)),
+            tick_s: d.tick_s,
+        }
+    }
+}
+
+/// Which scheduler `cellc explore --scheduler` builds, as `cellc run` builds it.
+#[derive(Clone, Debug)]
+pub struct SchedulerChoice {
+    pub name: String,
+    /// Training episodes of ql and ql-paper (`None`: as `cellc run`).
+    pub episodes: Option<u64>,
+    pub seed: u64,
+}
+
+/// Explore the chain `aut` induces under one scheduler and solve it exactly: its
+/// expected cycle time, every property of `cell`, and the cycle time's distribution.
+///
+/// The scheduler is built (and trained) by [`super::schedulers::build`]; the chain is
+/// built on the fly from the initial state, asking the scheduler once in each state it
+/// reaches ([`cell_runtime::analysis::explore::explore_policy`]), so only what the
+/// scheduler reaches is stored. A scheduler whose choice in a state is a function of
+/// the state (greedy, ql's greedy policy, the exact optimal policy, the searched plan
+/// with its re-planning) gives exactly the chain it runs; mcts caches its first
+/// decision in each state, and that decision depends on the decisions made before it,
+/// here in breadth-first order, so the chain is that of an mcts whose cache was filled
+/// in this order. `random` is the uniform scheduler: its chain is the whole MDP read
+/// with every choice weighted alike (the PRISM dtmc).
+pub fn analyse_scheduler(
+    aut: &std::sync::Arc<cell_runtime::model::automaton::Automaton>,
+    max_states: usize,
+    choice: &SchedulerChoice,
+    cell: Option<(&crate::model::Cell, &cell_runtime::model::spec::CellSpec)>,
+    progress: &dyn super::progress::Progress,
+) -> Result<ExploreJson, String> {
+    use cell_runtime::analysis::distribution::DistOptions;
+    let (space, train_s) = scheduler_space(aut, max_states, choice, progress)?;
+    let mut out = report(aut, &space, cell);
+    out.scheduler = Some(choice.name.clone());
+    if choice.name == "random" {
+        out.scheduler_cycle_s = out.random_cycle_s;
+        out.scheduler_cycle_error = out.random_cycle_error;
+    } else {
+        // One choice a state: the least expected time is the scheduler's.
+        out.scheduler_cycle_s = out.optimal_cycle_s.take();
+        out.scheduler_cycle_error = out.optimal_cycle_error.take();
+        out.random_cycle_s = None;
+        out.random_cycle_error = None;
+    }
+    out.scheduler_train_s = Some(train_s);
+    with_distribution(&mut out, &space, &DistOptions::default());
+    Ok(out)
+}
+
+/// The chain of one scheduler (see [`analyse_scheduler`]) and the seconds spent
+/// building (training) the scheduler; for `random`, the whole MDP (its chain is the
+/// uniform reading of it).
+pub fn scheduler_space(
+    aut: &std::sync::Arc<cell_runtime::model::automaton::Automaton>,
+    max_states: usize,
+    choice: &SchedulerChoice,
+    progress: &dyn super::progress::Progress,
+) -> Result<(cell_runtime::analysis::explore::StateSpace, f64), String> {
+    use cell_runtime::analysis::explore::{ExploreOptions, explore, explore_policy};
+    use cell_runtime::sim::path_rng;
+    let opts = ExploreOptions { max_states };
+    if choice.name == "random" {
+        return Ok((explore(aut, &opts).map_err(|e| e.to_string())?, 0.0));
+    }
+    let ev = std::sync::Arc::new(cell_runtime::sched::Evaluator::new(aut));
+    let built = super::schedulers::build(
+        &choice.name,
+        aut,
+        &ev,
+        choice.episodes,
+        choice.seed,
+        progress,
+    )?;
+    let mut sched = built.sched;
+    let mut rng = path_rng(choice.seed, 0);
+    let mut policy = |s: &cell_runtime::model::automaton::State,
+                      allowed: &[cell_runtime::model::automaton::Action]| {
+        sched.choose(s, allowed, &mut rng)
+    };
+    let phase = progress.begin(&format!("exploring the chain of {}", choice.name), None);
+    let space = explore_policy(aut, &opts, &mut policy).map_err(|e| e.to_string());
+    drop(phase);
+    Ok((space?, built.train_s))
+}
+
+/// Today's report of `space` (its values and the properties of `cell`).
+fn report(
+    aut: &cell_runtime::model::automaton::Automaton,
+    space: &cell_runtime::analysis::explore::StateSpace,
+    cell: Option<(&crate::model::Cell, &cell_runtime::model::spec::CellSpec)>,
+) -> ExploreJson {
     let t0 = std::time::Instant::now();
     let optimal = space.min_expected_time();
     let random = space.random_expected_time();
     let collision = space.max_collision_probability();
     let properties = cell.map_or_else(Vec::new, |(cell, spec)| {
-        exact_properties(aut, &space, cell, spec)
+        exact_properties(aut, space, cell, spec)
     });
     let solve_seconds = t0.elapsed().as_secs_f64();
     let st = *space.stats();
-    Ok(ExploreJson {
+    ExploreJson {
         states: st.states,
         transitions: st.transitions,
         choices: st.choices,
@@ -159,10 +324,23 @@ pub fn analyse_with_properties(
         model_bytes: st.bytes,
         properties,
         converged: optimal.converged && random.converged,
-    })
+        scheduler: None,
+        scheduler_cycle_s: None,
+        scheduler_cycle_error: None,
+        scheduler_train_s: None,
+        cycle_distribution: None,
+        cycle_cdf: None,
+    }
 }
 
-/// A finite number, or `None` for an infinite expectation (JSON has no infinity).
-fn finite(x: f64) -> Option<f64> {
-    x.is_finite().then_some(x)
+fn with_distribution(
+    out: &mut ExploreJson,
+    space: &cell_runtime::analysis::explore::StateSpace,
+    opts: &cell_runtime::analysis::distribution::DistOptions,
+) {
+    let t0 = std::time::Instant::now();
+    let d = cell_runtime::analysis::distribution::cycle_distribution(space, opts);
+    out.solve_seconds += t0.elapsed().as_secs_f64();
+    out.cycle_distribution = Some(DistributionJson::of(&d));
+    out.cycle_cdf = Some(d.cdf_points().into_iter().map(|(x, p)| [x, p]).collect());
 }

@@ -5,8 +5,10 @@
 //!
 //! `compile` (a file to a program the runtime runs) → `schedulers` (the registry) and
 //! `cycles` (cycles run under one) → `optimal`, `explore`, `verify` and `shard` (the
-//! analyses); `scale` and `search` are what they share.
+//! analyses); `scale` and `search` are what they share; `cdf` draws a scheduler's
+//! cycle-time distribution.
 
+pub mod cdf;
 pub mod compile;
 pub mod cycles;
 pub mod explore;

@@ -217,6 +217,31 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
             tasks: f.tasks,
         });
     }
+    build(aut, opts, None)
+}
+
+/// A memoryless deterministic scheduler: the index, in the allowed actions, of the one
+/// it takes in a state.
+pub type Policy<'a> = &'a mut dyn FnMut(&State, &[Action]) -> usize;
+
+/// Explore the Markov chain `aut` induces under `policy`, built on the fly from the
+/// initial state: each state keeps only the choice the policy takes there (asked once
+/// per state, when the state is first expanded), so only what the policy reaches is
+/// stored. Every analysis of [`StateSpace`] then gives the policy's values (the least
+/// and the greatest over schedulers coincide, one choice a state).
+pub fn explore_policy(
+    aut: &Automaton,
+    opts: &ExploreOptions,
+    policy: Policy,
+) -> Result<StateSpace, ExploreError> {
+    build(aut, opts, Some(policy))
+}
+
+fn build(
+    aut: &Automaton,
+    opts: &ExploreOptions,
+    mut policy: Option<Policy>,
+) -> Result<StateSpace, ExploreError> {
     let start = Instant::now();
     let key_len = aut.key_len();
     let mut sp = StateSpace {
@@ -270,6 +295,11 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
                 set(&mut sp.collision, i);
             }
             aut.allowed(&state, &mut actions);
+            if let Some(choose) = policy.as_mut().filter(|_| actions.len() > 1) {
+                let k = choose(&state, &actions).min(actions.len() - 1);
+                actions.swap(0, k);
+                actions.truncate(1);
+            }
             if actions.is_empty() {
                 sp.deadlocks.push(i as u32);
                 extra_choices += 1;
@@ -447,6 +477,11 @@ impl StateSpace {
 
     pub fn is_collision(&self, i: usize) -> bool {
         bit(&self.collision, i)
+    }
+
+    /// Seconds per tick of the cell explored.
+    pub fn tick_s(&self) -> f64 {
+        self.tick_s
     }
 
     pub(crate) fn choices(&self, s: usize) -> std::ops::Range<usize> {

@@ -3,7 +3,11 @@
 //! maximum collision probability (and reads the optimal scheduler off), and [`exact`]
 //! computes every property's value over one cycle on it; [`interval`] gives both their
 //! iterations a proved upper bound, so that every value carries its error.
+//! [`distribution`] gives the cycle time's distribution on a chain, and [`drn`] writes
+//! a chain in Storm's explicit format.
 
+pub mod distribution;
+pub mod drn;
 pub mod exact;
 pub mod explore;
 pub mod interval;

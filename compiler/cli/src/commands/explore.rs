@@ -4,7 +4,10 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use cellc::api::explore::{PropertyJson, analyse_with_properties};
+use crate::progress::Terminal;
+use cellc::api::explore::{
+    PropertyJson, SchedulerChoice, analyse_scheduler, analyse_with_properties,
+};
 use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::common::{automaton_of, compile_spec};
@@ -24,6 +27,27 @@ pub struct Args {
     /// Print the results as JSON on stdout
     #[arg(long)]
     pub json: bool,
+    /// The chain of one scheduler, built (and trained) as `cellc run` builds it:
+    /// its exact expected cycle time, properties and cycle-time distribution (random:
+    /// the uniform scheduler over the whole MDP)
+    #[arg(long, value_enum)]
+    pub scheduler: Option<crate::commands::verify::VerifyScheduler>,
+    /// Training episodes of ql and ql-paper (default: as `cellc run`)
+    #[arg(long, requires = "scheduler")]
+    pub episodes: Option<u64>,
+    /// Seed of the scheduler's training and decisions
+    #[arg(long, default_value_t = 0, requires = "scheduler")]
+    pub seed: u64,
+    /// With --scheduler: write the cycle time's CDF beside the cycle bound as SVG here
+    #[arg(long, requires = "scheduler")]
+    pub plot: Option<PathBuf>,
+}
+
+/// The value-enum name of a scheduler (`ql-paper`, ...).
+pub fn scheduler_name(s: crate::commands::verify::VerifyScheduler) -> String {
+    clap::ValueEnum::to_possible_value(&s)
+        .map(|v| v.get_name().to_string())
+        .unwrap_or_default()
 }
 
 pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
@@ -34,7 +58,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         Err(code) => return code,
     };
     let aut = match automaton_of(&spec, stderr) {
-        Ok(a) => a,
+        Ok(a) => std::sync::Arc::new(a),
         Err(code) => return code,
     };
     // The fixed cost (the compiled cell, its conflict tables and the automaton) comes
@@ -50,7 +74,18 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
     let phase = crate::progress::Terminal.spinner(&format!(
         "exploring the state space (at most {max_states} states)"
     ));
-    let analysed = analyse_with_properties(&aut, max_states, Some((&cell, &spec)));
+    let analysed = match a.scheduler {
+        None => analyse_with_properties(&aut, max_states, Some((&cell, &spec)))
+            .map_err(|e| e.to_string()),
+        Some(s) => {
+            let choice = SchedulerChoice {
+                name: scheduler_name(s),
+                episodes: a.episodes,
+                seed: a.seed,
+            };
+            analyse_scheduler(&aut, max_states, &choice, Some((&cell, &spec)), &Terminal)
+        }
+    };
     drop(phase);
     let out = match analysed {
         Ok(s) => s,
@@ -62,6 +97,15 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             return 1;
         }
     };
+    if let (Some(plot), Some(cdf)) = (&a.plot, &out.cycle_cdf) {
+        let bound = cellc::api::cdf::cycle_bound_s(&aut);
+        let svg = cellc::api::cdf::cdf_svg(&spec.name, &out, cdf, bound);
+        if let Err(e) = std::fs::write(plot, &svg) {
+            let _ = writeln!(stderr, "error: cannot write {}: {e}", plot.display());
+            return 1;
+        }
+        let _ = writeln!(stderr, "{}", crate::common::wrote(plot, svg.len()));
+    }
     if json {
         let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
         let _ = writeln!(stdout);
@@ -80,16 +124,31 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             out.transitions, out.choices
         );
         let _ = writeln!(stdout, "  deadlocks              {}", out.deadlocks);
-        let _ = writeln!(
-            stdout,
-            "  optimal cycle time     {} (Rmin, best scheduler)",
-            show(out.optimal_cycle_s, out.optimal_cycle_error)
-        );
-        let _ = writeln!(
-            stdout,
-            "  random cycle time      {} (uniform scheduler, the PRISM dtmc)",
-            show(out.random_cycle_s, out.random_cycle_error)
-        );
+        if let Some(name) = &out.scheduler {
+            let _ = writeln!(
+                stdout,
+                "  {name} cycle time{}{} (the chain of {name}, exact)",
+                " ".repeat(11usize.saturating_sub(name.len())),
+                show(out.scheduler_cycle_s, out.scheduler_cycle_error)
+            );
+            if let Some(d) = &out.cycle_distribution {
+                print_distribution(d, stdout);
+            }
+        }
+        if out.scheduler.is_none() || out.optimal_cycle_s.is_some() {
+            let _ = writeln!(
+                stdout,
+                "  optimal cycle time     {} (Rmin, best scheduler)",
+                show(out.optimal_cycle_s, out.optimal_cycle_error)
+            );
+        }
+        if out.scheduler.is_none() || out.random_cycle_s.is_some() {
+            let _ = writeln!(
+                stdout,
+                "  random cycle time      {} (uniform scheduler, the PRISM dtmc)",
+                show(out.random_cycle_s, out.random_cycle_error)
+            );
+        }
         let _ = writeln!(
             stdout,
             "  max P(collision)       {} ± {}",
@@ -105,7 +164,8 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             out.model_bytes as f64 / 1e6
         );
         if !out.properties.is_empty() {
-            print_properties(&out.properties, stdout);
+            let chain = out.scheduler.as_deref().filter(|&s| s != "random");
+            print_properties(&out.properties, chain, stdout);
         }
         if !out.converged {
             let _ = writeln!(
@@ -118,7 +178,9 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
 }
 
 /// The properties as a table: min and max over schedulers, random, and the verdict.
-fn print_properties(props: &[PropertyJson], out: &mut dyn Write) {
+/// `chain`: the scheduler whose chain was explored (one choice a state, so min, max and
+/// random are all its value, and one column shows it).
+fn print_properties(props: &[PropertyJson], chain: Option<&str>, out: &mut dyn Write) {
     // A value and its error (relative for an expected time, printed absolute).
     let num = |x: Option<f64>, e: Option<f64>, time: bool, err: bool| match (x, err) {
         (_, true) => "-".to_string(),
@@ -168,12 +230,65 @@ fn print_properties(props: &[PropertyJson], out: &mut dyn Write) {
         }
         let _ = writeln!(out, "{}", s.trim_end());
     };
+    match chain {
+        None => {
+            let _ = writeln!(
+                out,
+                "  properties (exact; min and max over all schedulers, random = the PRISM dtmc):"
+            );
+            line(&head, out);
+            for r in rows {
+                line(&r.iter().map(String::as_str).collect::<Vec<_>>(), out);
+            }
+        }
+        Some(name) => {
+            let _ = writeln!(out, "  properties (exact, under {name}):");
+            // The value column (min = max = random) and the verdict.
+            let keep = [0usize, 1, 4];
+            let head2: Vec<&str> = keep
+                .iter()
+                .map(|&i| if i == 1 { name } else { head[i] })
+                .collect();
+            w[1] = w[1].max(name.chars().count());
+            let (w0, w1) = (w[0], w[1]);
+            let row = |cells: &[&str], out: &mut dyn Write| {
+                let pad0 = " ".repeat(w0 - cells[0].chars().count());
+                let pad1 = " ".repeat(w1 - cells[1].chars().count());
+                let s = format!("  {}{pad0}  {pad1}{}  {}", cells[0], cells[1], cells[2]);
+                let _ = writeln!(out, "{}", s.trim_end());
+            };
+            row(&head2, out);
+            for r in &rows {
+                row(&[&r[0], &r[1], &r[4]], out);
+            }
+        }
+    }
+}
+
+/// The cycle time's distribution, one line of quantiles and one of its bounds.
+fn print_distribution(d: &cellc::api::explore::DistributionJson, out: &mut dyn Write) {
+    let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     let _ = writeln!(
         out,
-        "  properties (exact; min and max over all schedulers, random = the PRISM dtmc):"
+        "  cycle time (s)         min {}  p50 {}  p90 {}  p99 {}  p99.9 {}  max {}",
+        f(d.min),
+        f(d.p50),
+        f(d.p90),
+        f(d.p99),
+        f(d.p999),
+        d.max.map_or("unbounded".to_string(), |v| format!("{v:.3}"))
     );
-    line(&head, out);
-    for r in rows {
-        line(&r.iter().map(String::as_str).collect::<Vec<_>>(), out);
-    }
+    let _ = writeln!(
+        out,
+        "                         mean {}  std {}; P(never completes) {:.3e}; probability unaccounted {:.1e}{}",
+        f(d.mean),
+        f(d.std),
+        d.stuck,
+        d.left,
+        if d.quantiles_exact {
+            ""
+        } else {
+            " (moves some quantile)"
+        }
+    );
 }

@@ -21,6 +21,12 @@ pub enum PrismCycles {
     Repeat,
 }
 
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PrismFormat {
+    Prism,
+    Drn,
+}
+
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The cell file
@@ -42,6 +48,24 @@ pub struct Args {
     /// Override every robot's interruption probability, in [0, 1]
     #[arg(long)]
     pub interrupt: Option<f64>,
+    /// prism: the PRISM language; drn: the explored chain of one scheduler in Storm's
+    /// explicit format (with the labels and the reward model "time"; the properties
+    /// file is then the dtmc's)
+    #[arg(long, value_enum, default_value_t = PrismFormat::Prism)]
+    pub format: PrismFormat,
+    /// With --format drn: the scheduler whose chain is written, built (and trained) as
+    /// `cellc run` builds it (default random: the uniform chain, the PRISM dtmc)
+    #[arg(long, value_enum)]
+    pub scheduler: Option<crate::commands::verify::VerifyScheduler>,
+    /// Training episodes of ql and ql-paper (default: as `cellc run`)
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// Seed of the scheduler's training and decisions
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// With --format drn: stop with a clear message beyond this many states
+    #[arg(long, default_value_t = 20_000_000)]
+    pub max_states: usize,
 }
 
 pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
@@ -51,7 +75,18 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         a.props.as_deref(),
         a.interrupt,
     );
+    let drn = a.format == PrismFormat::Drn;
+    if !drn && (a.scheduler.is_some() || a.episodes.is_some()) {
+        return usage_error(
+            stderr,
+            "--scheduler and --episodes choose the chain of --format drn (the PRISM language keeps the choices open)",
+        );
+    }
+    if drn && a.cycles == PrismCycles::Repeat {
+        return usage_error(stderr, "--format drn writes one cycle (--cycles one)");
+    }
     let model = match a.model {
+        _ if drn => ModelType::Dtmc,
         PrismModel::Mdp => ModelType::Mdp,
         PrismModel::Dtmc => ModelType::Dtmc,
     };
@@ -76,13 +111,19 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
     ));
     let emitted = prism::emit(&spec, &cell, &sources, &opts);
     drop(phase);
-    let out = match emitted {
+    let mut out = match emitted {
         Ok(out) => out,
         Err(diags) => {
             let _ = diagnostics::emit(stderr, &sources, &diags);
             return 1;
         }
     };
+    if drn {
+        match drn_text(a, &spec, stderr) {
+            Ok(text) => out.model = text,
+            Err(code) => return code,
+        }
+    }
     // W0702, W0703: what the properties file cannot give PRISM as written.
     if !out.warnings.is_empty() && !crate::common::quiet() {
         let _ = diagnostics::emit(stderr, &sources, &out.warnings);
@@ -131,4 +172,46 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         }
     }
     0
+}
+
+/// The DRN text of the chain of `--scheduler` (random by default).
+fn drn_text(
+    a: &Args,
+    spec: &cell_runtime::model::spec::CellSpec,
+    stderr: &mut dyn WriteColor,
+) -> Result<String, i32> {
+    let aut = std::sync::Arc::new(crate::common::runnable_automaton(
+        spec,
+        a.interrupt,
+        stderr,
+    )?);
+    let name = a.scheduler.map_or_else(
+        || "random".to_string(),
+        crate::commands::explore::scheduler_name,
+    );
+    let choice = cellc::api::explore::SchedulerChoice {
+        name,
+        episodes: a.episodes,
+        seed: a.seed,
+    };
+    let space = cellc::api::explore::scheduler_space(
+        &aut,
+        a.max_states,
+        &choice,
+        &crate::progress::Terminal,
+    );
+    let (space, _) = space.map_err(|e| {
+        let _ = writeln!(
+            stderr,
+            "error: the chain of {} cannot be built: {e}",
+            choice.name
+        );
+        1
+    })?;
+    let mut text = Vec::new();
+    cell_runtime::analysis::drn::write_drn(&aut, &space, &mut text).map_err(|e| {
+        let _ = writeln!(stderr, "error: {e}");
+        1
+    })?;
+    Ok(String::from_utf8_lossy(&text).into_owned())
 }

@@ -1,0 +1,308 @@
+//! The chain of one scheduler, exactly, two ways: `cellc explore --scheduler S` solves
+//! it in-house, and `cellc prism --format drn --scheduler S` writes it for Storm, which
+//! checks it without cellc's help. On small_glue, fixture_station and underbody_reduced,
+//! for greedy, ql and the uniform random scheduler, Storm on the DRN must give the
+//! expected cycle time, every property of the file and the cycle-time CDF at several
+//! points that explore gives, to 1e-6; and explore's distribution must agree with its
+//! own expected cycle time and with the cell's time-bounded property.
+//!
+//! Storm runs once for every model, through `tests/storm/batch.py` with the Python named
+//! by `CELLC_PYTHON` (see `tests/storm.rs`; `CELLC_SKIP_STORM=1` skips the Storm half).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::{Value, json};
+
+const CELLC: &str = env!("CARGO_BIN_EXE_cellc-e2e");
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn python() -> Option<PathBuf> {
+    if std::env::var_os("CELLC_SKIP_STORM").is_some_and(|v| v == "1") {
+        eprintln!("CELLC_SKIP_STORM=1: Storm's half is skipped");
+        return None;
+    }
+    let p = std::env::var_os("CELLC_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv/bin/python"));
+    assert!(
+        p.exists(),
+        "no Python with stormpy at {}: run ./scripts/test",
+        p.display()
+    );
+    Some(p)
+}
+
+fn cellc(args: &[&str]) -> Vec<u8> {
+    let out = Command::new(CELLC).args(args).output().expect("run cellc");
+    assert!(
+        out.status.success(),
+        "cellc {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
+
+/// The properties of a dtmc properties file by name: the active ones, and the
+/// reward-bounded forms kept for Storm in comments.
+fn storm_properties(text: &str) -> BTreeMap<String, String> {
+    let mut out = BTreeMap::new();
+    for line in text.lines() {
+        let l = line.trim();
+        let l = l
+            .strip_prefix("// ")
+            .filter(|r| r.starts_with('"'))
+            .unwrap_or(l);
+        if let Some((name, formula)) = l.strip_prefix('"').and_then(|r| r.split_once("\": ")) {
+            out.insert(name.to_string(), formula.trim_end_matches(';').to_string());
+        }
+    }
+    out
+}
+
+/// The labels the DRN file gives some state (DRN declares a label by its use: one
+/// that holds nowhere is absent, and Storm refuses a property naming it).
+fn drn_labels(text: &str) -> std::collections::BTreeSet<String> {
+    text.lines()
+        .filter_map(|l| l.strip_prefix("state "))
+        .flat_map(|l| l.split_once(']').map_or("", |x| x.1).split_whitespace())
+        .map(str::to_string)
+        .collect()
+}
+
+/// `formula` with every label absent from `labels` written as one that holds in no
+/// state, `"init" & !"init"` (Storm parses no `false` without a program); the reward
+/// models in braces are left alone.
+fn absent_false(formula: &str, labels: &std::collections::BTreeSet<String>) -> String {
+    let mut out = String::new();
+    let mut rest = formula;
+    while let Some(i) = rest.find('"') {
+        let Some(j) = rest[i + 1..].find('"') else {
+            break;
+        };
+        let name = &rest[i + 1..i + 1 + j];
+        out.push_str(&rest[..i]);
+        if rest[..i].ends_with('{') || labels.contains(name) {
+            out.push_str(&rest[i..i + j + 2]);
+        } else {
+            out.push_str(r#"("init" & !"init")"#);
+        }
+        rest = &rest[i + j + 2..];
+    }
+    out.push_str(rest);
+    out
+}
+
+struct Case {
+    name: String,
+    drn: PathBuf,
+    explore: Value,
+    /// Storm's property name → (formula, the value explore gives).
+    checks: BTreeMap<String, (String, Value)>,
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-6 * a.abs().max(b.abs()).max(1.0)
+}
+
+#[test]
+fn storm_agrees_with_explore_on_each_schedulers_chain() {
+    let dir = std::env::temp_dir().join(format!("cellc-drn-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cells = [
+        (
+            "small_glue",
+            "examples/small_glue.cell",
+            &["greedy", "ql", "random"][..],
+        ),
+        (
+            "fixture_station",
+            "examples/fixture_station.cell",
+            &["greedy", "ql", "random"][..],
+        ),
+        (
+            "underbody_reduced",
+            "tests/fixtures/storm/underbody_reduced.cell",
+            &["greedy"][..],
+        ),
+    ];
+    let mut cases = Vec::new();
+    for (cell, file, schedulers) in cells {
+        let file = root().join(file);
+        let file = file.to_str().unwrap();
+        for &s in schedulers {
+            let mut extra = vec!["--scheduler", s];
+            if s == "ql" {
+                extra.extend(["--episodes", "300", "--seed", "3"]);
+            }
+            let mut args = vec!["explore", file, "--json"];
+            args.extend(&extra);
+            let explore: Value = serde_json::from_slice(&cellc(&args)).unwrap();
+            let name = format!("{cell}/{s}");
+            let drn = dir.join(format!("{cell}_{s}.drn"));
+            let props = dir.join(format!("{cell}_{s}.props"));
+            let mut args = vec!["prism", file, "--format", "drn", "-o"];
+            args.push(drn.to_str().unwrap());
+            args.extend(["--props", props.to_str().unwrap()]);
+            args.extend(&extra);
+            cellc(&args);
+
+            // explore's own consistency: the distribution's mean is the expected time.
+            let mean = explore["scheduler_cycle_s"]
+                .as_f64()
+                .expect("a finite cycle time");
+            let d = &explore["cycle_distribution"];
+            assert!(d["left"].as_f64().unwrap() < 1e-9, "{name}: {d}");
+            assert!(
+                close(d["mean"].as_f64().unwrap(), mean),
+                "{name}: {d} vs {mean}"
+            );
+            let cdf: Vec<(f64, f64)> = explore["cycle_cdf"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+                .collect();
+            assert!(
+                cdf.windows(2)
+                    .all(|w| w[0].0 < w[1].0 && w[0].1 <= w[1].1 + 1e-15)
+            );
+
+            let text = std::fs::read_to_string(&props).unwrap();
+            let formulas = storm_properties(&text);
+            let labels = drn_labels(&std::fs::read_to_string(&drn).unwrap());
+            assert!(
+                labels.contains("init") && labels.contains("cycle_completed"),
+                "{name}"
+            );
+            let mut checks = BTreeMap::new();
+            for p in explore["properties"].as_array().unwrap() {
+                let pname = p["name"].as_str().unwrap();
+                let formula = formulas
+                    .get(pname)
+                    .unwrap_or_else(|| panic!("{name}: {pname}"));
+                // One choice a state (or the uniform reading): the chain's value.
+                let verdict = ["P>", "P<"].iter().any(|b| formula.starts_with(b));
+                let want = if verdict {
+                    p["holds"].clone()
+                } else {
+                    p["random"].clone()
+                };
+                checks.insert(pname.to_string(), (absent_false(formula, &labels), want));
+            }
+            checks.insert(
+                "cycle_time".into(),
+                (r#"R{"time"}=? [ F "cycle_completed" ]"#.into(), json!(mean)),
+            );
+            // The cell's own time bound, read off the CDF, is its property's value.
+            if let Some(q) = explore["properties"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|p| p["name"] == "quick")
+            {
+                let f = cdf
+                    .iter()
+                    .take_while(|p| p.0 <= 15.0 + 1e-9)
+                    .last()
+                    .map_or(0.0, |p| p.1);
+                assert!(
+                    close(f, q["random"].as_f64().unwrap()),
+                    "{name}: CDF(15 s) {f} vs {q}"
+                );
+            }
+            // The uniform chain's DRN merges each state's choices, its reward the mean
+            // of theirs: right for expected times and untimed properties, not for
+            // reward bounds (docs/SEMANTICS.md), so its CDF is checked in-house only.
+            if s == "random" {
+                checks.retain(|_, (f, _)| !f.contains(r#"{"ticks"}"#));
+                cases.push(Case {
+                    name,
+                    drn,
+                    explore,
+                    checks,
+                });
+                continue;
+            }
+            // The CDF at its first point, a middle one, and where it passes 0.99.
+            let tick_s = d["tick_s"].as_f64().unwrap();
+            let mut picks = vec![0, cdf.len() / 2];
+            picks.extend(cdf.iter().position(|p| p.1 >= 0.99));
+            for i in picks {
+                let (x, f) = cdf[i];
+                let k = (x / tick_s).round() as u64;
+                checks.insert(
+                    format!("cdf_{k}"),
+                    (
+                        format!(r#"P=? [ F{{"ticks"}}<={k} "cycle_completed" ]"#),
+                        json!(f),
+                    ),
+                );
+            }
+            cases.push(Case {
+                name,
+                drn,
+                explore,
+                checks,
+            });
+        }
+    }
+    assert_eq!(cases.len(), 7);
+    let Some(py) = python() else {
+        let _ = std::fs::remove_dir_all(&dir);
+        return;
+    };
+    let job = json!({
+        "models": cases.iter().map(|c| json!({
+            "path": c.drn.display().to_string(),
+            "properties": c.checks.iter().map(|(n, (f, _))| json!({"name": n, "formula": f})).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>()
+    });
+    let job_path = dir.join("job.json");
+    std::fs::write(&job_path, job.to_string()).unwrap();
+    let output = Command::new(&py)
+        .arg(root().join("tests/storm/batch.py"))
+        .arg(&job_path)
+        .output()
+        .expect("run python");
+    assert!(
+        output.status.success(),
+        "Storm failed ({}; the models are kept in {}): {}",
+        output.status,
+        dir.display(),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let storm: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for (c, m) in cases.iter().zip(storm["models"].as_array().unwrap()) {
+        assert_eq!(m["states"], c.explore["states"], "{}: states", c.name);
+        for (pname, (formula, want)) in &c.checks {
+            let got = &m["results"][pname];
+            let ok = match (want, got) {
+                (Value::Bool(a), Value::Bool(b)) => a == b,
+                (Value::Number(a), Value::Number(b)) => {
+                    close(a.as_f64().unwrap(), b.as_f64().unwrap())
+                }
+                _ => false,
+            };
+            checked += 1;
+            if !ok {
+                failures.push(format!(
+                    "{} {pname} ({formula}): explore {want}, Storm {got}",
+                    c.name
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(checked >= 40, "only {checked} values checked");
+}
