@@ -87,6 +87,10 @@ enum Command {
     /// 2 a usage error, or the executor cannot be reached; 3 a stall (no progress
     /// within --timeout, or the executor gone) before the cycles were played
     Twin(commands::twin::Args),
+    /// Connect `cellc serve` to real controllers (MQTT; docs/BRIDGES.md): the cell's
+    /// connection to the executor on one side, the controllers' interface on the other,
+    /// with reconnection, re-issued commands and no event lost
+    Bridge(commands::bridge::Args),
 }
 
 /// Run the command line on `args` (including the program name).
@@ -169,5 +173,6 @@ fn dispatch(command: Command, stdout: &mut dyn Write, stderr: &mut dyn WriteColo
         Command::Merge(a) => commands::merge::run(&a, stdout, stderr),
         Command::Serve(a) => commands::serve::run(&a, stdout, stderr),
         Command::Twin(a) => commands::twin::run(&a, stdout, stderr),
+        Command::Bridge(a) => commands::bridge::run(&a, stdout, stderr),
     }
 }

@@ -1,6 +1,7 @@
 //! The subcommands, one module each: its arguments (`Args`, a clap struct) and its
 //! `run`, which takes them and the output streams and returns the exit code. What they
 //! share is in `crate::common`; what they compute comes from `cellc::api`.
+pub mod bridge;
 pub mod check;
 pub mod compare;
 pub mod evaluate;

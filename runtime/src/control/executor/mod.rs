@@ -450,6 +450,18 @@ impl Executor {
                 session.close = true;
                 Ok(())
             }
+            Incoming::Bridge(b) => {
+                if session.role != Some(Role::Cell) {
+                    return Err("only the cell connection reports a bridge's state".into());
+                }
+                out.push(Out::Observers(Outgoing::Bridge(b)));
+                out.push(Out::Reply(Outgoing::Ack {
+                    of: "bridge".into(),
+                    robot: None,
+                    duplicate: false,
+                }));
+                Ok(())
+            }
         }
     }
 

@@ -184,6 +184,21 @@ pub enum Incoming {
     /// can refuse it to a connection without the permission.
     Reload,
     Bye,
+    /// An addition of this project: a bridge (`cellc bridge`, holding the cell
+    /// connection) says that one of its sides changed state. The executor relays it to
+    /// the observers unchanged and acknowledges it; it changes nothing.
+    Bridge(BridgeState),
+}
+
+/// A bridge's side and its state: `side` is `executor` or `controllers`, `state` is
+/// `connected`, `unreachable` or `reconnected`; `detail` says more (an address, an
+/// error).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BridgeState {
+    pub side: String,
+    pub state: String,
+    #[serde(default)]
+    pub detail: String,
 }
 
 /// The messages the executor sends.
@@ -281,6 +296,9 @@ pub enum Outgoing {
     /// cell's. `cycle` counts the cycles completed before it, `time` is the cell's
     /// clock. A structural change is in effect only between two cycles.
     Switched { digest: String, structure: String, cycle: u64, time: f64 },
+    /// An addition of this project (to the observers): a bridge's state change, as the
+    /// cell connection sent it ([`Incoming::Bridge`]).
+    Bridge(BridgeState),
 }
 
 fn running() -> String {
@@ -408,9 +426,31 @@ pub fn parse(line: &str) -> Result<Incoming, String> {
             )),
         },
         "reload" => Ok(Incoming::Reload),
+        "bridge" => {
+            let side = text(obj, kind, "side")?;
+            let state = text(obj, kind, "state")?;
+            if side != "executor" && side != "controllers" {
+                return Err(format!(
+                    "`bridge`: `side` must be \"executor\" or \"controllers\", not \"{side}\""
+                ));
+            }
+            if !["connected", "unreachable", "reconnected"].contains(&state.as_str()) {
+                return Err(format!(
+                    "`bridge`: `state` must be \"connected\", \"unreachable\" or \"reconnected\", not \"{state}\""
+                ));
+            }
+            let detail = match obj.get("detail") {
+                None | Some(Value::Null) => String::new(),
+                Some(Value::String(d)) => d.clone(),
+                Some(other) => {
+                    return Err(format!("`bridge`: `detail` must be a string, not {other}"));
+                }
+            };
+            Ok(Incoming::Bridge(BridgeState { side, state, detail }))
+        }
         other => Err(format!(
             "unknown message type `{other}` (the cell sends hello, arrived, interrupted, done, \
-             repaired, reject, query, bye; an operator choose, reload, pause, resume, stop)"
+             repaired, reject, query, bridge, bye; an operator choose, reload, pause, resume, stop)"
         )),
     }
 }

@@ -45,6 +45,7 @@ use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::common::usage_error;
 
+mod mqtt;
 mod parse;
 mod player;
 mod summary;
@@ -59,10 +60,10 @@ pub struct Args {
     /// The cell file
     pub file: PathBuf,
     /// Connect to the executor at HOST:PORT
-    #[arg(long, conflicts_with = "stdio", required_unless_present = "stdio")]
+    #[arg(long, conflicts_with_all = ["stdio", "mqtt"], required_unless_present_any = ["stdio", "mqtt"])]
     pub connect: Option<String>,
     /// Speak the protocol on standard input and output (the summary goes to stderr)
-    #[arg(long)]
+    #[arg(long, conflicts_with = "mqtt")]
     pub stdio: bool,
     /// Connect with TLS, trusting the system's root certificates (or --tls-ca)
     #[arg(long, requires = "connect")]
@@ -73,6 +74,16 @@ pub struct Args {
     /// The cell's token (first line of the file), for an executor with --auth
     #[arg(long, value_name = "FILE", requires = "connect")]
     pub token_file: Option<PathBuf>,
+    /// Play the controllers as clients of the MQTT broker at this address
+    /// (mqtt://HOST:PORT or mqtts://HOST:PORT), for `cellc bridge mqtt`
+    #[arg(long, value_name = "BROKER")]
+    pub mqtt: Option<String>,
+    /// The topics' prefix with --mqtt (PREFIX/ROBOT/command, PREFIX/ROBOT/event)
+    #[arg(long, default_value = "cell", requires = "mqtt")]
+    pub prefix: String,
+    /// The certificate authority (PEM) of an mqtts:// broker
+    #[arg(long, value_name = "FILE", requires = "mqtt")]
+    pub mqtt_ca: Option<PathBuf>,
     /// How many times faster than real time the cell runs
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
@@ -128,6 +139,14 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         &TwinOptions {
             connect: a.connect.as_deref(),
             auth,
+            mqtt: a
+                .mqtt
+                .as_ref()
+                .map(|b| crate::commands::bridge::mqtt::MqttTarget {
+                    broker: b.clone(),
+                    prefix: a.prefix.clone(),
+                    ca_file: a.mqtt_ca.clone(),
+                }),
             speed: a.speed,
             noise: a.noise,
             seed: a.seed,
@@ -207,7 +226,10 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
         reconnects: 0,
         held: false,
     };
-    let stop = twin.run().err();
+    let stop = match &o.mqtt {
+        Some(t) => twin.run_mqtt(t).err(),
+        None => twin.run().err(),
+    };
     match &stop {
         // Nobody to play against: say what to start, no summary of nothing.
         Some(Stop::Unreachable(m)) if !twin.connected_once => {
@@ -279,7 +301,7 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
             s.wall_s
         );
     }
-    if o.connect.is_some() {
+    if o.connect.is_some() || o.mqtt.is_some() {
         let _ = write!(stdout, "{text}");
     } else {
         let _ = write!(stderr, "{text}");

@@ -527,6 +527,8 @@ pub struct TwinOptions<'a> {
     pub connect: Option<&'a str>,
     /// TLS and the token of the hello.
     pub auth: crate::net::ClientAuth,
+    /// Play the controllers over MQTT instead (`--mqtt`, `--prefix`).
+    pub mqtt: Option<crate::commands::bridge::mqtt::MqttTarget>,
     pub speed: f64,
     pub noise: f64,
     pub seed: u64,
