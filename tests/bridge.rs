@@ -67,23 +67,61 @@ struct Mosquitto {
     child: Option<Child>,
     conf: PathBuf,
     port: u16,
+    tls: bool,
+}
+
+/// A broker's TLS listener and its one user.
+struct BrokerTls {
+    ca: PathBuf,
+    cert: PathBuf,
+    key: PathBuf,
+    user: &'static str,
+    password: &'static str,
 }
 
 impl Mosquitto {
     fn start(dir: &Path) -> Mosquitto {
+        Mosquitto::start_with(dir, None)
+    }
+
+    fn start_with(dir: &Path, tls: Option<&BrokerTls>) -> Mosquitto {
         let port = free_port();
         let conf = dir.join("mosquitto.conf");
-        let text = format!(
-            "listener {port} 127.0.0.1\nallow_anonymous true\npersistence true\n\
+        let mut text = format!(
+            "listener {port} 127.0.0.1\npersistence true\n\
              persistence_location {}/\nautosave_interval 1\nset_tcp_nodelay true\nuser root\nlog_dest file {}\n",
             dir.display(),
             dir.join("mosquitto.log").display()
         );
+        match tls {
+            None => text += "allow_anonymous true\n",
+            Some(t) => {
+                let passwd = dir.join("mosquitto.passwd");
+                let ok = Command::new("mosquitto_passwd")
+                    .arg("-b")
+                    .arg("-c")
+                    .arg(&passwd)
+                    .args([t.user, t.password])
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .status()
+                    .expect("mosquitto_passwd (of the mosquitto package)");
+                assert!(ok.success());
+                text += &format!(
+                    "allow_anonymous false\npassword_file {}\ncafile {}\ncertfile {}\nkeyfile {}\n",
+                    passwd.display(),
+                    t.ca.display(),
+                    t.cert.display(),
+                    t.key.display()
+                );
+            }
+        }
         std::fs::write(&conf, text).unwrap();
         let mut m = Mosquitto {
             child: None,
             conf,
             port,
+            tls: tls.is_some(),
         };
         m.restart();
         m
@@ -119,7 +157,8 @@ impl Mosquitto {
     }
 
     fn url(&self) -> String {
-        format!("mqtt://127.0.0.1:{}", self.port)
+        let scheme = if self.tls { "mqtts" } else { "mqtt" };
+        format!("{scheme}://127.0.0.1:{}", self.port)
     }
 }
 
@@ -172,8 +211,13 @@ impl Drop for Proc {
 }
 
 fn serve(journal: &Path) -> (Proc, String) {
+    serve_with(journal, &[])
+}
+
+/// `cellc serve` on a free port with `extra` options; its address.
+fn serve_with(journal: &Path, extra: &[&str]) -> (Proc, String) {
     let cell = underbody();
-    let args = [
+    let mut args = vec![
         "serve",
         cell.to_str().unwrap(),
         "--listen",
@@ -181,13 +225,15 @@ fn serve(journal: &Path) -> (Proc, String) {
         "--journal",
         journal.to_str().unwrap(),
     ];
+    args.extend_from_slice(extra);
     let p = Proc::spawn(&args, false);
     let mut addr = String::new();
     wait_for("serve to listen", 20, || {
         addr = p
             .log()
             .iter()
-            .find_map(|l| l.strip_prefix("serve: listening on ").map(str::to_string))
+            .find_map(|l| l.strip_prefix("serve: listening on "))
+            .map(|a| a.trim_end_matches(" (TLS)").to_string())
             .unwrap_or_default();
         !addr.is_empty()
     });
@@ -195,17 +241,39 @@ fn serve(journal: &Path) -> (Proc, String) {
 }
 
 fn bridge(addr: &str, map: &Path) -> Proc {
-    Proc::spawn(
-        &[
-            "bridge",
-            "mqtt",
-            "--serve",
-            addr,
-            "--map",
-            map.to_str().unwrap(),
-        ],
-        false,
-    )
+    bridge_with(addr, map, &[])
+}
+
+fn bridge_with(addr: &str, map: &Path, extra: &[&str]) -> Proc {
+    let mut args = vec![
+        "bridge",
+        "mqtt",
+        "--serve",
+        addr,
+        "--map",
+        map.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    Proc::spawn(&args, false)
+}
+
+/// Run `cellc bridge mqtt` to its end (it stops on a refusal): exit code and stderr.
+fn bridge_refused(addr: &str, map: &Path, extra: &[&str]) -> (Option<i32>, String) {
+    let mut p = bridge_with(addr, map, extra);
+    let until = Instant::now() + Duration::from_secs(20);
+    let code = loop {
+        if let Some(st) = p.child.try_wait().unwrap() {
+            break st.code();
+        }
+        assert!(
+            Instant::now() < until,
+            "the bridge did not stop:\n{}",
+            p.log().join("\n")
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(100));
+    (code, p.log().join("\n"))
 }
 
 /// An observer of the executor: every message it was sent.
@@ -461,4 +529,239 @@ fn mqtt_through_a_broker_restart() {
 #[test]
 fn mqtt_through_a_killed_bridge() {
     run("killed", Break::Bridge);
+}
+
+/// A certificate authority, a certificate for 127.0.0.1 signed by it, its key, and
+/// another authority that signed nothing here.
+fn certificates(dir: &Path) -> (PathBuf, PathBuf, PathBuf, PathBuf) {
+    let ca_key = rcgen::KeyPair::generate().unwrap();
+    let mut ca = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    ca.distinguished_name
+        .push(rcgen::DnType::CommonName, "cellc bridge test CA");
+    let ca_cert = ca.self_signed(&ca_key).unwrap();
+    let key = rcgen::KeyPair::generate().unwrap();
+    let leaf = rcgen::CertificateParams::new(vec!["127.0.0.1".into(), "localhost".into()])
+        .unwrap()
+        .signed_by(&key, &rcgen::Issuer::from_params(&ca, &ca_key))
+        .unwrap();
+    let other_key = rcgen::KeyPair::generate().unwrap();
+    let mut other = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    other.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    let other_cert = other.self_signed(&other_key).unwrap();
+    let p = |n: &str, text: String| {
+        let p = dir.join(n);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    (
+        p("ca.pem", ca_cert.pem()),
+        p("cert.pem", leaf.pem()),
+        p("key.pem", key.serialize_pem()),
+        p("other-ca.pem", other_cert.pem()),
+    )
+}
+
+/// The `--auth` file of a cell token, and the token's file.
+fn cell_token(dir: &Path) -> (PathBuf, PathBuf) {
+    let out = Command::new(CELLC)
+        .args(["serve", "--new-token", "cell"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let token = String::from_utf8(out.stderr).unwrap();
+    let token = token.lines().next().unwrap_or_default().to_string();
+    assert_eq!(token.len(), 64, "{token}");
+    let auth = dir.join("auth.toml");
+    std::fs::write(&auth, out.stdout).unwrap();
+    let file = dir.join("cell.token");
+    std::fs::write(&file, format!("{token}\n")).unwrap();
+    (auth, file)
+}
+
+/// The `done` events in an executor's journal.
+fn dones(journal: &Path) -> usize {
+    let text = std::fs::read_to_string(journal).unwrap_or_default();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["msg"]["type"] == "done")
+        .count()
+}
+
+/// Everything over TLS: the broker (mqtts, a password, anonymous clients refused) and
+/// the executor (TLS and a cell token). Then each wrong credential is refused with a
+/// message that says which, and the bridge stops.
+#[test]
+fn mqtt_over_tls_with_a_password_and_the_executor_over_tls_with_a_token() {
+    let dir = scratch("tls");
+    let (ca, cert, key, other_ca) = certificates(&dir);
+    let tls = BrokerTls {
+        ca: ca.clone(),
+        cert: cert.clone(),
+        key: key.clone(),
+        user: "cell",
+        password: "s3cret-broker",
+    };
+    let broker = Mosquitto::start_with(&dir, Some(&tls));
+    std::fs::write(dir.join("mqtt.pass"), "s3cret-broker\n").unwrap();
+    std::fs::write(dir.join("wrong.pass"), "not-it\n").unwrap();
+    let (auth, token) = cell_token(&dir);
+    let journal = dir.join("run.jsonl");
+    let (cert_s, key_s, auth_s) = (
+        cert.to_str().unwrap(),
+        key.to_str().unwrap(),
+        auth.to_str().unwrap(),
+    );
+    let (serve, addr) = serve_with(
+        &journal,
+        &["--tls-cert", cert_s, "--tls-key", key_s, "--auth", auth_s],
+    );
+    let map_text = |pass: &str| {
+        format!(
+            "broker = \"{}\"\nprefix = \"cell/tls\"\nclient_id = \"bridge-tls\"\n\
+             ca_file = \"ca.pem\"\nuser = \"cell\"\npassword_file = \"{pass}\"\n",
+            broker.url()
+        )
+    };
+    let map = dir.join("map.toml");
+    std::fs::write(&map, map_text("mqtt.pass")).unwrap();
+    let (ca_s, token_s) = (ca.to_str().unwrap(), token.to_str().unwrap());
+    let bridge_p = bridge_with(&addr, &map, &["--tls-ca", ca_s, "--token-file", token_s]);
+    let cell = underbody();
+    let url = broker.url();
+    let pass = dir.join("mqtt.pass");
+    let twin = Proc::spawn(
+        &[
+            "twin",
+            cell.to_str().unwrap(),
+            "--mqtt",
+            &url,
+            "--prefix",
+            "cell/tls",
+            "--mqtt-ca",
+            ca_s,
+            "--mqtt-user",
+            "cell",
+            "--mqtt-password-file",
+            pass.to_str().unwrap(),
+            "--speed",
+            "40",
+            "--cycles",
+            "5",
+            "--timeout",
+            "20",
+            "--json",
+        ],
+        true,
+    );
+    let mut twin = twin;
+    let out = twin.child.stdout.take().unwrap();
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut BufReader::new(out), &mut text).unwrap();
+    let code = twin.child.wait().unwrap().code();
+    let logs = || {
+        format!(
+            "twin:\n{}\nbridge:\n{}\nserve:\n{}",
+            twin.log().join("\n"),
+            bridge_p.log().join("\n"),
+            serve.log().join("\n")
+        )
+    };
+    let s: Value =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("twin summary ({e}): {}", logs()));
+    assert_eq!(
+        (code, &s["violations"], &s["cycles"]),
+        (Some(0), &Value::from(0), &Value::from(5)),
+        "{s}\n{}",
+        logs()
+    );
+    // Every task of the 5 cycles reached the executor's journal through both TLS links.
+    wait_for("the journal's last done", 20, || dones(&journal) >= 5 * 12);
+    assert_eq!(dones(&journal), 5 * 12, "{}", logs());
+    drop(bridge_p);
+
+    // A wrong broker password: refused, said, and the bridge stops (exit 2).
+    std::fs::write(&map, map_text("wrong.pass")).unwrap();
+    let (code, err) = bridge_refused(&addr, &map, &["--tls-ca", ca_s, "--token-file", token_s]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("refused the bridge") && err.contains("password"),
+        "{err}"
+    );
+    // A broker certificate that `ca_file` did not sign.
+    std::fs::write(
+        &map,
+        map_text("mqtt.pass").replace("ca.pem", other_ca.to_str().unwrap()),
+    )
+    .unwrap();
+    let (code, err) = bridge_refused(&addr, &map, &["--tls-ca", ca_s, "--token-file", token_s]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("TLS") && err.contains("certificate"), "{err}");
+    // The executor's certificate not signed by --tls-ca.
+    std::fs::write(&map, map_text("mqtt.pass")).unwrap();
+    let other_s = other_ca.to_str().unwrap();
+    let (code, err) = bridge_refused(&addr, &map, &["--tls-ca", other_s, "--token-file", token_s]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains(&addr) && err.contains("certificate"), "{err}");
+    // No token, and a wrong one.
+    let (code, err) = bridge_refused(&addr, &map, &["--tls-ca", ca_s]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("refused the bridge") && err.contains("token"),
+        "{err}"
+    );
+    let wrong = dir.join("wrong.token");
+    std::fs::write(&wrong, format!("{}\n", "0".repeat(64))).unwrap();
+    let (code, err) = bridge_refused(
+        &addr,
+        &map,
+        &["--tls-ca", ca_s, "--token-file", wrong.to_str().unwrap()],
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("the token is not valid"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A wrong map is refused at start, before anything is connected, with the map, the
+/// key and what is wrong.
+#[test]
+fn a_wrong_map_is_refused_with_the_key() {
+    let dir = scratch("maps");
+    let cases: [(&str, &str); 6] = [
+        (
+            "broker = \"mqtt://127.0.0.1:1\"\nprefix = \"p\"\nbrokr = 1\n",
+            "unknown field `brokr`",
+        ),
+        ("prefix = \"p\"\n", "missing field `broker`"),
+        (
+            "broker = \"tcp://127.0.0.1:1\"\nprefix = \"p\"\n",
+            "must start with mqtt:// or mqtts://",
+        ),
+        (
+            "broker = \"mqtt://127.0.0.1:1\"\nprefix = \"p/#\"\n",
+            "`prefix` `p/#` must be a topic without wildcards",
+        ),
+        (
+            "broker = \"mqtt://127.0.0.1:1\"\nprefix = \"p\"\nuser = \"u\"\n",
+            "`user` and `password_file` go together",
+        ),
+        (
+            "broker = \"mqtt://127.0.0.1:1\"\nprefix = \"p\"\nuser = \"u\"\npassword_file = \"none.pass\"\n",
+            "cannot read `password_file`",
+        ),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let map = dir.join(format!("map{i}.toml"));
+        std::fs::write(&map, text).unwrap();
+        // Nothing listens at 127.0.0.1:1: a map refused never gets as far as trying.
+        let (code, err) = bridge_refused("127.0.0.1:1", &map, &[]);
+        assert_eq!(code, Some(2), "{text}: {err}");
+        assert!(
+            err.contains(want) && err.contains(&format!("map{i}.toml")),
+            "{text}: {err}"
+        );
+        assert!(!err.contains("unreachable"), "{text}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

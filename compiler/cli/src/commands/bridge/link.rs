@@ -17,6 +17,9 @@ pub enum Input {
     Up { detail: String },
     /// The controllers' side is unreachable, and the bridge keeps trying.
     Down { detail: String },
+    /// The controllers' side refused the bridge for good (credentials, a certificate
+    /// not trusted): the bridge stops with this message.
+    Refused { detail: String },
     /// Something a controller reported.
     Report(Report),
 }

@@ -26,6 +26,8 @@ pub struct MqttTarget {
     pub broker: String,
     pub prefix: String,
     pub ca_file: Option<std::path::PathBuf>,
+    /// User name and password on the broker.
+    pub user: Option<(String, String)>,
 }
 
 /// Where and how to reach a broker.
@@ -234,6 +236,12 @@ fn event_loop(
             }
             Ok(_) => continue,
             Err(e) => {
+                if let Some(why) = refusal(&e) {
+                    let _ = tx.send(Input::Refused {
+                        detail: format!("the broker {url} refused the bridge: {why}"),
+                    });
+                    return;
+                }
                 let _ = tx.send(Input::Down {
                     detail: format!("broker {url}: {e}"),
                 });
@@ -244,5 +252,25 @@ fn event_loop(
         if tx.send(msg).is_err() {
             return;
         }
+    }
+}
+
+/// Why the broker refused a client for good (its credentials, its certificate), or
+/// `None` for a break that trying again may mend.
+pub fn refusal(e: &rumqttc::ConnectionError) -> Option<String> {
+    use rumqttc::{ConnectReturnCode as C, ConnectionError as E, TlsError as T};
+    match e {
+        E::ConnectionRefused(C::BadUserNamePassword) => Some("bad user name or password".into()),
+        E::ConnectionRefused(C::NotAuthorized) => Some(
+            "not authorized (a wrong user name or password, or none where the broker asks for one)"
+                .into(),
+        ),
+        E::ConnectionRefused(C::BadClientId) => Some("the client id was refused".into()),
+        E::Tls(T::Io(io)) if io.kind() == std::io::ErrorKind::InvalidData => Some(format!(
+            "TLS: {io} (is `ca_file` the broker's certificate authority?)"
+        )),
+        E::Tls(T::Io(_)) => None,
+        E::Tls(other) => Some(format!("TLS: {other}")),
+        _ => None,
     }
 }

@@ -247,6 +247,7 @@ impl<'a> Bridge<'a> {
                 }
                 Ok(())
             }
+            Input::Refused { detail } => Err(detail),
             Input::Report(r) => {
                 self.report(r);
                 Ok(())

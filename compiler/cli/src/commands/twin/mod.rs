@@ -84,6 +84,12 @@ pub struct Args {
     /// The certificate authority (PEM) of an mqtts:// broker
     #[arg(long, value_name = "FILE", requires = "mqtt")]
     pub mqtt_ca: Option<PathBuf>,
+    /// The user name on the broker (with --mqtt-password-file)
+    #[arg(long, value_name = "NAME", requires_all = ["mqtt", "mqtt_password_file"])]
+    pub mqtt_user: Option<String>,
+    /// The broker password (first line of the file), with --mqtt-user
+    #[arg(long, value_name = "FILE", requires = "mqtt_user")]
+    pub mqtt_password_file: Option<PathBuf>,
     /// How many times faster than real time the cell runs
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
@@ -134,6 +140,13 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         Ok(x) => x,
         Err(e) => return usage_error(stderr, &e),
     };
+    let mqtt_user = match (&a.mqtt_user, &a.mqtt_password_file) {
+        (Some(u), Some(f)) => match crate::net::read_token(f) {
+            Ok(p) => Some((u.clone(), p)),
+            Err(e) => return usage_error(stderr, &e),
+        },
+        _ => None,
+    };
     play(
         &a.file,
         &TwinOptions {
@@ -146,6 +159,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
                     broker: b.clone(),
                     prefix: a.prefix.clone(),
                     ca_file: a.mqtt_ca.clone(),
+                    user: mqtt_user,
                 }),
             speed: a.speed,
             noise: a.noise,

@@ -18,11 +18,13 @@ use rumqttc::{Client, Packet, QoS};
 
 use super::player::{Stop, Twin};
 use crate::commands::bridge::link::Backoff;
-use crate::commands::bridge::mqtt::{Broker, MqttTarget};
+use crate::commands::bridge::mqtt::{Broker, MqttTarget, refusal};
 
 enum Note {
     Up,
     Down,
+    /// The broker refused the twin for good (credentials, certificate).
+    Refused(String),
     Command(String),
 }
 
@@ -42,7 +44,7 @@ impl Link {
             url: t.broker.clone(),
             client_id: format!("cellc-twin-{}-{seed}", t.prefix.replace('/', "-")),
             ca_file: t.ca_file.clone(),
-            user: None,
+            user: t.user.clone(),
             will: None,
         };
         let mut o = broker.options().map_err(Stop::Unreachable)?;
@@ -69,7 +71,10 @@ impl Link {
                     }
                     Ok(_) => continue,
                     Err(e) => {
-                        let _ = e;
+                        if let Some(why) = refusal(&e) {
+                            let _ = tx.send(Note::Refused(why));
+                            return;
+                        }
                         let _ = tx.send(Note::Down);
                         std::thread::sleep(backoff.sleep_time());
                         continue;
@@ -154,6 +159,12 @@ impl Twin<'_> {
                 .recv_timeout(until.saturating_duration_since(Instant::now()))
             {
                 Ok(Note::Up) => break,
+                Ok(Note::Refused(why)) => {
+                    return Err(Stop::Unreachable(format!(
+                        "the broker {} refused the twin: {why}",
+                        target.broker
+                    )));
+                }
                 Ok(_) => {}
                 Err(_) => {
                     return Err(Stop::Unreachable(format!(
@@ -194,6 +205,12 @@ impl Twin<'_> {
                     }
                 }
                 Ok(Note::Down) => down = true,
+                Ok(Note::Refused(why)) => {
+                    return Err(Stop::Stalled(format!(
+                        "the broker {} refused the twin: {why}",
+                        target.broker
+                    )));
+                }
                 Err(RecvTimeoutError::Disconnected) => {
                     return Err(Stop::Stalled("the broker's client stopped".into()));
                 }
