@@ -401,7 +401,7 @@ fn run(name: &str, brk: Break) {
             "--timeout",
             "30",
             "--faults",
-            "dup=0.05,malformed=0.02",
+            "dup=0.05,malformed=0.02,reject=0.02",
             "--json",
         ],
         true,
@@ -456,14 +456,18 @@ fn run(name: &str, brk: Break) {
     assert_eq!(code, Some(0), "{s}\n{}", logs());
     assert_eq!(s["cycles"], CYCLES, "{s}");
     assert!(s["interruptions"].as_u64().unwrap() > 0, "{s}");
+    // Refused commands went to the executor as `reject`s, and it sent others.
+    assert!(s["rejected"].as_u64().unwrap() > 0, "{s}");
     // The executor's count is the twin's once the last events are through.
     wait_for("the executor's last cycle", 30, || obs.cycles() >= CYCLES);
     assert_eq!(obs.state()["cycle"], CYCLES, "{}", logs());
     // Every task done once per cycle, in the executor's journal too.
     let text = std::fs::read_to_string(&journal).unwrap();
     let mut done: BTreeMap<String, u64> = BTreeMap::new();
+    let mut rejects = 0;
     for l in text.lines().skip(1) {
         let v: Value = serde_json::from_str(l).unwrap();
+        rejects += u64::from(v["msg"]["type"] == "reject");
         if v["msg"]["type"] == "done" {
             *done
                 .entry(v["msg"]["task"].as_str().unwrap().to_string())
@@ -472,6 +476,7 @@ fn run(name: &str, brk: Break) {
     }
     assert_eq!(done.len(), 12, "{done:?}");
     assert!(done.values().all(|&n| n == CYCLES), "{done:?}");
+    assert!(rejects > 0, "no reject reached the journal");
     // No wrong event reached the executor; the bad ones were logged and counted.
     let refused: Vec<_> = serve
         .log()
