@@ -2,8 +2,8 @@
 //! (playing the controllers) as real processes, with Debian's `mosquitto` broker
 //! between them, started by the test on a free loopback port with persistence on.
 //! Each run plays 25 underbody cycles at 4 % interruptions and ±30 % durations, with
-//! one side taken away after 10 cycles (the broker stopped for 2 s; the bridge killed
-//! with SIGKILL and started again), and bad reports thrown in by hand. The twin checks
+//! one side taken away after 10 cycles (the broker stopped for 2 s; the bridge or the
+//! executor killed with SIGKILL and started again), and bad reports thrown in by hand. The twin checks
 //! on its own that no conflicting motions overlapped and every task was done once per
 //! cycle; the test checks the executor's cycle count and journal against it.
 
@@ -216,12 +216,17 @@ fn serve(journal: &Path) -> (Proc, String) {
 
 /// `cellc serve` on a free port with `extra` options; its address.
 fn serve_with(journal: &Path, extra: &[&str]) -> (Proc, String) {
+    serve_on(journal, "127.0.0.1:0", extra)
+}
+
+/// `cellc serve` listening on `listen`; its address.
+fn serve_on(journal: &Path, listen: &str, extra: &[&str]) -> (Proc, String) {
     let cell = underbody();
     let mut args = vec![
         "serve",
         cell.to_str().unwrap(),
         "--listen",
-        "127.0.0.1:0",
+        listen,
         "--journal",
         journal.to_str().unwrap(),
     ];
@@ -358,6 +363,7 @@ fn publish(url: &str, msgs: &[(&str, &str)]) {
 enum Break {
     Broker,
     Bridge,
+    Serve,
 }
 
 fn run(name: &str, brk: Break) {
@@ -374,7 +380,7 @@ fn run(name: &str, brk: Break) {
     )
     .unwrap();
     let journal = dir.join("run.jsonl");
-    let (serve, addr) = serve(&journal);
+    let (mut serve, addr) = serve(&journal);
     let mut obs = Observer::connect(&addr);
     let mut bridge_p = bridge(&addr, &map);
     let cell = underbody();
@@ -437,6 +443,13 @@ fn run(name: &str, brk: Break) {
             bridge_p.kill9();
             std::thread::sleep(Duration::from_millis(500));
             bridge_p = bridge(&addr, &map);
+        }
+        Break::Serve => {
+            // The executor killed and started again on its journal, at its address.
+            serve.kill9();
+            std::thread::sleep(Duration::from_millis(500));
+            serve = serve_on(&journal, &addr, &[]).0;
+            obs = Observer::connect(&addr);
         }
     }
     let out = twin.child.stdout.take().unwrap();
@@ -523,7 +536,17 @@ fn run(name: &str, brk: Break) {
             );
             assert!(blog.contains("session resumed"), "{blog}");
         }
+        Break::Serve => {
+            assert!(blog.contains("executor reconnected"), "{blog}");
+            let resumed = serve.log().iter().any(|l| l.contains("resum"));
+            assert!(resumed, "{}", serve.log().join("\n"));
+        }
     }
+}
+
+#[test]
+fn mqtt_through_a_killed_executor() {
+    run("serve", Break::Serve);
 }
 
 #[test]
