@@ -3,9 +3,10 @@
 //! between them, started by the test on a free loopback port with persistence on.
 //! Each run plays 25 underbody cycles at 4 % interruptions and ±30 % durations, with
 //! one side taken away after 10 cycles (the broker stopped for 2 s; the bridge or the
-//! executor killed with SIGKILL and started again), and bad reports thrown in by hand. The twin checks
-//! on its own that no conflicting motions overlapped and every task was done once per
-//! cycle; the test checks the executor's cycle count and journal against it.
+//! executor killed with SIGKILL and started again), and bad reports thrown in by
+//! hand. The twin checks on its own that no conflicting motions overlapped and every
+//! task was done once per cycle; the test checks the executor's cycle count and
+//! journal against it. Then TLS and passwords on both sides, and wrong maps.
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Write};
