@@ -415,6 +415,17 @@ fn run(name: &str, brk: Break) {
     );
     // Bad reports by hand, once the cell runs: none may reach the executor.
     wait_for("cycle 2", 60, || obs.cycles() >= 2);
+    // Only the cell (the bridge) may report a bridge's state.
+    obs.wr
+        .write_all(b"{\"type\":\"bridge\",\"side\":\"controllers\",\"state\":\"connected\"}\n")
+        .unwrap();
+    wait_for("the observer's bridge refused", 10, || {
+        obs.messages("error").iter().any(|e| {
+            e["message"].as_str().is_some_and(|m| {
+                m.contains("permission denied") && m.contains("report a bridge's state")
+            })
+        })
+    });
     publish(
         &url,
         &[
@@ -496,6 +507,7 @@ fn run(name: &str, brk: Break) {
         .log()
         .into_iter()
         .filter(|l| l.contains("refused") && !l.contains("another cell"))
+        .filter(|l| !l.contains("the role `observer` may not report a bridge's state"))
         .collect();
     assert!(refused.is_empty(), "{refused:?}");
     let blog = bridge_p.log().join("\n");

@@ -451,9 +451,7 @@ impl Executor {
                 Ok(())
             }
             Incoming::Bridge(b) => {
-                if session.role != Some(Role::Cell) {
-                    return Err("only the cell connection reports a bridge's state".into());
-                }
+                self.permit(session, "bridge")?;
                 out.push(Out::Observers(Outgoing::Bridge(b)));
                 out.push(Out::Reply(Outgoing::Ack {
                     of: "bridge".into(),

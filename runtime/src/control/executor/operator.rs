@@ -13,7 +13,7 @@ use crate::model::spec::HOME;
 /// The role that may send a message of type `kind` (`None`: every role).
 pub fn needs(kind: &str) -> Option<Role> {
     match kind {
-        "arrived" | "interrupted" | "done" | "repaired" | "reject" => Some(Role::Cell),
+        "arrived" | "interrupted" | "done" | "repaired" | "reject" | "bridge" => Some(Role::Cell),
         "choose" | "reload" | "pause" | "resume" | "stop" => Some(Role::Operator),
         _ => None,
     }
@@ -112,8 +112,11 @@ impl Executor {
         if session.role == Some(need) {
             return Ok(());
         }
-        let what =
-            if need == Role::Cell { "report events".to_string() } else { format!("send `{kind}`") };
+        let what = match (need, kind) {
+            (Role::Cell, "bridge") => "report a bridge's state".to_string(),
+            (Role::Cell, _) => "report events".to_string(),
+            _ => format!("send `{kind}`"),
+        };
         let why = format!(
             "permission denied: the role `{role}` may not {what} (only the {} may)",
             need.name()
