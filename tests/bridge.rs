@@ -1,0 +1,808 @@
+//! End-to-end tests of `cellc bridge`: `cellc serve`, the bridge and `cellc twin`
+//! (playing the controllers) as real processes, with Debian's `mosquitto` broker
+//! between them, started by the test on a free loopback port with persistence on.
+//! Each run plays 25 underbody cycles at 4 % interruptions and ±30 % durations, with
+//! one side taken away after 10 cycles (the broker stopped for 2 s; the bridge or the
+//! executor killed with SIGKILL and started again), and bad reports thrown in by
+//! hand. The twin checks on its own that no conflicting motions overlapped and every
+//! task was done once per cycle; the test checks the executor's cycle count and
+//! journal against it. Then TLS and passwords on both sides, and wrong maps.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const CELLC: &str = env!("CARGO_BIN_EXE_cellc-e2e");
+const CYCLES: u64 = 25;
+
+fn underbody() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/underbody.cell")
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cellc-bridge-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The lines a child writes to a pipe, gathered by a thread.
+type Lines = Arc<Mutex<Vec<String>>>;
+
+fn gather(r: impl std::io::Read + Send + 'static) -> Lines {
+    let lines: Lines = Arc::default();
+    let sink = lines.clone();
+    std::thread::spawn(move || {
+        for l in BufReader::new(r).lines() {
+            let Ok(l) = l else { break };
+            sink.lock().unwrap().push(l);
+        }
+    });
+    lines
+}
+
+fn wait_for(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
+    let until = Instant::now() + Duration::from_secs(secs);
+    while !f() {
+        assert!(Instant::now() < until, "gave up waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Debian's mosquitto, with persistence in `dir`.
+struct Mosquitto {
+    child: Option<Child>,
+    conf: PathBuf,
+    port: u16,
+    tls: bool,
+}
+
+/// A broker's TLS listener and its one user.
+struct BrokerTls {
+    ca: PathBuf,
+    cert: PathBuf,
+    key: PathBuf,
+    user: &'static str,
+    password: &'static str,
+}
+
+impl Mosquitto {
+    fn start(dir: &Path) -> Mosquitto {
+        Mosquitto::start_with(dir, None)
+    }
+
+    fn start_with(dir: &Path, tls: Option<&BrokerTls>) -> Mosquitto {
+        let port = free_port();
+        let conf = dir.join("mosquitto.conf");
+        let mut text = format!(
+            "listener {port} 127.0.0.1\npersistence true\n\
+             persistence_location {}/\nautosave_interval 1\nset_tcp_nodelay true\nuser root\nlog_dest file {}\n",
+            dir.display(),
+            dir.join("mosquitto.log").display()
+        );
+        match tls {
+            None => text += "allow_anonymous true\n",
+            Some(t) => {
+                let passwd = dir.join("mosquitto.passwd");
+                let ok = Command::new("mosquitto_passwd")
+                    .arg("-b")
+                    .arg("-c")
+                    .arg(&passwd)
+                    .args([t.user, t.password])
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .status()
+                    .expect("mosquitto_passwd (of the mosquitto package)");
+                assert!(ok.success());
+                text += &format!(
+                    "allow_anonymous false\npassword_file {}\ncafile {}\ncertfile {}\nkeyfile {}\n",
+                    passwd.display(),
+                    t.ca.display(),
+                    t.cert.display(),
+                    t.key.display()
+                );
+            }
+        }
+        std::fs::write(&conf, text).unwrap();
+        let mut m = Mosquitto {
+            child: None,
+            conf,
+            port,
+            tls: tls.is_some(),
+        };
+        m.restart();
+        m
+    }
+
+    fn restart(&mut self) {
+        let bin = std::env::var("CELLC_MOSQUITTO").unwrap_or_else(|_| "/usr/sbin/mosquitto".into());
+        let child = Command::new(&bin)
+            .arg("-c")
+            .arg(&self.conf)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| {
+                panic!("cannot start {bin} ({e}): install mosquitto (scripts/test does) or set CELLC_MOSQUITTO")
+            });
+        self.child = Some(child);
+        let port = self.port;
+        wait_for("mosquitto to listen", 10, || {
+            TcpStream::connect(("127.0.0.1", port)).is_ok()
+        });
+    }
+
+    /// SIGTERM: mosquitto saves its sessions and retained messages, then exits.
+    fn stop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = Command::new("kill")
+                .args(["-TERM", &c.id().to_string()])
+                .status();
+            let _ = c.wait();
+        }
+    }
+
+    fn url(&self) -> String {
+        let scheme = if self.tls { "mqtts" } else { "mqtt" };
+        format!("{scheme}://127.0.0.1:{}", self.port)
+    }
+}
+
+impl Drop for Mosquitto {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// A child process killed when the test ends, with its stderr's lines.
+struct Proc {
+    child: Child,
+    err: Lines,
+}
+
+impl Proc {
+    fn spawn(args: &[&str], stdout: bool) -> Proc {
+        let mut child = Command::new(CELLC)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(if stdout {
+                Stdio::piped()
+            } else {
+                Stdio::null()
+            })
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let err = gather(child.stderr.take().unwrap());
+        Proc { child, err }
+    }
+
+    fn log(&self) -> Vec<String> {
+        self.err.lock().unwrap().clone()
+    }
+
+    fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill9();
+    }
+}
+
+fn serve(journal: &Path) -> (Proc, String) {
+    serve_with(journal, &[])
+}
+
+/// `cellc serve` on a free port with `extra` options; its address.
+fn serve_with(journal: &Path, extra: &[&str]) -> (Proc, String) {
+    serve_on(journal, "127.0.0.1:0", extra)
+}
+
+/// `cellc serve` listening on `listen`; its address.
+fn serve_on(journal: &Path, listen: &str, extra: &[&str]) -> (Proc, String) {
+    let cell = underbody();
+    let mut args = vec![
+        "serve",
+        cell.to_str().unwrap(),
+        "--listen",
+        listen,
+        "--journal",
+        journal.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let p = Proc::spawn(&args, false);
+    let mut addr = String::new();
+    wait_for("serve to listen", 20, || {
+        addr = p
+            .log()
+            .iter()
+            .find_map(|l| l.strip_prefix("serve: listening on "))
+            .map(|a| a.trim_end_matches(" (TLS)").to_string())
+            .unwrap_or_default();
+        !addr.is_empty()
+    });
+    (p, addr)
+}
+
+fn bridge(addr: &str, map: &Path) -> Proc {
+    bridge_with(addr, map, &[])
+}
+
+fn bridge_with(addr: &str, map: &Path, extra: &[&str]) -> Proc {
+    let mut args = vec![
+        "bridge",
+        "mqtt",
+        "--serve",
+        addr,
+        "--map",
+        map.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    Proc::spawn(&args, false)
+}
+
+/// Run `cellc bridge mqtt` to its end (it stops on a refusal): exit code and stderr.
+fn bridge_refused(addr: &str, map: &Path, extra: &[&str]) -> (Option<i32>, String) {
+    let mut p = bridge_with(addr, map, extra);
+    let until = Instant::now() + Duration::from_secs(20);
+    let code = loop {
+        if let Some(st) = p.child.try_wait().unwrap() {
+            break st.code();
+        }
+        assert!(
+            Instant::now() < until,
+            "the bridge did not stop:\n{}",
+            p.log().join("\n")
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(100));
+    (code, p.log().join("\n"))
+}
+
+/// An observer of the executor: every message it was sent.
+struct Observer {
+    wr: TcpStream,
+    seen: Lines,
+}
+
+impl Observer {
+    fn connect(addr: &str) -> Observer {
+        let mut wr = TcpStream::connect(addr).unwrap();
+        wr.write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"observer\"}\n")
+            .unwrap();
+        let seen = gather(wr.try_clone().unwrap());
+        Observer { wr, seen }
+    }
+
+    fn messages(&self, kind: &str) -> Vec<Value> {
+        let seen = self.seen.lock().unwrap();
+        seen.iter()
+            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+            .filter(|v| v["type"] == kind)
+            .collect()
+    }
+
+    fn cycles(&self) -> u64 {
+        self.messages("cycle")
+            .iter()
+            .filter_map(|c| c["cycle"].as_u64())
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The executor's `state` (asked now).
+    fn state(&mut self) -> Value {
+        let before = self.messages("state").len();
+        self.wr
+            .write_all(b"{\"type\":\"query\",\"what\":\"state\"}\n")
+            .unwrap();
+        wait_for("a state reply", 10, || {
+            self.messages("state").len() > before
+        });
+        self.messages("state").pop().unwrap()
+    }
+}
+
+/// Publish raw payloads on the broker (a misbehaving controller).
+fn publish(url: &str, msgs: &[(&str, &str)]) {
+    let port: u16 = url.rsplit(':').next().unwrap().parse().unwrap();
+    let o = rumqttc::MqttOptions::new(
+        format!("cellc-test-bad-{}", std::process::id()),
+        "127.0.0.1",
+        port,
+    );
+    let (client, mut conn) = rumqttc::Client::new(o, 16);
+    for (topic, payload) in msgs {
+        client
+            .publish(
+                *topic,
+                rumqttc::QoS::AtLeastOnce,
+                false,
+                payload.as_bytes().to_vec(),
+            )
+            .unwrap();
+    }
+    let mut acked = 0;
+    for e in conn.iter() {
+        match e {
+            Ok(rumqttc::Event::Incoming(rumqttc::Packet::PubAck(_))) => acked += 1,
+            Ok(_) => {}
+            Err(e) => panic!("publishing to {url}: {e}"),
+        }
+        if acked == msgs.len() {
+            break;
+        }
+    }
+    let _ = client.disconnect();
+}
+
+/// How each run breaks a side after 10 cycles.
+#[derive(Clone, Copy, PartialEq)]
+enum Break {
+    Broker,
+    Bridge,
+    Serve,
+}
+
+fn run(name: &str, brk: Break) {
+    let dir = scratch(name);
+    let mut broker = Mosquitto::start(&dir);
+    let prefix = format!("cell/{name}");
+    let map = dir.join("map.toml");
+    std::fs::write(
+        &map,
+        format!(
+            "broker = \"{}\"\nprefix = \"{prefix}\"\nclient_id = \"bridge-{name}\"\n",
+            broker.url()
+        ),
+    )
+    .unwrap();
+    let journal = dir.join("run.jsonl");
+    let (mut serve, addr) = serve(&journal);
+    let mut obs = Observer::connect(&addr);
+    let mut bridge_p = bridge(&addr, &map);
+    let cell = underbody();
+    let url = broker.url();
+    let cycles = CYCLES.to_string();
+    let mut twin = Proc::spawn(
+        &[
+            "twin",
+            cell.to_str().unwrap(),
+            "--mqtt",
+            &url,
+            "--prefix",
+            &prefix,
+            "--speed",
+            "25",
+            "--noise",
+            "0.3",
+            "--interrupt",
+            "0.04",
+            "--seed",
+            "11",
+            "--cycles",
+            &cycles,
+            "--timeout",
+            "30",
+            "--faults",
+            "dup=0.05,malformed=0.02,reject=0.02",
+            "--json",
+        ],
+        true,
+    );
+    // Bad reports by hand, once the cell runs: none may reach the executor.
+    wait_for("cycle 2", 60, || obs.cycles() >= 2);
+    // Only the cell (the bridge) may report a bridge's state.
+    obs.wr
+        .write_all(b"{\"type\":\"bridge\",\"side\":\"controllers\",\"state\":\"connected\"}\n")
+        .unwrap();
+    wait_for("the observer's bridge refused", 10, || {
+        obs.messages("error").iter().any(|e| {
+            e["message"].as_str().is_some_and(|m| {
+                m.contains("permission denied") && m.contains("report a bridge's state")
+            })
+        })
+    });
+    publish(
+        &url,
+        &[
+            (
+                &format!("{prefix}/R99/event"),
+                "{\"type\":\"done\",\"robot\":\"R99\",\"task\":\"t1\",\"time\":1.0}",
+            ),
+            (
+                &format!("{prefix}/R00/event"),
+                "{\"type\":\"arrived\",\"robot\":\"R00\",\"at\":\"t99\",\"time\":1.0}",
+            ),
+            (&format!("{prefix}/R01/event"), "not json at all"),
+            (
+                &format!("{prefix}/R02/event"),
+                "{\"type\":\"interrupted\",\"robot\":\"R02\",\"at\":\"home\",\"time\":1.0}",
+            ),
+        ],
+    );
+    wait_for("cycle 10", 60, || obs.cycles() >= 10);
+    match brk {
+        Break::Broker => {
+            broker.stop();
+            std::thread::sleep(Duration::from_secs(2));
+            broker.restart();
+        }
+        Break::Bridge => {
+            bridge_p.kill9();
+            std::thread::sleep(Duration::from_millis(500));
+            bridge_p = bridge(&addr, &map);
+        }
+        Break::Serve => {
+            // The executor killed and started again on its journal, at its address.
+            serve.kill9();
+            std::thread::sleep(Duration::from_millis(500));
+            serve = serve_on(&journal, &addr, &[]).0;
+            obs = Observer::connect(&addr);
+        }
+    }
+    let out = twin.child.stdout.take().unwrap();
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut BufReader::new(out), &mut text).unwrap();
+    let code = twin.child.wait().unwrap().code();
+    let s: Value = serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("twin summary ({e}): {text}\n{}", twin.log().join("\n")));
+    let logs = || {
+        format!(
+            "bridge:\n{}\nserve:\n{}",
+            bridge_p.log().join("\n"),
+            serve.log().join("\n")
+        )
+    };
+    assert_eq!(s["violations"], 0, "{s}\n{}", logs());
+    assert_eq!(code, Some(0), "{s}\n{}", logs());
+    assert_eq!(s["cycles"], CYCLES, "{s}");
+    assert!(s["interruptions"].as_u64().unwrap() > 0, "{s}");
+    // Refused commands went to the executor as `reject`s, and it sent others.
+    assert!(s["rejected"].as_u64().unwrap() > 0, "{s}");
+    // The executor's count is the twin's once the last events are through.
+    wait_for("the executor's last cycle", 30, || obs.cycles() >= CYCLES);
+    assert_eq!(obs.state()["cycle"], CYCLES, "{}", logs());
+    // Every task done once per cycle, in the executor's journal too.
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let mut done: BTreeMap<String, u64> = BTreeMap::new();
+    let mut rejects = 0;
+    for l in text.lines().skip(1) {
+        let v: Value = serde_json::from_str(l).unwrap();
+        rejects += u64::from(v["msg"]["type"] == "reject");
+        if v["msg"]["type"] == "done" {
+            *done
+                .entry(v["msg"]["task"].as_str().unwrap().to_string())
+                .or_default() += 1;
+        }
+    }
+    assert_eq!(done.len(), 12, "{done:?}");
+    assert!(done.values().all(|&n| n == CYCLES), "{done:?}");
+    assert!(rejects > 0, "no reject reached the journal");
+    // No wrong event reached the executor; the bad ones were logged and counted.
+    let refused: Vec<_> = serve
+        .log()
+        .into_iter()
+        .filter(|l| l.contains("refused") && !l.contains("another cell"))
+        .filter(|l| !l.contains("the role `observer` may not report a bridge's state"))
+        .collect();
+    assert!(refused.is_empty(), "{refused:?}");
+    let blog = bridge_p.log().join("\n");
+    match brk {
+        Break::Broker => {
+            for bad in [
+                "(unknown robot)",
+                "(unknown task)",
+                "(malformed)",
+                "(not applicable)",
+            ] {
+                assert!(
+                    blog.contains(&format!("bad input #1 {bad}")),
+                    "{bad}:\n{blog}"
+                );
+            }
+            assert!(s["reconnects"].as_u64().unwrap() >= 1, "{s}");
+            let states: Vec<(String, String)> = obs
+                .messages("bridge")
+                .iter()
+                .map(|b| {
+                    (
+                        b["side"].as_str().unwrap().into(),
+                        b["state"].as_str().unwrap().into(),
+                    )
+                })
+                .collect();
+            for st in ["unreachable", "reconnected"] {
+                assert!(
+                    states.contains(&("controllers".into(), st.into())),
+                    "{states:?}"
+                );
+            }
+        }
+        Break::Bridge => {
+            assert!(
+                blog.contains("reconciled with the executor's state"),
+                "{blog}"
+            );
+            assert!(blog.contains("session resumed"), "{blog}");
+        }
+        Break::Serve => {
+            assert!(blog.contains("executor reconnected"), "{blog}");
+            let resumed = serve.log().iter().any(|l| l.contains("resum"));
+            assert!(resumed, "{}", serve.log().join("\n"));
+        }
+    }
+}
+
+#[test]
+fn mqtt_through_a_killed_executor() {
+    run("serve", Break::Serve);
+}
+
+#[test]
+fn mqtt_through_a_broker_restart() {
+    run("broker", Break::Broker);
+}
+
+#[test]
+fn mqtt_through_a_killed_bridge() {
+    run("killed", Break::Bridge);
+}
+
+/// A certificate authority, a certificate for 127.0.0.1 signed by it, its key, and
+/// another authority that signed nothing here.
+fn certificates(dir: &Path) -> (PathBuf, PathBuf, PathBuf, PathBuf) {
+    let ca_key = rcgen::KeyPair::generate().unwrap();
+    let mut ca = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    ca.distinguished_name
+        .push(rcgen::DnType::CommonName, "cellc bridge test CA");
+    let ca_cert = ca.self_signed(&ca_key).unwrap();
+    let key = rcgen::KeyPair::generate().unwrap();
+    let leaf = rcgen::CertificateParams::new(vec!["127.0.0.1".into(), "localhost".into()])
+        .unwrap()
+        .signed_by(&key, &rcgen::Issuer::from_params(&ca, &ca_key))
+        .unwrap();
+    let other_key = rcgen::KeyPair::generate().unwrap();
+    let mut other = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    other.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    let other_cert = other.self_signed(&other_key).unwrap();
+    let p = |n: &str, text: String| {
+        let p = dir.join(n);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    (
+        p("ca.pem", ca_cert.pem()),
+        p("cert.pem", leaf.pem()),
+        p("key.pem", key.serialize_pem()),
+        p("other-ca.pem", other_cert.pem()),
+    )
+}
+
+/// The `--auth` file of a cell token, and the token's file.
+fn cell_token(dir: &Path) -> (PathBuf, PathBuf) {
+    let out = Command::new(CELLC)
+        .args(["serve", "--new-token", "cell"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let token = String::from_utf8(out.stderr).unwrap();
+    let token = token.lines().next().unwrap_or_default().to_string();
+    assert_eq!(token.len(), 64, "{token}");
+    let auth = dir.join("auth.toml");
+    std::fs::write(&auth, out.stdout).unwrap();
+    let file = dir.join("cell.token");
+    std::fs::write(&file, format!("{token}\n")).unwrap();
+    (auth, file)
+}
+
+/// The `done` events in an executor's journal.
+fn dones(journal: &Path) -> usize {
+    let text = std::fs::read_to_string(journal).unwrap_or_default();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["msg"]["type"] == "done")
+        .count()
+}
+
+/// Everything over TLS: the broker (mqtts, a password, anonymous clients refused) and
+/// the executor (TLS and a cell token). Then each wrong credential is refused with a
+/// message that says which, and the bridge stops.
+#[test]
+fn mqtt_over_tls_with_a_password_and_the_executor_over_tls_with_a_token() {
+    let dir = scratch("tls");
+    let (ca, cert, key, other_ca) = certificates(&dir);
+    let tls = BrokerTls {
+        ca: ca.clone(),
+        cert: cert.clone(),
+        key: key.clone(),
+        user: "cell",
+        password: "s3cret-broker",
+    };
+    let broker = Mosquitto::start_with(&dir, Some(&tls));
+    std::fs::write(dir.join("mqtt.pass"), "s3cret-broker\n").unwrap();
+    std::fs::write(dir.join("wrong.pass"), "not-it\n").unwrap();
+    let (auth, token) = cell_token(&dir);
+    let journal = dir.join("run.jsonl");
+    let (cert_s, key_s, auth_s) = (
+        cert.to_str().unwrap(),
+        key.to_str().unwrap(),
+        auth.to_str().unwrap(),
+    );
+    let (serve, addr) = serve_with(
+        &journal,
+        &["--tls-cert", cert_s, "--tls-key", key_s, "--auth", auth_s],
+    );
+    let map_text = |pass: &str| {
+        format!(
+            "broker = \"{}\"\nprefix = \"cell/tls\"\nclient_id = \"bridge-tls\"\n\
+             ca_file = \"ca.pem\"\nuser = \"cell\"\npassword_file = \"{pass}\"\n",
+            broker.url()
+        )
+    };
+    let map = dir.join("map.toml");
+    std::fs::write(&map, map_text("mqtt.pass")).unwrap();
+    let (ca_s, token_s) = (ca.to_str().unwrap(), token.to_str().unwrap());
+    let bridge_p = bridge_with(&addr, &map, &["--tls-ca", ca_s, "--token-file", token_s]);
+    let cell = underbody();
+    let url = broker.url();
+    let pass = dir.join("mqtt.pass");
+    let twin = Proc::spawn(
+        &[
+            "twin",
+            cell.to_str().unwrap(),
+            "--mqtt",
+            &url,
+            "--prefix",
+            "cell/tls",
+            "--mqtt-ca",
+            ca_s,
+            "--mqtt-user",
+            "cell",
+            "--mqtt-password-file",
+            pass.to_str().unwrap(),
+            "--speed",
+            "40",
+            "--cycles",
+            "5",
+            "--timeout",
+            "20",
+            "--json",
+        ],
+        true,
+    );
+    let mut twin = twin;
+    let out = twin.child.stdout.take().unwrap();
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut BufReader::new(out), &mut text).unwrap();
+    let code = twin.child.wait().unwrap().code();
+    let logs = || {
+        format!(
+            "twin:\n{}\nbridge:\n{}\nserve:\n{}",
+            twin.log().join("\n"),
+            bridge_p.log().join("\n"),
+            serve.log().join("\n")
+        )
+    };
+    let s: Value =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("twin summary ({e}): {}", logs()));
+    assert_eq!(
+        (code, &s["violations"], &s["cycles"]),
+        (Some(0), &Value::from(0), &Value::from(5)),
+        "{s}\n{}",
+        logs()
+    );
+    // Every task of the 5 cycles reached the executor's journal through both TLS links.
+    wait_for("the journal's last done", 20, || dones(&journal) >= 5 * 12);
+    assert_eq!(dones(&journal), 5 * 12, "{}", logs());
+    drop(bridge_p);
+
+    // A wrong broker password: refused, said, and the bridge stops (exit 2).
+    std::fs::write(&map, map_text("wrong.pass")).unwrap();
+    let (code, err) = bridge_refused(&addr, &map, &["--tls-ca", ca_s, "--token-file", token_s]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("refused the bridge") && err.contains("password"),
+        "{err}"
+    );
+    // A broker certificate that `ca_file` did not sign.
+    std::fs::write(
+        &map,
+        map_text("mqtt.pass").replace("ca.pem", other_ca.to_str().unwrap()),
+    )
+    .unwrap();
+    let (code, err) = bridge_refused(&addr, &map, &["--tls-ca", ca_s, "--token-file", token_s]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("TLS") && err.contains("certificate"), "{err}");
+    // The executor's certificate not signed by --tls-ca.
+    std::fs::write(&map, map_text("mqtt.pass")).unwrap();
+    let other_s = other_ca.to_str().unwrap();
+    let (code, err) = bridge_refused(&addr, &map, &["--tls-ca", other_s, "--token-file", token_s]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains(&addr) && err.contains("certificate"), "{err}");
+    // No token, and a wrong one.
+    let (code, err) = bridge_refused(&addr, &map, &["--tls-ca", ca_s]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("refused the bridge") && err.contains("token"),
+        "{err}"
+    );
+    let wrong = dir.join("wrong.token");
+    std::fs::write(&wrong, format!("{}\n", "0".repeat(64))).unwrap();
+    let (code, err) = bridge_refused(
+        &addr,
+        &map,
+        &["--tls-ca", ca_s, "--token-file", wrong.to_str().unwrap()],
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("the token is not valid"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A wrong map is refused at start, before anything is connected, with the map, the
+/// key and what is wrong.
+#[test]
+fn a_wrong_map_is_refused_with_the_key() {
+    let dir = scratch("maps");
+    let cases: [(&str, &str); 6] = [
+        (
+            "broker = \"mqtt://127.0.0.1:1\"\nprefix = \"p\"\nbrokr = 1\n",
+            "unknown field `brokr`",
+        ),
+        ("prefix = \"p\"\n", "missing field `broker`"),
+        (
+            "broker = \"tcp://127.0.0.1:1\"\nprefix = \"p\"\n",
+            "must start with mqtt:// or mqtts://",
+        ),
+        (
+            "broker = \"mqtt://127.0.0.1:1\"\nprefix = \"p/#\"\n",
+            "`prefix` `p/#` must be a topic without wildcards",
+        ),
+        (
+            "broker = \"mqtt://127.0.0.1:1\"\nprefix = \"p\"\nuser = \"u\"\n",
+            "`user` and `password_file` go together",
+        ),
+        (
+            "broker = \"mqtt://127.0.0.1:1\"\nprefix = \"p\"\nuser = \"u\"\npassword_file = \"none.pass\"\n",
+            "cannot read `password_file`",
+        ),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let map = dir.join(format!("map{i}.toml"));
+        std::fs::write(&map, text).unwrap();
+        // Nothing listens at 127.0.0.1:1: a map refused never gets as far as trying.
+        let (code, err) = bridge_refused("127.0.0.1:1", &map, &[]);
+        assert_eq!(code, Some(2), "{text}: {err}");
+        assert!(
+            err.contains(want) && err.contains(&format!("map{i}.toml")),
+            "{text}: {err}"
+        );
+        assert!(!err.contains("unreachable"), "{text}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
