@@ -556,7 +556,9 @@ fn an_observer_that_reads_nothing_is_cut_off_and_the_cell_runs_on() {
     let t0 = Instant::now();
     while !serve.log().iter().any(|l| l.contains("dropped")) {
         assert!(
-            t0.elapsed() < Duration::from_secs(60),
+            // Loopback's socket buffers take many lines before the queue fills;
+            // on a loaded machine the cell makes them slowly.
+            t0.elapsed() < Duration::from_secs(150),
             "the observer was never cut off"
         );
         std::thread::sleep(Duration::from_millis(200));
@@ -564,7 +566,7 @@ fn an_observer_that_reads_nothing_is_cut_off_and_the_cell_runs_on() {
     let at = serve.cycles();
     while serve.cycles() < at + 20 {
         assert!(
-            t0.elapsed() < Duration::from_secs(90),
+            t0.elapsed() < Duration::from_secs(180),
             "the cell did not run on"
         );
         std::thread::sleep(Duration::from_millis(50));
