@@ -52,6 +52,47 @@ pub fn svg(cell: &Cell, layout: &Layout) -> String {
     out
 }
 
+/// The view from above alone, with where its locations are drawn: what a live view
+/// puts the robots on.
+pub struct TopView {
+    /// The SVG text, `width` × `height` pixels.
+    pub svg: String,
+    pub width: u32,
+    pub height: u32,
+    /// Each robot's home, in the SVG's pixels (`None` without geometry).
+    pub homes: Vec<Option<(i32, i32)>>,
+    /// Each task's position, in the SVG's pixels.
+    pub tasks: Vec<Option<(i32, i32)>>,
+}
+
+/// The top view of [`svg`] on its own.
+pub fn top_view(cell: &Cell, layout: &Layout) -> TopView {
+    let mut out = String::new();
+    let mut at = Pixels::default();
+    {
+        let root = SVGBackend::with_string(&mut out, (W, TOP_H)).into_drawing_area();
+        let _ = root.fill(&WHITE);
+        if let Ok(p) = draw(cell, layout, &root, View::Top) {
+            at = p;
+        }
+        let _ = root.present();
+    }
+    TopView {
+        svg: out,
+        width: W,
+        height: TOP_H,
+        homes: at.homes,
+        tasks: at.tasks,
+    }
+}
+
+/// Where a view drew the robots' homes and the tasks, in pixels of its backend.
+#[derive(Default)]
+struct Pixels {
+    homes: Vec<Option<(i32, i32)>>,
+    tasks: Vec<Option<(i32, i32)>>,
+}
+
 #[derive(Clone, Copy, PartialEq)]
 enum View {
     Top,
@@ -129,19 +170,20 @@ fn equal_aspect(
     (x, y)
 }
 
-type DrawResult<'a> =
-    Result<(), DrawingAreaErrorKind<<SVGBackend<'a> as DrawingBackend>::ErrorType>>;
+type DrawResult<'a, T = ()> =
+    Result<T, DrawingAreaErrorKind<<SVGBackend<'a> as DrawingBackend>::ErrorType>>;
 
 /// A view's chart, in metres on both axes.
 type Chart<'a, 'b> = ChartContext<'b, SVGBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-/// One view: the chart and its mesh, then the layers from the bottom up.
+/// One view: the chart and its mesh, then the layers from the bottom up; where the
+/// homes and tasks were drawn.
 fn draw<'a>(
     cell: &Cell,
     layout: &Layout,
     area: &DrawingArea<SVGBackend<'a>, Shift>,
     view: View,
-) -> DrawResult<'a> {
+) -> DrawResult<'a, Pixels> {
     let (w, h) = area.dim_in_pixel();
     let (xs, ys) = equal_aspect(extent(cell, view), f64::from(w) - 90.0, f64::from(h) - 90.0);
     let title = match view {
@@ -170,7 +212,11 @@ fn draw<'a>(
     if view == View::Top {
         draw_legend(&mut chart, xs, ys)?;
     }
-    Ok(())
+    let px = |p: Option<Vec3>| p.map(|p| chart.backend_coord(&view.project(p)));
+    Ok(Pixels {
+        homes: cell.robots.iter().map(|r| px(r.home)).collect(),
+        tasks: cell.tasks.iter().map(|t| px(t.pos)).collect(),
+    })
 }
 
 /// Obstacles: the box, and its outline grown by the largest inflation.

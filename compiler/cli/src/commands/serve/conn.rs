@@ -205,6 +205,11 @@ impl Places {
         }
         Some((slot, self.ids.fetch_add(1, Ordering::SeqCst) + 1))
     }
+
+    /// The connections open now (TCP and in-process).
+    pub(crate) fn open(&self) -> usize {
+        self.open.load(Ordering::SeqCst).min(self.max)
+    }
 }
 
 /// Accept connections until the executor is gone. Past the maximum, a connection gets

@@ -33,13 +33,12 @@ use crate::common::usage_error;
 
 mod auth;
 mod conn;
-// The web view (`web/`) opens its connections through the hub.
-#[allow(dead_code)]
 pub(crate) mod hub;
 mod journal_file;
 pub(crate) mod lines;
 mod reload;
 mod server;
+pub(crate) mod web;
 
 use journal_file::open_journal;
 use lines::log;
@@ -115,6 +114,9 @@ pub struct Args {
     /// At most this many connections at once (one place is kept for the cell)
     #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(2..=100_000))]
     pub max_connections: u64,
+    /// Serve the live web view and its JSON API on HOST:PORT (with --listen)
+    #[arg(long, value_name = "HOST:PORT", requires = "listen")]
+    pub http: Option<String>,
 }
 
 /// `cellc serve FILE`.
@@ -133,6 +135,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             tls: a.tls_cert.as_deref().zip(a.tls_key.as_deref()),
             insecure: a.insecure,
             max_connections: a.max_connections as usize,
+            http: a.http.as_deref(),
             scheduler: &a.scheduler,
             episodes: a.episodes,
             seed: a.seed,
@@ -161,6 +164,8 @@ pub struct ServeOptions<'a> {
     pub tls: Option<(&'a Path, &'a Path)>,
     pub insecure: bool,
     pub max_connections: usize,
+    /// `--http`: the web view's address.
+    pub http: Option<&'a str>,
     pub scheduler: &'a str,
     pub episodes: Option<u64>,
     pub seed: u64,
@@ -201,6 +206,21 @@ fn serve(
     let (listener, tokens) = match plant_network(o, stderr) {
         Ok(x) => x,
         Err(code) => return code,
+    };
+    let http = match o.http.map(|h| web::bind(h, o.insecure)) {
+        None => None,
+        Some(Ok((l, open))) => {
+            if open {
+                let _ = writeln!(
+                    stderr,
+                    "warning: the web view on {} speaks plain HTTP (--insecure): its tokens \
+                     cross the network in the clear",
+                    o.http.unwrap_or_default()
+                );
+            }
+            Some(l)
+        }
+        Some(Err(e)) => return usage_error(stderr, &e),
     };
     let t0 = Instant::now();
     let mut built = match cellc::api::schedulers::build(
@@ -257,10 +277,23 @@ fn serve(
         interrupt: o.interrupt,
         learn: o.learn.clone(),
     };
+    let web = http.map(|l| {
+        let ctx = web::Context::of(path, &aut, &ev, o.mode.name(), tokens.clone());
+        (l, ctx)
+    });
     let mut server = Server::new(exec, journal, live, reload, tokens);
     match listener {
         None => server.stdio(stdout, stderr),
-        Some((addr, listen)) => server.tcp(addr, listen, stderr),
+        Some((addr, listen)) => {
+            if let Some((http, ctx)) = web {
+                let hub = server.hub(&listen.places);
+                match web::start(http, Arc::new(hub), ctx) {
+                    Ok((at, _)) => log(stderr, &format!("web view on http://{at}/")),
+                    Err(e) => return usage_error(stderr, &e),
+                }
+            }
+            server.tcp(addr, listen, stderr)
+        }
     }
 }
 

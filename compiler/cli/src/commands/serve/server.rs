@@ -357,7 +357,6 @@ impl Server {
     }
 
     /// A handle for in-process connections (the web view's).
-    #[allow(dead_code)]
     pub(crate) fn hub(&self, places: &Places) -> Hub {
         Hub {
             inbox: self.inbox.clone(),
