@@ -151,8 +151,10 @@ fn stream(addr: &str, path: &str) -> Arc<Mutex<String>> {
 fn the_api_and_the_event_stream_follow_a_running_twin() {
     let s = Serve::start(&[]);
     let events = stream(&s.http, "/api/events");
-    let before = state(&s.http, None);
-    assert_eq!(before["connected"], true, "{before}");
+    // The view's feed connects through the hub just after the server starts.
+    let before = until(&s.http, None, "the feed connected", |v| {
+        v["connected"] == true
+    });
     let names: Vec<&str> = before["robots"]
         .as_array()
         .unwrap()
@@ -342,4 +344,92 @@ fn tokens_decide_who_reads_and_who_pauses_resumes_and_stops() {
             "a token in the journal"
         );
     }
+}
+
+/// Debian's chromium, or `CELLC_CHROMIUM`; `None` (the test skipped, and says so) only
+/// with `CELLC_SKIP_BROWSER=1`.
+fn chromium() -> Option<PathBuf> {
+    if std::env::var_os("CELLC_SKIP_BROWSER").is_some_and(|v| v == "1") {
+        eprintln!("CELLC_SKIP_BROWSER=1: the real-browser test is skipped");
+        return None;
+    }
+    if let Some(p) = std::env::var_os("CELLC_CHROMIUM") {
+        return Some(PathBuf::from(p));
+    }
+    let found = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .iter()
+        .map(PathBuf::from)
+        .find(|p| p.exists());
+    assert!(
+        found.is_some(),
+        "no chromium: run ./scripts/test (it installs Debian's chromium), set CELLC_CHROMIUM, or CELLC_SKIP_BROWSER=1 to skip"
+    );
+    found
+}
+
+/// The page in a real browser: headless chromium loads it from a live server while the
+/// twin runs, and the document it has built says what it drew (every robot with its
+/// phase, Gantt bars, the cycles counted).
+#[test]
+fn the_page_in_a_real_browser_draws_the_running_cell() {
+    let Some(browser) = chromium() else { return };
+    let s = Serve::start(&[]);
+    let mut t = twin(&s.addr, &["--speed", "4", "--cycles", "1000"]);
+    until(&s.http, None, "2 cycles", |v| {
+        v["cycles"].as_u64() >= Some(2)
+    });
+    let profile = temp("chromium");
+    let out = Command::new(&browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--virtual-time-budget=4000",
+            "--dump-dom",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("http://{}/", s.http))
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .output()
+        .expect("run chromium");
+    let _ = t.kill();
+    let _ = t.wait();
+    let _ = std::fs::remove_dir_all(&profile);
+    assert!(out.status.success(), "chromium: {}", out.status);
+    let dom = String::from_utf8_lossy(&out.stdout);
+    let phases = [
+        "idle",
+        "moving",
+        "working",
+        "broken",
+        "returning",
+        "repairing",
+    ];
+    for r in ["R00", "R01", "R02", "R03"] {
+        let at = dom
+            .find(&format!(r#"data-robot="{r}""#))
+            .unwrap_or_else(|| panic!("robot {r} not drawn:\n{dom}"));
+        // Its element's attributes: the phase it is coloured by.
+        let tag = &dom[dom[..at].rfind('<').unwrap()..at + dom[at..].find('>').unwrap()];
+        let phase = tag
+            .split("data-phase=\"")
+            .nth(1)
+            .and_then(|p| p.split('"').next())
+            .unwrap_or_else(|| panic!("robot {r} without a phase: {tag}"));
+        assert!(phases.contains(&phase), "robot {r}: phase {phase}");
+    }
+    assert!(dom.contains("data-segment="), "no Gantt bar drawn:\n{dom}");
+    let cycles: u64 = dom
+        .split("data-cycles=\"")
+        .nth(1)
+        .and_then(|c| c.split('"').next())
+        .and_then(|c| c.parse().ok())
+        .unwrap_or_else(|| panic!("no cycle count in the page:\n{dom}"));
+    assert!(cycles >= 2, "the page counts {cycles} cycles");
 }
