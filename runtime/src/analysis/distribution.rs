@@ -70,8 +70,8 @@ pub struct CycleDistribution {
     pub peak_pending: usize,
 }
 
-/// The distribution of the cycle time of `space` from its initial state; `uniform`:
-/// weight a state's choices alike (for a chain explored under a policy, there is one).
+/// The distribution of the cycle time of `space` from its initial state, a state's
+/// choices weighted alike (a chain explored under a policy has one a state).
 pub fn cycle_distribution(space: &StateSpace, opts: &DistOptions) -> CycleDistribution {
     let mut pending: BTreeMap<u64, hashbrown::HashMap<u32, f64>> = BTreeMap::new();
     pending.entry(0).or_default().insert(0, 1.0);
