@@ -209,17 +209,33 @@ fn print_properties(props: &[PropertyJson], chain: Option<&str>, out: &mut dyn W
         })
         .collect();
     let head = ["property (one cycle)", "min", "max", "random", "holds"];
+    // Over all schedulers every column; under one scheduler's chain (min = max =
+    // random) its value and the verdict.
+    let (title, keep, head): (String, &[usize], Vec<&str>) = match chain {
+        None => (
+            "  properties (exact; min and max over all schedulers, random = the PRISM dtmc):"
+                .into(),
+            &[0, 1, 2, 3, 4],
+            head.to_vec(),
+        ),
+        Some(name) => (
+            format!("  properties (exact, under {name}):"),
+            &[0, 1, 4],
+            vec![head[0], name, head[4]],
+        ),
+    };
     let mut w: Vec<usize> = head.iter().map(|h| h.chars().count()).collect();
     for row in &rows {
-        for (i, c) in row.iter().enumerate() {
-            w[i] = w[i].max(c.chars().count());
+        for (k, &i) in keep.iter().enumerate() {
+            w[k] = w[k].max(row[i].chars().count());
         }
     }
+    // The numbers (columns 1 to 3 of the full table) are right-aligned.
     let line = |cells: &[&str], out: &mut dyn Write| {
         let mut s = String::from("  ");
-        for (i, c) in cells.iter().enumerate() {
-            let pad = " ".repeat(w[i] - c.chars().count());
-            if (1..4).contains(&i) {
+        for (k, c) in cells.iter().enumerate() {
+            let pad = " ".repeat(w[k] - c.chars().count());
+            if (1..4).contains(&keep[k]) {
                 s.push_str(&pad);
                 s.push_str(c);
             } else {
@@ -230,38 +246,13 @@ fn print_properties(props: &[PropertyJson], chain: Option<&str>, out: &mut dyn W
         }
         let _ = writeln!(out, "{}", s.trim_end());
     };
-    match chain {
-        None => {
-            let _ = writeln!(
-                out,
-                "  properties (exact; min and max over all schedulers, random = the PRISM dtmc):"
-            );
-            line(&head, out);
-            for r in rows {
-                line(&r.iter().map(String::as_str).collect::<Vec<_>>(), out);
-            }
-        }
-        Some(name) => {
-            let _ = writeln!(out, "  properties (exact, under {name}):");
-            // The value column (min = max = random) and the verdict.
-            let keep = [0usize, 1, 4];
-            let head2: Vec<&str> = keep
-                .iter()
-                .map(|&i| if i == 1 { name } else { head[i] })
-                .collect();
-            w[1] = w[1].max(name.chars().count());
-            let (w0, w1) = (w[0], w[1]);
-            let row = |cells: &[&str], out: &mut dyn Write| {
-                let pad0 = " ".repeat(w0 - cells[0].chars().count());
-                let pad1 = " ".repeat(w1 - cells[1].chars().count());
-                let s = format!("  {}{pad0}  {pad1}{}  {}", cells[0], cells[1], cells[2]);
-                let _ = writeln!(out, "{}", s.trim_end());
-            };
-            row(&head2, out);
-            for r in &rows {
-                row(&[&r[0], &r[1], &r[4]], out);
-            }
-        }
+    let _ = writeln!(out, "{title}");
+    line(&head, out);
+    for r in &rows {
+        line(
+            &keep.iter().map(|&i| r[i].as_str()).collect::<Vec<_>>(),
+            out,
+        );
     }
 }
 
