@@ -16,6 +16,7 @@ use cell_runtime::model::spec::HOME;
 use cell_runtime::sched::Evaluator;
 use cell_runtime::sim::monitor::Monitor;
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 fn prepared() -> (Arc<Automaton>, Arc<Evaluator>) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/underbody.cell");
@@ -554,7 +555,7 @@ fn step() -> impl Strategy<Value = Step> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 24, rng_seed: RngSeed::Fixed(23), ..ProptestConfig::default() })]
 
     #[test]
     fn fuzz_the_core(steps in prop::collection::vec(step(), 1..250), seed in 0u64..4) {

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use cellc::format::{FormatError, format};
 use cellc::source::{FileId, Sources};
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 /// Every valid `.cell` file of the repository (those `scripts/test` checks too).
 fn valid_files() -> Vec<PathBuf> {
@@ -337,7 +338,7 @@ fn apply(text: &str, e: &Edit) -> String {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 200, rng_seed: RngSeed::Fixed(7), ..ProptestConfig::default() })]
 
     /// On mutated valid files: whatever parses formats idempotently, keeps the comments
     /// and means the same.

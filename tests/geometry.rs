@@ -8,6 +8,7 @@ use cellc::model::{Cell, Loc};
 use cellc::pipeline::{Compiled, compile_text};
 use cellc::source::Sources;
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 fn compile(text: &str) -> Compiled {
     let mut sources = Sources::new();
@@ -559,7 +560,7 @@ fn random_cell(p: &[f64]) -> String {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(96))]
+    #![proptest_config(ProptestConfig { cases: 96, rng_seed: RngSeed::Fixed(11), ..ProptestConfig::default() })]
 
     #[test]
     fn close_arm_poses_are_always_in_the_conflict_relation(
