@@ -215,6 +215,48 @@ fn the_api_and_the_event_stream_follow_a_running_twin() {
     assert!(!data.iter().any(|d| d["type"] == "state"), "{text}");
 }
 
+#[test]
+fn what_is_learned_and_the_cell_connection_reach_the_view() {
+    let s = Serve::start(&["--learn"]);
+    let v = until(&s.http, None, "the feed connected", |v| {
+        v["connected"] == true
+    });
+    assert_eq!(v["connections"]["cell"], false, "{v}");
+    let (code, body) = http(&s.http, "GET", "/api/learned", None);
+    assert_eq!(code, 200, "{body}");
+    assert!(
+        json(&body)["parameters"].is_null(),
+        "learned before any cycle: {body}"
+    );
+    let mut t = twin(&s.addr, &["--speed", "40", "--cycles", "6"]);
+    until(&s.http, None, "the cell connected", |v| {
+        v["connections"]["cell"] == true
+    });
+    let out = t.wait().unwrap();
+    assert!(out.success(), "the twin: {out}");
+    until(&s.http, None, "the cell gone", |v| {
+        v["connections"]["cell"] == false
+    });
+    let (code, body) = http(&s.http, "GET", "/api/learned", None);
+    assert_eq!(code, 200, "{body}");
+    let l = json(&body);
+    let params = l["parameters"].as_array().unwrap_or_else(|| panic!("{l}"));
+    // Every robot's interruption probability against the file's, and the work seen.
+    for r in ["R00", "R01", "R02", "R03"] {
+        assert!(
+            params
+                .iter()
+                .any(|p| p["robot"] == r && p["kind"] == "interrupt" && p["declared"].is_f64()),
+            "no interruption estimate of {r}: {l}"
+        );
+    }
+    let seen = params
+        .iter()
+        .filter(|p| p["kind"] == "duration" && p["count"].as_u64() >= Some(1))
+        .count();
+    assert!(seen >= 4, "only {seen} work durations observed: {l}");
+}
+
 /// Three tokens (cell, operator, observer) and the `--auth` file of their digests.
 fn tokens(dir: &Path) -> (PathBuf, [String; 3]) {
     let mut entries = String::new();
@@ -432,4 +474,8 @@ fn the_page_in_a_real_browser_draws_the_running_cell() {
         .and_then(|c| c.parse().ok())
         .unwrap_or_else(|| panic!("no cycle count in the page:\n{dom}"));
     assert!(cycles >= 2, "the page counts {cycles} cycles");
+    assert!(
+        dom.contains(r#"data-cell="connected""#),
+        "the page does not show the cell connected:\n{dom}"
+    );
 }

@@ -115,6 +115,20 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
     0
 }
 
+/// Every parameter `learner` estimates, as `--json` writes them (`serve --learn`'s
+/// `learned` message to observers).
+pub fn parameters_json(learner: &Learner) -> serde_json::Value {
+    let spec = learner.spec();
+    let params = learner.parameters();
+    let significant = significant(&params);
+    let list: Vec<ParamJson> = params
+        .iter()
+        .zip(&significant)
+        .map(|(p, &sig)| ParamJson::of(spec, p, sig))
+        .collect();
+    serde_json::to_value(list).unwrap_or_default()
+}
+
 /// How many parameters have a test (enough data for a p-value).
 fn tested(params: &[Parameter]) -> usize {
     params.iter().filter(|p| p.p_value.is_some()).count()

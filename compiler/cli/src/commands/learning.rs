@@ -36,6 +36,9 @@ pub struct LearnOptions {
     pub budget: Duration,
 }
 
+/// The shortest time between two `learned` messages.
+const FEED_EVERY: Duration = Duration::from_secs(1);
+
 /// What a re-plan thread sends back: the scheduler, and how long building it took.
 type Replanned = (Result<Box<dyn Deployable>, String>, Duration);
 
@@ -58,6 +61,10 @@ pub struct Live {
     pending: Option<Pending>,
     /// `serve --decision-ms`: the re-built mcts keeps the wall-clock budget per decision.
     pub decision_ms: Option<f64>,
+    /// Send observers a `learned` message at a cycle's end, at most once a second
+    /// (over TCP; on standard input and output there are no observers).
+    pub feed: bool,
+    last_feed: Option<Instant>,
     /// Re-plans put in place, and dropped for taking longer than the budget.
     pub replans: u64,
     pub dropped: u64,
@@ -83,6 +90,8 @@ impl Live {
             cycles: 0,
             pending: None,
             decision_ms: None,
+            feed: false,
+            last_feed: None,
             replans: 0,
             dropped: 0,
         }
@@ -142,6 +151,10 @@ impl Live {
                 Err(e) => log.push(format!("learn: record {} not learned from: {e}", rec.seq)),
             }
         }
+        if boundary && self.feed && self.last_feed.is_none_or(|t| t.elapsed() >= FEED_EVERY) {
+            self.last_feed = Some(Instant::now());
+            out.push(Out::Observers(self.learned()));
+        }
         self.poll(exec, &mut log);
         let due = match self.opts.every {
             Some(n) => self.since_replan >= n,
@@ -152,6 +165,15 @@ impl Live {
             self.start_replan();
         }
         (log, out)
+    }
+
+    /// What is learned so far, for observers.
+    fn learned(&self) -> Outgoing {
+        Outgoing::Learned {
+            cycle: self.cycles,
+            time: self.learner.now(),
+            parameters: crate::commands::learn::parameters_json(&self.learner),
+        }
     }
 
     fn describe(&self, c: &Change) -> String {

@@ -299,6 +299,13 @@ pub enum Outgoing {
     /// An addition of this project (to the observers): a bridge's state change, as the
     /// cell connection sent it ([`Incoming::Bridge`]).
     Bridge(BridgeState),
+    /// An addition of this project (`cellc serve --learn` over TCP, to the observers,
+    /// at most once a second at a cycle's end): every parameter the learner estimates
+    /// against the cell's value, in the shape of `cellc learn --json`'s `parameters`
+    /// (kind, robot, task or from/to, declared, estimate, low, high, count, flagged,
+    /// p_value, significant, …). `cycle` counts the cycles completed, `time` is the
+    /// cell's clock. Not journaled: it says what the journal's events already hold.
+    Learned { cycle: u64, time: f64, parameters: serde_json::Value },
 }
 
 fn running() -> String {

@@ -206,6 +206,11 @@ impl Learner {
         &self.spec
     }
 
+    /// The time of the latest event learned from (the cell's clock).
+    pub fn now(&self) -> f64 {
+        self.now
+    }
+
     /// Every change detected so far, in order.
     pub fn changes(&self) -> &[Change] {
         &self.changes

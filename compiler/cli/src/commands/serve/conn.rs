@@ -185,6 +185,8 @@ impl Drop for Slot {
 pub(crate) struct Places {
     open: Arc<AtomicUsize>,
     ids: Arc<AtomicU64>,
+    /// A cell connection is welcomed now (set by the executor's thread).
+    cell: Arc<AtomicBool>,
     pub(crate) max: usize,
 }
 
@@ -204,6 +206,15 @@ impl Places {
             return None;
         }
         Some((slot, self.ids.fetch_add(1, Ordering::SeqCst) + 1))
+    }
+
+    /// Whether a cell connection is welcomed now.
+    pub(crate) fn cell_connected(&self) -> bool {
+        self.cell.load(Ordering::SeqCst)
+    }
+
+    pub(crate) fn set_cell_connected(&self, yes: bool) {
+        self.cell.store(yes, Ordering::SeqCst);
     }
 
     /// The connections open now (TCP and in-process).

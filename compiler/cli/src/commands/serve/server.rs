@@ -378,6 +378,10 @@ impl Server {
             Err(_) => log(stderr, &format!("listening on {addr}")),
         }
         self.compile_tx = Some(self.inbox.main.clone());
+        if let Some(live) = &mut self.live {
+            // Over TCP there are observers to tell what is learned.
+            live.feed = true;
+        }
         #[cfg(unix)]
         {
             let tx = self.inbox.main.clone();
@@ -404,6 +408,7 @@ impl Server {
             conns: BTreeMap::new(),
             cell: None,
             max: listen.places.max,
+            places: listen.places.clone(),
         };
         loop {
             let msg = match cell_rx.try_recv() {
@@ -450,7 +455,7 @@ impl Server {
             }
             Msg::Closed(id) => {
                 if net.conns.remove(&id).is_some() && net.cell == Some(id) {
-                    net.cell = None;
+                    net.set_cell(None);
                     log(
                         stderr,
                         "the cell disconnected; state kept for a reconnection",
@@ -536,7 +541,7 @@ impl Server {
         if session.role.is_some() && was.is_none() {
             conn_flags(net, id).welcomed.store(true, Ordering::SeqCst);
             if session.role == Some(Role::Cell) {
-                net.cell = Some(id);
+                net.set_cell(Some(id));
                 conn_flags(net, id).cell.store(true, Ordering::SeqCst);
                 log(stderr, &format!("cell connected ({})", session.peer));
             }
@@ -549,7 +554,7 @@ impl Server {
         if close && let Some(mut c) = net.conns.remove(&id) {
             c.outbox.close();
             if net.cell == Some(id) {
-                net.cell = None;
+                net.set_cell(None);
                 log(stderr, "the cell left; state kept for a reconnection");
             }
         }
@@ -574,11 +579,20 @@ pub(crate) struct Listen {
 /// The open connections, as the executor's thread keeps them.
 struct Net {
     conns: BTreeMap<u64, Conn>,
+    /// The cell connection; change it with [`Net::set_cell`] only.
     cell: Option<u64>,
     max: usize,
+    places: Places,
 }
 
 impl Net {
+    /// The cell connection is `id` from now on (`None`: it left), as the web view's
+    /// indicator also says.
+    fn set_cell(&mut self, id: Option<u64>) {
+        self.cell = id;
+        self.places.set_cell_connected(id.is_some());
+    }
+
     /// Observers and operators welcomed.
     fn observers(&self) -> usize {
         self.conns
@@ -615,7 +629,7 @@ impl Net {
                     &format!("{} dropped: it is gone or fell behind", c.session.peer),
                 );
                 if self.cell == Some(k) {
-                    self.cell = None;
+                    self.set_cell(None);
                     log(stderr, "the cell left; state kept for a reconnection");
                 }
             }

@@ -63,6 +63,10 @@ impl Connector for Hub {
     fn connections(&self) -> (usize, usize) {
         (self.places.open(), self.places.max)
     }
+
+    fn cell_connected(&self) -> bool {
+        self.places.cell_connected()
+    }
 }
 
 impl Line for Link {

@@ -62,6 +62,8 @@ pub(crate) trait Connector: Send + Sync {
     /// The executor's connections open now (the web view's own among them), and
     /// how many may be.
     fn connections(&self) -> (usize, usize);
+    /// Whether a cell connection is welcomed now.
+    fn cell_connected(&self) -> bool;
 }
 
 /// One open connection to the executor.
@@ -310,7 +312,12 @@ async fn api_state((State(sh), headers, Query(q)): Req) -> Response {
         "recent": m.cycles_json(200),
         "changes": m.changes,
         "bridge": m.bridge,
-        "connections": {"executor": open, "max": max, "event_streams": streams},
+        "connections": {
+            "executor": open,
+            "max": max,
+            "event_streams": streams,
+            "cell": sh.hub.cell_connected(),
+        },
         "notices": m.notices,
     }))
     .into_response()

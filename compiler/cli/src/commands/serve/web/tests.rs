@@ -88,6 +88,10 @@ impl Connector for Fake {
         (1, 8)
     }
 
+    fn cell_connected(&self) -> bool {
+        true
+    }
+
     fn observe(&self, _peer: &str) -> Option<Box<dyn Line>> {
         let (line, rx, tx) = pair();
         std::thread::spawn(move || {

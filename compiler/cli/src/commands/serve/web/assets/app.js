@@ -196,6 +196,8 @@ function drawLinks(state) {
     const dt = document.createElement("dt"); dt.textContent = k; dl.appendChild(dt);
     const dd = document.createElement("dd"); dd.textContent = v; dl.appendChild(dd);
   };
+  add("cell", state.connections.cell ? "connected" : "not connected");
+  dl.setAttribute("data-cell", state.connections.cell ? "connected" : "disconnected");
   add("web view's feed", state.connected ? "connected" : "not connected");
   add("executor's connections", `${state.connections.executor} of ${state.connections.max} (this view's own among them)`);
   add("event streams", state.connections.event_streams);
