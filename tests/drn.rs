@@ -10,35 +10,13 @@
 //! by `CELLC_PYTHON` (see `tests/storm.rs`; `CELLC_SKIP_STORM=1` skips the Storm half).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
+use cellc_tests::{root, storm_python as python};
 use serde_json::{Value, json};
 
 const CELLC: &str = env!("CARGO_BIN_EXE_cellc-e2e");
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn python() -> Option<PathBuf> {
-    if std::env::var_os("CELLC_SKIP_STORM").is_some_and(|v| v == "1") {
-        eprintln!("CELLC_SKIP_STORM=1: Storm's half is skipped");
-        return None;
-    }
-    let p = std::env::var_os("CELLC_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"));
-    assert!(
-        p.exists(),
-        "no Python with stormpy at {}: run ./scripts/test",
-        p.display()
-    );
-    Some(p)
-}
 
 fn cellc(args: &[&str]) -> Vec<u8> {
     let out = Command::new(CELLC).args(args).output().expect("run cellc");

@@ -13,6 +13,32 @@ use cellc::check::Checked;
 use cellc::diagnostics::{Code, Diagnostic};
 use cellc::source::Sources;
 
+/// The workspace's root folder.
+pub fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("the tests crate lies in the workspace")
+}
+
+/// The Python with stormpy that the Storm cross-checks run: `$CELLC_PYTHON`, or the
+/// workspace's `.venv` that `scripts/test` makes. `None` only when `CELLC_SKIP_STORM=1`
+/// asks to skip them (said on standard error); a missing Python fails the test.
+pub fn storm_python() -> Option<PathBuf> {
+    if std::env::var_os("CELLC_SKIP_STORM").is_some_and(|v| v == "1") {
+        eprintln!("CELLC_SKIP_STORM=1: the Storm cross-checks are skipped");
+        return None;
+    }
+    let p = std::env::var_os("CELLC_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv/bin/python"));
+    assert!(
+        p.exists(),
+        "no Python with stormpy at {}: run ./scripts/test (it installs stormpy), or set CELLC_SKIP_STORM=1 to skip",
+        p.display()
+    );
+    Some(p)
+}
+
 /// The folder of the fixtures, relative to the package (cargo runs tests from there), so
 /// that file names in rendered diagnostics do not depend on where the tree is checked out.
 pub fn fixtures() -> PathBuf {

@@ -8,11 +8,8 @@ use cell_runtime::model::spec::CellSpec;
 use cell_runtime::plan::search::{SearchOptions, SearchResult, optimal};
 use cell_runtime::sim::monitor::Monitor;
 use cellc::generate::{GenOptions, generate};
+use cellc_tests::root;
 use std::path::Path;
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap()
-}
 
 fn compile(path: &Path) -> CellSpec {
     cellc::api::compile::compile_file(path, Some(0.0))

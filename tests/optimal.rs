@@ -8,14 +8,10 @@ use cell_runtime::model::spec::{CellSpec, Conflicts, Motion, RobotSpec, TaskSpec
 use cell_runtime::plan::bounds::routes::RouteScratch;
 use cell_runtime::plan::search::{Bound, SearchOptions, best_case, expected_lower_bound, optimal};
 use cell_runtime::sim::monitor::Monitor;
+use cellc_tests::root;
 use codespan_reporting::term::termcolor::NoColor;
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
-use std::path::Path;
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap()
-}
 
 fn spec_of(rel: &str) -> Option<CellSpec> {
     cellc::api::compile::compile_file(&root().join(rel), Some(0.0))

@@ -1,18 +1,10 @@
 //! Snapshots of the emitted PRISM: small examples whole, the underbody cell as a
 //! summary plus one robot module and one task module. The text must be deterministic.
 
-use std::path::{Path, PathBuf};
-
 use cellc::lower::prism::{self, ModelType, PrismOptions, PrismOutput};
 use cellc::pipeline;
 use cellc::source::Sources;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
+use cellc_tests::root;
 
 fn emit_file(rel: &str, model: ModelType) -> PrismOutput {
     let text = std::fs::read_to_string(root().join(rel)).unwrap();

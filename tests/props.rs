@@ -33,30 +33,8 @@ use cellc::lower::props::{RtQuery, query};
 use cellc::model::{Cell, Query};
 use cellc::pipeline;
 use cellc::source::{Origin, Sources};
+use cellc_tests::{root, storm_python as python};
 use serde_json::{Value, json};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn python() -> Option<PathBuf> {
-    if std::env::var_os("CELLC_SKIP_STORM").is_some_and(|v| v == "1") {
-        eprintln!("CELLC_SKIP_STORM=1: the Storm half of the property corpus is skipped");
-        return None;
-    }
-    let p = std::env::var_os("CELLC_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"));
-    assert!(
-        p.exists(),
-        "no Python with stormpy at {} : run ./scripts/test (it installs stormpy), or set CELLC_SKIP_STORM=1 to skip",
-        p.display()
-    );
-    Some(p)
-}
 
 /// One `.props` file: its cell with the cases added.
 struct Case {

@@ -7,17 +7,9 @@
 //! cell without interruptions, within 2 % of the exact MDP optimum on the small
 //! examples at 5 %, within 1 % of re-planning on the underbody cell at 1.25 %).
 
-use std::path::{Path, PathBuf};
-
+use cellc_tests::root;
 use codespan_reporting::term::termcolor::NoColor;
 use serde_json::Value;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
 
 /// Run `cellc ARGS` in-process; (exit code, stdout).
 fn cellc(args: &[&str]) -> (i32, String) {

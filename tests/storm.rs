@@ -17,30 +17,8 @@ use cell_runtime::model::spec::CellSpec;
 use cellc::lower::prism::{self, ModelType, PrismOptions, PrismOutput};
 use cellc::pipeline;
 use cellc::source::{Origin, Sources};
+use cellc_tests::{root, storm_python as python};
 use serde_json::Value;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn python() -> Option<PathBuf> {
-    if std::env::var_os("CELLC_SKIP_STORM").is_some_and(|v| v == "1") {
-        eprintln!("CELLC_SKIP_STORM=1: Storm cross-checks skipped");
-        return None;
-    }
-    let p = std::env::var_os("CELLC_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"));
-    assert!(
-        p.exists(),
-        "no Python with stormpy at {} : run ./scripts/test (it installs stormpy), or set CELLC_SKIP_STORM=1 to skip",
-        p.display()
-    );
-    Some(p)
-}
 
 /// Compile a cell file (imports resolve next to it) to the runtime spec and PRISM;
 /// `None` for a cell PRISM cannot express (a zero-duration task, E0701).
