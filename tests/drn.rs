@@ -284,3 +284,51 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     assert!(checked >= 40, "only {checked} values checked");
 }
+
+/// The exact value of a scheduler's chain lies inside the interval `verify` samples for
+/// the same scheduler, and the verdicts agree (SPRT at 99.9 %, indifference 0.01, and
+/// none of these properties lies within 0.01 of its bound).
+#[test]
+fn explore_lies_inside_verify_for_the_same_scheduler() {
+    for file in ["examples/small_glue.cell", "examples/fixture_station.cell"] {
+        let file = root().join(file);
+        let file = file.to_str().unwrap();
+        for s in ["greedy", "random"] {
+            let explore: Value =
+                serde_json::from_slice(&cellc(&["explore", file, "--json", "--scheduler", s]))
+                    .unwrap();
+            let verify: Value = serde_json::from_slice(&cellc(&[
+                "verify",
+                file,
+                "--json",
+                "--scheduler",
+                s,
+                "--confidence",
+                "0.999",
+                "--width",
+                "0.01",
+                "--seed",
+                "5",
+            ]))
+            .unwrap();
+            let exact = explore["properties"].as_array().unwrap();
+            let sampled = verify["properties"].as_array().unwrap();
+            assert_eq!(exact.len(), sampled.len(), "{file} {s}");
+            for (e, v) in exact.iter().zip(sampled) {
+                let name = format!("{file} {s} {}", e["name"]);
+                assert_eq!(e["name"], v["name"], "{name}");
+                let value = e["random"].as_f64().unwrap();
+                match v["interval"].as_array() {
+                    Some(iv) => {
+                        let (lo, hi) = (iv[0].as_f64().unwrap(), iv[1].as_f64().unwrap());
+                        assert!(
+                            lo <= value && value <= hi,
+                            "{name}: exact {value} outside the sampled [{lo}, {hi}]"
+                        );
+                    }
+                    None => assert_eq!(e["holds"], v["result"], "{name}: {e} vs {v}"),
+                }
+            }
+        }
+    }
+}
