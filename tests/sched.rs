@@ -136,6 +136,61 @@ fn compare_shape_and_determinism() {
 }
 
 #[test]
+fn compare_exact_gives_each_schedulers_own_chain() {
+    let path = example("small_glue.cell");
+    let json = |args: &[&str]| -> Value {
+        let (code, out) = cellc(args);
+        assert_eq!(code, 0, "{args:?}: {out}");
+        serde_json::from_str(&out).unwrap()
+    };
+    let v = json(&[
+        "compare", &path, "--cycles", "50", "--seed", "2", "--json", "--exact",
+    ]);
+    let opt = v["optimal_cycle_s"].as_f64().expect("exact optimum known");
+    for r in v["rows"].as_array().unwrap() {
+        let s = r["scheduler"].as_str().unwrap();
+        let exact = r["exact_s"].as_f64().unwrap_or_else(|| panic!("{s}: {r}"));
+        assert!(r["exact_error"].as_f64().unwrap() <= 1e-6, "{s}: {r}");
+        assert!(r["exact_states"].as_u64().unwrap() > 0, "{s}: {r}");
+        assert!(exact >= opt - 1e-9, "{s}: {exact} below the optimum {opt}");
+        if s == "optimal" {
+            // The exact MDP policy's chain has the optimum's value.
+            assert!((exact - opt).abs() <= 1e-6 * opt, "{exact} vs {opt}");
+        }
+        // explore --scheduler on the same cell and seed: the same chain.
+        if ["random", "greedy"].contains(&s) {
+            let e = json(&["explore", &path, "--json", "--scheduler", s, "--seed", "2"]);
+            let want = e["scheduler_cycle_s"].as_f64().unwrap();
+            assert!(
+                (exact - want).abs() <= 1e-9 * want,
+                "{s}: {exact} vs {want}"
+            );
+        }
+    }
+    // A chain above --max-states has no exact value, and says why.
+    let v = json(&[
+        "compare",
+        &path,
+        "--cycles",
+        "5",
+        "--json",
+        "--exact",
+        "--max-states",
+        "10",
+    ]);
+    for r in v["rows"].as_array().unwrap() {
+        assert!(r["exact_s"].is_null(), "{r}");
+        assert!(
+            r["exact_note"].as_str().unwrap().contains("more than 10"),
+            "{r}"
+        );
+    }
+    // Without --exact the rows keep their shape.
+    let v = json(&["compare", &path, "--cycles", "5", "--json"]);
+    assert!(v["rows"][0].get("exact_s").is_none(), "{v}");
+}
+
+#[test]
 fn learned_schedulers_reach_the_deterministic_optimum_on_small_cells() {
     for cell in ["small_glue.cell", "fixture_station.cell"] {
         let path = example(cell);

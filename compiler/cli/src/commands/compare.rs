@@ -36,6 +36,18 @@ pub struct CompareRow {
     pub gap_within_noise: bool,
     pub train_s: f64,
     pub run_s: f64,
+    /// `--exact`: the expected cycle time of the scheduler's own chain (`explore
+    /// --scheduler`), with its guaranteed relative error; absent without `--exact`,
+    /// `null` where the chain has more than `--max-states` states.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exact_s: Option<Option<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exact_error: Option<Option<f64>>,
+    /// The chain's states, or why there is no exact value.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exact_states: Option<Option<u64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exact_note: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -67,11 +79,75 @@ pub struct Args {
     /// Print the results as JSON on stdout
     #[arg(long)]
     pub json: bool,
+    /// Also give each scheduler's expected cycle time exactly, with a guaranteed error,
+    /// on the chain it induces (as `explore --scheduler` does), where that chain has at
+    /// most --max-states states
+    #[arg(long)]
+    pub exact: bool,
+    /// With --exact: the largest chain explored, per scheduler (roughly 100 bytes a
+    /// state while it is explored)
+    #[arg(long, default_value_t = 2_000_000, requires = "exact")]
+    pub max_states: usize,
+}
+
+/// `--exact`: one scheduler's exact expected cycle time on its chain.
+#[derive(Clone, Debug, Default)]
+struct Exact {
+    seconds: Option<f64>,
+    error: Option<f64>,
+    states: Option<u64>,
+    note: Option<String>,
+}
+
+/// The chain `sched` induces on `aut` (the whole MDP read uniformly for `random`),
+/// explored up to `max_states`, and its expected cycle time. The scheduler is a copy
+/// of the one that ran the cycles, so a scheduler that remembers its decisions (mcts)
+/// decides as it did in every state the cycles met.
+fn exact_cycle(
+    aut: &Automaton,
+    name: &str,
+    sched: &mut dyn cell_runtime::sim::Scheduler,
+    max_states: usize,
+    seed: u64,
+) -> Exact {
+    use cell_runtime::analysis::explore::{ExploreOptions, explore, explore_policy};
+    let opts = ExploreOptions { max_states };
+    let space = if name == "random" {
+        explore(aut, &opts)
+    } else {
+        let mut rng = cell_runtime::sim::path_rng(seed, 0);
+        let mut policy =
+            |s: &cell_runtime::model::automaton::State,
+             allowed: &[cell_runtime::model::automaton::Action]| {
+                sched.choose(s, allowed, &mut rng)
+            };
+        explore_policy(aut, &opts, &mut policy)
+    };
+    match space {
+        Ok(space) => {
+            let v = if name == "random" {
+                space.random_expected_time()
+            } else {
+                space.min_expected_time()
+            };
+            let x = v.initial_seconds();
+            Exact {
+                seconds: x.is_finite().then_some(x),
+                error: v.error().is_finite().then(|| v.error()),
+                states: Some(space.stats().states),
+                note: None,
+            }
+        }
+        Err(e) => Exact {
+            note: Some(e.to_string()),
+            ..Exact::default()
+        },
+    }
 }
 
 /// Every scheduler's cycles, in the order of [`SCHEDULERS`].
 struct Measured {
-    stats: Vec<(&'static str, RunStats, f64)>,
+    stats: Vec<(&'static str, RunStats, f64, Option<Exact>)>,
     optimal_cycle_s: Option<f64>,
     lower_bound_s: f64,
     /// The best learned cycle: its time, its scheduler and its trace.
@@ -134,7 +210,18 @@ fn measure(
         if name != "optimal" && name != "random" && st.min_s < best_events.0 {
             best_events = (st.min_s, name.to_string(), st.best_events.clone());
         }
-        stats.push((name, st, built.train_s));
+        let exact = o.exact.then(|| {
+            if slow(&started) {
+                let _ = writeln!(
+                    stderr,
+                    "compare: {name}'s chain, exactly (at most {} states)",
+                    o.max_states
+                );
+            }
+            let mut copy = built.sched.clone_box();
+            exact_cycle(aut, name, &mut *copy, o.max_states, o.seed)
+        });
+        stats.push((name, st, built.train_s, exact));
     }
     Ok(Measured {
         stats,
@@ -177,7 +264,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
     let reference = optimal_cycle_s.unwrap_or(lower_bound_s);
     let rows: Vec<CompareRow> = stats
         .iter()
-        .map(|(name, st, train_s)| CompareRow {
+        .map(|(name, st, train_s, exact)| CompareRow {
             scheduler: name.to_string(),
             interrupt,
             overall_s: st.overall_s,
@@ -190,6 +277,10 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
             gap_within_noise: (st.avg_s - reference).abs() <= st.ci95_s,
             train_s: *train_s,
             run_s: st.run_s,
+            exact_s: exact.as_ref().map(|e| e.seconds),
+            exact_error: exact.as_ref().map(|e| e.error),
+            exact_states: exact.as_ref().map(|e| e.states),
+            exact_note: exact.as_ref().and_then(|e| e.note.clone()),
         })
         .collect();
     let mut wrote = None;
@@ -245,16 +336,22 @@ fn print_table(name: &str, cycles: u64, out: &CompareJson, stdout: &mut dyn Writ
         cellc::text::count(cycles, "cycle"),
         interrupt_header(&out.interrupt_per_robot)
     );
+    let exact = out.rows.iter().any(|r| r.exact_s.is_some());
     let _ = writeln!(
         stdout,
-        "| scheduler | overall (s) | average ± 95 % (s) | min (s) | max (s) | vs random | gap to {} | train (s) | run (s) |",
+        "| scheduler | overall (s) | average ± 95 % (s) |{} min (s) | max (s) | vs random | gap to {} | train (s) | run (s) |",
+        if exact { " exact (s) |" } else { "" },
         if out.optimal_cycle_s.is_some() {
             "optimum"
         } else {
             "lower bound"
         }
     );
-    let _ = writeln!(stdout, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        stdout,
+        "|---|---:|---:|{}---:|---:|---:|---:|---:|---:|",
+        if exact { "---:|" } else { "" }
+    );
     // A scheduler that completed no cycle has no average: "-" (null in the JSON).
     let num = |x: f64, prec: usize, unit: &str, sign: bool| {
         if !x.is_finite() {
@@ -268,7 +365,7 @@ fn print_table(name: &str, cycles: u64, out: &CompareJson, stdout: &mut dyn Writ
     for r in &out.rows {
         let _ = writeln!(
             stdout,
-            "| {} | {:.1} | {} | {} | {} | {} | {} | {:.3} | {:.3} |",
+            "| {} | {:.1} | {} |{} {} | {} | {} | {} | {:.3} | {:.3} |",
             r.scheduler,
             r.overall_s,
             if r.ci95_s.is_finite() {
@@ -276,6 +373,7 @@ fn print_table(name: &str, cycles: u64, out: &CompareJson, stdout: &mut dyn Writ
             } else {
                 num(r.avg_s, 3, "", false)
             },
+            if exact { exact_cell(r) } else { String::new() },
             num(r.min_s, 1, "", false),
             num(r.max_s, 1, "", false),
             num(r.improvement_pct, 1, " %", true),
@@ -306,6 +404,28 @@ fn print_table(name: &str, cycles: u64, out: &CompareJson, stdout: &mut dyn Writ
         stdout,
         "(± : 95 % confidence interval of the average; within noise: the gap is inside it)"
     );
+    if exact {
+        let _ = writeln!(
+            stdout,
+            "(exact: the expected cycle time of the scheduler's own chain, relative error \
+             guaranteed below the figure after ±; \"-\": the chain is larger than --max-states)"
+        );
+        for r in &out.rows {
+            if let Some(n) = &r.exact_note {
+                let _ = writeln!(stdout, "{}: no exact value: {n}", r.scheduler);
+            }
+        }
+    }
+}
+
+/// The `exact (s)` cell of a row: `11.670413 ± 1e-12` (the relative error bound).
+fn exact_cell(r: &CompareRow) -> String {
+    match (r.exact_s.flatten(), r.exact_error.flatten()) {
+        (Some(x), Some(e)) if e == 0.0 => format!(" {x:.6} ± 0 |"),
+        (Some(x), Some(e)) => format!(" {x:.6} ± {e:.0e} |"),
+        (Some(x), None) => format!(" {x:.6} (no upper bound) |"),
+        _ => " - |".to_string(),
+    }
 }
 
 fn interrupt_header(rates: &[(String, f64)]) -> String {
