@@ -421,7 +421,7 @@ fn print_table(name: &str, cycles: u64, out: &CompareJson, stdout: &mut dyn Writ
 /// The `exact (s)` cell of a row: `11.670413 ± 1e-12` (the relative error bound).
 fn exact_cell(r: &CompareRow) -> String {
     match (r.exact_s.flatten(), r.exact_error.flatten()) {
-        (Some(x), Some(e)) if e == 0.0 => format!(" {x:.6} ± 0 |"),
+        (Some(x), Some(0.0)) => format!(" {x:.6} ± 0 |"),
         (Some(x), Some(e)) => format!(" {x:.6} ± {e:.0e} |"),
         (Some(x), None) => format!(" {x:.6} (no upper bound) |"),
         _ => " - |".to_string(),
