@@ -136,6 +136,68 @@ fn compare_shape_and_determinism() {
 }
 
 #[test]
+fn ql_starts_from_the_searchs_schedule_and_keeps_it() {
+    // A generated line where greedy is far from the search's schedule (8.8 s against
+    // 7.4 s): ql, warm-started from that schedule, runs it after a short training.
+    let (code, text) = cellc(&["gen", "--robots", "5", "--tasks", "16", "--seed", "4"]);
+    assert_eq!(code, 0);
+    let dir = std::env::temp_dir().join(format!("cellc-warm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("line.cell");
+    std::fs::write(&path, text).unwrap();
+    let path = path.display().to_string();
+    let json = |args: &[&str]| -> Value {
+        let (code, out) = cellc(args);
+        assert_eq!(code, 0, "{args:?}: {out}");
+        serde_json::from_str(&out).unwrap()
+    };
+    let search = json(&["optimal", &path, "--interrupt", "0", "--json", "-q"]);
+    let plan = search["schedule_cycle_s"].as_f64().unwrap();
+    let cycle = |s: &str| {
+        json(&[
+            "run",
+            &path,
+            "--interrupt",
+            "0",
+            "--scheduler",
+            s,
+            "--cycles",
+            "1",
+            "--train-episodes",
+            "50",
+            "--json",
+            "-q",
+        ])["avg_s"]
+            .as_f64()
+            .unwrap()
+    };
+    let greedy = json(&[
+        "run",
+        &path,
+        "--interrupt",
+        "0",
+        "--scheduler",
+        "greedy",
+        "--cycles",
+        "1",
+        "--json",
+        "-q",
+    ])["avg_s"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        greedy > plan + 0.5,
+        "greedy {greedy} s is not far from the plan's {plan} s"
+    );
+    let ql = cycle("ql");
+    assert!(
+        (ql - plan).abs() < 1e-9,
+        "ql {ql} s, the search's schedule {plan} s"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn compare_exact_gives_each_schedulers_own_chain() {
     let path = example("small_glue.cell");
     let json = |args: &[&str]| -> Value {

@@ -167,6 +167,9 @@ pub fn build(
                 QlConfig::paper(episodes.unwrap_or(2000))
             };
             let mut q = QLearning::new(ev.clone(), cfg);
+            if name == "ql" {
+                warm_start(&mut q, ev, progress);
+            }
             let phase = progress.begin(&format!("training {name}"), Some(cfg.episodes));
             q.train(train_seed, |n| {
                 if n % 64 == 0 {
@@ -202,6 +205,22 @@ pub fn build(
         }
     };
     Ok(built)
+}
+
+/// `ql`'s table seeded with the search's schedule on the cell without interruptions
+/// (as `cellc optimal --interrupt 0` finds it, within its default step budget: the
+/// same on every machine). A cell whose cycle cannot complete has no schedule to seed.
+fn warm_start(q: &mut QLearning, ev: &Arc<Evaluator>, progress: &dyn Progress) {
+    let det = ev.deterministic();
+    let opts = SearchOptions {
+        max_steps: Some(search::default_steps(det)),
+        ..Default::default()
+    };
+    if let Ok(res) = search_with_progress(det, &opts, false, progress)
+        && res.cycle_ticks.is_some()
+    {
+        q.warm_start(&res.actions);
+    }
 }
 
 /// The `optimal` scheduler: on a deterministic cell the searched schedule, followed

@@ -13,6 +13,9 @@
 //!   α = max(0.05, 1/n) over the n visits of the pair, and the seed's ε schedule. On
 //!   the examples it matches or beats `ql-paper`; an optimistic start from the lower
 //!   bound was tried and learnt too slowly in 2000 episodes.
+//!
+//! [`QLearning::warm_start`] seeds the table with a schedule (`ql` in the scheduler
+//! registry seeds it with the search's), so that learning starts from the plan.
 
 use super::cache::{Map, new_map};
 use crate::model::automaton::{Action, Automaton, State};
@@ -135,6 +138,9 @@ pub struct QLearning {
     steps: u64,
     /// Whether training stopped at its step budget before the last episode.
     cut: bool,
+    /// [`QLearning::warm_start`]'s schedule, asserted again after training on a
+    /// deterministic cell.
+    plan: Option<Vec<Action>>,
 }
 
 impl QLearning {
@@ -165,7 +171,55 @@ impl QLearning {
             vals_buf: Vec::new(),
             steps: 0,
             cut: false,
+            plan: None,
         }
+    }
+
+    /// Seed the table with a schedule: `plan`, actions from the initial state of the
+    /// cell without interruptions (the search's schedule, `cellc optimal`). Each state
+    /// along it gets its entry (initialised as usual), and the plan's action there the
+    /// plan's remaining ticks as its value, where that is better than the entry's. The
+    /// value is on the same scale as the rollouts that initialise every entry (the cell
+    /// without interruptions), and it is attained: following the plan takes exactly that
+    /// long there. So the greedy policy starts on the plan, and training moves off it
+    /// only where it finds better. On a deterministic cell the plan's values are put
+    /// back after training too, so the policy keeps at least the plan's cycle time.
+    /// Returns false (and changes nothing) if `plan` is not a complete cycle of the
+    /// cell's allowed actions.
+    pub fn warm_start(&mut self, plan: &[Action]) -> bool {
+        let ev = self.ev.clone();
+        let det = ev.deterministic();
+        let aut = ev.automaton();
+        let mut s = det.initial();
+        let mut allowed = Vec::new();
+        let mut path = Vec::with_capacity(plan.len());
+        for &a in plan {
+            det.allowed(&s, &mut allowed);
+            if !allowed.contains(&a) {
+                return false;
+            }
+            let before = s.clone();
+            let dt = det.step(&mut s, a, &mut NoRng) as u64;
+            path.push((before, a, dt));
+        }
+        if !det.cycle_completed(&s) {
+            return false;
+        }
+        let mut remaining = 0u64;
+        for (state, a, dt) in path.iter().rev() {
+            remaining += dt;
+            aut.allowed(state, &mut allowed);
+            let e = self.entry(state, &allowed);
+            let id = aut.action_id(*a);
+            let v = -(remaining as f64);
+            if let Some(x) = self.entries[e].iter_mut().find(|x| Some(x.0) == id)
+                && v > x.1
+            {
+                x.1 = v;
+            }
+        }
+        self.plan = Some(plan.to_vec());
+        true
     }
 
     /// Cycle time (seconds) of every training episode so far.
@@ -397,6 +451,11 @@ impl QLearning {
             }
             self.curve.push(ticks as f64 * aut.tick_s());
             progress(ep + 1);
+        }
+        if self.deterministic
+            && let Some(plan) = self.plan.take()
+        {
+            self.warm_start(&plan);
         }
     }
 }
