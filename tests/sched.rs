@@ -136,9 +136,10 @@ fn compare_shape_and_determinism() {
 }
 
 #[test]
-fn ql_starts_from_the_searchs_schedule_and_keeps_it() {
+fn ql_and_mcts_start_from_the_searchs_schedule_and_keep_it() {
     // A generated line where greedy is far from the search's schedule (8.8 s against
-    // 7.4 s): ql, warm-started from that schedule, runs it after a short training.
+    // 7.4 s): ql, warm-started from that schedule, runs it after a short training, and
+    // mcts, whose default policy follows it, too.
     let (code, text) = cellc(&["gen", "--robots", "5", "--tasks", "16", "--seed", "4"]);
     assert_eq!(code, 0);
     let dir = std::env::temp_dir().join(format!("cellc-warm-{}", std::process::id()));
@@ -189,11 +190,13 @@ fn ql_starts_from_the_searchs_schedule_and_keeps_it() {
         greedy > plan + 0.5,
         "greedy {greedy} s is not far from the plan's {plan} s"
     );
-    let ql = cycle("ql");
-    assert!(
-        (ql - plan).abs() < 1e-9,
-        "ql {ql} s, the search's schedule {plan} s"
-    );
+    for s in ["ql", "mcts"] {
+        let c = cycle(s);
+        assert!(
+            (c - plan).abs() < 1e-9,
+            "{s} {c} s, the search's schedule {plan} s"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

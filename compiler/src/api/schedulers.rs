@@ -153,13 +153,22 @@ pub fn build(
     let built = match name {
         "random" => plain(Box::new(Random)),
         "greedy" => plain(Box::new(Greedy::new(ev.clone()))),
-        "mcts" => plain(Box::new(Mcts::new(
-            ev.clone(),
-            MctsConfig {
-                seed,
-                ..Default::default()
-            },
-        ))),
+        "mcts" => {
+            let mut m = Mcts::new(
+                ev.clone(),
+                MctsConfig {
+                    seed,
+                    ..Default::default()
+                },
+            );
+            if let Some(plan) = search_plan(ev, progress) {
+                m = m.with_plan(&plan);
+            }
+            Built {
+                train_s: t0.elapsed().as_secs_f64(),
+                ..plain(Box::new(m))
+            }
+        }
         "ql" | "ql-paper" => {
             let cfg = if name == "ql" {
                 QlConfig::default_with(episodes.unwrap_or(QlConfig::default().episodes))
@@ -207,19 +216,23 @@ pub fn build(
     Ok(built)
 }
 
-/// `ql`'s table seeded with the search's schedule on the cell without interruptions
-/// (as `cellc optimal --interrupt 0` finds it, within its default step budget: the
-/// same on every machine). A cell whose cycle cannot complete has no schedule to seed.
-fn warm_start(q: &mut QLearning, ev: &Arc<Evaluator>, progress: &dyn Progress) {
+/// The search's schedule on the cell without interruptions (as `cellc optimal
+/// --interrupt 0` finds it, within its default step budget: the same on every
+/// machine), which `ql` and `mcts` start from; `None` when no cycle can complete.
+fn search_plan(ev: &Arc<Evaluator>, progress: &dyn Progress) -> Option<Vec<Action>> {
     let det = ev.deterministic();
     let opts = SearchOptions {
         max_steps: Some(search::default_steps(det)),
         ..Default::default()
     };
-    if let Ok(res) = search_with_progress(det, &opts, false, progress)
-        && res.cycle_ticks.is_some()
-    {
-        q.warm_start(&res.actions);
+    let res = search_with_progress(det, &opts, false, progress).ok()?;
+    res.cycle_ticks.map(|_| res.actions)
+}
+
+/// `ql`'s table seeded with [`search_plan`].
+fn warm_start(q: &mut QLearning, ev: &Arc<Evaluator>, progress: &dyn Progress) {
+    if let Some(plan) = search_plan(ev, progress) {
+        q.warm_start(&plan);
     }
 }
 

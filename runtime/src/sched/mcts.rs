@@ -15,6 +15,9 @@
 //! by least cost; small_glue and fixture_station at 20 % within 1.5 % and 1.8 % of
 //! the exact MDP optimum, where ql is within 4.5 % and 5.5 %).
 //!
+//! [`Mcts::with_plan`] makes a schedule the search's default policy where it applies
+//! (`mcts` in the scheduler registry takes the search's, as `ql` does).
+//!
 //! The budget is a number of iterations per decision (deterministic) and optionally a
 //! wall-clock limit (then results depend on the machine). Decisions are cached per
 //! exact state, so the scheduler is a fixed policy over a run of many cycles.
@@ -51,6 +54,10 @@ impl Default for MctsConfig {
     }
 }
 
+/// Per state along a schedule (its packed key): the schedule's action there and the
+/// ticks it still takes.
+type PlanValues = std::collections::HashMap<Vec<u8>, (Action, u64)>;
+
 /// Cost of a path that deadlocks or does not complete.
 const DEAD: f64 = 1e9;
 
@@ -78,6 +85,9 @@ pub struct Mcts {
     decisions: u64,
     /// Leaf and root rollouts, shared across decisions (see [`RolloutMemo`]).
     rollouts: RolloutMemo,
+    /// [`Mcts::with_plan`]: per state along a schedule (its packed key), the
+    /// schedule's action there and the ticks it still takes.
+    plan: Option<Arc<PlanValues>>,
 }
 
 /// Scratch of one decision's search.
@@ -98,7 +108,55 @@ impl Work<'_> {
 
 impl Mcts {
     pub fn new(ev: Arc<Evaluator>, cfg: MctsConfig) -> Mcts {
-        Mcts { ev, cfg, memo: DecisionCache::new(), decisions: 0, rollouts: RolloutMemo::default() }
+        Mcts {
+            ev,
+            cfg,
+            memo: DecisionCache::new(),
+            decisions: 0,
+            rollouts: RolloutMemo::default(),
+            plan: None,
+        }
+    }
+
+    /// The search's default policy follows a schedule where it can: `plan`, actions
+    /// from the initial state of the cell without interruptions (the search's schedule,
+    /// `cellc optimal`). A state along it is valued by the least of its greedy rollout
+    /// and the plan's remaining ticks, both on the cell without interruptions and both
+    /// attained there, and at the root the plan's action starts with that value. Since
+    /// the action chosen is the one of least cost seen, mcts takes the plan's action
+    /// unless its tree finds a better one. A `plan` that is not a complete cycle of
+    /// allowed actions is ignored.
+    pub fn with_plan(mut self, plan: &[Action]) -> Mcts {
+        let det = self.ev.deterministic();
+        let mut s = det.initial();
+        let mut allowed = Vec::new();
+        let mut path = Vec::with_capacity(plan.len());
+        for &a in plan {
+            det.allowed(&s, &mut allowed);
+            if !allowed.contains(&a) {
+                return self;
+            }
+            let key = det.key(&s);
+            let dt = det.step(&mut s, a, &mut NoRng) as u64;
+            path.push((key, a, dt));
+        }
+        if !det.cycle_completed(&s) {
+            return self;
+        }
+        let mut map = std::collections::HashMap::with_capacity(path.len());
+        let mut remaining = 0u64;
+        for (key, a, dt) in path.into_iter().rev() {
+            remaining += dt;
+            map.entry(key).or_insert((a, remaining));
+        }
+        self.plan = Some(Arc::new(map));
+        self
+    }
+
+    /// The plan's action in `state` and the ticks it still takes, if `state` is on it.
+    fn planned(&self, state: &State) -> Option<(Action, u64)> {
+        let plan = self.plan.as_ref()?;
+        plan.get(&self.ev.automaton().key(state)).copied()
     }
 
     fn node(&self, state: State, root: bool, w: &mut Work) -> Node {
@@ -139,6 +197,19 @@ impl Mcts {
                     node.best[i] = v;
                     node.visits += 1;
                     seen[i] = true;
+                }
+                if let Some((a, rem)) = self.planned(&node.state)
+                    && let Some(i) = node.actions.iter().position(|&b| b == a)
+                {
+                    let v = rem as f64;
+                    if !seen[i] {
+                        seen[i] = true;
+                        node.n[i] = 1;
+                        node.q[i] = v;
+                        node.visits += 1;
+                    }
+                    node.q[i] = node.q[i].min(v);
+                    node.best[i] = node.best[i].min(v);
                 }
                 let rest: Vec<usize> = (0..k).filter(|&i| !seen[i]).collect();
                 self.order_by_bound(&mut node, rest, w);
@@ -225,9 +296,14 @@ impl Mcts {
                             Some(v) => v,
                             None => {
                                 w.scratch.clone_from(&child.state);
-                                self.ev
+                                let r = self
+                                    .ev
                                     .rollout_memo(&mut w.scratch, w.memo)
-                                    .map_or(DEAD, |x| x as f64)
+                                    .map_or(DEAD, |x| x as f64);
+                                match self.planned(&child.state) {
+                                    Some((_, rem)) => r.min(rem as f64),
+                                    None => r,
+                                }
                             }
                         };
                         nodes.push(child);
