@@ -4,9 +4,10 @@
 //!   second while running 500 cycles, on the underbody cell with the seed's 1.25 %
 //!   interruptions and without;
 //! - `10x40`: generated cells of 10 robots and 40 tasks (`cellc gen --robots 10 --tasks
-//!   40 --seed S`, seeds 0 to 2): ql's training time for 2000 episodes, its table and
-//!   rollout work, the cycle of greedy, mcts, ql and the search's schedule (`cellc
-//!   optimal`) and the best learned scheduler's gap to it;
+//!   40 --seed S`, seeds 0 to 2): ql's training time for 2000 episodes (without the
+//!   warm start), its table and rollout work, the cycle of greedy, mcts, ql (both as
+//!   the registry builds them: started from the search's schedule) and the search's
+//!   schedule (`cellc optimal`) and the best learned scheduler's gap to it;
 //! - `compare`: the wall time of `cellc compare --cycles 200` on the same cells;
 //! - `20x200`: generated cells of 20 robots and 200 tasks (seeds 0 and 1): the set-up,
 //!   the median and largest time of one decision of greedy and of ql (after its bounded
