@@ -160,6 +160,35 @@ impl Evaluator {
         &self.det
     }
 
+    /// A schedule walked on the cell without interruptions: per action of `plan`, the
+    /// state it is taken in, the action, and the ticks from that state to the cycle's
+    /// end along the plan. `None` unless `plan` is a complete cycle of allowed actions
+    /// from the initial state.
+    pub fn plan_path(&self, plan: &[Action]) -> Option<Vec<(State, Action, u64)>> {
+        let det = &self.det;
+        let mut s = det.initial();
+        let mut allowed = Vec::new();
+        let mut path = Vec::with_capacity(plan.len());
+        for &a in plan {
+            det.allowed(&s, &mut allowed);
+            if !allowed.contains(&a) {
+                return None;
+            }
+            let before = s.clone();
+            let dt = det.step(&mut s, a, &mut NoRng) as u64;
+            path.push((before, a, dt));
+        }
+        if !det.cycle_completed(&s) {
+            return None;
+        }
+        let mut remaining = 0u64;
+        for step in path.iter_mut().rev() {
+            remaining += step.2;
+            step.2 = remaining;
+        }
+        Some(path)
+    }
+
     fn d(&self, r: usize, a: u16, b: u16) -> u64 {
         let l = self.aut.spec().robots[r].locations();
         self.dist[r][a as usize * l + b as usize]

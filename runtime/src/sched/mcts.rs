@@ -127,27 +127,14 @@ impl Mcts {
     /// unless its tree finds a better one. A `plan` that is not a complete cycle of
     /// allowed actions is ignored.
     pub fn with_plan(mut self, plan: &[Action]) -> Mcts {
-        let det = self.ev.deterministic();
-        let mut s = det.initial();
-        let mut allowed = Vec::new();
-        let mut path = Vec::with_capacity(plan.len());
-        for &a in plan {
-            det.allowed(&s, &mut allowed);
-            if !allowed.contains(&a) {
-                return self;
-            }
-            let key = det.key(&s);
-            let dt = det.step(&mut s, a, &mut NoRng) as u64;
-            path.push((key, a, dt));
-        }
-        if !det.cycle_completed(&s) {
+        let Some(path) = self.ev.plan_path(plan) else {
             return self;
-        }
+        };
+        let det = self.ev.deterministic();
         let mut map = std::collections::HashMap::with_capacity(path.len());
-        let mut remaining = 0u64;
-        for (key, a, dt) in path.into_iter().rev() {
-            remaining += dt;
-            map.entry(key).or_insert((a, remaining));
+        // A state met twice keeps the later (shorter) rest of the plan.
+        for (state, a, remaining) in path.into_iter().rev() {
+            map.entry(det.key(&state)).or_insert((a, remaining));
         }
         self.plan = Some(Arc::new(map));
         self

@@ -188,30 +188,16 @@ impl QLearning {
     /// cell's allowed actions.
     pub fn warm_start(&mut self, plan: &[Action]) -> bool {
         let ev = self.ev.clone();
-        let det = ev.deterministic();
-        let aut = ev.automaton();
-        let mut s = det.initial();
-        let mut allowed = Vec::new();
-        let mut path = Vec::with_capacity(plan.len());
-        for &a in plan {
-            det.allowed(&s, &mut allowed);
-            if !allowed.contains(&a) {
-                return false;
-            }
-            let before = s.clone();
-            let dt = det.step(&mut s, a, &mut NoRng) as u64;
-            path.push((before, a, dt));
-        }
-        if !det.cycle_completed(&s) {
+        let Some(path) = ev.plan_path(plan) else {
             return false;
-        }
-        let mut remaining = 0u64;
-        for (state, a, dt) in path.iter().rev() {
-            remaining += dt;
+        };
+        let aut = ev.automaton();
+        let mut allowed = Vec::new();
+        for (state, a, remaining) in path.iter().rev() {
             aut.allowed(state, &mut allowed);
             let e = self.entry(state, &allowed);
             let id = aut.action_id(*a);
-            let v = -(remaining as f64);
+            let v = -(*remaining as f64);
             if let Some(x) = self.entries[e].iter_mut().find(|x| Some(x.0) == id)
                 && v > x.1
             {
