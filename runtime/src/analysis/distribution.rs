@@ -21,6 +21,10 @@
 
 use std::collections::BTreeMap;
 
+/// Probability mass per state index, hashed with foldhash's fixed seed (deterministic,
+/// and hashbrown's own default hasher is not among the features this crate asks for).
+type Mass = hashbrown::HashMap<u32, f64, foldhash::fast::FixedState>;
+
 use super::explore::StateSpace;
 
 /// When the push stops.
@@ -73,7 +77,7 @@ pub struct CycleDistribution {
 /// The distribution of the cycle time of `space` from its initial state, a state's
 /// choices weighted alike (a chain explored under a policy has one a state).
 pub fn cycle_distribution(space: &StateSpace, opts: &DistOptions) -> CycleDistribution {
-    let mut pending: BTreeMap<u64, hashbrown::HashMap<u32, f64>> = BTreeMap::new();
+    let mut pending: BTreeMap<u64, Mass> = BTreeMap::new();
     pending.entry(0).or_default().insert(0, 1.0);
     let mut waiting = 1usize;
     let mut on_way = 1.0f64;
@@ -81,8 +85,8 @@ pub fn cycle_distribution(space: &StateSpace, opts: &DistOptions) -> CycleDistri
     let mut stuck = 0.0;
     let mut peak = 1usize;
     let mut stop = Stop::Done;
-    let mut wave: hashbrown::HashMap<u32, f64> = hashbrown::HashMap::new();
-    let mut next: hashbrown::HashMap<u32, f64> = hashbrown::HashMap::new();
+    let mut wave = Mass::default();
+    let mut next = Mass::default();
     while let Some((t, now)) = pending.pop_first() {
         if on_way <= opts.tail {
             pending.insert(t, now);
