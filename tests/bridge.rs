@@ -9,59 +9,19 @@
 //! journal against it. Then TLS and passwords on both sides, and wrong maps.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader, Write};
-use std::net::{TcpListener, TcpStream};
+use std::io::{BufReader, Write};
+use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-const CELLC: &str = env!("CARGO_BIN_EXE_cellc-e2e");
+#[path = "bridge_common.rs"]
+mod common;
+use common::*;
+
 const CYCLES: u64 = 25;
-
-fn underbody() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/underbody.cell")
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cellc-bridge-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// The lines a child writes to a pipe, gathered by a thread.
-type Lines = Arc<Mutex<Vec<String>>>;
-
-fn gather(r: impl std::io::Read + Send + 'static) -> Lines {
-    let lines: Lines = Arc::default();
-    let sink = lines.clone();
-    std::thread::spawn(move || {
-        for l in BufReader::new(r).lines() {
-            let Ok(l) = l else { break };
-            sink.lock().unwrap().push(l);
-        }
-    });
-    lines
-}
-
-fn wait_for(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
-    let until = Instant::now() + Duration::from_secs(secs);
-    while !f() {
-        assert!(Instant::now() < until, "gave up waiting for {what}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
 
 /// Debian's mosquitto, with persistence in `dir`.
 struct Mosquitto {
@@ -172,80 +132,6 @@ impl Drop for Mosquitto {
     }
 }
 
-/// A child process killed when the test ends, with its stderr's lines.
-struct Proc {
-    child: Child,
-    err: Lines,
-}
-
-impl Proc {
-    fn spawn(args: &[&str], stdout: bool) -> Proc {
-        let mut child = Command::new(CELLC)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(if stdout {
-                Stdio::piped()
-            } else {
-                Stdio::null()
-            })
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let err = gather(child.stderr.take().unwrap());
-        Proc { child, err }
-    }
-
-    fn log(&self) -> Vec<String> {
-        self.err.lock().unwrap().clone()
-    }
-
-    fn kill9(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        self.kill9();
-    }
-}
-
-fn serve(journal: &Path) -> (Proc, String) {
-    serve_with(journal, &[])
-}
-
-/// `cellc serve` on a free port with `extra` options; its address.
-fn serve_with(journal: &Path, extra: &[&str]) -> (Proc, String) {
-    serve_on(journal, "127.0.0.1:0", extra)
-}
-
-/// `cellc serve` listening on `listen`; its address.
-fn serve_on(journal: &Path, listen: &str, extra: &[&str]) -> (Proc, String) {
-    let cell = underbody();
-    let mut args = vec![
-        "serve",
-        cell.to_str().unwrap(),
-        "--listen",
-        listen,
-        "--journal",
-        journal.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let p = Proc::spawn(&args, false);
-    let mut addr = String::new();
-    wait_for("serve to listen", 20, || {
-        addr = p
-            .log()
-            .iter()
-            .find_map(|l| l.strip_prefix("serve: listening on "))
-            .map(|a| a.trim_end_matches(" (TLS)").to_string())
-            .unwrap_or_default();
-        !addr.is_empty()
-    });
-    (p, addr)
-}
-
 fn bridge(addr: &str, map: &Path) -> Proc {
     bridge_with(addr, map, &[])
 }
@@ -280,50 +166,6 @@ fn bridge_refused(addr: &str, map: &Path, extra: &[&str]) -> (Option<i32>, Strin
     };
     std::thread::sleep(Duration::from_millis(100));
     (code, p.log().join("\n"))
-}
-
-/// An observer of the executor: every message it was sent.
-struct Observer {
-    wr: TcpStream,
-    seen: Lines,
-}
-
-impl Observer {
-    fn connect(addr: &str) -> Observer {
-        let mut wr = TcpStream::connect(addr).unwrap();
-        wr.write_all(b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"observer\"}\n")
-            .unwrap();
-        let seen = gather(wr.try_clone().unwrap());
-        Observer { wr, seen }
-    }
-
-    fn messages(&self, kind: &str) -> Vec<Value> {
-        let seen = self.seen.lock().unwrap();
-        seen.iter()
-            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-            .filter(|v| v["type"] == kind)
-            .collect()
-    }
-
-    fn cycles(&self) -> u64 {
-        self.messages("cycle")
-            .iter()
-            .filter_map(|c| c["cycle"].as_u64())
-            .max()
-            .unwrap_or(0)
-    }
-
-    /// The executor's `state` (asked now).
-    fn state(&mut self) -> Value {
-        let before = self.messages("state").len();
-        self.wr
-            .write_all(b"{\"type\":\"query\",\"what\":\"state\"}\n")
-            .unwrap();
-        wait_for("a state reply", 10, || {
-            self.messages("state").len() > before
-        });
-        self.messages("state").pop().unwrap()
-    }
 }
 
 /// Publish raw payloads on the broker (a misbehaving controller).
@@ -618,16 +460,6 @@ fn cell_token(dir: &Path) -> (PathBuf, PathBuf) {
     let file = dir.join("cell.token");
     std::fs::write(&file, format!("{token}\n")).unwrap();
     (auth, file)
-}
-
-/// The `done` events in an executor's journal.
-fn dones(journal: &Path) -> usize {
-    let text = std::fs::read_to_string(journal).unwrap_or_default();
-    text.lines()
-        .skip(1)
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-        .filter(|v| v["msg"]["type"] == "done")
-        .count()
 }
 
 /// Everything over TLS: the broker (mqtts, a password, anonymous clients refused) and

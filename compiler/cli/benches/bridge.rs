@@ -1,11 +1,21 @@
-//! The MQTT bridge's round trip on loopback: a controller written against the topics of
-//! `docs/BRIDGES.md` (not the twin) reports a robot's `done` and waits for that robot's
-//! next command, through the whole chain: controller → mosquitto → `cellc bridge mqtt`
-//! → `cellc serve` → bridge → mosquitto → controller. Every motion and every piece of
-//! work ends at once, so the time is the chain's, not the cell's. Needs Debian's
-//! `mosquitto` (`scripts/test` installs it; `CELLC_MOSQUITTO` names another binary).
+//! The bridges' round trip on loopback, MQTT then OPC UA.
 //!
-//! Run with `cargo bench -p cellc-cli --bench bridge`; prints p50, p99 and the count.
+//! MQTT: a controller written against the topics of `docs/BRIDGES.md` (not the twin)
+//! reports a robot's `done` and waits for that robot's next command, through the whole
+//! chain: controller → mosquitto → `cellc bridge mqtt` → `cellc serve` → bridge →
+//! mosquitto → controller. Needs Debian's `mosquitto` (`scripts/test` installs it;
+//! `CELLC_MOSQUITTO` names another binary).
+//!
+//! OPC UA: an OPC UA server in this process (the address space of `cellc twin
+//! --opcua-server`, played here by the bench's own controller, not the twin's plant)
+//! answers `Start` and at once shows the robot `Moving`, then at its target and `Idle`
+//! (arrived and done); the time runs from that `Phase` change to the next `Start` of
+//! the same robot: server → subscription → `cellc bridge opcua` → `cellc serve` →
+//! bridge → `Start` call → server.
+//!
+//! Every motion and every piece of work ends at once, so the time is the chain's, not
+//! the cell's. Run with `cargo bench -p cellc-cli --bench bridge`; prints p50, p99 and
+//! the count for each.
 //! (The executor may hold a robot back while another robot's motion conflicts with
 //! its next one; those waits are in the figures too, so p99 is the chain's worst case
 //! under the scheduler, and p50 its usual latency.)
@@ -107,6 +117,98 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 fn main() {
+    mqtt();
+    opcua();
+}
+
+fn table(title: &str, rtt: &mut [f64]) {
+    assert!(!rtt.is_empty(), "no round trip completed");
+    rtt.sort_by(f64::total_cmp);
+    println!("{title}");
+    println!("| samples | p50 ms | p99 ms | max ms |");
+    println!("| --- | --- | --- | --- |");
+    println!(
+        "| {} | {:.2} | {:.2} | {:.2} |",
+        rtt.len(),
+        percentile(rtt, 0.5),
+        percentile(rtt, 0.99),
+        rtt[rtt.len() - 1]
+    );
+}
+
+/// `cellc serve` on a free port (its processes and address).
+fn serve_only() -> (Killed, String) {
+    let serve_port = free_port();
+    let cell: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/underbody.cell");
+    let addr = format!("127.0.0.1:{serve_port}");
+    let serve = cellc()
+        .arg("serve")
+        .arg(&cell)
+        .args(["--listen", &addr])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let k = Killed(serve);
+    wait_port(serve_port);
+    (k, addr)
+}
+
+fn opcua() {
+    use cellc_cli::commands::twin::opcua::{Call, serve};
+    let dir = std::env::temp_dir().join(format!("cellc-bench-opcua-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let (_serve, addr) = serve_only();
+    let robots: Vec<String> = ["R00", "R01", "R02", "R03"].map(String::from).to_vec();
+    let (tx, rx) = std::sync::mpsc::channel::<Call>();
+    let (served, listen, ns) = serve("127.0.0.1:0", &robots, tx).unwrap();
+    let mut map = format!("endpoint = \"opc.tcp://{listen}/\"\npublishing_interval_ms = 1\n");
+    for r in &robots {
+        map += &format!("[robots.{r}]\nobject = \"ns={ns};s=Cell/{r}\"\n");
+    }
+    let map_path = dir.join("map.toml");
+    std::fs::write(&map_path, map).unwrap();
+    let _bridge = Killed(
+        cellc()
+            .args(["bridge", "opcua", "--serve", &addr, "--map"])
+            .arg(&map_path)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let t0 = Instant::now();
+    let mut last_id: HashMap<String, u64> = HashMap::new();
+    let mut waiting: HashMap<String, Instant> = HashMap::new();
+    let mut rtt = Vec::with_capacity(SAMPLES);
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while rtt.len() < SAMPLES && Instant::now() < deadline {
+        let Ok(call) = rx.recv_timeout(Duration::from_secs(10)) else {
+            break;
+        };
+        let _ = call.reply.send(Ok(()));
+        if last_id.get(&call.robot) == Some(&call.id) {
+            continue; // a repeat: a no-op, as the contract asks
+        }
+        last_id.insert(call.robot.clone(), call.id);
+        if let Some(t) = waiting.remove(&call.robot) {
+            rtt.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let t = t0.elapsed().as_secs_f64();
+        served.write(&call.robot, None, "Moving", t);
+        served.write(&call.robot, Some(&call.to), "Idle", t + 1e-6);
+        waiting.insert(call.robot.clone(), Instant::now());
+    }
+    served.handle.cancel();
+    table(
+        "OPC UA bridge round trip on loopback (Phase change → next Start of the same robot)",
+        &mut rtt,
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn mqtt() {
     let dir = std::env::temp_dir().join(format!("cellc-bench-bridge-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -179,17 +281,9 @@ fn main() {
             break;
         }
     }
-    assert!(!rtt.is_empty(), "no round trip completed");
-    rtt.sort_by(f64::total_cmp);
-    println!("MQTT bridge round trip on loopback (done → next command of the same robot)");
-    println!("| samples | p50 ms | p99 ms | max ms |");
-    println!("| --- | --- | --- | --- |");
-    println!(
-        "| {} | {:.2} | {:.2} | {:.2} |",
-        rtt.len(),
-        percentile(&rtt, 0.5),
-        percentile(&rtt, 0.99),
-        rtt[rtt.len() - 1]
+    table(
+        "MQTT bridge round trip on loopback (done → next command of the same robot)",
+        &mut rtt,
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

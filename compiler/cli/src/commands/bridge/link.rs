@@ -47,6 +47,13 @@ pub trait Controllers {
     fn command(&mut self, id: u64, robot: &str, to: &str);
     /// The report with this handle is dealt with: acknowledge it to the controllers.
     fn ack(&mut self, handle: u64);
+    /// The executor's robots (its welcome): `Err` stops the bridge (a map that does
+    /// not fit the cell).
+    fn welcome(&mut self, _robots: &std::collections::HashSet<String>) -> Result<(), String> {
+        Ok(())
+    }
+    /// The executor's time and view of every robot, after its `state` reply.
+    fn reconciled(&mut self, _time: f64, _view: &super::mirror::Mirror) {}
 }
 
 /// Exponential backoff between attempts to reconnect: 100 ms doubling up to 5 s.

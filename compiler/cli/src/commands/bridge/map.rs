@@ -40,6 +40,138 @@ fn default_order_window() -> u64 {
     2
 }
 
+/// The map of `cellc bridge opcua`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OpcuaMap {
+    /// `opc.tcp://HOST:PORT[/PATH]`: the server of every robot without one of its own.
+    pub endpoint: String,
+    /// `None`, `Basic256Sha256:Sign` or `Basic256Sha256:SignAndEncrypt`.
+    #[serde(default = "default_security")]
+    pub security: String,
+    /// The bridge's certificate and private key (PEM or DER), with security other than
+    /// `None`.
+    pub certificate: Option<PathBuf>,
+    pub private_key: Option<PathBuf>,
+    /// The server's certificate to trust (else any server certificate is taken, and
+    /// the bridge says so).
+    pub server_certificate: Option<PathBuf>,
+    /// Where the client keeps the certificates it trusts and rejects (default: `pki`
+    /// beside the map).
+    pub pki_dir: Option<PathBuf>,
+    /// The application URI the bridge presents (its certificate must name it).
+    #[serde(default = "default_application_uri")]
+    pub application_uri: String,
+    pub user: Option<String>,
+    /// The password (its first line), with `user`.
+    pub password_file: Option<PathBuf>,
+    /// The executor's cell token (its first line), when `cellc serve` asks for one.
+    pub serve_token_file: Option<PathBuf>,
+    /// The subscription's publishing interval (milliseconds).
+    #[serde(default = "default_publishing_interval")]
+    pub publishing_interval_ms: u64,
+    /// How long (milliseconds) events are held to be put in order of their times.
+    #[serde(default = "default_order_window")]
+    pub order_window_ms: u64,
+    /// Every robot of the cell.
+    #[serde(default)]
+    pub robots: std::collections::BTreeMap<String, OpcuaRobot>,
+}
+
+/// One robot of an OPC UA map: its object and, optionally, its nodes' NodeIds and
+/// its own server.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OpcuaRobot {
+    pub object: String,
+    pub start: Option<String>,
+    pub phase: Option<String>,
+    pub at: Option<String>,
+    pub endpoint: Option<String>,
+}
+
+fn default_security() -> String {
+    "None".into()
+}
+
+/// The application URI of `cellc bridge opcua` (and of its `--make-cert`).
+pub const APPLICATION_URI: &str = "urn:cellc:bridge";
+
+fn default_application_uri() -> String {
+    APPLICATION_URI.into()
+}
+
+fn default_publishing_interval() -> u64 {
+    10
+}
+
+/// The security of an OPC UA map: policy and mode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Security {
+    None,
+    Sign,
+    SignAndEncrypt,
+}
+
+impl OpcuaMap {
+    /// Check what the keys' values must be beyond their types.
+    pub fn validate(&self, path: &Path) -> Result<Security, String> {
+        let e = |m: String| format!("the map `{}`: {m}", path.display());
+        let security = match self.security.as_str() {
+            "None" => Security::None,
+            "Basic256Sha256:Sign" => Security::Sign,
+            "Basic256Sha256:SignAndEncrypt" => Security::SignAndEncrypt,
+            other => {
+                return Err(e(format!(
+                    "`security` `{other}` must be \"None\", \"Basic256Sha256:Sign\" or \"Basic256Sha256:SignAndEncrypt\""
+                )));
+            }
+        };
+        check_endpoint(&self.endpoint).map_err(|m| e(format!("`endpoint`: {m}")))?;
+        if security != Security::None && (self.certificate.is_none() || self.private_key.is_none())
+        {
+            return Err(e(format!(
+                "`security` `{}` needs `certificate` and `private_key` (make them with `cellc bridge opcua --make-cert DIR`)",
+                self.security
+            )));
+        }
+        if self.certificate.is_some() != self.private_key.is_some() {
+            return Err(e("`certificate` and `private_key` go together".into()));
+        }
+        if self.password_file.is_some() != self.user.is_some() {
+            return Err(e("`user` and `password_file` go together".into()));
+        }
+        if self.robots.is_empty() {
+            return Err(e(
+                "no robot: give each robot of the cell a `[robots.NAME]` table with its `object`"
+                    .into(),
+            ));
+        }
+        for (name, r) in &self.robots {
+            if let Some(ep) = &r.endpoint {
+                check_endpoint(ep).map_err(|m| e(format!("robot `{name}`: `endpoint`: {m}")))?;
+            }
+        }
+        Ok(security)
+    }
+}
+
+/// An OPC UA endpoint URL: `opc.tcp://HOST:PORT[/PATH]`.
+pub fn check_endpoint(url: &str) -> Result<(), String> {
+    let Some(rest) = url.strip_prefix("opc.tcp://") else {
+        return Err(format!(
+            "`{url}` must start with opc.tcp:// (for example opc.tcp://127.0.0.1:4840)"
+        ));
+    };
+    let hostport = rest.split('/').next().unwrap_or("");
+    match hostport.rsplit_once(':') {
+        Some((h, p)) if !h.is_empty() && p.parse::<u16>().is_ok() => Ok(()),
+        _ => Err(format!(
+            "`{url}` must name a host and a port (opc.tcp://HOST:PORT)"
+        )),
+    }
+}
+
 /// Read and check a map file of type `T`; relative file names in it are resolved
 /// against the map's folder by [`resolve`].
 pub fn load<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, String> {

@@ -72,6 +72,11 @@ impl Mirror {
         }
     }
 
+    /// Every robot and its view.
+    pub fn robots(&self) -> impl Iterator<Item = (&String, &Robot)> {
+        self.robots.iter()
+    }
+
     pub fn robot(&self, name: &str) -> Option<&Robot> {
         self.robots.get(name)
     }

@@ -26,6 +26,7 @@ pub mod link;
 pub mod map;
 pub mod mirror;
 pub mod mqtt;
+pub mod opcua;
 pub mod order;
 pub mod relay;
 
@@ -40,6 +41,10 @@ pub enum Interface {
     /// The controllers are clients of an MQTT broker: commands on
     /// PREFIX/ROBOT/command (retained, QoS 1), events on PREFIX/ROBOT/event
     Mqtt(MqttArgs),
+    /// Every controller (or the cell's PLC) is an OPC UA server: Start(id, target) is
+    /// called on each robot's object, events come from a subscription on its Phase
+    /// and At
+    Opcua(OpcuaArgs),
 }
 
 /// How the bridge reaches the executor (the client options of `cellc twin`).
@@ -87,10 +92,103 @@ pub struct MqttArgs {
     pub map: PathBuf,
 }
 
+#[derive(clap::Args, Debug)]
+pub struct OpcuaArgs {
+    /// The executor (`cellc serve --listen HOST:PORT`)
+    #[arg(long, value_name = "HOST:PORT", required_unless_present = "make_cert")]
+    pub serve: Option<String>,
+    /// Connect with TLS, trusting the system's root certificates (or --tls-ca)
+    #[arg(long)]
+    pub tls: bool,
+    /// Connect with TLS, trusting the certificates of this PEM file
+    #[arg(long, value_name = "PEM")]
+    pub tls_ca: Option<PathBuf>,
+    /// The cell's token (first line of the file), for an executor with --auth (or the
+    /// map's `serve_token_file`)
+    #[arg(long, value_name = "FILE")]
+    pub token_file: Option<PathBuf>,
+    /// The map file (TOML): endpoint, security, credentials, every robot's object
+    #[arg(long, value_name = "FILE", required_unless_present = "make_cert")]
+    pub map: Option<PathBuf>,
+    /// Write a self-signed client certificate (DIR/cert.pem, DIR/key.pem) with the
+    /// application URI the bridge presents, and stop
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["serve", "map"])]
+    pub make_cert: Option<PathBuf>,
+    /// The application URI for --make-cert (the map's `application_uri`)
+    #[arg(long, value_name = "URI", default_value = map::APPLICATION_URI, requires = "make_cert")]
+    pub application_uri: String,
+}
+
 /// `cellc bridge …`.
 pub fn run(a: &Args, _stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
     match &a.interface {
         Interface::Mqtt(m) => run_mqtt(m, stderr),
+        Interface::Opcua(o) => run_opcua(o, _stdout, stderr),
+    }
+}
+
+fn run_opcua(a: &OpcuaArgs, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
+    if let Some(dir) = &a.make_cert {
+        return match opcua::cert::make(dir, &a.application_uri) {
+            Ok((c, k)) => {
+                let _ = writeln!(
+                    stdout,
+                    "wrote {c} and {k} (application URI {}): give them as `certificate` and `private_key` in the map, and make the server trust {c}",
+                    a.application_uri
+                );
+                0
+            }
+            Err(e) => usage_error(stderr, &e),
+        };
+    }
+    let (Some(map_path), Some(serve)) = (&a.map, &a.serve) else {
+        return usage_error(stderr, "--serve and --map are needed");
+    };
+    let map: map::OpcuaMap = match map::load(map_path) {
+        Ok(m) => m,
+        Err(e) => return usage_error(stderr, &e),
+    };
+    let security = match map.validate(map_path) {
+        Ok(s) => s,
+        Err(e) => return usage_error(stderr, &e),
+    };
+    let sa = ServeArgs {
+        serve: serve.clone(),
+        tls: a.tls,
+        tls_ca: a.tls_ca.clone(),
+        token_file: a.token_file.clone(),
+    };
+    let auth = match sa.auth(map_path, map.serve_token_file.as_deref()) {
+        Ok(x) => x,
+        Err(e) => return usage_error(stderr, &e),
+    };
+    let (tx, rx) = mpsc::channel();
+    let mut side = match opcua::OpcuaSide::start(&map, map_path, security, tx.clone()) {
+        Ok(s) => s,
+        Err(e) => return usage_error(stderr, &e),
+    };
+    if security != map::Security::None && map.server_certificate.is_none() {
+        let _ = writeln!(
+            stderr,
+            "bridge: warning: the map gives no `server_certificate`: any server certificate is trusted"
+        );
+    }
+    let _ = writeln!(
+        stderr,
+        "bridge: opcua endpoint {} security {}, {} robots, executor {serve}",
+        map.endpoint,
+        map.security,
+        map.robots.len()
+    );
+    let exec = executor::ExecutorLink::new(serve.clone(), auth, tx);
+    let window = Duration::from_millis(map.order_window_ms);
+    let mut bridge = relay::Bridge::new(exec, &mut side, rx, window, stderr);
+    match bridge.run() {
+        Ok(()) => 0,
+        Err(e) => {
+            drop(bridge);
+            usage_error(stderr, &e)
+        }
     }
 }
 

@@ -379,6 +379,7 @@ impl<'a> Bridge<'a> {
             } => {
                 self.robots = robots.into_iter().collect();
                 self.tasks = tasks.into_iter().collect();
+                self.ctl.welcome(&self.robots)?;
                 let r = if resumed {
                     ", resumed from its journal"
                 } else {
@@ -433,6 +434,7 @@ impl<'a> Bridge<'a> {
                 }
                 self.mirror.reset(&robots);
                 self.order.floor(time);
+                self.ctl.reconciled(time, &self.mirror);
                 self.reconciled = !self.awaiting.iter().any(|a| matches!(a, Await::Query));
                 let pending = self.mirror.unanswered().len();
                 self.log(&format!(

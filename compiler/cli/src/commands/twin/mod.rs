@@ -46,6 +46,7 @@ use codespan_reporting::term::termcolor::WriteColor;
 use crate::common::usage_error;
 
 mod mqtt;
+pub mod opcua;
 mod parse;
 mod player;
 mod summary;
@@ -60,11 +61,15 @@ pub struct Args {
     /// The cell file
     pub file: PathBuf,
     /// Connect to the executor at HOST:PORT
-    #[arg(long, conflicts_with_all = ["stdio", "mqtt"], required_unless_present_any = ["stdio", "mqtt"])]
+    #[arg(long, conflicts_with_all = ["stdio", "mqtt", "opcua_server"], required_unless_present_any = ["stdio", "mqtt", "opcua_server"])]
     pub connect: Option<String>,
     /// Speak the protocol on standard input and output (the summary goes to stderr)
-    #[arg(long, conflicts_with = "mqtt")]
+    #[arg(long, conflicts_with_all = ["mqtt", "opcua_server"])]
     pub stdio: bool,
+    /// Play the controllers as an OPC UA server listening on HOST:PORT (each robot an
+    /// object with Start, Phase and At), for `cellc bridge opcua`
+    #[arg(long, value_name = "HOST:PORT", conflicts_with = "mqtt")]
+    pub opcua_server: Option<String>,
     /// Connect with TLS, trusting the system's root certificates (or --tls-ca)
     #[arg(long, requires = "connect")]
     pub tls: bool,
@@ -161,6 +166,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
                     ca_file: a.mqtt_ca.clone(),
                     user: mqtt_user,
                 }),
+            opcua_server: a.opcua_server.clone(),
             speed: a.speed,
             noise: a.noise,
             seed: a.seed,
@@ -240,9 +246,10 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
         reconnects: 0,
         held: false,
     };
-    let stop = match &o.mqtt {
-        Some(t) => twin.run_mqtt(t).err(),
-        None => twin.run().err(),
+    let stop = match (&o.mqtt, &o.opcua_server) {
+        (Some(t), _) => twin.run_mqtt(t).err(),
+        (None, Some(listen)) => twin.run_opcua(listen).err(),
+        (None, None) => twin.run().err(),
     };
     match &stop {
         // Nobody to play against: say what to start, no summary of nothing.
@@ -315,7 +322,7 @@ fn play(path: &Path, o: &TwinOptions, stdout: &mut dyn Write, stderr: &mut dyn W
             s.wall_s
         );
     }
-    if o.connect.is_some() || o.mqtt.is_some() {
+    if o.connect.is_some() || o.mqtt.is_some() || o.opcua_server.is_some() {
         let _ = write!(stdout, "{text}");
     } else {
         let _ = write!(stderr, "{text}");

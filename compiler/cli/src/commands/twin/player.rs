@@ -529,6 +529,9 @@ pub struct TwinOptions<'a> {
     pub auth: crate::net::ClientAuth,
     /// Play the controllers over MQTT instead (`--mqtt`, `--prefix`).
     pub mqtt: Option<crate::commands::bridge::mqtt::MqttTarget>,
+    /// Play the controllers as an OPC UA server on this address instead
+    /// (`--opcua-server`).
+    pub opcua_server: Option<String>,
     pub speed: f64,
     pub noise: f64,
     pub seed: u64,

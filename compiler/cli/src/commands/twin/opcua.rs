@@ -1,0 +1,360 @@
+//! The twin over OPC UA (`cellc twin --opcua-server HOST:PORT`): it plays the cell's
+//! controllers as one OPC UA server with the address space of `docs/BRIDGES.md`, for
+//! `cellc bridge opcua`. Every robot is an object `ns=N;s=Cell/ROBOT` under `Objects`
+//! with a method `Start(id: Int64, target: String)` and String variables `Phase` and
+//! `At` (N is the twin's namespace, `urn:cellc:twin:robots`; the twin prints a map for the
+//! bridge). The server is async-opcua's, on a thread of its own; the plant, its pacing
+//! and its own safety check are the TCP twin's. As over MQTT, no executor answers
+//! here: a command starts at the cell time of the wall clock when `Start` is called,
+//! and a `Phase` change carries the cell time of the plant's event as its source
+//! timestamp (seconds after the twin's start), so the executor's clock is the cell's.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::time::{Duration, Instant};
+
+use cell_runtime::control::executor::protocol::{Event, Outgoing};
+use opcua::server::diagnostics::NamespaceMetadata;
+use opcua::server::node_manager::memory::{SimpleNodeManager, simple_node_manager};
+use opcua::server::{ServerBuilder, ServerHandle, SubscriptionCache};
+use opcua::types::{
+    Argument, DataTypeId, DataValue, DateTime, NodeId, ObjectId, StatusCode, Variant,
+};
+
+use super::player::{Stop, Twin};
+
+/// The twin's namespace URI.
+pub const NAMESPACE: &str = "urn:cellc:twin:robots";
+
+/// A call of `Start`, waiting for the plant's answer (`Err`: refused).
+pub struct Call {
+    pub id: u64,
+    pub robot: String,
+    pub to: String,
+    pub reply: Sender<Result<(), String>>,
+}
+
+/// The server and the nodes the plant writes.
+pub struct Served {
+    nm: Arc<SimpleNodeManager>,
+    subs: Arc<SubscriptionCache>,
+    /// Each robot's `Phase` and `At`.
+    nodes: HashMap<String, (NodeId, NodeId)>,
+    pub handle: ServerHandle,
+    /// When the cell's time 0 is, as OPC UA ticks (100 ns since 1601).
+    epoch: i64,
+}
+
+fn ticks_now() -> i64 {
+    let unix = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    (unix.as_secs() as i64 + 11_644_473_600) * 10_000_000 + i64::from(unix.subsec_nanos() / 100)
+}
+
+impl Served {
+    /// Show `robot` at `phase` (and first at `at`), with the source timestamp of cell
+    /// time `time`.
+    pub fn write(&self, robot: &str, at: Option<&str>, phase: &str, time: f64) {
+        let Some((p, a)) = self.nodes.get(robot) else {
+            return;
+        };
+        let ts = DateTime::from(self.epoch + (time * 1e7) as i64);
+        let dv = |v: &str| DataValue {
+            value: Some(Variant::from(v)),
+            status: Some(StatusCode::Good),
+            source_timestamp: Some(ts),
+            server_timestamp: Some(DateTime::now()),
+            ..Default::default()
+        };
+        let mut values = Vec::new();
+        if let Some(at) = at {
+            values.push((a, None, dv(at)));
+        }
+        values.push((p, None, dv(phase)));
+        let _ = self.nm.set_values(&self.subs, values.into_iter());
+    }
+}
+
+/// Start the server on `listen` with every robot's object; calls of `Start` go to
+/// `tx`. Returns the server, the address it listens on and its namespace index.
+pub fn serve(
+    listen: &str,
+    robots: &[String],
+    tx: Sender<Call>,
+) -> Result<(Served, String, u16), String> {
+    let std_listener =
+        std::net::TcpListener::bind(listen).map_err(|e| format!("--opcua-server {listen}: {e}"))?;
+    let addr = std_listener
+        .local_addr()
+        .map_err(|e| format!("--opcua-server {listen}: {e}"))?;
+    std_listener
+        .set_nonblocking(true)
+        .map_err(|e| e.to_string())?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the OPC UA runtime: {e}"))?;
+    // The server's parts start tasks of their own when they are built.
+    let guard = rt.enter();
+    let pki = std::env::temp_dir().join(format!("cellc-twin-pki-{}", std::process::id()));
+    let (server, handle) = ServerBuilder::new_anonymous("cellc twin")
+        .application_uri("urn:cellc:twin")
+        .product_uri("urn:cellc:twin")
+        .host(addr.ip().to_string())
+        .port(addr.port())
+        .pki_dir(pki)
+        .create_sample_keypair(false)
+        .subscription_poll_interval_ms(2)
+        .with_node_manager(simple_node_manager(
+            NamespaceMetadata {
+                namespace_uri: NAMESPACE.into(),
+                ..Default::default()
+            },
+            "cellc-twin",
+        ))
+        .build()
+        .map_err(|e| format!("the OPC UA server: {e}"))?;
+    let nm = handle
+        .node_managers()
+        .get_of_type::<SimpleNodeManager>()
+        .ok_or("the OPC UA server has no node manager for the twin")?;
+    let ns = nm
+        .namespaces()
+        .iter()
+        .find(|(_, u)| *u == NAMESPACE)
+        .map(|(i, _)| *i)
+        .ok_or("the OPC UA server has not the twin's namespace")?;
+    let mut nodes = HashMap::new();
+    {
+        let mut space = nm.address_space().write();
+        for r in robots {
+            let obj = NodeId::new(ns, format!("Cell/{r}"));
+            let phase = NodeId::new(ns, format!("Cell/{r}/Phase"));
+            let at = NodeId::new(ns, format!("Cell/{r}/At"));
+            let start = NodeId::new(ns, format!("Cell/{r}/Start"));
+            let args = NodeId::new(ns, format!("Cell/{r}/Start/InputArguments"));
+            opcua::nodes::ObjectBuilder::new(&obj, r.as_str(), r.as_str())
+                .organized_by(ObjectId::ObjectsFolder)
+                .insert(&mut *space);
+            opcua::nodes::VariableBuilder::new(&phase, "Phase", "Phase")
+                .data_type(DataTypeId::String)
+                .value("Idle")
+                .component_of(obj.clone())
+                .insert(&mut *space);
+            opcua::nodes::VariableBuilder::new(&at, "At", "At")
+                .data_type(DataTypeId::String)
+                .value("home")
+                .component_of(obj.clone())
+                .insert(&mut *space);
+            let arg = |name: &str, t: DataTypeId| Argument {
+                name: name.into(),
+                data_type: t.into(),
+                value_rank: -1,
+                array_dimensions: None,
+                description: Default::default(),
+            };
+            opcua::nodes::MethodBuilder::new(&start, "Start", "Start")
+                .component_of(obj.clone())
+                .executable(true)
+                .user_executable(true)
+                .input_args(
+                    &mut *space,
+                    &args,
+                    &[
+                        arg("id", DataTypeId::Int64),
+                        arg("target", DataTypeId::String),
+                    ],
+                )
+                .insert(&mut *space);
+            let (tx, robot) = (tx.clone(), r.clone());
+            nm.inner().add_method_callback(start, move |a: &[Variant]| {
+                let (Some(Variant::Int64(id)), Some(Variant::String(to))) = (a.first(), a.get(1))
+                else {
+                    return Err(StatusCode::BadInvalidArgument);
+                };
+                let (reply, answer) = mpsc::channel();
+                let call = Call {
+                    id: *id as u64,
+                    robot: robot.clone(),
+                    to: to.as_ref().to_string(),
+                    reply,
+                };
+                tx.send(call).map_err(|_| StatusCode::BadShutdown)?;
+                match answer.recv_timeout(Duration::from_secs(5)) {
+                    Ok(Ok(())) => Ok(Vec::new()),
+                    Ok(Err(_)) => Err(StatusCode::BadInvalidState),
+                    Err(_) => Err(StatusCode::BadTimeout),
+                }
+            });
+            nodes.insert(r.clone(), (phase, at));
+        }
+    }
+    let subs = handle.subscriptions().clone();
+    drop(guard);
+    std::thread::spawn(move || {
+        rt.block_on(async move {
+            match tokio::net::TcpListener::from_std(std_listener) {
+                Ok(l) => {
+                    let _ = server.run_with(l).await;
+                }
+                Err(e) => eprintln!("twin: the OPC UA server: {e}"),
+            }
+        })
+    });
+    let served = Served {
+        nm,
+        subs,
+        nodes,
+        handle,
+        epoch: ticks_now(),
+    };
+    // Every robot idle at home, `At` and `Phase` with one timestamp.
+    for r in robots {
+        served.write(r, Some("home"), "Idle", 0.0);
+    }
+    Ok((served, addr.to_string(), ns))
+}
+
+/// What the twin's server shows of each robot besides the plant: whether its motion
+/// is a recover, and the last command id it started.
+#[derive(Default)]
+struct Shown {
+    recover: bool,
+    last_id: Option<u64>,
+    phase: &'static str,
+}
+
+impl Twin<'_> {
+    /// Play the cell as an OPC UA server until its cycles are done.
+    pub(crate) fn run_opcua(&mut self, listen: &str) -> Result<(), Stop> {
+        let robots: Vec<String> = self
+            .plant
+            .spec()
+            .robots
+            .iter()
+            .map(|r| r.name.clone())
+            .collect();
+        let (tx, rx): (Sender<Call>, Receiver<Call>) = mpsc::channel();
+        let (served, addr, ns) = serve(listen, &robots, tx).map_err(Stop::Unreachable)?;
+        let mut map = format!("endpoint = \"opc.tcp://{addr}/\"\n");
+        for r in &robots {
+            map += &format!("[robots.{r}]\nobject = \"ns={ns};s=Cell/{r}\"\n");
+        }
+        eprintln!(
+            "twin: OPC UA server at opc.tcp://{addr}/ (namespace {ns} = {NAMESPACE}); a map for `cellc bridge opcua`:\n{map}"
+        );
+        let mut shown: HashMap<String, Shown> = robots
+            .iter()
+            .map(|r| {
+                (
+                    r.clone(),
+                    Shown {
+                        phase: "Idle",
+                        ..Default::default()
+                    },
+                )
+            })
+            .collect();
+        self.connected_once = true;
+        self.plant.begin(0.0, 0);
+        self.t0 = 0.0;
+        self.wall0 = Instant::now();
+        let mut last_progress: Option<Instant> = None;
+        loop {
+            if self.plant.cycle_times().len() as u64 >= self.o.cycles {
+                // Let the last notifications go out before the server stops.
+                std::thread::sleep(Duration::from_millis(500));
+                served.handle.cancel();
+                return Ok(());
+            }
+            let next = self.plant.next_end();
+            let deadline = if next.is_finite() {
+                self.wall_at_cell(next)
+            } else {
+                match last_progress {
+                    Some(t) => t + Duration::from_secs_f64(self.o.timeout_s),
+                    // Nothing asked yet: wait for the bridge as long as it takes.
+                    None => Instant::now() + Duration::from_secs(3600),
+                }
+            };
+            match rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+                Ok(call) => {
+                    last_progress = Some(Instant::now());
+                    let s = shown.entry(call.robot.clone()).or_default();
+                    if s.last_id == Some(call.id) {
+                        let _ = call.reply.send(Ok(()));
+                        continue;
+                    }
+                    let t = self.cell_now().max(self.plant.now()).min(next);
+                    self.plant.set_now(t);
+                    let cmd = Outgoing::Command {
+                        id: call.id,
+                        robot: call.robot.clone(),
+                        to: call.to.clone(),
+                    };
+                    match self.plant.message(&cmd) {
+                        Some(Event::Reject { reason, .. }) => {
+                            self.events += 1;
+                            let _ = call.reply.send(Err(reason));
+                        }
+                        _ => {
+                            s.last_id = Some(call.id);
+                            s.recover = s.phase == "Broken";
+                            s.phase = "Moving";
+                            served.write(&call.robot, None, "Moving", t);
+                            let _ = call.reply.send(Ok(()));
+                        }
+                    }
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(Stop::Stalled("the OPC UA server stopped".into()));
+                }
+                Err(RecvTimeoutError::Timeout) if next.is_finite() => {
+                    for e in self.plant.advance_to(next) {
+                        self.events += 1;
+                        let robot = e.robot().unwrap_or_default().to_string();
+                        let s = shown.entry(robot.clone()).or_default();
+                        let (at, phase) = match &e {
+                            Event::Arrived { at, .. } if s.recover => {
+                                (Some(at.as_str()), "Repairing")
+                            }
+                            Event::Arrived { at, .. } if at == "home" => {
+                                (Some(at.as_str()), "Idle")
+                            }
+                            Event::Arrived { at, .. } => (Some(at.as_str()), "Working"),
+                            Event::Interrupted { at, .. } => (Some(at.as_str()), "Broken"),
+                            Event::Done { .. } => (None, "Idle"),
+                            Event::Repaired { .. } => {
+                                s.recover = false;
+                                (None, "Idle")
+                            }
+                            Event::Reject { .. } => continue,
+                        };
+                        s.phase = phase;
+                        served.write(&robot, at, phase, e.time().unwrap_or(next));
+                    }
+                    last_progress = Some(Instant::now());
+                }
+                Err(RecvTimeoutError::Timeout) => {
+                    served.handle.cancel();
+                    return Err(Stop::Stalled(format!(
+                        "stalled: no robot is busy and no Start came for {} s (cycle {} of {})",
+                        self.o.timeout_s,
+                        self.plant.cycle_times().len() + 1,
+                        self.o.cycles
+                    )));
+                }
+            }
+        }
+    }
+
+    fn cell_now(&self) -> f64 {
+        self.t0 + self.wall0.elapsed().as_secs_f64() * self.o.speed
+    }
+
+    fn wall_at_cell(&self, t: f64) -> Instant {
+        self.wall0 + Duration::from_secs_f64(((t - self.t0) / self.o.speed).max(0.0))
+    }
+}
