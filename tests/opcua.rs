@@ -6,9 +6,9 @@
 //! there). `cellc serve`, the bridge and the server run as real processes on loopback.
 //!
 //! - 25 underbody cycles with interruptions, rejected commands and a malformed `Phase`,
-//!   and the server killed and started again after 10 cycles: every task done once per
-//!   cycle in the executor's journal, nothing refused by the executor, the bridge's
-//!   state changes seen by an observer.
+//!   the server killed and started again after 10 cycles and the bridge after 17:
+//!   every task done once per cycle in the executor's journal, nothing refused by the
+//!   executor, the bridge's state changes seen by an observer.
 //! - Wrong maps refused before any command, naming the robot, the node and what was
 //!   found there.
 //! - Basic256Sha256 SignAndEncrypt with the certificate of `--make-cert` and a
@@ -229,6 +229,13 @@ fn opcua_through_a_server_restart() {
     plc.kill9();
     std::thread::sleep(Duration::from_secs(2));
     plc.restart();
+    // And the bridge itself killed and started again: it learns the executor's view
+    // and compares the server's values with it.
+    wait_for("cycle 17", 60, || obs.cycles() >= 17);
+    let first = bridge_p.log().join("\n");
+    drop(bridge_p);
+    std::thread::sleep(Duration::from_millis(300));
+    let bridge_p = bridge(&addr, &map);
     let until = Instant::now() + Duration::from_secs(90);
     while obs.cycles() < 25 {
         assert!(Instant::now() < until, "{}", logs(&bridge_p, &serve));
@@ -258,9 +265,14 @@ fn opcua_through_a_server_restart() {
     assert!(refused.is_empty(), "{refused:?}");
     let blog = bridge_p.log().join("\n");
     assert!(
-        blog.contains("bad input #1 (malformed)") && blog.contains("Dancing"),
+        first.contains("bad input #1 (malformed)") && first.contains("Dancing"),
+        "{first}"
+    );
+    assert!(
+        blog.contains("reconciled with the executor's state: cycle 1"),
         "{blog}"
     );
+    let blog = format!("{first}\n{blog}");
     let states: Vec<(String, String)> = obs
         .messages("bridge")
         .iter()

@@ -117,8 +117,12 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 fn main() {
-    mqtt();
-    opcua();
+    if std::env::var_os("CELLC_BENCH_ONLY").is_none_or(|v| v == "mqtt") {
+        mqtt();
+    }
+    if std::env::var_os("CELLC_BENCH_ONLY").is_none_or(|v| v == "opcua") {
+        opcua();
+    }
 }
 
 fn table(title: &str, rtt: &mut [f64]) {
@@ -163,7 +167,7 @@ fn opcua() {
     let robots: Vec<String> = ["R00", "R01", "R02", "R03"].map(String::from).to_vec();
     let (tx, rx) = std::sync::mpsc::channel::<Call>();
     let (served, listen, ns) = serve("127.0.0.1:0", &robots, tx).unwrap();
-    let mut map = format!("endpoint = \"opc.tcp://{listen}/\"\npublishing_interval_ms = 1\n");
+    let mut map = format!("endpoint = \"opc.tcp://{listen}/\"\n");
     for r in &robots {
         map += &format!("[robots.{r}]\nobject = \"ns={ns};s=Cell/{r}\"\n");
     }
@@ -174,7 +178,11 @@ fn opcua() {
             .args(["bridge", "opcua", "--serve", &addr, "--map"])
             .arg(&map_path)
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(if std::env::var_os("CELLC_BENCH_LOG").is_some() {
+                Stdio::inherit()
+            } else {
+                Stdio::null()
+            })
             .spawn()
             .unwrap(),
     );
@@ -188,6 +196,9 @@ fn opcua() {
             break;
         };
         let _ = call.reply.send(Ok(()));
+        if std::env::var_os("CELLC_BENCH_LOG").is_some() {
+            eprintln!("bench: Start({}, {}) on {}", call.id, call.to, call.robot);
+        }
         if last_id.get(&call.robot) == Some(&call.id) {
             continue; // a repeat: a no-op, as the contract asks
         }

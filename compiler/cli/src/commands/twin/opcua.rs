@@ -99,7 +99,14 @@ pub fn serve(
     // The server's parts start tasks of their own when they are built.
     let guard = rt.enter();
     let pki = std::env::temp_dir().join(format!("cellc-twin-pki-{}", std::process::id()));
-    let (server, handle) = ServerBuilder::new_anonymous("cellc twin")
+    let mut builder = ServerBuilder::new_anonymous("cellc twin");
+    // Changes as they come (a motion shorter than the defaults' 100 ms would be
+    // missed), published within milliseconds.
+    let limits = &mut builder.limits_mut().subscriptions;
+    limits.min_sampling_interval_ms = 0.0;
+    limits.min_publishing_interval_ms = 1.0;
+    limits.max_monitored_item_queue_size = 64;
+    let (server, handle) = builder
         .application_uri("urn:cellc:twin")
         .product_uri("urn:cellc:twin")
         .host(addr.ip().to_string())

@@ -202,6 +202,8 @@ struct RobotState {
     at: Option<String>,
     /// A command was started that no change has consumed yet.
     commanded: bool,
+    /// The last `Phase` value seen.
+    phase: Option<Phase>,
 }
 
 /// The side's task: routes commands to the servers' tasks and turns their samples
@@ -355,8 +357,33 @@ impl Side {
     }
 
     /// The samples of one publish response, in order of their source timestamps
-    /// (`At` before `Phase` at the same time).
+    /// (`At` before `Phase` at the same time). A server that samples its variables
+    /// may show a new `At` with no change of `Phase` (the robot left and came back to
+    /// the same phase between two samples): such an `At` counts as a change to the
+    /// phase last seen, at its time.
     fn samples(&mut self, mut s: Vec<Sample>) -> bool {
+        let mut same_phase = Vec::new();
+        for x in s.iter().filter(|x| x.at) {
+            let of = |y: &&Sample| !y.at && y.robot == x.robot;
+            if s.iter().filter(of).any(|y| y.ts >= x.ts) {
+                continue; // a change of Phase follows: it reads this At
+            }
+            let before = s
+                .iter()
+                .filter(of)
+                .max_by(|a, b| a.ts.total_cmp(&b.ts))
+                .and_then(|y| y.value.as_ref().ok())
+                .and_then(|v| Phase::parse(v));
+            let last = self.robots.get(&x.robot).and_then(|r| r.phase);
+            if let Some(p) = before.or(last) {
+                same_phase.push(Sample {
+                    at: false,
+                    value: Ok(p.name().to_string()),
+                    ..x.clone()
+                });
+            }
+        }
+        s.extend(same_phase);
         s.sort_by(|a, b| a.ts.total_cmp(&b.ts).then(b.at.cmp(&a.at)));
         for x in s {
             if !self.sample(x) {
@@ -397,6 +424,7 @@ impl Side {
         let Some(r) = self.robots.get_mut(&x.robot) else {
             return true;
         };
+        r.phase = Some(phase);
         let Some(known) = r.known.clone() else {
             r.known = Some(Known {
                 phase,
