@@ -30,6 +30,8 @@ use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
 use serde_json::{Value, json};
 
 const SAMPLES: usize = 3000;
+/// OPC UA round trips (fewer: each is slower).
+const OPCUA_SAMPLES: usize = 1000;
 
 struct Killed(Child);
 
@@ -167,7 +169,7 @@ fn opcua() {
     let robots: Vec<String> = ["R00", "R01", "R02", "R03"].map(String::from).to_vec();
     let (tx, rx) = std::sync::mpsc::channel::<Call>();
     let (served, listen, ns) = serve("127.0.0.1:0", &robots, tx).unwrap();
-    let mut map = format!("endpoint = \"opc.tcp://{listen}/\"\n");
+    let mut map = format!("endpoint = \"opc.tcp://{listen}/\"\npublishing_interval_ms = 1\n");
     for r in &robots {
         map += &format!("[robots.{r}]\nobject = \"ns={ns};s=Cell/{r}\"\n");
     }
@@ -191,7 +193,7 @@ fn opcua() {
     let mut waiting: HashMap<String, Instant> = HashMap::new();
     let mut rtt = Vec::with_capacity(SAMPLES);
     let deadline = Instant::now() + Duration::from_secs(120);
-    while rtt.len() < SAMPLES && Instant::now() < deadline {
+    while rtt.len() < OPCUA_SAMPLES && Instant::now() < deadline {
         let Ok(call) = rx.recv_timeout(Duration::from_secs(10)) else {
             break;
         };
