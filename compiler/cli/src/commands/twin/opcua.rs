@@ -84,20 +84,30 @@ pub fn serve(
     robots: &[String],
     tx: Sender<Call>,
 ) -> Result<(Served, String, u16), String> {
-    let std_listener =
-        std::net::TcpListener::bind(listen).map_err(|e| format!("--opcua-server {listen}: {e}"))?;
-    let addr = std_listener
-        .local_addr()
-        .map_err(|e| format!("--opcua-server {listen}: {e}"))?;
-    std_listener
-        .set_nonblocking(true)
-        .map_err(|e| e.to_string())?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .map_err(|e| format!("cannot start the OPC UA runtime: {e}"))?;
     // The server's parts start tasks of their own when they are built.
     let guard = rt.enter();
+    let bad = |e: std::io::Error| format!("--opcua-server {listen}: {e}");
+    let want = std::net::ToSocketAddrs::to_socket_addrs(listen)
+        .map_err(bad)?
+        .next()
+        .ok_or_else(|| format!("--opcua-server {listen}: no address"))?;
+    let sock = if want.is_ipv4() {
+        tokio::net::TcpSocket::new_v4()
+    } else {
+        tokio::net::TcpSocket::new_v6()
+    }
+    .map_err(bad)?;
+    // Accepted connections inherit it: every message is one the bridge waits for,
+    // and async-opcua does not set it itself.
+    sock.set_nodelay(true).map_err(bad)?;
+    sock.set_reuseaddr(true).map_err(bad)?;
+    sock.bind(want).map_err(bad)?;
+    let listener = sock.listen(128).map_err(bad)?;
+    let addr = listener.local_addr().map_err(bad)?;
     let pki = std::env::temp_dir().join(format!("cellc-twin-pki-{}", std::process::id()));
     let mut builder = ServerBuilder::new_anonymous("cellc twin");
     // Changes as they come (a motion shorter than the defaults' 100 ms would be
@@ -202,11 +212,8 @@ pub fn serve(
     drop(guard);
     std::thread::spawn(move || {
         rt.block_on(async move {
-            match tokio::net::TcpListener::from_std(std_listener) {
-                Ok(l) => {
-                    let _ = server.run_with(l).await;
-                }
-                Err(e) => eprintln!("twin: the OPC UA server: {e}"),
+            if let Err(e) = server.run_with(listener).await {
+                eprintln!("twin: the OPC UA server: {e}");
             }
         })
     });
