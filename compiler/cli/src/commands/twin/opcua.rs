@@ -77,19 +77,9 @@ impl Served {
     }
 }
 
-/// Start the server on `listen` with every robot's object; calls of `Start` go to
-/// `tx`. Returns the server, the address it listens on and its namespace index.
-pub fn serve(
-    listen: &str,
-    robots: &[String],
-    tx: Sender<Call>,
-) -> Result<(Served, String, u16), String> {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .map_err(|e| format!("cannot start the OPC UA runtime: {e}"))?;
-    // The server's parts start tasks of their own when they are built.
-    let guard = rt.enter();
+/// The listening socket of `--opcua-server` (inside the server's runtime), and the
+/// address it got.
+fn bind(listen: &str) -> Result<(tokio::net::TcpListener, std::net::SocketAddr), String> {
     let bad = |e: std::io::Error| format!("--opcua-server {listen}: {e}");
     let want = std::net::ToSocketAddrs::to_socket_addrs(listen)
         .map_err(bad)?
@@ -108,6 +98,23 @@ pub fn serve(
     sock.bind(want).map_err(bad)?;
     let listener = sock.listen(128).map_err(bad)?;
     let addr = listener.local_addr().map_err(bad)?;
+    Ok((listener, addr))
+}
+
+/// Start the server on `listen` with every robot's object; calls of `Start` go to
+/// `tx`. Returns the server, the address it listens on and its namespace index.
+pub fn serve(
+    listen: &str,
+    robots: &[String],
+    tx: Sender<Call>,
+) -> Result<(Served, String, u16), String> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the OPC UA runtime: {e}"))?;
+    // The server's parts start tasks of their own when they are built.
+    let guard = rt.enter();
+    let (listener, addr) = bind(listen)?;
     let pki = std::env::temp_dir().join(format!("cellc-twin-pki-{}", std::process::id()));
     let mut builder = ServerBuilder::new_anonymous("cellc twin");
     // Changes as they come (a motion shorter than the defaults' 100 ms would be
