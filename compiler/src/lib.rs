@@ -12,6 +12,7 @@ pub mod generate;
 pub mod geometry;
 pub mod ide;
 pub mod journal;
+pub mod kinematics;
 pub mod lower;
 pub mod model;
 pub mod pipeline;

@@ -55,6 +55,9 @@ pub enum ReachSource {
     Radius,
     /// Neither: the robot reaches nothing.
     None,
+    /// A URDF robot without `reach`: every positioned task that inverse kinematics
+    /// reaches, within the joint limits and clear of the obstacles.
+    Kinematics,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -79,6 +82,35 @@ pub struct Robot {
     /// LANGUAGE.md: a robot uses geometry when it has `base`, `home` and `speed` and
     /// every task in its reach has a position.
     pub uses_geometry: bool,
+    /// cellc's `urdf` field: the robot's URDF model, placed (None: the capsule model).
+    pub urdf: Option<UrdfRobot>,
+}
+
+/// A robot's URDF model as the cell places it.
+#[derive(Clone, Debug)]
+pub struct UrdfRobot {
+    /// The file as written in the cell.
+    pub file: String,
+    /// Where the `urdf` field's value was written.
+    pub span: Span,
+    pub placed: crate::kinematics::Placed,
+    /// `base_yaw`, radians.
+    pub yaw: f64,
+    /// `tool`: the tool point in the flange frame, metres.
+    pub tool: Vec3,
+    /// `joint_speed`: the share of the URDF velocity limits the robot moves at.
+    pub joint_speed: f64,
+}
+
+impl PartialEq for UrdfRobot {
+    fn eq(&self, o: &UrdfRobot) -> bool {
+        self.file == o.file
+            && self.span == o.span
+            && self.yaw == o.yaw
+            && self.tool == o.tool
+            && self.joint_speed == o.joint_speed
+            && self.placed.model.flange == o.placed.model.flange
+    }
 }
 
 impl Robot {
@@ -103,6 +135,9 @@ pub struct Task {
     pub span: Span,
     pub pos: Option<Vec3>,
     pub pos_span: Option<Span>,
+    /// cellc's `normal`: the tool's approach direction at the task (unit; straight
+    /// down, `(0, 0, -1)`, by default). Only URDF robots use it.
+    pub normal: Vec3,
     pub after: Vec<TaskId>,
     /// Duration per robot, `Some` exactly for the robots that reach the task.
     pub duration_ticks: Vec<Option<u32>>,
@@ -114,6 +149,23 @@ pub struct Obstacle {
     pub span: Span,
     pub center: Vec3,
     pub size: Vec3,
+    /// cellc's `mesh`: an STL mesh whose origin is put at the declared `center`;
+    /// `center` and `size` above are then its bounding box, which the capsule model
+    /// plans around.
+    pub mesh: Option<ObstacleMesh>,
+}
+
+/// A mesh obstacle: its triangles in the cell frame.
+#[derive(Clone, Debug)]
+pub struct ObstacleMesh {
+    pub file: String,
+    pub mesh: std::sync::Arc<parry3d::shape::TriMesh>,
+}
+
+impl PartialEq for ObstacleMesh {
+    fn eq(&self, o: &ObstacleMesh) -> bool {
+        self.file == o.file && self.mesh.vertices() == o.mesh.vertices()
+    }
 }
 
 /// `conflict R00.t11 <-> R02.t0;`

@@ -12,6 +12,12 @@ use crate::source::{Sources, Span};
 use crate::syntax::ast::{self, Ident};
 use crate::text::{count, fmt_num};
 
+/// Models read in one check, by (path, flange).
+pub(super) type ModelCache = std::collections::BTreeMap<
+    (std::path::PathBuf, Option<String>),
+    Result<std::sync::Arc<crate::kinematics::RobotModel>, crate::kinematics::load::LoadError>,
+>;
+
 /// A kind declaration with its evaluated fields.
 pub(super) struct KindInfo<'a> {
     pub(super) decl: &'a ast::KindDecl,
@@ -27,6 +33,11 @@ pub(super) struct Checker<'a, 's> {
     pub(super) tick_s: f64,
     /// Spans already warned about for rounding (a kind's value is used by many robots).
     rounded: HashSet<Span>,
+    /// URDF models read in this check.
+    pub(super) models: ModelCache,
+    /// The obstacles, for the reach sets that inverse kinematics derives.
+    pub(super) world: crate::kinematics::world::World,
+    pub(super) clearance_m: f64,
 }
 
 /// The tasks and robots of a cell, in declaration order, and their indices by name.
@@ -81,6 +92,9 @@ impl<'a, 's> Checker<'a, 's> {
             kinds,
             tick_s: 0.1,
             rounded: HashSet::new(),
+            models: Default::default(),
+            world: Default::default(),
+            clearance_m: 0.0,
         }
     }
 

@@ -172,7 +172,13 @@ impl<'a> Checker<'a, '_> {
             let what = format!("obstacle `{}`", o.name.name);
             let f = fields::eval(&o.fields, &what, fields::OBSTACLE, self.diags);
             let mut missing = Vec::new();
-            for need in ["center", "size"] {
+            let mesh_file = f.get("mesh").map(|m| (m.str(), m.span));
+            let needs: &[&str] = if mesh_file.is_some() {
+                &["center"]
+            } else {
+                &["center", "size"]
+            };
+            for &need in needs {
                 if !f.contains_key(need) {
                     missing.push(need);
                 }
@@ -190,12 +196,28 @@ impl<'a> Checker<'a, '_> {
                 );
                 continue;
             }
-            if let (Some(center), Some(size)) = (f["center"].vec3(), f["size"].vec3()) {
+            if let Some((file, span)) = mesh_file {
+                let (Some(file), Some(center)) = (file, f["center"].vec3()) else {
+                    continue;
+                };
+                if let Some(mesh) = self.obstacle_mesh(file, span, center) {
+                    let bb = mesh.mesh.local_aabb();
+                    let (c, s) = (bb.center(), bb.extents());
+                    model_obstacles.push(Obstacle {
+                        name: o.name.name.clone(),
+                        span: o.name.span,
+                        center: [c.x.into(), c.y.into(), c.z.into()],
+                        size: [s.x.into(), s.y.into(), s.z.into()],
+                        mesh: Some(mesh),
+                    });
+                }
+            } else if let (Some(center), Some(size)) = (f["center"].vec3(), f["size"].vec3()) {
                 model_obstacles.push(Obstacle {
                     name: o.name.name.clone(),
                     span: o.name.span,
                     center,
                     size,
+                    mesh: None,
                 });
             }
         }

@@ -75,6 +75,7 @@ impl Checker<'_, '_> {
                 span: t.name.span,
                 pos: tinfo[i].pos,
                 pos_span: tinfo[i].pos_span,
+                normal: tinfo[i].normal,
                 after: tinfo[i].after.iter().map(|(d, _)| *d).collect(),
                 duration_ticks: per_robot,
             });

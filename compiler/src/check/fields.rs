@@ -21,6 +21,14 @@ pub enum Ty {
     /// A vector of positive lengths.
     Size,
     TaskSet,
+    /// A file name, as a string (`urdf`, `mesh`).
+    File,
+    /// A name (`flange`: a URDF link).
+    Name,
+    /// An angle (`base_yaw`).
+    Angle,
+    /// A direction: a bare vector, not zero, normalised (`normal`).
+    Direction,
 }
 
 pub type Defs = &'static [(&'static str, Ty, &'static str)];
@@ -66,17 +74,28 @@ pub const ROBOT: Defs = &[
         Ty::Duration(false),
         "time at home to repair after an interruption",
     ),
+    ("urdf", Ty::File, "the robot's URDF model (opt-in)"),
+    ("flange", Ty::Name, "the URDF link that carries the tool"),
+    ("tool", Ty::Position, "the tool point, in the flange frame"),
+    ("base_yaw", Ty::Angle, "the robot's turn about the vertical"),
+    (
+        "joint_speed",
+        Ty::Probability,
+        "share of the URDF joint speed limits",
+    ),
 ];
 
 pub const TASK: Defs = &[
     ("pos", Ty::Position, "the task's tool position"),
     ("duration", Ty::Duration(false), "how long the task takes"),
     ("after", Ty::TaskSet, "tasks that must be done first"),
+    ("normal", Ty::Direction, "the tool's approach direction"),
 ];
 
 pub const OBSTACLE: Defs = &[
     ("center", Ty::Position, "centre of the box"),
     ("size", Ty::Size, "edge lengths of the box"),
+    ("mesh", Ty::File, "an STL mesh placed at `center`"),
 ];
 
 #[derive(Clone, Debug)]
@@ -85,6 +104,8 @@ pub enum Val<'a> {
     Num(f64),
     Vec3(Vec3),
     Set(&'a [Ident]),
+    Str(&'a str),
+    Name(&'a Ident),
 }
 
 #[derive(Clone, Debug)]
@@ -191,6 +212,30 @@ pub fn eval_value<'a>(
             ok.then_some(Val::Vec3(s))
         }
         Ty::TaskSet => units::name_set(v, diags).map(Val::Set),
+        Ty::File => match &v.kind {
+            crate::syntax::ast::ValueKind::Str(s) if !s.is_empty() => Some(Val::Str(s)),
+            _ => {
+                diags.push(units::wrong_type(
+                    v,
+                    "a file name in quotes",
+                    Some(format!("e.g. {what} = \"robots/irb6640.urdf\";")),
+                ));
+                None
+            }
+        },
+        Ty::Name => match &v.kind {
+            crate::syntax::ast::ValueKind::Name(i) => Some(Val::Name(i)),
+            _ => {
+                diags.push(units::wrong_type(
+                    v,
+                    "a link name",
+                    Some("e.g. `flange = tool0;`".into()),
+                ));
+                None
+            }
+        },
+        Ty::Angle => units::quantity(v, Dim::Angle, diags).map(Val::Num),
+        Ty::Direction => units::direction(v, diags).map(Val::Vec3),
     }
 }
 
@@ -205,6 +250,20 @@ impl<'a> FieldVal<'a> {
     pub fn vec3(&self) -> Option<Vec3> {
         match self.val {
             Some(Val::Vec3(v)) => Some(v),
+            _ => None,
+        }
+    }
+
+    pub fn str(&self) -> Option<&'a str> {
+        match self.val {
+            Some(Val::Str(s)) => Some(s),
+            _ => None,
+        }
+    }
+
+    pub fn name(&self) -> Option<&'a Ident> {
+        match self.val {
+            Some(Val::Name(i)) => Some(i),
             _ => None,
         }
     }

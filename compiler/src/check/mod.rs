@@ -19,6 +19,7 @@ mod dependencies;
 mod durations;
 pub mod fields;
 pub mod load;
+mod models;
 mod moves;
 mod properties;
 mod robots;
@@ -102,6 +103,14 @@ impl<'a> Checker<'a, '_> {
         let clearance_m = self.cell_fields(c, &items.cell_fields);
         let names = Names::new(&items.tasks, &items.robots);
         let tinfo = self.task_fields(&items.tasks, &names);
+        // Obstacles before robots: a URDF robot's reach set is derived against them.
+        let model_obstacles = self.obstacles(&items.obstacles);
+        self.world = crate::kinematics::world::World::new(
+            model_obstacles
+                .iter()
+                .map(|o| (o.center, o.size, o.mesh.as_ref().map(|m| &m.mesh))),
+        );
+        self.clearance_m = clearance_m;
         let robots = self.robots(&items.robots, &items.tasks, &tinfo, &names);
         let model_tasks = self.tasks(&items.tasks, &tinfo, &robots, &items.robots, &names);
         self.nothing_to_schedule(c, robots.model.is_empty(), model_tasks.is_empty());
@@ -116,7 +125,6 @@ impl<'a> Checker<'a, '_> {
             &robots.kind_unknown,
         );
         let model_conflicts = self.conflicts(&items.conflicts, &robots.model, &names);
-        let model_obstacles = self.obstacles(&items.obstacles);
         let model_props = self.properties(&items.props, &robots.model, &names);
         Some(Cell {
             name: c.name.name.clone(),

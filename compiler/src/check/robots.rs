@@ -8,7 +8,8 @@ use super::checker::{Checker, Names, unknown};
 use super::fields::{self, FieldMap, FieldVal};
 use super::tasks::TaskInfo;
 use crate::diagnostics::{Code, Diagnostic};
-use crate::model::{ReachSource, Robot, TaskId, dist};
+use crate::kinematics::{Placed, ik};
+use crate::model::{ReachSource, Robot, TaskId, UrdfRobot, dist};
 use crate::source::Span;
 use crate::syntax::ast;
 
@@ -69,12 +70,21 @@ impl<'a> Checker<'a, '_> {
         let base = vec3("base");
         let home = vec3("home");
         let reach_radius_m = num("reach_radius");
-        let (reach_source, reach) = self.reach(&merged, reach_radius_m, base, tasks, tinfo, names);
+        let urdf = self.robot_urdf(&merged, base);
+        if merged.contains_key("urdf") && urdf.is_none() {
+            kind_unknown = true;
+        }
+        let (mut reach_source, mut reach) =
+            self.reach(&merged, reach_radius_m, base, tasks, tinfo, names);
+        if let (Some(u), false) = (&urdf, merged.contains_key("reach")) {
+            reach_source = ReachSource::Kinematics;
+            reach = self.kinematic_reach(u, home, tasks, tinfo);
+        }
         let speed_mps = num("speed");
         let reach_list: Vec<TaskId> = reach.keys().copied().collect();
         let uses_geometry = base.is_some()
             && home.is_some()
-            && speed_mps.is_some()
+            && (speed_mps.is_some() || urdf.is_some())
             && reach_list.iter().all(|&t| tinfo[t].pos.is_some());
         let move_time_ticks = merged
             .get("move_time")
@@ -94,6 +104,7 @@ impl<'a> Checker<'a, '_> {
             let why = match reach_source {
                 ReachSource::Explicit(_) => "its `reach` set is empty".to_string(),
                 ReachSource::Radius => "no task lies within its `reach_radius` of its `base`".to_string(),
+                ReachSource::Kinematics => "inverse kinematics reaches no task clear of the obstacles".to_string(),
                 ReachSource::None => {
                     "it has no `reach` set, and none can be derived (that needs `reach_radius` and `base`)".to_string()
                 }
@@ -122,8 +133,70 @@ impl<'a> Checker<'a, '_> {
             interrupt: num("interrupt").unwrap_or(0.0),
             repair_ticks,
             uses_geometry,
+            urdf,
         };
         (robot, default_duration, kind_unknown)
+    }
+
+    /// The robot's URDF model, placed, when it has a `urdf` (problems reported).
+    fn robot_urdf(&mut self, merged: &FieldMap<'a>, base: Option<[f64; 3]>) -> Option<UrdfRobot> {
+        let f = merged.get("urdf")?;
+        let (file, span) = (f.str()?, f.span);
+        let flange = merged
+            .get("flange")
+            .and_then(FieldVal::name)
+            .map(|i| (i.name.as_str(), i.span));
+        let model = self.urdf_model(file, span, flange)?;
+        let num = |n: &str| merged.get(n).and_then(FieldVal::num);
+        let yaw = num("base_yaw").unwrap_or(0.0);
+        let tool = merged
+            .get("tool")
+            .and_then(FieldVal::vec3)
+            .unwrap_or([0.0; 3]);
+        let joint_speed = num("joint_speed").unwrap_or(1.0);
+        if let Some(js) = merged.get("joint_speed").filter(|_| joint_speed <= 0.0) {
+            self.diags.push(
+                Diagnostic::new(Code::E0203, "`joint_speed` must be positive")
+                    .primary(js.span, "a robot at 0 % of its joint speeds never moves")
+                    .help("e.g. `joint_speed = 80 %;`"),
+            );
+            return None;
+        }
+        Some(UrdfRobot {
+            file: file.to_string(),
+            span,
+            placed: Placed::new(model, base.unwrap_or([0.0; 3]), yaw, tool),
+            yaw,
+            tool,
+            joint_speed,
+        })
+    }
+
+    /// The tasks that inverse kinematics reaches clear of the obstacles (the home's
+    /// solution, or the zero configuration, is the reference).
+    fn kinematic_reach(
+        &mut self,
+        u: &UrdfRobot,
+        home: Option<[f64; 3]>,
+        tasks: &[&ast::TaskDecl],
+        tinfo: &[TaskInfo],
+    ) -> BTreeMap<TaskId, Span> {
+        let p = &u.placed;
+        let gap = crate::kinematics::obstacle_gap(self.clearance_m);
+        let world = &self.world;
+        let mut free = |q: &[f64]| world.hit(p, q, gap).is_none();
+        let zero = p.model.zero_config();
+        let reference = home
+            .and_then(|h| ik::solve(p, &ik::target(h, [0.0, 0.0, -1.0]), &zero, &mut free))
+            .unwrap_or(zero);
+        let mut out = BTreeMap::new();
+        for (i, t) in tinfo.iter().enumerate() {
+            let Some(pos) = t.pos else { continue };
+            if ik::solve(p, &ik::target(pos, t.normal), &reference, &mut free).is_some() {
+                out.insert(i, tasks[i].name.span);
+            }
+        }
+        out
     }
 
     /// The fields of the robot's kind (E0103 for an unknown kind), and whether what the

@@ -14,6 +14,7 @@ use crate::syntax::ast;
 pub(super) struct TaskInfo {
     pub(super) pos: Option<[f64; 3]>,
     pub(super) pos_span: Option<Span>,
+    pub(super) normal: [f64; 3],
     pub(super) duration: Option<(f64, Span)>,
     pub(super) duration_set: bool,
     pub(super) after: Vec<(TaskId, Span)>,
@@ -69,9 +70,14 @@ impl<'a> Checker<'a, '_> {
                     }
                 }
             }
+            let normal = f
+                .get("normal")
+                .and_then(FieldVal::vec3)
+                .unwrap_or([0.0, 0.0, -1.0]);
             tinfo.push(TaskInfo {
                 pos,
                 pos_span,
+                normal,
                 duration,
                 duration_set,
                 after,

@@ -14,6 +14,8 @@ pub enum Dim {
     Length,
     Speed,
     Probability,
+    /// An angle (cellc's `base_yaw`): `deg` or `rad`, in radians.
+    Angle,
 }
 
 impl Dim {
@@ -23,6 +25,7 @@ impl Dim {
             Dim::Length => "a length",
             Dim::Speed => "a speed",
             Dim::Probability => "a probability",
+            Dim::Angle => "an angle",
         }
     }
 
@@ -32,6 +35,7 @@ impl Dim {
             Dim::Length => "`50 mm` or `1.2 m`",
             Dim::Speed => "`1.2 m/s` or `500 mm/s`",
             Dim::Probability => "`0.0125` or `1.25 %`",
+            Dim::Angle => "`90 deg` or `1.57 rad`",
         }
     }
 }
@@ -49,6 +53,8 @@ pub const UNITS: &[(&str, Dim, f64)] = &[
     ("cm/s", Dim::Speed, 1e-2),
     ("m/s", Dim::Speed, 1.0),
     ("%", Dim::Probability, 1e-2),
+    ("deg", Dim::Angle, std::f64::consts::PI / 180.0),
+    ("rad", Dim::Angle, 1.0),
 ];
 
 /// Look a unit up; an unknown one is reported (E0106).
@@ -82,6 +88,7 @@ pub fn describe(v: &Value) -> String {
         ValueKind::Set(_) => "a set `{…}`".into(),
         ValueKind::Name(i) => format!("the name `{}`", i.name),
         ValueKind::Bool(b) => format!("`{b}`"),
+        ValueKind::Str(_) => "a string".into(),
     }
 }
 
@@ -219,6 +226,32 @@ pub fn length_vector(v: &Value, diags: &mut Vec<Diagnostic>) -> Option<Vec3> {
 }
 
 /// A set of names `{a, b}`.
+/// A direction: a bare vector `(x, y, z)` (no unit), not zero; returned normalised.
+pub fn direction(v: &Value, diags: &mut Vec<Diagnostic>) -> Option<Vec3> {
+    let ValueKind::Vector(xs, None) = &v.kind else {
+        diags.push(wrong_type(
+            v,
+            "a direction `(x, y, z)` without a unit",
+            Some("e.g. `normal = (0, 0, -1);` for straight down".into()),
+        ));
+        return None;
+    };
+    let mut out = [0.0; 3];
+    for (o, x) in out.iter_mut().zip(xs) {
+        *o = finite(x, diags)?;
+    }
+    let n = (out[0] * out[0] + out[1] * out[1] + out[2] * out[2]).sqrt();
+    if n < 1e-9 {
+        diags.push(
+            Diagnostic::new(Code::E0203, "a direction must not be zero")
+                .primary(v.span, "this vector has no direction")
+                .help("e.g. `(0, 0, -1)` points straight down"),
+        );
+        return None;
+    }
+    Some([out[0] / n, out[1] / n, out[2] / n])
+}
+
 pub fn name_set<'a>(v: &'a Value, diags: &mut Vec<Diagnostic>) -> Option<&'a [Ident]> {
     match &v.kind {
         ValueKind::Set(s) => Some(s),

@@ -103,6 +103,11 @@ const TEXTS: &[(Code, &str, &str)] = &[
         "A declaration lacks a field it cannot do without, such as an obstacle's `center` or `size`. Add the field.",
     ),
     (
+        Code::E0112,
+        "unknown link",
+        "The `flange` of a URDF robot names a link that its URDF file does not have. The tool is mounted on the flange, the last link of the robot's arm (`tool0` in the ROS-Industrial models). The message lists the links of the file; pick one of them, or leave `flange` out to use the link at the end of the longest chain of moving joints.",
+    ),
+    (
         Code::E0201,
         "wrong type or dimension",
         "A value has the wrong shape or physical dimension for its field: a duration where a speed is needed (`speed = 2 s`), a plain number where a unit is required, a single position where a set of tasks is expected, and so on. The message says what the field takes; write the value with a unit of that dimension.",
@@ -198,6 +203,16 @@ const TEXTS: &[(Code, &str, &str)] = &[
         "Only libraries, files that hold nothing but `kind` declarations, can be imported. Move the kinds you need out of the cell file into a library and import that.",
     ),
     (
+        Code::E0404,
+        "model file not found",
+        "A robot's `urdf`, an obstacle's `mesh`, or a collision mesh named inside a URDF file cannot be read. Paths in the cell are relative to the folder of the `.cell` file; mesh paths inside a URDF (also `package://NAME/...`) are looked up relative to the URDF file's folder and its parents. Check the path and that the file is there.",
+    ),
+    (
+        Code::E0405,
+        "model file is not valid",
+        "A URDF file is not well-formed URDF (XML with `<robot>`, `<link>` and `<joint>` elements), or an STL file is neither binary nor ASCII STL, or a URDF's links and joints do not form one tree. The message quotes the parser. Fix or re-export the file.",
+    ),
+    (
         Code::E0501,
         "position inside an obstacle",
         "A task position or a robot's home lies inside an obstacle box inflated by the robot's `arm_radius` plus the cell's `clearance`, so the tool cannot get there without touching the obstacle. Move the position, shrink the obstacle, or reduce `arm_radius`/`clearance`.",
@@ -221,6 +236,26 @@ const TEXTS: &[(Code, &str, &str)] = &[
         Code::W0505,
         "reach set beyond reach_radius",
         "An explicit `reach` set names a task farther from the robot's base than its `reach_radius`. The explicit set is used as written; check the task position or the radius.",
+    ),
+    (
+        Code::E0506,
+        "no collision geometry",
+        "The links of a URDF robot's arm carry no `<collision>` geometry (box, cylinder, sphere, capsule or mesh), so the compiler cannot sweep its links to find conflicts. Add `<collision>` elements to the links, for example copies of the `<visual>` ones or simplified meshes.",
+    ),
+    (
+        Code::E0507,
+        "joint without limits",
+        "A moving joint on a URDF robot's arm has no usable `<limit>`: it needs `lower` < `upper` and a `velocity` above zero (a `continuous` joint has no position limits at all). Inverse kinematics needs the position limits, and move times come from the velocity limits. Add the limits of the robot's data sheet to the joint.",
+    ),
+    (
+        Code::E0508,
+        "task pose out of reach",
+        "Inverse kinematics finds no joint configuration that puts the robot's tool at the task position with its z axis along the task's `normal` (straight down by default) within the joint limits and clear of every obstacle by `clearance`. The message says what stops it: the pose is beyond the arm's reach, a joint limit (named, with its value) is in the way, or an obstacle (named) is hit. Move the task or the robot's `base`, turn the robot (`base_yaw`), change the `normal`, or take the task out of its `reach`.",
+    ),
+    (
+        Code::E0509,
+        "no joint motion around the obstacles",
+        "The straight joint move between two locations of a URDF robot passes through an obstacle, and the joint-space planner (RRT-Connect, seeded and deterministic) found no way around it within its budget. Move the task, the home or the obstacle, or declare a `move` for that pair if the robot gets there another way.",
     ),
     (
         Code::W0601,

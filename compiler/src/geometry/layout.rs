@@ -45,6 +45,8 @@ pub struct RobotLayout {
     pub move_source: Vec<MoveSource>,
     /// Tool paths `[from * n + to]`; empty when the robot has no geometry.
     pub paths: Vec<ToolPath>,
+    /// A URDF robot's configurations and joint motions (`None` for the capsule model).
+    pub joints: Option<JointPlan>,
 }
 
 impl RobotLayout {
@@ -322,4 +324,27 @@ impl Layout {
                 })
         })
     }
+}
+
+/// A URDF robot's motion between two of its locations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointMotion {
+    /// The joint-space corners: the start, any via points the planner found, the end.
+    pub waypoints: Vec<Vec<f64>>,
+    /// Configurations along the motion, no point of a link moving more than δ between
+    /// two consecutive ones (the first is the start, the last the end).
+    pub samples: Vec<Vec<f64>>,
+    /// Seconds, the sum of the point-to-point times of its segments.
+    pub time_s: f64,
+    /// Whether the straight joint move was blocked and the planner found this one.
+    pub planned: bool,
+}
+
+/// What the geometry stage derives for a URDF robot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointPlan {
+    /// The configuration at each location (home first, then the reach set).
+    pub configs: Vec<Vec<f64>>,
+    /// `[from * n + to]`; (b, a) is (a, b) reversed.
+    pub motions: Vec<JointMotion>,
 }

@@ -24,6 +24,8 @@
 //! Everything is deterministic: no hash-map order reaches the output.
 
 pub mod cycle;
+pub mod joints;
+pub mod links;
 pub mod plan;
 pub mod plot;
 pub mod reach;
@@ -32,6 +34,7 @@ pub mod sweep;
 
 mod deadlock;
 mod layout;
+mod rrt;
 
 pub use layout::{
     BitMatrix, ConflictBlock, ConflictPair, Layout, Motion, MoveSource, RobotLayout, Source, Stats,
@@ -62,6 +65,21 @@ pub fn derive_all(cell: &Cell) -> (Option<Layout>, Vec<Diagnostic>) {
     let mut diags = Vec::new();
     reach::check_radius(cell, &mut diags);
     let paths = plan_all(cell, &mut diags);
+    let world = crate::kinematics::world::World::new(
+        cell.obstacles
+            .iter()
+            .map(|o| (o.center, o.size, o.mesh.as_ref().map(|m| &m.mesh))),
+    );
+    let plans: Vec<Option<joints::JointPlan>> = cell
+        .robots
+        .iter()
+        .enumerate()
+        .map(|(ri, r)| {
+            (r.uses_geometry && r.urdf.is_some())
+                .then(|| joints::plan_robot(cell, ri, &world, &mut diags))
+                .flatten()
+        })
+        .collect();
     if has_errors(&diags) {
         crate::diagnostics::sort(&mut diags);
         return (None, diags);
@@ -73,7 +91,15 @@ pub fn derive_all(cell: &Cell) -> (Option<Layout>, Vec<Diagnostic>) {
         .map(|(ri, r)| {
             let locations: Vec<Loc> = r.locations().collect();
             let n = locations.len();
-            let paths = paths[ri].clone().unwrap_or_default();
+            let plan = plans[ri].clone();
+            let paths = match (&plan, &r.urdf) {
+                (Some(pl), Some(u)) => pl
+                    .motions
+                    .iter()
+                    .map(|m| joints::tool_path(&u.placed, m))
+                    .collect(),
+                _ => paths[ri].clone().unwrap_or_default(),
+            };
             let mut move_ticks = vec![0; n * n];
             let mut move_source = vec![MoveSource::MoveTime; n * n];
             for (i, &a) in locations.iter().enumerate() {
@@ -84,6 +110,11 @@ pub fn derive_all(cell: &Cell) -> (Option<Layout>, Vec<Diagnostic>) {
                     let m = i * n + j;
                     let (t, src) = if let Some(d) = cell.declared_move(ri, a, b) {
                         (d.ticks, MoveSource::Declared)
+                    } else if let Some(pl) = &plan {
+                        (
+                            ticks(pl.motions[m].time_s, cell.tick_s).0,
+                            MoveSource::Geometry,
+                        )
                     } else if let (Some(p), Some(v)) = (paths.get(m), r.speed_mps) {
                         (ticks(p.length_m / v, cell.tick_s).0, MoveSource::Geometry)
                     } else {
@@ -99,6 +130,7 @@ pub fn derive_all(cell: &Cell) -> (Option<Layout>, Vec<Diagnostic>) {
                 move_ticks,
                 move_source,
                 paths,
+                joints: plan,
             }
         })
         .collect();
@@ -129,7 +161,7 @@ fn plan_all(cell: &Cell, diags: &mut Vec<Diagnostic>) -> Vec<Option<Vec<ToolPath
     let mut inside: BTreeMap<Place, Vec<(RobotId, usize, f64)>> = BTreeMap::new();
     let mut out = Vec::with_capacity(cell.robots.len());
     for (ri, r) in cell.robots.iter().enumerate() {
-        let (Some(home), true) = (r.home, r.uses_geometry) else {
+        let (Some(home), true) = (r.home, r.uses_geometry && r.urdf.is_none()) else {
             out.push(None);
             continue;
         };
@@ -333,7 +365,7 @@ fn conflicts(cell: &Cell, robots: &[RobotLayout]) -> (Vec<ConflictBlock>, Stats)
         .zip(robots)
         .map(|(r, rl)| {
             let shoulder = r.shoulder_point()?;
-            if rl.paths.is_empty() {
+            if rl.paths.is_empty() || r.urdf.is_some() {
                 return None;
             }
             let grow = r.arm_radius_m + (cell.clearance_m + sweep::F32_MARGIN) / 2.0;
@@ -346,12 +378,42 @@ fn conflicts(cell: &Cell, robots: &[RobotLayout]) -> (Vec<ConflictBlock>, Stats)
             ))
         })
         .collect();
+    // Robot pairs with a URDF robot compare posed pieces (`links`).
+    let any_urdf = cell.robots.iter().any(|r| r.urdf.is_some());
+    let pad = ((cell.clearance_m + sweep::F32_MARGIN) / 2.0) as f32;
+    let pieces: Vec<Option<links::Volumes>> = cell
+        .robots
+        .iter()
+        .zip(robots)
+        .map(|(r, rl)| {
+            if !any_urdf {
+                return None;
+            }
+            match (&r.urdf, &rl.joints) {
+                (Some(u), Some(pl)) => Some(links::urdf_volumes(&u.placed, pl, pad)),
+                (None, _) if !rl.paths.is_empty() => Some(links::capsule_volumes(
+                    r.shoulder_point()?,
+                    r.arm_radius_m,
+                    rl.len(),
+                    &rl.paths,
+                    pad,
+                )),
+                _ => None,
+            }
+        })
+        .collect();
     let mut blocks = Vec::new();
     for a in 0..robots.len() {
         for b in a + 1..robots.len() {
             let (na, nb) = (robots[a].len(), robots[b].len());
             let mut derived = BitMatrix::new(na * na, nb * nb);
-            if let (Some(sa), Some(sb)) = (&sweeps[a], &sweeps[b]) {
+            let with_urdf = cell.robots[a].urdf.is_some() || cell.robots[b].urdf.is_some();
+            if let (true, Some(pa), Some(pb)) = (with_urdf, &pieces[a], &pieces[b]) {
+                stats.motion_pairs += (na * na * nb * nb) as u64;
+                let c = links::conflicts_between(pa, pb, cell.clearance_m, &mut derived);
+                stats.broad_phase_pairs += c.broad_phase;
+                stats.exact_queries += c.exact_queries;
+            } else if let (false, Some(sa), Some(sb)) = (with_urdf, &sweeps[a], &sweeps[b]) {
                 stats.motion_pairs += (na * na * nb * nb) as u64;
                 let c = sweep::conflicts_between(sa, sb, cell.clearance_m, &mut derived);
                 stats.broad_phase_pairs += c.broad_phase;

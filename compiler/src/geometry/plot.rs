@@ -6,7 +6,9 @@
 //! (thin; detours bold), and the conflicts an engineer most needs to see: for every
 //! pair of robots standing at two locations whose arms come too close, a red segment
 //! joins the closest points of the two arms, so the eye goes straight to where and
-//! why. Declared conflicts of standing arms are drawn in violet.
+//! why. Declared conflicts of standing arms are drawn in violet. A URDF robot is drawn
+//! as its links (the outline of each collision shape's box, projected): solid at home,
+//! faint at each of its tasks; its conflicts are in `cellc show`.
 
 use plotters::coord::Shift;
 use plotters::coord::cartesian::Cartesian2d;
@@ -165,6 +167,7 @@ fn draw<'a>(
     draw_obstacles(&mut chart, cell, view)?;
     draw_paths(&mut chart, layout, view)?;
     draw_conflicts(&mut chart, cell, layout, view)?;
+    draw_links(&mut chart, cell, layout, view)?;
     draw_robots(&mut chart, cell, view, xs, w)?;
     draw_tasks(&mut chart, cell, view)?;
     if view == View::Top {
@@ -260,6 +263,9 @@ fn draw_conflicts<'a>(
         let (Some(sa), Some(sb)) = (ra.shoulder_point(), rb.shoulder_point()) else {
             continue;
         };
+        if ra.urdf.is_some() || rb.urdf.is_some() {
+            continue;
+        }
         for i in 0..la.len() {
             for j in 0..lb.len() {
                 let (ma, mb) = (i * la.len() + i, j * lb.len() + j);
@@ -316,8 +322,10 @@ fn draw_robots<'a>(
         }
         let bp = view.project(b);
         let sp = view.project(s);
-        chart.draw_series(LineSeries::new([bp, sp], c.stroke_width(2)))?;
-        if let Some(hm) = r.home {
+        if r.urdf.is_none() {
+            chart.draw_series(LineSeries::new([bp, sp], c.stroke_width(2)))?;
+        }
+        if let Some(hm) = r.home.filter(|_| r.urdf.is_none()) {
             let hp = view.project(hm);
             chart.draw_series(LineSeries::new(
                 [sp, hp],
@@ -341,6 +349,76 @@ fn draw_robots<'a>(
         )))?;
     }
     Ok(())
+}
+
+/// URDF robots: every collision shape's oriented box, projected (the hull of its eight
+/// corners), at home and, fainter, at each task.
+fn draw_links<'a>(
+    chart: &mut Chart<'a, '_>,
+    cell: &Cell,
+    layout: &Layout,
+    view: View,
+) -> DrawResult<'a> {
+    for (ri, (r, rl)) in cell.robots.iter().zip(&layout.robots).enumerate() {
+        let (Some(u), Some(plan)) = (&r.urdf, &rl.joints) else {
+            continue;
+        };
+        for (k, q) in plan.configs.iter().enumerate().rev() {
+            let style = if k == 0 {
+                color(ri).mix(0.55).filled()
+            } else {
+                color(ri).mix(0.08).filled()
+            };
+            let outline = color(ri).mix(if k == 0 { 0.9 } else { 0.25 });
+            for piece in super::links::link_pieces(&u.placed, q, 0.0) {
+                let bb = piece.shape.compute_local_aabb();
+                let corners: Vec<(f64, f64)> = bb
+                    .vertices()
+                    .iter()
+                    .map(|v| {
+                        let w = piece.pose * v;
+                        view.project([w.x.into(), w.y.into(), w.z.into()])
+                    })
+                    .collect();
+                let hull = hull_2d(corners);
+                chart.draw_series(std::iter::once(Polygon::new(hull.clone(), style)))?;
+                let mut ring = hull;
+                ring.push(ring[0]);
+                chart.draw_series(LineSeries::new(ring, outline.stroke_width(1)))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The convex hull of points in the plane (monotone chain), counter-clockwise.
+fn hull_2d(mut pts: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for pass in 0..2 {
+        let start = out.len();
+        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
+        for &p in iter {
+            while out.len() >= start + 2 && cross(out[out.len() - 2], out[out.len() - 1], p) <= 0.0
+            {
+                out.pop();
+            }
+            out.push(p);
+        }
+        out.pop();
+    }
+    out
 }
 
 /// Tasks: a dot each, labelled (in the side view only when there are few).

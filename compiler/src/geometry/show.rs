@@ -24,6 +24,24 @@ pub struct ShowJson {
     /// size of the pairs.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub conflict_groups: Option<Vec<ConflictGroupJson>>,
+    /// URDF robots only: robot → location (`home` and its tasks) → joint values
+    /// (radians, metres for a prismatic joint), in the order of the robot's `joints`.
+    #[serde(skip_serializing_if = "serde_json::Map::is_empty")]
+    pub joints: serde_json::Map<String, serde_json::Value>,
+}
+
+/// A URDF robot's model as the cell places it (metres, radians, URDF conventions).
+#[derive(Serialize)]
+pub struct UrdfJson {
+    /// The file as the cell names it (relative to the `.cell` file's folder).
+    pub file: String,
+    /// The root link's frame in the cell: x, y, z, roll, pitch, yaw.
+    pub base: [f64; 6],
+    /// The tool frame in the flange frame: x, y, z, roll, pitch, yaw.
+    pub tool: [f64; 6],
+    /// The moving joints from the root to the flange.
+    pub joints: Vec<String>,
+    pub flange: String,
 }
 
 /// One motion of robot `a.robot` and every motion of robot `b` it conflicts with.
@@ -65,6 +83,8 @@ pub struct RobotJson {
     pub reach: Vec<String>,
     pub interrupt: f64,
     pub repair_ticks: u32,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub urdf: Option<UrdfJson>,
 }
 
 #[derive(Serialize)]
@@ -73,6 +93,11 @@ pub struct TaskJson {
     pub after: Vec<String>,
     /// Robot name → ticks, in robot order.
     pub duration_ticks: serde_json::Map<String, serde_json::Value>,
+    /// The tool point, metres (absent for a task without a position).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f64; 3]>,
+    /// The tool's approach direction (unit).
+    pub normal: [f64; 3],
 }
 
 #[derive(Serialize)]
@@ -81,6 +106,9 @@ pub struct MoveJson {
     pub from: String,
     pub to: String,
     pub ticks: u32,
+    /// A URDF robot's motion: its joint-space corners, start and end included.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub waypoints: Option<Vec<Vec<f64>>>,
 }
 
 #[derive(Serialize)]
@@ -119,6 +147,7 @@ pub fn to_json(cell: &Cell, layout: &Layout, form: ConflictForm) -> ShowJson {
                 .collect(),
             interrupt: r.interrupt,
             repair_ticks: r.repair_ticks,
+            urdf: r.urdf.as_ref().map(urdf_json),
         })
         .collect();
     let tasks = cell
@@ -137,8 +166,22 @@ pub fn to_json(cell: &Cell, layout: &Layout, form: ConflictForm) -> ShowJson {
                 .enumerate()
                 .filter_map(|(r, d)| Some((cell.robots[r].name.clone(), (*d)?.into())))
                 .collect(),
+            position: t.pos,
+            normal: t.normal,
         })
         .collect();
+    let mut joints = serde_json::Map::new();
+    for (r, rl) in cell.robots.iter().zip(&layout.robots) {
+        if let Some(plan) = &rl.joints {
+            let at: serde_json::Map<String, serde_json::Value> = rl
+                .locations
+                .iter()
+                .zip(&plan.configs)
+                .map(|(&l, q)| (cell.loc_name(l).to_string(), serde_json::json!(q)))
+                .collect();
+            joints.insert(r.name.clone(), at.into());
+        }
+    }
     let mut moves = Vec::new();
     for (ri, rl) in layout.robots.iter().enumerate() {
         let n = rl.len();
@@ -150,6 +193,10 @@ pub fn to_json(cell: &Cell, layout: &Layout, form: ConflictForm) -> ShowJson {
                         from: cell.loc_name(a).to_string(),
                         to: cell.loc_name(b).to_string(),
                         ticks: rl.move_ticks[i * n + j],
+                        waypoints: rl
+                            .joints
+                            .as_ref()
+                            .map(|p| p.motions[i * n + j].waypoints.clone()),
                     });
                 }
             }
@@ -185,6 +232,28 @@ pub fn to_json(cell: &Cell, layout: &Layout, form: ConflictForm) -> ShowJson {
         conflict_counts,
         conflicts,
         conflict_groups,
+        joints,
+    }
+}
+
+fn urdf_json(u: &crate::model::UrdfRobot) -> UrdfJson {
+    let six = |i: &crate::kinematics::Iso| {
+        let t = i.translation.vector;
+        let (r, p, y) = i.rotation.euler_angles();
+        [t.x, t.y, t.z, r, p, y]
+    };
+    UrdfJson {
+        file: u.file.clone(),
+        base: six(&u.placed.base),
+        tool: six(&u.placed.tool),
+        joints: u
+            .placed
+            .model
+            .joints
+            .iter()
+            .map(|j| j.name.clone())
+            .collect(),
+        flange: u.placed.model.flange.clone(),
     }
 }
 
@@ -287,6 +356,7 @@ fn robot_report(s: &mut String, cell: &Cell, r: &Robot, rl: &RobotLayout) {
             fmt_num(r.reach_radius_m.unwrap_or(0.0))
         ),
         ReachSource::None => "none".to_string(),
+        ReachSource::Kinematics => "by inverse kinematics".to_string(),
     };
     let names: Vec<&str> = r
         .reach

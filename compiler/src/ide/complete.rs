@@ -248,6 +248,10 @@ fn field_items(defs: Defs) -> Vec<Completion> {
                 fields::Ty::Probability => "${1:0.01}",
                 fields::Ty::Position | fields::Ty::Size => "(${1:0}, ${2:0}, ${3:0}) ${4:m}",
                 fields::Ty::TaskSet => "{$1}",
+                fields::Ty::File => "\"$1\"",
+                fields::Ty::Name => "$1",
+                fields::Ty::Angle => "${1:90} ${2:deg}",
+                fields::Ty::Direction => "(${1:0}, ${2:0}, ${3:-1})",
             };
             Completion {
                 label: name.into(),

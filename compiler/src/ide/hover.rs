@@ -135,6 +135,14 @@ pub fn describe_ty(ty: Ty) -> (&'static str, &'static str, &'static str) {
         Ty::Position => ("position `(x, y, z)`", "mm, cm, m", "any"),
         Ty::Size => ("size `(x, y, z)`", "mm, cm, m", "each > 0"),
         Ty::TaskSet => ("set of tasks `{a, b}`", "none", "declared tasks"),
+        Ty::File => (
+            "file name `\"…\"`",
+            "none",
+            "relative to this file's folder",
+        ),
+        Ty::Name => ("link name", "none", "a link of the URDF file"),
+        Ty::Angle => ("angle", "deg, rad", "any"),
+        Ty::Direction => ("direction `(x, y, z)`", "none", "not zero"),
     }
 }
 
@@ -160,6 +168,7 @@ fn quantity(v: &ast::Value, tick_s: f64) -> Option<String> {
         units::Dim::Length => format!("{written} = {} m", fmt_num(si)),
         units::Dim::Speed => format!("{written} = {} m/s", fmt_num(si)),
         units::Dim::Probability => format!("{written} = probability {}", fmt_num(si)),
+        units::Dim::Angle => format!("{written} = {} rad", fmt_num(si)),
     })
 }
 
@@ -181,6 +190,7 @@ fn robot(c: &Cell, name: &str) -> Option<String> {
             r.reach_radius_m.map_or("?".into(), fmt_num)
         ),
         ReachSource::None => "reaches nothing".to_string(),
+        ReachSource::Kinematics => "derived by inverse kinematics".to_string(),
     };
     s.push_str(&format!("\n\n- reach ({source}): {{{}}}", reach.join(", ")));
     s.push_str(&format!(

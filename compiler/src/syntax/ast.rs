@@ -76,6 +76,8 @@ pub enum ValueKind {
     Set(Vec<Ident>),
     Name(Ident),
     Bool(bool),
+    /// `"path/to/file"`: a file name (cellc's `urdf` and `mesh` fields).
+    Str(String),
 }
 
 /// A number as written (sign included).
