@@ -61,7 +61,7 @@ fn why_unreachable(
         if let Some(o) = world.hit(p, &q, gap) {
             return format!(
                 "the arm would come within {} mm of obstacle `{}`",
-                fmt_num(f64::from(gap) * 1000.0),
+                fmt_num((f64::from(gap) * 1000.0).round()),
                 cell.obstacles[o].name
             );
         }

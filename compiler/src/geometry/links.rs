@@ -14,7 +14,6 @@
 use nalgebra::{Isometry3, Point3};
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::partitioning::{Bvh, BvhBuildStrategy};
-use parry3d::query::details::distance_support_map_support_map;
 use parry3d::shape::{Segment, SharedShape, Triangle};
 
 use super::layout::{BitMatrix, JointPlan, ToolPath};
@@ -157,10 +156,9 @@ pub fn capsule_volumes(
 /// Whether two pieces are closer than `clearance` once grown.
 fn close(a: &Piece, b: &Piece, clearance: f32) -> bool {
     let thr = clearance + a.grow + b.grow + F32_MARGIN as f32;
-    let (Some(sa), Some(sb)) = (a.shape.as_support_map(), b.shape.as_support_map()) else {
-        return true;
-    };
-    distance_support_map_support_map(&a.pose.inv_mul(&b.pose), sa, sb) < thr
+    // parry's dispatcher (compiled optimised in parry) rather than the generic GJK.
+    parry3d::query::distance(&a.pose, a.shape.as_ref(), &b.pose, b.shape.as_ref())
+        .map_or(true, |d| d < thr)
 }
 
 /// Counts of one robot pair's search.
@@ -208,14 +206,142 @@ pub fn min_distance(a: &[Piece], b: &[Piece]) -> f32 {
     let mut best = f32::INFINITY;
     for x in a {
         for y in b {
-            if let (Some(sa), Some(sb)) = (x.shape.as_support_map(), y.shape.as_support_map()) {
-                best = best.min(distance_support_map_support_map(
-                    &x.pose.inv_mul(&y.pose),
-                    sa,
-                    sb,
-                ));
+            if let Ok(d) =
+                parry3d::query::distance(&x.pose, x.shape.as_ref(), &y.pose, y.shape.as_ref())
+            {
+                best = best.min(d);
             }
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::geometry::layout::JointMotion;
+    use crate::kinematics::world::World;
+    use crate::kinematics::{RobotModel, SAMPLE_STEP_M, load::load_urdf};
+
+    fn model() -> Arc<RobotModel> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../examples/robots/abb_irb4600_60_205/irb4600_60_205.urdf");
+        Arc::new(load_urdf(&path, None).unwrap())
+    }
+
+    /// A robot with two locations, the arm leaning forward (`a`) and a little further
+    /// out (`b`): a short move, so that ten times its samples stay few.
+    fn plan(p: &Placed, step: f64) -> JointPlan {
+        let a = vec![0.0, 0.5, -0.2, 0.0, 0.3, 0.0];
+        let b = vec![0.04, 0.54, -0.16, 0.0, 0.34, 0.0];
+        let m = |x: &Vec<f64>, y: &Vec<f64>| JointMotion {
+            waypoints: vec![x.clone(), y.clone()],
+            samples: if x == y {
+                vec![x.clone()]
+            } else {
+                p.sample_path(&[x.clone(), y.clone()], step)
+            },
+            time_s: 1.0,
+            planned: false,
+        };
+        JointPlan {
+            motions: vec![m(&a, &a), m(&a, &b), m(&b, &a), m(&b, &b)],
+            configs: vec![a, b],
+        }
+    }
+
+    fn facing(model: &Arc<RobotModel>, gap_x: f64) -> (Placed, Placed) {
+        let left = Placed::new(model.clone(), [0.0, 0.0, 0.0], 0.0, [0.0; 3]);
+        let right = Placed::new(
+            model.clone(),
+            [gap_x, 0.3, 0.0],
+            std::f64::consts::PI,
+            [0.0; 3],
+        );
+        (left, right)
+    }
+
+    /// The least distance between the links of two robots over every sample pair, or
+    /// infinity when none comes within `within` (their boxes apart).
+    fn closest(pa: &Placed, ma: &JointMotion, pb: &Placed, mb: &JointMotion, within: f32) -> f32 {
+        let boxed = |p: &Placed, q: &Vec<f64>| {
+            let pieces = link_pieces(p, q, 0.0);
+            let bb = pieces.iter().fold(Aabb::new_invalid(), |a, x| {
+                a.merged(&x.shape.compute_aabb(&x.pose))
+            });
+            (pieces, bb)
+        };
+        let lb: Vec<_> = mb.samples.iter().map(|q| boxed(pb, q)).collect();
+        let mut best = f32::INFINITY;
+        for qa in &ma.samples {
+            let (la, ba) = boxed(pa, qa);
+            for (pieces, bb) in &lb {
+                if ba.loosened(within).intersects(bb) {
+                    best = best.min(min_distance(&la, pieces));
+                }
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn swept_link_conflicts_appear_and_disappear_and_are_conservative() {
+        let model = model();
+        let clearance = 0.05;
+        let pad = ((clearance + F32_MARGIN) / 2.0) as f32;
+        for (gap_x, stretched_meet) in [(2.6, true), (6.0, false)] {
+            let (left, right) = facing(&model, gap_x);
+            let (pl, pr) = (plan(&left, SAMPLE_STEP_M), plan(&right, SAMPLE_STEP_M));
+            let (vl, vr) = (
+                urdf_volumes(&left, &pl, pad),
+                urdf_volumes(&right, &pr, pad),
+            );
+            let mut out = BitMatrix::new(4, 4);
+            conflicts_between(&vl, &vr, clearance, &mut out);
+            // Both stretched out towards each other (motion b -> b, index 3).
+            assert_eq!(out.get(3, 3), stretched_meet, "at {gap_x} m");
+            // Ten times denser samples: a pair found clear never comes within
+            // clearance; a pair found in conflict reports its closest approach.
+            let (dl, dr) = (
+                plan(&left, SAMPLE_STEP_M / 10.0),
+                plan(&right, SAMPLE_STEP_M / 10.0),
+            );
+            for ma in 0..4 {
+                for mb in 0..4 {
+                    let d = closest(&left, &dl.motions[ma], &right, &dr.motions[mb], 0.2);
+                    if out.get(ma, mb) {
+                        // Found: within clearance plus at most δ of sampling slack.
+                        assert!(
+                            f64::from(d) < clearance + SAMPLE_STEP_M + 1e-3,
+                            "{ma},{mb}: {d}"
+                        );
+                    } else {
+                        assert!(f64::from(d) >= clearance, "{ma},{mb} missed: {d} m");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_obstacle_in_the_way_blocks_a_joint_move_and_moved_away_frees_it() {
+        let model = model();
+        let p = Placed::new(model, [0.0; 3], 0.0, [0.0; 3]);
+        let pl = plan(&p, SAMPLE_STEP_M);
+        let (a, b) = (&pl.configs[0], &pl.configs[1]);
+        let gap = crate::kinematics::obstacle_gap(0.05);
+        // A crate at the tool point of `b` is hit...
+        let tool = p.tcp(b).translation.vector;
+        let boxed = |c: [f64; 3]| World::new(std::iter::once((c, [0.3, 0.3, 0.3], None)));
+        let near = boxed([tool.x, tool.y, tool.z]);
+        assert!(near.hit(&p, b, gap).is_some());
+        assert!(!near.segment_free(&p, a, b, gap));
+        // ...and two metres away it is not, along the whole move.
+        let far = boxed([tool.x, tool.y - 1.5, tool.z]);
+        assert!(far.hit(&p, b, gap).is_none());
+        assert!(far.segment_free(&p, a, b, gap));
+    }
 }
