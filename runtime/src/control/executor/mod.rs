@@ -450,6 +450,16 @@ impl Executor {
                 session.close = true;
                 Ok(())
             }
+            Incoming::Bridge(b) => {
+                self.permit(session, "bridge")?;
+                out.push(Out::Observers(Outgoing::Bridge(b)));
+                out.push(Out::Reply(Outgoing::Ack {
+                    of: "bridge".into(),
+                    robot: None,
+                    duplicate: false,
+                }));
+                Ok(())
+            }
         }
     }
 
