@@ -159,12 +159,22 @@ pub struct Obstacle {
 #[derive(Clone, Debug)]
 pub struct ObstacleMesh {
     pub file: String,
-    pub mesh: std::sync::Arc<parry3d::shape::TriMesh>,
+    /// A parry `TriMesh` (made by `SharedShape::trimesh`, so that its trait object is
+    /// compiled in parry).
+    pub mesh: parry3d::shape::SharedShape,
+}
+
+impl ObstacleMesh {
+    pub fn trimesh(&self) -> &parry3d::shape::TriMesh {
+        self.mesh
+            .as_trimesh()
+            .expect("an obstacle mesh is a TriMesh")
+    }
 }
 
 impl PartialEq for ObstacleMesh {
     fn eq(&self, o: &ObstacleMesh) -> bool {
-        self.file == o.file && self.mesh.vertices() == o.mesh.vertices()
+        self.file == o.file && self.trimesh().vertices() == o.trimesh().vertices()
     }
 }
 

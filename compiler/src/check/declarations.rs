@@ -201,7 +201,7 @@ impl<'a> Checker<'a, '_> {
                     continue;
                 };
                 if let Some(mesh) = self.obstacle_mesh(file, span, center) {
-                    let bb = mesh.mesh.local_aabb();
+                    let bb = mesh.trimesh().local_aabb();
                     let (c, s) = (bb.center(), bb.extents());
                     model_obstacles.push(Obstacle {
                         name: o.name.name.clone(),

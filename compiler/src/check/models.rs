@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use nalgebra::{Point3, Translation3};
-use parry3d::shape::TriMesh;
+use parry3d::shape::SharedShape;
 
 use super::checker::Checker;
 use crate::diagnostics::{Code, Diagnostic, did_you_mean};
@@ -125,10 +125,10 @@ impl<'a> Checker<'a, '_> {
                     verts.extend(t.iter().map(|p| place * p));
                     idx.push([base, base + 1, base + 2]);
                 }
-                match TriMesh::new(verts, idx) {
+                match SharedShape::trimesh(verts, idx) {
                     Ok(mesh) => Some(ObstacleMesh {
                         file: rel.to_string(),
-                        mesh: Arc::new(mesh),
+                        mesh,
                     }),
                     Err(e) => {
                         let d = self.load_error(

@@ -14,7 +14,7 @@
 use nalgebra::{Isometry3, Point3};
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::partitioning::{Bvh, BvhBuildStrategy};
-use parry3d::shape::{Segment, SharedShape, Triangle};
+use parry3d::shape::SharedShape;
 
 use super::layout::{BitMatrix, JointPlan, ToolPath};
 use super::sweep::F32_MARGIN;
@@ -129,7 +129,7 @@ pub fn capsule_volumes(
             let pts: Vec<Point3<f32>> = paths[i * locs + j].points.iter().map(|&p| pt(p)).collect();
             let mut pieces = Vec::new();
             let seg = |a: Point3<f32>| Piece {
-                shape: SharedShape::new(Segment::new(s, a)),
+                shape: SharedShape::segment(s, a),
                 pose: Isometry3::identity(),
                 grow,
             };
@@ -141,7 +141,7 @@ pub fn capsule_volumes(
                     pieces.push(seg(w[0]));
                 } else {
                     pieces.push(Piece {
-                        shape: SharedShape::new(Triangle::new(s, w[0], w[1])),
+                        shape: SharedShape::triangle(s, w[0], w[1]),
                         pose: Isometry3::identity(),
                         grow,
                     });

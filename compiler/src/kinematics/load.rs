@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use parry3d::shape::{Ball, Capsule, ConvexPolyhedron, Cuboid, Cylinder, SharedShape};
+use parry3d::shape::SharedShape;
 
 use super::{Iso, Joint, Link, RobotModel, Step};
 
@@ -92,6 +92,11 @@ fn mesh_path(urdf_dir: &Path, name: &str) -> PathBuf {
 }
 
 /// The convex collision shapes of one URDF link, with their poses in the link frame.
+///
+/// Built with `SharedShape`'s own constructors rather than `SharedShape::new`: the
+/// shapes' trait objects (their support maps, which the distance queries spend their
+/// time in) are then made inside parry, which the workspace compiles optimised even in
+/// debug builds, instead of in this crate at the debug build's opt-level 0.
 fn shapes_of(
     link: &urdf_rs::Link,
     urdf_dir: &Path,
@@ -103,33 +108,33 @@ fn shapes_of(
         let y_to_z = at * UnitQuaternion::from_euler_angles(std::f32::consts::FRAC_PI_2, 0.0, 0.0);
         match &c.geometry {
             urdf_rs::Geometry::Box { size } => out.push((
-                SharedShape::new(Cuboid::new(Vector3::new(
+                SharedShape::cuboid(
                     size[0] as f32 / 2.0,
                     size[1] as f32 / 2.0,
                     size[2] as f32 / 2.0,
-                ))),
+                ),
                 at,
             )),
             urdf_rs::Geometry::Cylinder { radius, length } => out.push((
-                SharedShape::new(Cylinder::new(*length as f32 / 2.0, *radius as f32)),
+                SharedShape::cylinder(*length as f32 / 2.0, *radius as f32),
                 y_to_z,
             )),
             urdf_rs::Geometry::Capsule { radius, length } => out.push((
-                SharedShape::new(Capsule::new_y(*length as f32 / 2.0, *radius as f32)),
+                SharedShape::capsule_y(*length as f32 / 2.0, *radius as f32),
                 y_to_z,
             )),
             urdf_rs::Geometry::Sphere { radius } => {
-                out.push((SharedShape::new(Ball::new(*radius as f32)), at));
+                out.push((SharedShape::ball(*radius as f32), at));
             }
             urdf_rs::Geometry::Mesh { filename, scale } => {
                 let path = mesh_path(urdf_dir, filename);
                 let s = scale.map_or([1.0; 3], |s| [s[0], s[1], s[2]]);
                 let tris = load_stl(&path, s)?;
                 let pts: Vec<Point3<f32>> = tris.iter().flatten().copied().collect();
-                let hull = ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| {
+                let hull = SharedShape::convex_hull(&pts).ok_or_else(|| {
                     LoadError::Invalid(path.display().to_string(), "the mesh is flat".into())
                 })?;
-                out.push((SharedShape::new(hull), at));
+                out.push((hull, at));
             }
         }
     }

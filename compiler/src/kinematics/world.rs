@@ -1,11 +1,9 @@
 //! The obstacles as a URDF robot's links meet them: boxes as parry cuboids, meshes as
 //! parry triangle meshes, and the test of a configuration against them.
 
-use std::sync::Arc;
-
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Translation3};
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
-use parry3d::shape::{Cuboid, SharedShape, TriMesh};
+use parry3d::shape::SharedShape;
 
 use super::Placed;
 
@@ -18,18 +16,18 @@ pub struct World {
 impl World {
     /// From each obstacle's box (centre, size), or its mesh (already in the cell frame).
     pub fn new<'m>(
-        obstacles: impl Iterator<Item = ([f64; 3], [f64; 3], Option<&'m Arc<TriMesh>>)>,
+        obstacles: impl Iterator<Item = ([f64; 3], [f64; 3], Option<&'m SharedShape>)>,
     ) -> World {
         let shapes = obstacles
             .map(|(c, s, mesh)| {
                 let (shape, at) = match mesh {
-                    Some(m) => (SharedShape::new((**m).clone()), Isometry3::identity()),
+                    Some(m) => (m.clone(), Isometry3::identity()),
                     None => (
-                        SharedShape::new(Cuboid::new(Vector3::new(
+                        SharedShape::cuboid(
                             s[0] as f32 / 2.0,
                             s[1] as f32 / 2.0,
                             s[2] as f32 / 2.0,
-                        ))),
+                        ),
                         Isometry3::from_parts(
                             Translation3::new(c[0] as f32, c[1] as f32, c[2] as f32),
                             nalgebra::UnitQuaternion::identity(),
