@@ -336,6 +336,14 @@ fn plot_writes_an_svg() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Compile a file from disk, as `cellc check` does (so that the model files a URDF
+/// robot or a mesh obstacle names are found next to it).
+fn compile_path(path: &std::path::Path) -> Compiled {
+    let mut sources = Sources::new();
+    let id = cellc::pipeline::load(&mut sources, path).unwrap();
+    cellc::pipeline::compile(&mut sources, id)
+}
+
 #[test]
 fn geometry_fixtures_trigger_their_code() {
     let mut seen = 0;
@@ -346,9 +354,7 @@ fn geometry_fixtures_trigger_their_code() {
             continue;
         }
         let code = Code::parse(&name[..5]).unwrap();
-        let mut sources = Sources::new();
-        let text = std::fs::read_to_string(&path).unwrap();
-        let c = compile_text(&mut sources, &name, &text);
+        let c = compile_path(&path);
         assert!(
             c.diagnostics.iter().any(|d| d.code == code),
             "{name}: {:?}",
@@ -359,16 +365,17 @@ fn geometry_fixtures_trigger_their_code() {
         }
         seen += 1;
     }
-    assert_eq!(seen, 5);
+    assert_eq!(seen, 8);
 }
 
 #[test]
 fn every_example_compiles_without_errors() {
-    for entry in std::fs::read_dir("../examples").unwrap() {
-        let path = entry.unwrap().path();
-        let mut sources = Sources::new();
-        let text = std::fs::read_to_string(&path).unwrap();
-        let c = compile_text(&mut sources, &path.display().to_string(), &text);
+    // The `.cell` files only: `examples/` also holds the URDF example's robot models
+    // (`robots/`) and meshes (`parts/`).
+    let files = cellc_tests::cell_files(std::path::Path::new("../examples"));
+    assert!(files.len() >= 4, "{files:?}");
+    for path in files {
+        let c = compile_path(&path);
         assert!(
             c.layout.is_some(),
             "{}: {:?}",

@@ -186,9 +186,11 @@ pub fn conflicts_between(a: &Volumes, b: &Volumes, clearance: f64, out: &mut Bit
             .bvh
             .leaf_pairs(&vb.bvh, |n1, n2| n1.aabb().intersects(&n2.aabb()))
             .any(|(pa, pb)| {
+                if !va.boxes[pa as usize].intersects(&vb.boxes[pb as usize]) {
+                    return false;
+                }
                 counts.exact_queries += 1;
-                va.boxes[pa as usize].intersects(&vb.boxes[pb as usize])
-                    && close(&va.pieces[pa as usize], &vb.pieces[pb as usize], c)
+                close(&va.pieces[pa as usize], &vb.pieces[pb as usize], c)
             });
         if hit {
             for (f1, t1) in [(va.i, va.j), (va.j, va.i)] {

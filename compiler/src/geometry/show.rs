@@ -332,7 +332,18 @@ fn robot_report(s: &mut String, cell: &Cell, r: &Robot, rl: &RobotLayout) {
         .map(|k| format!(" : {k}"))
         .unwrap_or_default();
     let _ = write!(s, "robot {}{kind}", r.name);
-    if r.uses_geometry {
+    if let (true, Some(u)) = (r.uses_geometry, &r.urdf) {
+        // A URDF robot moves by its joints: no tool speed, arm radius or shoulder.
+        let m = &u.placed.model;
+        let _ = write!(
+            s,
+            " (geometry: URDF `{}`, {} joints to flange `{}`, joint speed {} %)",
+            u.file,
+            m.dof(),
+            m.flange,
+            fmt_num((u.joint_speed * 1000.0).round() / 10.0)
+        );
+    } else if r.uses_geometry {
         let _ = write!(
             s,
             " (geometry: speed {} m/s, arm_radius {} mm, shoulder {} m)",
