@@ -65,7 +65,8 @@ def compile(
     speed: Optional[float] = None,
 ) -> "Cell":
     """Compile a cell from a ``.cell`` file, or from ``text`` (``path`` then only names
-    it in messages and anchors relative imports).
+    it in messages and anchors relative imports and the model files it names: URDF
+    robots, mesh obstacles).
 
     Parameter overrides (for sweeps) change the lowered cell: ``interrupt`` the
     interruption probability of every robot (as ``--interrupt``), ``repair_s`` every

@@ -41,8 +41,16 @@ def test_the_api_on_every_example(path, cellc_bin):
     s = cell.simulate(scheduler="greedy", cycles=20, seed=1, check=True)
     assert s["cycles"] == 20 and s["completed"] == 20 and s["violations"] == 0
     assert 0 < s["min_s"] <= s["avg_s"] <= s["max_s"]
-    again = cellc.compile(text=cell.text, interrupt=0.0)
+    # The path names the text: the model files it names (the URDF example's robots
+    # and meshes) are read next to it, as when a pickled cell is compiled again.
+    again = cellc.compile(path=path, text=cell.text, interrupt=0.0)
     assert again.robots == cell.robots
+    if "urdf =" in cell.text:
+        # Unnamed, the text reads them from the working directory: not there.
+        with pytest.raises(cellc.CellError, match="E0404"):
+            cellc.compile(text=cell.text)
+    else:
+        assert cellc.compile(text=cell.text, interrupt=0.0).robots == cell.robots
     back = pickle.loads(pickle.dumps(cell))
     assert back.tasks == cell.tasks and back.text == cell.text
 

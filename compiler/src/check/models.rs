@@ -13,20 +13,22 @@ use crate::diagnostics::{Code, Diagnostic, did_you_mean};
 use crate::kinematics::RobotModel;
 use crate::kinematics::load::{LoadError, load_stl, load_urdf};
 use crate::model::{ObstacleMesh, Vec3};
-use crate::source::Span;
+use crate::source::{Origin, Span};
 
 impl<'a> Checker<'a, '_> {
     /// The path to read (relative to the naming file's folder) and the path to show
     /// (relative to how that file is shown, so diagnostics read alike on every machine).
+    /// A text that is not on disk reads them next to the path it is named by (the
+    /// Python package's `compile(path, text=…)`, a cell shipped to a worker); an
+    /// unnamed text, from the working directory.
     fn model_path(&self, rel: &str, at: Span) -> (PathBuf, PathBuf) {
-        let dir = self
-            .sources
-            .dir(at.file)
-            .map(PathBuf::from)
-            .unwrap_or_default();
-        let shown = Path::new(self.sources.name(at.file))
-            .parent()
-            .map_or_else(|| PathBuf::from(rel), |p| p.join(rel));
+        let shown_dir = Path::new(self.sources.name(at.file)).parent();
+        let dir = match self.sources.origin(at.file) {
+            Origin::Memory => shown_dir.map(PathBuf::from),
+            _ => self.sources.dir(at.file).map(PathBuf::from),
+        }
+        .unwrap_or_default();
+        let shown = shown_dir.map_or_else(|| PathBuf::from(rel), |p| p.join(rel));
         (dir.join(rel), shown)
     }
 
