@@ -365,7 +365,7 @@ fn geometry_fixtures_trigger_their_code() {
         }
         seen += 1;
     }
-    assert_eq!(seen, 8);
+    assert_eq!(seen, 9);
 }
 
 #[test]

@@ -246,9 +246,6 @@ const GEOMETRY: &[Code] = &[
     Code::E0503,
     Code::W0504,
     Code::W0505,
-    // A move that the joint-space planner cannot get around needs a configuration space
-    // cut in two by obstacles and joint limits; no fixture of that yet.
-    Code::E0509,
 ];
 
 /// Codes that no source file can raise: the back ends' (E07… and W07…: lowering to PRISM), which

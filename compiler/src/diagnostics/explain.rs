@@ -255,7 +255,7 @@ const TEXTS: &[(Code, &str, &str)] = &[
     (
         Code::E0509,
         "no joint motion around the obstacles",
-        "The straight joint move between two locations of a URDF robot passes through an obstacle, and the joint-space planner (RRT-Connect, seeded and deterministic) found no way around it within its budget. Move the task, the home or the obstacle, or declare a `move` for that pair if the robot gets there another way.",
+        "The straight joint move between two locations of a URDF robot passes through an obstacle, and the joint-space planner (RRT-Connect, seeded and deterministic) found no way around it within its budget. Move the task, the home or the obstacle, or take the task out of the robot's `reach` (a declared `move` sets the time of a motion, not its path, so it does not help here).",
     ),
     (
         Code::W0601,

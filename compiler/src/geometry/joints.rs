@@ -193,7 +193,7 @@ pub fn plan_robot(
                                 ),
                             )
                             .primary(span, "the straight joint move to here is blocked and the planner found no way around")
-                            .help("move the task or the obstacle, or declare a `move` for this pair"),
+                            .help("move the task, the home or the obstacle, or take the task out of the robot's `reach`"),
                         );
                         continue;
                     }
