@@ -10,35 +10,13 @@
 //! by `CELLC_PYTHON` (see `tests/storm.rs`; `CELLC_SKIP_STORM=1` skips the Storm half).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
+use cellc_tests::{root, storm_python as python};
 use serde_json::{Value, json};
 
 const CELLC: &str = env!("CARGO_BIN_EXE_cellc-e2e");
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn python() -> Option<PathBuf> {
-    if std::env::var_os("CELLC_SKIP_STORM").is_some_and(|v| v == "1") {
-        eprintln!("CELLC_SKIP_STORM=1: Storm's half is skipped");
-        return None;
-    }
-    let p = std::env::var_os("CELLC_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"));
-    assert!(
-        p.exists(),
-        "no Python with stormpy at {}: run ./scripts/test",
-        p.display()
-    );
-    Some(p)
-}
 
 fn cellc(args: &[&str]) -> Vec<u8> {
     let out = Command::new(CELLC).args(args).output().expect("run cellc");
@@ -305,4 +283,52 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     assert!(checked >= 40, "only {checked} values checked");
+}
+
+/// The exact value of a scheduler's chain lies inside the interval `verify` samples for
+/// the same scheduler, and the verdicts agree (SPRT at 99.9 %, indifference 0.01, and
+/// none of these properties lies within 0.01 of its bound).
+#[test]
+fn explore_lies_inside_verify_for_the_same_scheduler() {
+    for file in ["examples/small_glue.cell", "examples/fixture_station.cell"] {
+        let file = root().join(file);
+        let file = file.to_str().unwrap();
+        for s in ["greedy", "random"] {
+            let explore: Value =
+                serde_json::from_slice(&cellc(&["explore", file, "--json", "--scheduler", s]))
+                    .unwrap();
+            let verify: Value = serde_json::from_slice(&cellc(&[
+                "verify",
+                file,
+                "--json",
+                "--scheduler",
+                s,
+                "--confidence",
+                "0.999",
+                "--width",
+                "0.01",
+                "--seed",
+                "5",
+            ]))
+            .unwrap();
+            let exact = explore["properties"].as_array().unwrap();
+            let sampled = verify["properties"].as_array().unwrap();
+            assert_eq!(exact.len(), sampled.len(), "{file} {s}");
+            for (e, v) in exact.iter().zip(sampled) {
+                let name = format!("{file} {s} {}", e["name"]);
+                assert_eq!(e["name"], v["name"], "{name}");
+                let value = e["random"].as_f64().unwrap();
+                match v["interval"].as_array() {
+                    Some(iv) => {
+                        let (lo, hi) = (iv[0].as_f64().unwrap(), iv[1].as_f64().unwrap());
+                        assert!(
+                            lo <= value && value <= hi,
+                            "{name}: exact {value} outside the sampled [{lo}, {hi}]"
+                        );
+                    }
+                    None => assert_eq!(e["holds"], v["result"], "{name}: {e} vs {v}"),
+                }
+            }
+        }
+    }
 }

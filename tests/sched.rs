@@ -7,17 +7,9 @@
 //! cell without interruptions, within 2 % of the exact MDP optimum on the small
 //! examples at 5 %, within 1 % of re-planning on the underbody cell at 1.25 %).
 
-use std::path::{Path, PathBuf};
-
+use cellc_tests::root;
 use codespan_reporting::term::termcolor::NoColor;
 use serde_json::Value;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
 
 /// Run `cellc ARGS` in-process; (exit code, stdout).
 fn cellc(args: &[&str]) -> (i32, String) {
@@ -141,6 +133,126 @@ fn compare_shape_and_determinism() {
         strip(&other),
         "a different seed samples different cycles"
     );
+}
+
+#[test]
+fn ql_and_mcts_start_from_the_searchs_schedule_and_keep_it() {
+    // A generated line where greedy is far from the search's schedule (8.8 s against
+    // 7.4 s): ql, warm-started from that schedule, runs it after a short training, and
+    // mcts, whose default policy follows it, too.
+    let (code, text) = cellc(&["gen", "--robots", "5", "--tasks", "16", "--seed", "4"]);
+    assert_eq!(code, 0);
+    let dir = std::env::temp_dir().join(format!("cellc-warm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("line.cell");
+    std::fs::write(&path, text).unwrap();
+    let path = path.display().to_string();
+    let json = |args: &[&str]| -> Value {
+        let (code, out) = cellc(args);
+        assert_eq!(code, 0, "{args:?}: {out}");
+        serde_json::from_str(&out).unwrap()
+    };
+    let search = json(&["optimal", &path, "--interrupt", "0", "--json", "-q"]);
+    let plan = search["schedule_cycle_s"].as_f64().unwrap();
+    let cycle = |s: &str| {
+        json(&[
+            "run",
+            &path,
+            "--interrupt",
+            "0",
+            "--scheduler",
+            s,
+            "--cycles",
+            "1",
+            "--train-episodes",
+            "50",
+            "--json",
+            "-q",
+        ])["avg_s"]
+            .as_f64()
+            .unwrap()
+    };
+    let greedy = json(&[
+        "run",
+        &path,
+        "--interrupt",
+        "0",
+        "--scheduler",
+        "greedy",
+        "--cycles",
+        "1",
+        "--json",
+        "-q",
+    ])["avg_s"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        greedy > plan + 0.5,
+        "greedy {greedy} s is not far from the plan's {plan} s"
+    );
+    for s in ["ql", "mcts"] {
+        let c = cycle(s);
+        assert!(
+            (c - plan).abs() < 1e-9,
+            "{s} {c} s, the search's schedule {plan} s"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn compare_exact_gives_each_schedulers_own_chain() {
+    let path = example("small_glue.cell");
+    let json = |args: &[&str]| -> Value {
+        let (code, out) = cellc(args);
+        assert_eq!(code, 0, "{args:?}: {out}");
+        serde_json::from_str(&out).unwrap()
+    };
+    let v = json(&[
+        "compare", &path, "--cycles", "50", "--seed", "2", "--json", "--exact",
+    ]);
+    let opt = v["optimal_cycle_s"].as_f64().expect("exact optimum known");
+    for r in v["rows"].as_array().unwrap() {
+        let s = r["scheduler"].as_str().unwrap();
+        let exact = r["exact_s"].as_f64().unwrap_or_else(|| panic!("{s}: {r}"));
+        assert!(r["exact_error"].as_f64().unwrap() <= 1e-6, "{s}: {r}");
+        assert!(r["exact_states"].as_u64().unwrap() > 0, "{s}: {r}");
+        assert!(exact >= opt - 1e-9, "{s}: {exact} below the optimum {opt}");
+        if s == "optimal" {
+            // The exact MDP policy's chain has the optimum's value.
+            assert!((exact - opt).abs() <= 1e-6 * opt, "{exact} vs {opt}");
+        }
+        // explore --scheduler on the same cell and seed: the same chain.
+        if ["random", "greedy"].contains(&s) {
+            let e = json(&["explore", &path, "--json", "--scheduler", s, "--seed", "2"]);
+            let want = e["scheduler_cycle_s"].as_f64().unwrap();
+            assert!(
+                (exact - want).abs() <= 1e-9 * want,
+                "{s}: {exact} vs {want}"
+            );
+        }
+    }
+    // A chain above --max-states has no exact value, and says why.
+    let v = json(&[
+        "compare",
+        &path,
+        "--cycles",
+        "5",
+        "--json",
+        "--exact",
+        "--max-states",
+        "10",
+    ]);
+    for r in v["rows"].as_array().unwrap() {
+        assert!(r["exact_s"].is_null(), "{r}");
+        assert!(
+            r["exact_note"].as_str().unwrap().contains("more than 10"),
+            "{r}"
+        );
+    }
+    // Without --exact the rows keep their shape.
+    let v = json(&["compare", &path, "--cycles", "5", "--json"]);
+    assert!(v["rows"][0].get("exact_s").is_none(), "{v}");
 }
 
 #[test]

@@ -153,13 +153,22 @@ pub fn build(
     let built = match name {
         "random" => plain(Box::new(Random)),
         "greedy" => plain(Box::new(Greedy::new(ev.clone()))),
-        "mcts" => plain(Box::new(Mcts::new(
-            ev.clone(),
-            MctsConfig {
-                seed,
-                ..Default::default()
-            },
-        ))),
+        "mcts" => {
+            let mut m = Mcts::new(
+                ev.clone(),
+                MctsConfig {
+                    seed,
+                    ..Default::default()
+                },
+            );
+            if let Some(plan) = search_plan(ev, progress) {
+                m = m.with_plan(&plan);
+            }
+            Built {
+                train_s: t0.elapsed().as_secs_f64(),
+                ..plain(Box::new(m))
+            }
+        }
         "ql" | "ql-paper" => {
             let cfg = if name == "ql" {
                 QlConfig::default_with(episodes.unwrap_or(QlConfig::default().episodes))
@@ -167,6 +176,9 @@ pub fn build(
                 QlConfig::paper(episodes.unwrap_or(2000))
             };
             let mut q = QLearning::new(ev.clone(), cfg);
+            if name == "ql" {
+                warm_start(&mut q, ev, progress);
+            }
             let phase = progress.begin(&format!("training {name}"), Some(cfg.episodes));
             q.train(train_seed, |n| {
                 if n % 64 == 0 {
@@ -202,6 +214,26 @@ pub fn build(
         }
     };
     Ok(built)
+}
+
+/// The search's schedule on the cell without interruptions (as `cellc optimal
+/// --interrupt 0` finds it, within its default step budget: the same on every
+/// machine), which `ql` and `mcts` start from; `None` when no cycle can complete.
+fn search_plan(ev: &Arc<Evaluator>, progress: &dyn Progress) -> Option<Vec<Action>> {
+    let det = ev.deterministic();
+    let opts = SearchOptions {
+        max_steps: Some(search::default_steps(det)),
+        ..Default::default()
+    };
+    let res = search_with_progress(det, &opts, false, progress).ok()?;
+    res.cycle_ticks.map(|_| res.actions)
+}
+
+/// `ql`'s table seeded with [`search_plan`].
+fn warm_start(q: &mut QLearning, ev: &Arc<Evaluator>, progress: &dyn Progress) {
+    if let Some(plan) = search_plan(ev, progress) {
+        q.warm_start(&plan);
+    }
 }
 
 /// The `optimal` scheduler: on a deterministic cell the searched schedule, followed
