@@ -283,12 +283,20 @@ fn opcua_through_a_server_restart() {
             )
         })
         .collect();
-    for st in ["connected", "unreachable", "reconnected"] {
+    for st in ["connected", "unreachable", "reconnected", "error"] {
         assert!(
             states.contains(&("controllers".into(), st.into())),
             "{st}: {states:?}\n{blog}"
         );
     }
+    // The bad Phase value reached the observers as the bridge's error, with the input.
+    assert!(
+        obs.messages("bridge")
+            .iter()
+            .any(|b| b["state"] == "error" && b["detail"].as_str().unwrap().contains("Dancing")),
+        "{:?}",
+        obs.messages("bridge")
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -191,8 +191,9 @@ pub enum Incoming {
 }
 
 /// A bridge's side and its state: `side` is `executor` or `controllers`, `state` is
-/// `connected`, `unreachable` or `reconnected`; `detail` says more (an address, an
-/// error).
+/// `connected`, `unreachable` or `reconnected`, or `error` for an input the bridge
+/// could not forward (logged and counted there, and the bridge goes on); `detail` says
+/// more (an address, the input and why).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BridgeState {
     pub side: String,
@@ -441,9 +442,9 @@ pub fn parse(line: &str) -> Result<Incoming, String> {
                     "`bridge`: `side` must be \"executor\" or \"controllers\", not \"{side}\""
                 ));
             }
-            if !["connected", "unreachable", "reconnected"].contains(&state.as_str()) {
+            if !["connected", "unreachable", "reconnected", "error"].contains(&state.as_str()) {
                 return Err(format!(
-                    "`bridge`: `state` must be \"connected\", \"unreachable\" or \"reconnected\", not \"{state}\""
+                    "`bridge`: `state` must be \"connected\", \"unreachable\", \"reconnected\" or \"error\", not \"{state}\""
                 ));
             }
             let detail = match obj.get("detail") {

@@ -264,9 +264,10 @@ impl<'a> Bridge<'a> {
         why: &str,
         ack: Option<u64>,
     ) {
-        self.log(&format!(
-            "bad input #{count} ({what}) from {source}: {raw}: {why}"
-        ));
+        let line = format!("bad input #{count} ({what}) from {source}: {raw}: {why}");
+        self.log(&line);
+        // Observers hear of it too (the contract's `error`); the bridge goes on.
+        self.say("controllers", "error", &line);
         if let Some(h) = ack {
             self.ctl.ack(h);
         }

@@ -153,6 +153,11 @@ impl Model {
                 push(&mut self.changes, v);
                 true
             }
+            // A bridge's bad input is a notice; its state stays the last one reported.
+            "bridge" if v["state"] == "error" => {
+                push(&mut self.notices, v);
+                true
+            }
             "bridge" => {
                 self.bridge = Some(v);
                 true
