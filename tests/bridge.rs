@@ -13,7 +13,7 @@ use std::io::{BufReader, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::Value;
 
@@ -152,20 +152,7 @@ fn bridge_with(addr: &str, map: &Path, extra: &[&str]) -> Proc {
 /// Run `cellc bridge mqtt` to its end (it stops on a refusal): exit code and stderr.
 fn bridge_refused(addr: &str, map: &Path, extra: &[&str]) -> (Option<i32>, String) {
     let mut p = bridge_with(addr, map, extra);
-    let until = Instant::now() + Duration::from_secs(20);
-    let code = loop {
-        if let Some(st) = p.child.try_wait().unwrap() {
-            break st.code();
-        }
-        assert!(
-            Instant::now() < until,
-            "the bridge did not stop:\n{}",
-            p.log().join("\n")
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    std::thread::sleep(Duration::from_millis(100));
-    (code, p.log().join("\n"))
+    p.wait_exit(20)
 }
 
 /// Publish raw payloads on the broker (a misbehaving controller).

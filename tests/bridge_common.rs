@@ -85,6 +85,26 @@ impl Proc {
         self.err.lock().unwrap().clone()
     }
 
+    /// Wait (at most `secs`) for the process to end by itself: its exit code and its
+    /// stderr.
+    pub fn wait_exit(&mut self, secs: u64) -> (Option<i32>, String) {
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+        let code = loop {
+            if let Some(st) = self.child.try_wait().unwrap() {
+                break st.code();
+            }
+            assert!(
+                std::time::Instant::now() < until,
+                "the process did not stop:\n{}",
+                self.log().join("\n")
+            );
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        // The last lines of its stderr, read by the gathering thread.
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        (code, self.log().join("\n"))
+    }
+
     pub fn kill9(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();

@@ -164,20 +164,7 @@ fn bridge(addr: &str, map: &Path) -> Proc {
 /// Run `cellc bridge opcua` until it stops: exit code and stderr.
 fn bridge_refused(addr: &str, map: &Path) -> (Option<i32>, String) {
     let mut p = bridge(addr, map);
-    let until = Instant::now() + Duration::from_secs(30);
-    let code = loop {
-        if let Some(st) = p.child.try_wait().unwrap() {
-            break st.code();
-        }
-        assert!(
-            Instant::now() < until,
-            "the bridge did not stop:\n{}",
-            p.log().join("\n")
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    std::thread::sleep(Duration::from_millis(100));
-    (code, p.log().join("\n"))
+    p.wait_exit(30)
 }
 
 /// Count each kind of event and each task's `done` in a journal.
