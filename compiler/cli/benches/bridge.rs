@@ -84,19 +84,8 @@ fn start(dir: &Path) -> (Vec<Killed>, u16) {
         .unwrap_or_else(|e| panic!("cannot start {bin} ({e}): install mosquitto"));
     let mut procs = vec![Killed(broker)];
     wait_port(broker_port);
-    let serve_port = free_port();
-    let cell: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/underbody.cell");
-    let addr = format!("127.0.0.1:{serve_port}");
-    let serve = cellc()
-        .arg("serve")
-        .arg(&cell)
-        .args(["--listen", &addr])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    procs.push(Killed(serve));
-    wait_port(serve_port);
+    let (serve, addr) = serve_only();
+    procs.push(serve);
     let map = dir.join("map.toml");
     std::fs::write(
         &map,

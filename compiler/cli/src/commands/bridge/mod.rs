@@ -53,6 +53,13 @@ pub struct ServeArgs {
     /// The executor (`cellc serve --listen HOST:PORT`)
     #[arg(long, value_name = "HOST:PORT")]
     pub serve: String,
+    #[command(flatten)]
+    pub auth: ExecutorAuth,
+}
+
+/// TLS and the cell token towards the executor, for both interfaces.
+#[derive(clap::Args, Debug)]
+pub struct ExecutorAuth {
     /// Connect with TLS, trusting the system's root certificates (or --tls-ca)
     #[arg(long)]
     pub tls: bool,
@@ -65,7 +72,7 @@ pub struct ServeArgs {
     pub token_file: Option<PathBuf>,
 }
 
-impl ServeArgs {
+impl ExecutorAuth {
     /// TLS and the cell token: `--token-file`, or else the map's `serve_token_file`.
     fn auth(&self, map_path: &Path, map_token: Option<&Path>) -> Result<ClientAuth, String> {
         let token_file = match (&self.token_file, map_token) {
@@ -97,16 +104,8 @@ pub struct OpcuaArgs {
     /// The executor (`cellc serve --listen HOST:PORT`)
     #[arg(long, value_name = "HOST:PORT", required_unless_present = "make_cert")]
     pub serve: Option<String>,
-    /// Connect with TLS, trusting the system's root certificates (or --tls-ca)
-    #[arg(long)]
-    pub tls: bool,
-    /// Connect with TLS, trusting the certificates of this PEM file
-    #[arg(long, value_name = "PEM")]
-    pub tls_ca: Option<PathBuf>,
-    /// The cell's token (first line of the file), for an executor with --auth (or the
-    /// map's `serve_token_file`)
-    #[arg(long, value_name = "FILE")]
-    pub token_file: Option<PathBuf>,
+    #[command(flatten)]
+    pub auth: ExecutorAuth,
     /// The map file (TOML): endpoint, security, credentials, every robot's object
     #[arg(long, value_name = "FILE", required_unless_present = "make_cert")]
     pub map: Option<PathBuf>,
@@ -152,13 +151,7 @@ fn run_opcua(a: &OpcuaArgs, stdout: &mut dyn Write, stderr: &mut dyn WriteColor)
         Ok(s) => s,
         Err(e) => return usage_error(stderr, &e),
     };
-    let sa = ServeArgs {
-        serve: serve.clone(),
-        tls: a.tls,
-        tls_ca: a.tls_ca.clone(),
-        token_file: a.token_file.clone(),
-    };
-    let auth = match sa.auth(map_path, map.serve_token_file.as_deref()) {
+    let auth = match a.auth.auth(map_path, map.serve_token_file.as_deref()) {
         Ok(x) => x,
         Err(e) => return usage_error(stderr, &e),
     };
@@ -200,7 +193,7 @@ fn run_mqtt(a: &MqttArgs, stderr: &mut dyn WriteColor) -> i32 {
     if let Err(e) = map.validate(&a.map) {
         return usage_error(stderr, &e);
     }
-    let auth = match a.serve.auth(&a.map, map.serve_token_file.as_deref()) {
+    let auth = match a.serve.auth.auth(&a.map, map.serve_token_file.as_deref()) {
         Ok(x) => x,
         Err(e) => return usage_error(stderr, &e),
     };
