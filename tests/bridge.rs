@@ -9,7 +9,7 @@
 //! journal against it. Then TLS and passwords on both sides, and wrong maps.
 
 use std::collections::BTreeMap;
-use std::io::{BufReader, Write};
+use std::io::Write;
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -293,10 +293,7 @@ fn run(name: &str, brk: Break) {
             obs = Observer::connect(&addr);
         }
     }
-    let out = twin.child.stdout.take().unwrap();
-    let mut text = String::new();
-    std::io::Read::read_to_string(&mut BufReader::new(out), &mut text).unwrap();
-    let code = twin.child.wait().unwrap().code();
+    let (code, text) = twin.output();
     let s: Value = serde_json::from_str(&text)
         .unwrap_or_else(|e| panic!("twin summary ({e}): {text}\n{}", twin.log().join("\n")));
     let logs = || {
@@ -516,10 +513,7 @@ fn mqtt_over_tls_with_a_password_and_the_executor_over_tls_with_a_token() {
         true,
     );
     let mut twin = twin;
-    let out = twin.child.stdout.take().unwrap();
-    let mut text = String::new();
-    std::io::Read::read_to_string(&mut BufReader::new(out), &mut text).unwrap();
-    let code = twin.child.wait().unwrap().code();
+    let (code, text) = twin.output();
     let logs = || {
         format!(
             "twin:\n{}\nbridge:\n{}\nserve:\n{}",

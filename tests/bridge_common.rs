@@ -85,6 +85,15 @@ impl Proc {
         self.err.lock().unwrap().clone()
     }
 
+    /// Read the process's stdout (spawned with it piped) to its end, then wait for it:
+    /// the exit code and the text.
+    pub fn output(&mut self) -> (Option<i32>, String) {
+        let out = self.child.stdout.take().expect("stdout piped");
+        let mut text = String::new();
+        std::io::Read::read_to_string(&mut std::io::BufReader::new(out), &mut text).unwrap();
+        (self.child.wait().unwrap().code(), text)
+    }
+
     /// Wait (at most `secs`) for the process to end by itself: its exit code and its
     /// stderr.
     pub fn wait_exit(&mut self, secs: u64) -> (Option<i32>, String) {

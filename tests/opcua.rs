@@ -512,10 +512,7 @@ fn opcua_chain_through_the_twin() {
     let (serve, addr) = serve(&journal_path);
     let mut obs = Observer::connect(&addr);
     let b = bridge(&addr, &map_path);
-    let out = twin.child.stdout.take().unwrap();
-    let mut text = String::new();
-    std::io::Read::read_to_string(&mut std::io::BufReader::new(out), &mut text).unwrap();
-    let code = twin.child.wait().unwrap().code();
+    let (code, text) = twin.output();
     let logs = || {
         format!(
             "twin:\n{}\nbridge:\n{}\nserve:\n{}",
