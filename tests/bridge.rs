@@ -17,6 +17,9 @@ use std::time::Duration;
 
 use serde_json::Value;
 
+#[path = "tls_common.rs"]
+mod tls_common;
+use tls_common::certificates;
 #[path = "bridge_common.rs"]
 mod common;
 use common::*;
@@ -396,37 +399,6 @@ fn mqtt_through_a_broker_restart() {
 #[test]
 fn mqtt_through_a_killed_bridge() {
     run("killed", Break::Bridge);
-}
-
-/// A certificate authority, a certificate for 127.0.0.1 signed by it, its key, and
-/// another authority that signed nothing here.
-fn certificates(dir: &Path) -> (PathBuf, PathBuf, PathBuf, PathBuf) {
-    let ca_key = rcgen::KeyPair::generate().unwrap();
-    let mut ca = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
-    ca.distinguished_name
-        .push(rcgen::DnType::CommonName, "cellc bridge test CA");
-    let ca_cert = ca.self_signed(&ca_key).unwrap();
-    let key = rcgen::KeyPair::generate().unwrap();
-    let leaf = rcgen::CertificateParams::new(vec!["127.0.0.1".into(), "localhost".into()])
-        .unwrap()
-        .signed_by(&key, &rcgen::Issuer::from_params(&ca, &ca_key))
-        .unwrap();
-    let other_key = rcgen::KeyPair::generate().unwrap();
-    let mut other = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
-    other.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
-    let other_cert = other.self_signed(&other_key).unwrap();
-    let p = |n: &str, text: String| {
-        let p = dir.join(n);
-        std::fs::write(&p, text).unwrap();
-        p
-    };
-    (
-        p("ca.pem", ca_cert.pem()),
-        p("cert.pem", leaf.pem()),
-        p("key.pem", key.serialize_pem()),
-        p("other-ca.pem", other_cert.pem()),
-    )
 }
 
 /// The `--auth` file of a cell token, and the token's file.

@@ -13,6 +13,10 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
+#[path = "tls_common.rs"]
+mod tls_common;
+use tls_common::certificates;
+
 const CELLC: &str = env!("CARGO_BIN_EXE_cellc-e2e");
 
 fn underbody() -> PathBuf {
@@ -585,34 +589,6 @@ fn an_observer_that_reads_nothing_is_cut_off_and_the_cell_runs_on() {
     let mut t = t;
     let _ = t.kill();
     let _ = t.wait();
-}
-
-fn certificates(dir: &Path) -> (PathBuf, PathBuf, PathBuf, PathBuf) {
-    let ca_key = rcgen::KeyPair::generate().unwrap();
-    let mut ca = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
-    ca.distinguished_name
-        .push(rcgen::DnType::CommonName, "cellc test CA");
-    let ca_cert = ca.self_signed(&ca_key).unwrap();
-    let key = rcgen::KeyPair::generate().unwrap();
-    let leaf = rcgen::CertificateParams::new(vec!["127.0.0.1".into(), "localhost".into()])
-        .unwrap()
-        .signed_by(&key, &rcgen::Issuer::from_params(&ca, &ca_key))
-        .unwrap();
-    let other_key = rcgen::KeyPair::generate().unwrap();
-    let other = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
-    let other_cert = other.self_signed(&other_key).unwrap();
-    let p = |n: &str, text: String| {
-        let p = dir.join(n);
-        std::fs::write(&p, text).unwrap();
-        p
-    };
-    (
-        p("ca.pem", ca_cert.pem()),
-        p("cert.pem", leaf.pem()),
-        p("key.pem", key.serialize_pem()),
-        p("other-ca.pem", other_cert.pem()),
-    )
 }
 
 #[test]
