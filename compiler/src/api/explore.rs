@@ -266,11 +266,12 @@ pub fn scheduler_space(
     choice: &SchedulerChoice,
     progress: &dyn super::progress::Progress,
 ) -> Result<(cell_runtime::analysis::explore::StateSpace, f64), String> {
-    use cell_runtime::analysis::explore::{ExploreOptions, explore, explore_policy};
-    use cell_runtime::sim::path_rng;
-    let opts = ExploreOptions { max_states };
     if choice.name == "random" {
-        return Ok((explore(aut, &opts).map_err(|e| e.to_string())?, 0.0));
+        let space = cell_runtime::analysis::explore::explore(
+            aut,
+            &cell_runtime::analysis::explore::ExploreOptions { max_states },
+        );
+        return Ok((space.map_err(|e| e.to_string())?, 0.0));
     }
     let ev = std::sync::Arc::new(cell_runtime::sched::Evaluator::new(aut));
     let built = super::schedulers::build(
@@ -282,15 +283,36 @@ pub fn scheduler_space(
         progress,
     )?;
     let mut sched = built.sched;
-    let mut rng = path_rng(choice.seed, 0);
+    let phase = progress.begin(&format!("exploring the chain of {}", choice.name), None);
+    let space = chain_of(aut, &choice.name, &mut *sched, max_states, choice.seed);
+    drop(phase);
+    Ok((space.map_err(|e| e.to_string())?, built.train_s))
+}
+
+/// The chain `sched` (named `name`) induces on `aut`, explored up to `max_states`
+/// states: each state's choice asked once of `sched`, its random draws from `seed`'s
+/// first stream. For `random`, the whole MDP (its chain is the uniform reading of it).
+pub fn chain_of(
+    aut: &cell_runtime::model::automaton::Automaton,
+    name: &str,
+    sched: &mut dyn cell_runtime::sim::Scheduler,
+    max_states: usize,
+    seed: u64,
+) -> Result<
+    cell_runtime::analysis::explore::StateSpace,
+    cell_runtime::analysis::explore::ExploreError,
+> {
+    use cell_runtime::analysis::explore::{ExploreOptions, explore, explore_policy};
+    let opts = ExploreOptions { max_states };
+    if name == "random" {
+        return explore(aut, &opts);
+    }
+    let mut rng = cell_runtime::sim::path_rng(seed, 0);
     let mut policy = |s: &cell_runtime::model::automaton::State,
                       allowed: &[cell_runtime::model::automaton::Action]| {
         sched.choose(s, allowed, &mut rng)
     };
-    let phase = progress.begin(&format!("exploring the chain of {}", choice.name), None);
-    let space = explore_policy(aut, &opts, &mut policy).map_err(|e| e.to_string());
-    drop(phase);
-    Ok((space?, built.train_s))
+    explore_policy(aut, &opts, &mut policy)
 }
 
 /// Today's report of `space` (its values and the properties of `cell`).

@@ -110,19 +110,7 @@ fn exact_cycle(
     max_states: usize,
     seed: u64,
 ) -> Exact {
-    use cell_runtime::analysis::explore::{ExploreOptions, explore, explore_policy};
-    let opts = ExploreOptions { max_states };
-    let space = if name == "random" {
-        explore(aut, &opts)
-    } else {
-        let mut rng = cell_runtime::sim::path_rng(seed, 0);
-        let mut policy =
-            |s: &cell_runtime::model::automaton::State,
-             allowed: &[cell_runtime::model::automaton::Action]| {
-                sched.choose(s, allowed, &mut rng)
-            };
-        explore_policy(aut, &opts, &mut policy)
-    };
+    let space = cellc::api::explore::chain_of(aut, name, sched, max_states, seed);
     match space {
         Ok(space) => {
             let v = if name == "random" {
