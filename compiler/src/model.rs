@@ -162,6 +162,8 @@ pub struct ObstacleMesh {
     /// A parry `TriMesh` (made by `SharedShape::trimesh`, so that its trait object is
     /// compiled in parry).
     pub mesh: parry3d::shape::SharedShape,
+    /// SHA-256 of the file's bytes (the geometry cache's key for it).
+    pub digest: [u8; 32],
 }
 
 impl ObstacleMesh {

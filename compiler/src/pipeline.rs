@@ -3,10 +3,11 @@
 //! (lowering, the automaton) is `api::compile`.
 
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use crate::check;
 use crate::diagnostics::{self, Diagnostic};
-use crate::geometry::{self, Layout};
+use crate::geometry::{self, Cache, Layout, Timings};
 use crate::model::Cell;
 use crate::source::{FileId, Origin, Sources};
 
@@ -17,27 +18,57 @@ pub struct Compiled {
     pub cell: Option<Cell>,
     pub layout: Option<Layout>,
     pub diagnostics: Vec<Diagnostic>,
+    /// How long the checks took (reading the model files among them).
+    pub check_time: Duration,
+    /// How long each phase of the geometry took, and what the cache did.
+    pub timings: Timings,
 }
 
-/// Check the file `file` (already in `sources`) and derive its geometry.
+/// Check the file `file` (already in `sources`) and derive its geometry, with the
+/// geometry cache the environment sets ([`Cache::from_env`]).
 pub fn compile(sources: &mut Sources, file: FileId) -> Compiled {
-    finish(check::check(sources, file), geometry::derive)
+    compile_with(sources, file, &Cache::from_env())
+}
+
+/// [`compile`] with a given geometry cache.
+pub fn compile_with(sources: &mut Sources, file: FileId, cache: &Cache) -> Compiled {
+    let start = Instant::now();
+    let checked = check::check(sources, file);
+    finish(checked, start.elapsed(), cache, geometry::derive_with)
 }
 
 /// [`compile`] for text that is not on disk.
 pub fn compile_text(sources: &mut Sources, name: &str, text: &str) -> Compiled {
-    finish(check::check_text(sources, name, text), geometry::derive)
+    let start = Instant::now();
+    let checked = check::check_text(sources, name, text);
+    finish(
+        checked,
+        start.elapsed(),
+        &Cache::from_env(),
+        geometry::derive_with,
+    )
 }
 
 /// Like [`compile`], but keeps the layout of a cell whose only errors are the
 /// deadlock checks (for `cellc plot`, which should show why).
 pub fn compile_for_plot(sources: &mut Sources, file: FileId) -> Compiled {
-    finish(check::check(sources, file), geometry::derive_all)
+    let start = Instant::now();
+    let checked = check::check(sources, file);
+    finish(
+        checked,
+        start.elapsed(),
+        &Cache::from_env(),
+        geometry::derive_all_with,
+    )
 }
+
+type Derive = fn(&Cell, &Cache) -> (Option<Layout>, Vec<Diagnostic>, Timings);
 
 fn finish(
     checked: check::Checked,
-    derive: fn(&Cell) -> (Option<Layout>, Vec<Diagnostic>),
+    check_time: Duration,
+    cache: &Cache,
+    derive: Derive,
 ) -> Compiled {
     let mut diags = checked.diagnostics;
     let Some(cell) = checked.cell else {
@@ -45,9 +76,11 @@ fn finish(
             cell: None,
             layout: None,
             diagnostics: diags,
+            check_time,
+            timings: Timings::default(),
         };
     };
-    let (layout, more) = derive(&cell);
+    let (layout, more, timings) = derive(&cell, cache);
     diags.extend(more);
     // A cycle too long to count in ticks (E0206) stops the pipeline like any error.
     let too_long = layout
@@ -60,6 +93,8 @@ fn finish(
         cell: ok.then_some(cell),
         layout,
         diagnostics: diags,
+        check_time,
+        timings,
     }
 }
 

@@ -27,6 +27,11 @@ struct Cli {
     /// Print the cell's errors only, not its warnings (`cellc check` shows them all)
     #[arg(long, short, global = true)]
     quiet: bool,
+    /// Derive the geometry afresh: neither read nor write the geometry cache (as
+    /// `CELLC_NO_CACHE=1` does; the cache lives in `CELLC_CACHE_DIR`, else
+    /// `$XDG_CACHE_HOME/cellc`, else `~/.cache/cellc`)
+    #[arg(long, global = true)]
+    no_cache: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -147,6 +152,11 @@ where
             return code;
         }
     };
+    if cli.no_cache {
+        // For the whole process: the language server and `serve` compile on threads
+        // of their own.
+        cellc::geometry::cache::disable();
+    }
     let result = common::quiet_scope(cli.quiet, || dispatch(cli.command, stdout, stderr));
     let _ = stdout.flush();
     let _ = stderr.flush();

@@ -11,7 +11,7 @@ use parry3d::shape::SharedShape;
 use super::checker::Checker;
 use crate::diagnostics::{Code, Diagnostic, did_you_mean};
 use crate::kinematics::RobotModel;
-use crate::kinematics::load::{LoadError, load_stl, load_urdf};
+use crate::kinematics::load::{LoadError, load_stl_digest, load_urdf};
 use crate::model::{ObstacleMesh, Vec3};
 use crate::source::{Origin, Span};
 
@@ -117,8 +117,8 @@ impl<'a> Checker<'a, '_> {
         center: Vec3,
     ) -> Option<ObstacleMesh> {
         let (path, shown) = self.model_path(rel, at);
-        match load_stl(&path, [1.0; 3]) {
-            Ok(tris) => {
+        match load_stl_digest(&path, [1.0; 3]) {
+            Ok((tris, digest)) => {
                 let place = Translation3::new(center[0] as f32, center[1] as f32, center[2] as f32);
                 let mut verts: Vec<Point3<f32>> = Vec::with_capacity(tris.len() * 3);
                 let mut idx = Vec::with_capacity(tris.len());
@@ -131,6 +131,7 @@ impl<'a> Checker<'a, '_> {
                     Ok(mesh) => Some(ObstacleMesh {
                         file: rel.to_string(),
                         mesh,
+                        digest,
                     }),
                     Err(e) => {
                         let d = self.load_error(

@@ -8,13 +8,15 @@
 
 use nalgebra::Vector3;
 
+use super::cache::StoredPlan;
 use super::layout::ToolPath;
 pub use super::layout::{JointMotion, JointPlan};
 use super::rrt;
+use super::timings::{Timings, timed};
 use crate::diagnostics::{Code, Diagnostic};
 use crate::kinematics::world::World;
 use crate::kinematics::{Placed, ik};
-use crate::model::{Cell, Loc, Robot, Vec3};
+use crate::model::{Cell, Loc, Robot, UrdfRobot, Vec3};
 use crate::text::fmt_num;
 
 pub use crate::kinematics::SAMPLE_STEP_M;
@@ -148,17 +150,100 @@ fn configs(
     ok.then_some(out)
 }
 
-/// Plan every motion of a URDF robot; `None` after reporting E0508 or E0509.
+/// The motion of a URDF robot along joint `waypoints` (a standing motion when
+/// `standing`): sampled δ apart, timed at `joint_speed`. The geometry cache stores
+/// only the waypoints and rebuilds every motion with this.
+pub fn motion(
+    p: &Placed,
+    joint_speed: f64,
+    waypoints: Vec<Vec<f64>>,
+    planned: bool,
+    standing: bool,
+) -> JointMotion {
+    let samples = if standing {
+        vec![waypoints[0].clone()]
+    } else {
+        p.sample_path(&waypoints, SAMPLE_STEP_M)
+    };
+    let time_s = waypoints
+        .windows(2)
+        .map(|w| p.model.ptp_time(&w[0], &w[1], joint_speed))
+        .sum();
+    JointMotion {
+        waypoints,
+        samples,
+        time_s,
+        planned,
+    }
+}
+
+/// A motion run backwards: (b, a) from (a, b).
+fn reversed(m: &JointMotion) -> JointMotion {
+    let mut rev = m.clone();
+    rev.waypoints.reverse();
+    rev.samples.reverse();
+    rev
+}
+
+/// The joint plan of a URDF robot from what the cache stored (see
+/// [`super::cache::StoredPlan`]): the same plan [`plan_robot`] made, bit for bit.
+pub fn restore(u: &UrdfRobot, stored: &StoredPlan) -> JointPlan {
+    let n = stored.configs.len();
+    let mut motions: Vec<Option<JointMotion>> = vec![None; n * n];
+    let mut k = 0;
+    for i in 0..n {
+        let a = &stored.configs[i];
+        motions[i * n + i] = Some(motion(
+            &u.placed,
+            u.joint_speed,
+            vec![a.clone(), a.clone()],
+            false,
+            true,
+        ));
+        for j in i + 1..n {
+            let (w, planned) = &stored.moves[k];
+            k += 1;
+            let m = motion(&u.placed, u.joint_speed, w.clone(), *planned, false);
+            motions[j * n + i] = Some(reversed(&m));
+            motions[i * n + j] = Some(m);
+        }
+    }
+    JointPlan {
+        configs: stored.configs.clone(),
+        motions: motions.into_iter().map(|m| m.expect("restored")).collect(),
+    }
+}
+
+/// Plan every motion of a URDF robot; `None` after reporting E0508 or E0509. The time
+/// of inverse kinematics and of the moves goes to `t`.
 pub fn plan_robot(
     cell: &Cell,
     ri: usize,
     world: &World,
     diags: &mut Vec<Diagnostic>,
+    t: &mut Timings,
 ) -> Option<JointPlan> {
     let r = &cell.robots[ri];
     let u = r.urdf.as_ref()?;
     let p = &u.placed;
-    let configs = configs(cell, r, p, world, diags)?;
+    let configs = timed(&mut t.ik, || configs(cell, r, p, world, diags))?;
+    let start = std::time::Instant::now();
+    let plan = plan_moves(cell, ri, world, diags, configs, t);
+    t.planning += start.elapsed();
+    plan
+}
+
+fn plan_moves(
+    cell: &Cell,
+    ri: usize,
+    world: &World,
+    diags: &mut Vec<Diagnostic>,
+    configs: Vec<Vec<f64>>,
+    t: &mut Timings,
+) -> Option<JointPlan> {
+    let r = &cell.robots[ri];
+    let u = r.urdf.as_ref()?;
+    let p = &u.placed;
     let locs: Vec<Loc> = r.locations().collect();
     let n = configs.len();
     let gap = obstacle_gap(cell);
@@ -170,6 +255,7 @@ pub fn plan_robot(
             let (waypoints, planned) = if i == j || world.segment_free(p, a, b, gap) {
                 (vec![a.clone(), b.clone()], false)
             } else {
+                t.planned_motions += 1;
                 match rrt::plan(p, world, a, b, gap, (ri * 1000 + i * n + j) as u64) {
                     Some(w) => (w, true),
                     None => {
@@ -199,25 +285,8 @@ pub fn plan_robot(
                     }
                 }
             };
-            let samples = if i == j {
-                vec![a.clone()]
-            } else {
-                p.sample_path(&waypoints, SAMPLE_STEP_M)
-            };
-            let time_s = waypoints
-                .windows(2)
-                .map(|w| p.model.ptp_time(&w[0], &w[1], u.joint_speed))
-                .sum();
-            let m = JointMotion {
-                waypoints,
-                samples,
-                time_s,
-                planned,
-            };
-            let mut rev = m.clone();
-            rev.waypoints.reverse();
-            rev.samples.reverse();
-            motions[j * n + i] = Some(rev);
+            let m = motion(p, u.joint_speed, waypoints, planned, i == j);
+            motions[j * n + i] = Some(reversed(&m));
             motions[i * n + j] = Some(m);
         }
     }

@@ -113,6 +113,29 @@ impl BitMatrix {
         }
     }
 
+    /// A matrix from its [`Self::words`]; `None` when there are not exactly as many
+    /// words as the shape needs, or a bit is set beyond the last column.
+    pub fn from_words(rows: usize, cols: usize, words: Vec<u64>) -> Option<BitMatrix> {
+        let words_per_row = cols.div_ceil(64);
+        if words.len() != rows.checked_mul(words_per_row)? {
+            return None;
+        }
+        let tail = cols % 64;
+        if tail != 0
+            && words
+                .chunks(words_per_row)
+                .any(|row| row[words_per_row - 1] >> tail != 0)
+        {
+            return None;
+        }
+        Some(BitMatrix {
+            rows,
+            cols,
+            words_per_row,
+            words,
+        })
+    }
+
     pub fn rows(&self) -> usize {
         self.rows
     }

@@ -23,6 +23,7 @@
 //!
 //! Everything is deterministic: no hash-map order reaches the output.
 
+pub mod cache;
 pub mod cycle;
 pub mod joints;
 pub mod links;
@@ -31,7 +32,9 @@ pub mod plot;
 pub mod reach;
 pub mod show;
 pub mod sweep;
+pub mod timings;
 
+mod codec;
 mod deadlock;
 mod layout;
 mod rrt;
@@ -43,55 +46,152 @@ pub use layout::{
 
 use std::collections::BTreeMap;
 
+use rayon::prelude::*;
+
 use crate::check::units::ticks;
 use crate::diagnostics::{Code, Diagnostic, has_errors};
 use crate::model::{Cell, Loc, RobotId, Vec3, dist};
+pub use cache::Cache;
 use plan::{InflatedBox, Roadmap};
+pub use timings::Timings;
 
 /// Derive the layout of a checked cell. `None` when any error was found (the
-/// diagnostics say which); warnings come with a layout.
+/// diagnostics say which); warnings come with a layout. Uses the geometry cache as the
+/// environment sets it ([`cache::Cache::from_env`]).
 pub fn derive(cell: &Cell) -> (Option<Layout>, Vec<Diagnostic>) {
-    let (layout, diags) = derive_all(cell);
+    let (layout, diags, _) = derive_with(cell, &Cache::from_env());
+    (layout, diags)
+}
+
+/// [`derive_all`] with a given cache, keeping only a layout without errors, and the
+/// time each phase took.
+pub fn derive_with(cell: &Cell, cache: &Cache) -> (Option<Layout>, Vec<Diagnostic>, Timings) {
+    let (layout, diags, t) = derive_all_with(cell, cache);
     if has_errors(&diags) {
-        (None, diags)
+        (None, diags, t)
     } else {
-        (layout, diags)
+        (layout, diags, t)
     }
 }
 
 /// Like [`derive`], but keeps the layout when only the deadlock checks (E0503) failed,
 /// so that `cellc plot` can show why. `None` only when paths cannot be planned.
 pub fn derive_all(cell: &Cell) -> (Option<Layout>, Vec<Diagnostic>) {
+    let (layout, diags, _) = derive_all_with(cell, &Cache::from_env());
+    (layout, diags)
+}
+
+/// [`derive_all`] with a given cache, and the time each phase took.
+pub fn derive_all_with(cell: &Cell, cache: &Cache) -> (Option<Layout>, Vec<Diagnostic>, Timings) {
+    let start = std::time::Instant::now();
+    let mut t = Timings::default();
     let mut diags = Vec::new();
     reach::check_radius(cell, &mut diags);
-    let paths = plan_all(cell, &mut diags);
+    let paths = timings::timed(&mut t.capsule_paths, || plan_all(cell, &mut diags));
+    // The cache applies once the capsule paths are planned without errors.
+    let key = (cache.dir.is_some() && cache::applies(cell) && !has_errors(&diags))
+        .then(|| cache::key(cell, &paths));
+    let hit = key.and_then(|k| timings::timed(&mut t.cache_io, || cache::load(cache, &k, cell)));
+    let plans: Vec<Option<joints::JointPlan>> = match &hit {
+        Some(e) => cell
+            .robots
+            .iter()
+            .zip(&e.plans)
+            .map(|(r, p)| Some(joints::restore(r.urdf.as_ref()?, p.as_ref()?)))
+            .collect(),
+        None => plan_joints(cell, &mut diags, &mut t),
+    };
+    if has_errors(&diags) {
+        crate::diagnostics::sort(&mut diags);
+        if key.is_some() {
+            t.cache = cache::Outcome::Failed;
+        }
+        t.total = start.elapsed();
+        return (None, diags, t);
+    }
+    let robots = robot_layouts(cell, plans, &paths);
+    let (blocks, stats) = match hit {
+        Some(e) => {
+            t.cache = cache::Outcome::Hit;
+            let derived = derived_from_entry(&robots, e.derived);
+            conflict_blocks(cell, &robots, derived, e.counts)
+        }
+        None => {
+            let (derived, counts) = derived_conflicts(cell, &robots, &mut t);
+            t.distance_queries = counts[2];
+            let out = conflict_blocks(cell, &robots, derived, counts);
+            if let Some(k) = &key {
+                let entry = cache::Entry {
+                    plans: robots
+                        .iter()
+                        .map(|rl| rl.joints.as_ref().map(cache::StoredPlan::of))
+                        .collect(),
+                    derived: out
+                        .0
+                        .iter()
+                        .filter(|b| b.derived.count() > 0)
+                        .map(|b| (b.a, b.b, b.derived.clone()))
+                        .collect(),
+                    counts,
+                };
+                let stored = timings::timed(&mut t.cache_io, || cache::store(cache, k, &entry));
+                t.cache = if stored {
+                    cache::Outcome::Stored
+                } else {
+                    cache::Outcome::Unwritable
+                };
+            }
+            out
+        }
+    };
+    let layout = Layout {
+        robots,
+        blocks,
+        stats,
+    };
+    deadlock::check(cell, &layout, &mut diags);
+    crate::diagnostics::sort(&mut diags);
+    t.total = start.elapsed();
+    (Some(layout), diags, t)
+}
+
+/// The joint plans of the URDF robots that use geometry (`None` for the others),
+/// reporting E0508 and E0509.
+fn plan_joints(
+    cell: &Cell,
+    diags: &mut Vec<Diagnostic>,
+    t: &mut Timings,
+) -> Vec<Option<joints::JointPlan>> {
     let world = crate::kinematics::world::World::new(
         cell.obstacles
             .iter()
             .map(|o| (o.center, o.size, o.mesh.as_ref().map(|m| &m.mesh))),
     );
-    let plans: Vec<Option<joints::JointPlan>> = cell
-        .robots
+    cell.robots
         .iter()
         .enumerate()
         .map(|(ri, r)| {
             (r.uses_geometry && r.urdf.is_some())
-                .then(|| joints::plan_robot(cell, ri, &world, &mut diags))
+                .then(|| joints::plan_robot(cell, ri, &world, diags, t))
                 .flatten()
         })
-        .collect();
-    if has_errors(&diags) {
-        crate::diagnostics::sort(&mut diags);
-        return (None, diags);
-    }
-    let robots: Vec<RobotLayout> = cell
-        .robots
+        .collect()
+}
+
+/// Each robot's locations, move times and tool paths, from its joint plan or its
+/// capsule tool paths.
+fn robot_layouts(
+    cell: &Cell,
+    plans: Vec<Option<joints::JointPlan>>,
+    paths: &[Option<Vec<ToolPath>>],
+) -> Vec<RobotLayout> {
+    cell.robots
         .iter()
+        .zip(plans)
         .enumerate()
-        .map(|(ri, r)| {
+        .map(|(ri, (r, plan))| {
             let locations: Vec<Loc> = r.locations().collect();
             let n = locations.len();
-            let plan = plans[ri].clone();
             let paths = match (&plan, &r.urdf) {
                 (Some(pl), Some(u)) => pl
                     .motions
@@ -133,16 +233,7 @@ pub fn derive_all(cell: &Cell) -> (Option<Layout>, Vec<Diagnostic>) {
                 joints: plan,
             }
         })
-        .collect();
-    let (blocks, stats) = conflicts(cell, &robots);
-    let layout = Layout {
-        robots,
-        blocks,
-        stats,
-    };
-    deadlock::check(cell, &layout, &mut diags);
-    crate::diagnostics::sort(&mut diags);
-    (Some(layout), diags)
+        .collect()
 }
 
 /// A location of one robot inside an inflated obstacle, for E0501.
@@ -356,9 +447,14 @@ fn inside_diag(cell: &Cell, place: Place, hits: &[(RobotId, usize, f64)]) -> Dia
     d.help("move the position out of the grown box, or shrink the obstacle")
 }
 
-/// The derived and declared conflict blocks and the counts.
-fn conflicts(cell: &Cell, robots: &[RobotLayout]) -> (Vec<ConflictBlock>, Stats) {
-    let mut stats = Stats::default();
+/// The derived conflicts of every robot pair `a < b` (in that order) and the search's
+/// counts: motion pairs, broad-phase pairs, exact queries.
+fn derived_conflicts(
+    cell: &Cell,
+    robots: &[RobotLayout],
+    t: &mut Timings,
+) -> (Vec<BitMatrix>, [u64; 3]) {
+    let sweep_start = std::time::Instant::now();
     let sweeps: Vec<Option<sweep::RobotSweep>> = cell
         .robots
         .iter()
@@ -383,7 +479,7 @@ fn conflicts(cell: &Cell, robots: &[RobotLayout]) -> (Vec<ConflictBlock>, Stats)
     let pad = ((cell.clearance_m + sweep::F32_MARGIN) / 2.0) as f32;
     let pieces: Vec<Option<links::Volumes>> = cell
         .robots
-        .iter()
+        .par_iter()
         .zip(robots)
         .map(|(r, rl)| {
             if !any_urdf {
@@ -402,23 +498,88 @@ fn conflicts(cell: &Cell, robots: &[RobotLayout]) -> (Vec<ConflictBlock>, Stats)
             }
         })
         .collect();
+    t.sweeping += sweep_start.elapsed();
+    let tests_start = std::time::Instant::now();
+    // Robot pairs are independent: searched in parallel, collected in order.
+    let pairs: Vec<(RobotId, RobotId)> = (0..robots.len())
+        .flat_map(|a| (a + 1..robots.len()).map(move |b| (a, b)))
+        .collect();
+    let results: Vec<(BitMatrix, [u64; 3])> = pairs
+        .par_iter()
+        .map(|&(a, b)| {
+            let (na, nb) = (robots[a].len(), robots[b].len());
+            let mut derived = BitMatrix::new(na * na, nb * nb);
+            let mut counts = [0u64; 3];
+            let with_urdf = cell.robots[a].urdf.is_some() || cell.robots[b].urdf.is_some();
+            if let (true, Some(pa), Some(pb)) = (with_urdf, &pieces[a], &pieces[b]) {
+                counts[0] = (na * na * nb * nb) as u64;
+                let c = links::conflicts_between(pa, pb, cell.clearance_m, &mut derived);
+                counts[1] = c.broad_phase;
+                counts[2] = c.exact_queries;
+            } else if let (false, Some(sa), Some(sb)) = (with_urdf, &sweeps[a], &sweeps[b]) {
+                counts[0] = (na * na * nb * nb) as u64;
+                let c = sweep::conflicts_between(sa, sb, cell.clearance_m, &mut derived);
+                counts[1] = c.broad_phase;
+                counts[2] = c.exact_queries;
+            }
+            (derived, counts)
+        })
+        .collect();
+    let mut counts = [0u64; 3];
+    let mut out = Vec::with_capacity(results.len());
+    for (m, c) in results {
+        for k in 0..3 {
+            counts[k] += c[k];
+        }
+        out.push(m);
+    }
+    t.pair_tests += tests_start.elapsed();
+    (out, counts)
+}
+
+/// The derived matrices of every robot pair from a cache entry's non-empty ones.
+fn derived_from_entry(
+    robots: &[RobotLayout],
+    mut stored: Vec<(RobotId, RobotId, BitMatrix)>,
+) -> Vec<BitMatrix> {
+    stored.reverse();
+    let mut out = Vec::new();
+    for a in 0..robots.len() {
+        for b in a + 1..robots.len() {
+            let (na, nb) = (robots[a].len(), robots[b].len());
+            match stored.last() {
+                Some((x, y, _)) if (*x, *y) == (a, b) => {
+                    out.push(stored.pop().expect("just seen").2);
+                }
+                _ => out.push(BitMatrix::new(na * na, nb * nb)),
+            }
+        }
+    }
+    out
+}
+
+/// The conflict blocks from the derived matrices of every robot pair and the declared
+/// conflicts, with the counts.
+fn conflict_blocks(
+    cell: &Cell,
+    robots: &[RobotLayout],
+    derived: Vec<BitMatrix>,
+    counts: [u64; 3],
+) -> (Vec<ConflictBlock>, Stats) {
+    let mut stats = Stats {
+        motion_pairs: counts[0],
+        broad_phase_pairs: counts[1],
+        exact_queries: counts[2],
+        ..Stats::default()
+    };
+    let mut derived = derived.into_iter();
     let mut blocks = Vec::new();
     for a in 0..robots.len() {
         for b in a + 1..robots.len() {
             let (na, nb) = (robots[a].len(), robots[b].len());
-            let mut derived = BitMatrix::new(na * na, nb * nb);
-            let with_urdf = cell.robots[a].urdf.is_some() || cell.robots[b].urdf.is_some();
-            if let (true, Some(pa), Some(pb)) = (with_urdf, &pieces[a], &pieces[b]) {
-                stats.motion_pairs += (na * na * nb * nb) as u64;
-                let c = links::conflicts_between(pa, pb, cell.clearance_m, &mut derived);
-                stats.broad_phase_pairs += c.broad_phase;
-                stats.exact_queries += c.exact_queries;
-            } else if let (false, Some(sa), Some(sb)) = (with_urdf, &sweeps[a], &sweeps[b]) {
-                stats.motion_pairs += (na * na * nb * nb) as u64;
-                let c = sweep::conflicts_between(sa, sb, cell.clearance_m, &mut derived);
-                stats.broad_phase_pairs += c.broad_phase;
-                stats.exact_queries += c.exact_queries;
-            }
+            let derived = derived
+                .next()
+                .unwrap_or_else(|| BitMatrix::new(na * na, nb * nb));
             let declared = BitMatrix::new(na * na, nb * nb);
             blocks.push(ConflictBlock {
                 a,

@@ -41,13 +41,26 @@ fn io_text(e: &std::io::Error) -> String {
     }
 }
 
-/// The vertices of an STL file, binary or ASCII, scaled.
-pub fn load_stl(path: &Path, scale: [f64; 3]) -> Result<Vec<[Point3<f32>; 3]>, LoadError> {
+/// SHA-256 of a file's bytes: what the geometry cache keys a model file by.
+pub fn digest(bytes: &[u8]) -> [u8; 32] {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).into()
+}
+
+/// The triangles of a mesh.
+pub type Triangles = Vec<[Point3<f32>; 3]>;
+
+/// The triangles of an STL file, binary or ASCII, scaled.
+pub fn load_stl(path: &Path, scale: [f64; 3]) -> Result<Triangles, LoadError> {
+    load_stl_digest(path, scale).map(|(tris, _)| tris)
+}
+
+/// [`load_stl`], and the [`digest`] of the file's bytes.
+pub fn load_stl_digest(path: &Path, scale: [f64; 3]) -> Result<(Triangles, [u8; 32]), LoadError> {
     let shown = path.display().to_string();
-    let mut f =
-        std::fs::File::open(path).map_err(|e| LoadError::Missing(shown.clone(), io_text(&e)))?;
-    let mesh =
-        stl_io::read_stl(&mut f).map_err(|e| LoadError::Invalid(shown.clone(), e.to_string()))?;
+    let bytes = std::fs::read(path).map_err(|e| LoadError::Missing(shown.clone(), io_text(&e)))?;
+    let mesh = stl_io::read_stl(&mut std::io::Cursor::new(&bytes))
+        .map_err(|e| LoadError::Invalid(shown.clone(), e.to_string()))?;
     let v = |i: usize| {
         let p = mesh.vertices[i];
         Point3::new(
@@ -67,7 +80,7 @@ pub fn load_stl(path: &Path, scale: [f64; 3]) -> Result<Vec<[Point3<f32>; 3]>, L
             "the mesh has no triangles".into(),
         ));
     }
-    Ok(tris)
+    Ok((tris, digest(&bytes)))
 }
 
 /// Where a mesh named in a URDF file lies: `package://PKG/rest` and plain relative
@@ -100,6 +113,7 @@ fn mesh_path(urdf_dir: &Path, name: &str) -> PathBuf {
 fn shapes_of(
     link: &urdf_rs::Link,
     urdf_dir: &Path,
+    files: &mut Vec<[u8; 32]>,
 ) -> Result<Vec<(SharedShape, Isometry3<f32>)>, LoadError> {
     let mut out = Vec::new();
     for c in &link.collision {
@@ -129,7 +143,8 @@ fn shapes_of(
             urdf_rs::Geometry::Mesh { filename, scale } => {
                 let path = mesh_path(urdf_dir, filename);
                 let s = scale.map_or([1.0; 3], |s| [s[0], s[1], s[2]]);
-                let tris = load_stl(&path, s)?;
+                let (tris, d) = load_stl_digest(&path, s)?;
+                files.push(d);
                 let pts: Vec<Point3<f32>> = tris.iter().flatten().copied().collect();
                 let hull = SharedShape::convex_hull(&pts).ok_or_else(|| {
                     LoadError::Invalid(path.display().to_string(), "the mesh is flat".into())
@@ -182,8 +197,10 @@ fn to_root<'r>(
 /// moving joints from the root.
 pub fn load_urdf(path: &Path, flange: Option<&str>) -> Result<RobotModel, LoadError> {
     let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| LoadError::Missing(shown.clone(), io_text(&e)))?;
+    let bytes = std::fs::read(path).map_err(|e| LoadError::Missing(shown.clone(), io_text(&e)))?;
+    let text = String::from_utf8(bytes)
+        .map_err(|_| LoadError::Invalid(shown.clone(), "the file is not UTF-8 text".into()))?;
+    let mut files = vec![digest(text.as_bytes())];
     let robot: urdf_rs::Robot = urdf_rs::read_from_string(&text)
         .map_err(|e| LoadError::Invalid(shown.clone(), e.to_string()))?;
     let dir = path.parent().unwrap_or(Path::new("."));
@@ -288,7 +305,7 @@ pub fn load_urdf(path: &Path, flange: Option<&str>) -> Result<RobotModel, LoadEr
         frame_of.insert(j.child.link.as_str(), (joints.len(), acc));
     }
     let flange_offset = acc;
-    let model_links = side_links(&links, &parent_of, &frame_of, &joints, dir)?;
+    let model_links = side_links(&links, &parent_of, &frame_of, &joints, dir, &mut files)?;
     if model_links.iter().all(|l| l.frame == 0) {
         return Err(LoadError::NoCollision);
     }
@@ -302,6 +319,7 @@ pub fn load_urdf(path: &Path, flange: Option<&str>) -> Result<RobotModel, LoadEr
         links: model_links,
         sweep_radius,
         all_links,
+        files_digest: digest(&files.concat()),
     })
 }
 
@@ -313,6 +331,7 @@ fn side_links(
     frame_of: &BTreeMap<&str, (usize, Iso)>,
     joints: &[Joint],
     dir: &Path,
+    files: &mut Vec<[u8; 32]>,
 ) -> Result<Vec<Link>, LoadError> {
     let chain_names: Vec<&str> = joints.iter().map(|j| j.name.as_str()).collect();
     let mut model_links = Vec::new();
@@ -353,7 +372,7 @@ fn side_links(
         let (frame, fixed) = frame_of[at];
         steps.push(Step::Fixed(fixed));
         steps.reverse();
-        let shapes = shapes_of(l, dir)?;
+        let shapes = shapes_of(l, dir, files)?;
         if shapes.is_empty() {
             continue;
         }

@@ -111,6 +111,9 @@ pub struct RobotModel {
     pub sweep_radius: Vec<f64>,
     /// Every link name of the file, sorted (for "unknown link" messages).
     pub all_links: Vec<String>,
+    /// SHA-256 over the digests of every file the model was read from (the URDF, then
+    /// its meshes in the order read): the geometry cache's key for the model.
+    pub files_digest: [u8; 32],
 }
 
 impl std::fmt::Debug for RobotModel {

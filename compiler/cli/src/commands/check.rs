@@ -29,6 +29,10 @@ pub struct Args {
     /// Print the diagnostics as JSON on stdout instead of text on stderr
     #[arg(long)]
     pub json: bool,
+    /// Print how long the checks and each phase of the geometry took, and what the
+    /// geometry cache did, on stderr
+    #[arg(long)]
+    pub timings: bool,
 }
 
 pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
@@ -66,6 +70,9 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
                 continue;
             }
         };
+        if a.timings {
+            let _ = writeln!(stderr, "{}", timings_line(path, &checked));
+        }
         let errors = checked.diagnostics.iter().filter(|d| d.is_error()).count();
         let warnings = checked.diagnostics.len() - errors;
         any_error |= errors > 0;
@@ -117,4 +124,31 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         let _ = writeln!(stdout);
     }
     if unreadable { 2 } else { i32::from(any_error) }
+}
+
+/// `--timings`: the checks, the geometry and its phases (those that took any time),
+/// the cache's outcome and the distance queries.
+fn timings_line(path: &std::path::Path, c: &cellc::pipeline::Compiled) -> String {
+    let t = &c.timings;
+    let ms = |d: std::time::Duration| format!("{:.1} ms", d.as_secs_f64() * 1000.0);
+    let phases: Vec<String> = t
+        .phases()
+        .iter()
+        .filter(|(_, d)| !d.is_zero())
+        .map(|(n, d)| format!("{n} {}", ms(*d)))
+        .collect();
+    format!(
+        "timings: {}: check {}, geometry {} ({}); cache: {}; {}, {}",
+        path.display(),
+        ms(c.check_time),
+        ms(t.total),
+        if phases.is_empty() {
+            "nothing derived".to_string()
+        } else {
+            phases.join(", ")
+        },
+        t.cache.as_str(),
+        count(t.distance_queries, "distance query|distance queries"),
+        count(t.planned_motions, "planned motion")
+    )
 }
