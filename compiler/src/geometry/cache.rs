@@ -427,3 +427,173 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     }
     written
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::{Path, PathBuf};
+
+    use super::*;
+    use crate::pipeline::{Compiled, compile_with, load};
+    use crate::source::Sources;
+
+    /// Two IRB 6640 facing each other across a table, two tasks each, one shared: a
+    /// cell small enough to derive in a test, with derived conflicts.
+    const CELL: &str = r#"cell mini {
+  tick = 100 ms;
+  clearance = 50 mm;
+  kind gun {
+    urdf = "robots/irb6640_185_280.urdf";
+    flange = tool0;
+    tool = (0, 0, 0.45) m;
+    joint_speed = 80 %;
+    duration = 1 s;
+  }
+  robot A : gun { base = (0, -1.9, 0) m; base_yaw = 90 deg; home = (0, -1.2, 1.6) m; reach = {t0, t1}; }
+  robot B : gun { base = (0.3, 1.9, 0) m; base_yaw = -90 deg; home = (0.3, 1.2, 1.6) m; reach = {t1, t2}; }
+  task t0 at (-0.3, -0.3, 0.9) m;
+  task t1 at (0.1, 0.0, 0.9) m;
+  task t2 at (0.5, 0.3, 0.9) m;
+  obstacle table { center = (0, 0, 0.3) m; size = (2.0, 1.0, 0.6) m; }
+}
+"#;
+
+    /// A fresh folder with the cell and a copy of the robot's model files.
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("cellc-cache-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("robots")).unwrap();
+        let models =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/robots/abb_irb6640_185_280");
+        for f in ["irb6640_185_280.urdf", "spot_gun.stl"] {
+            std::fs::copy(models.join(f), dir.join("robots").join(f)).unwrap();
+        }
+        std::fs::write(dir.join("mini.cell"), CELL).unwrap();
+        dir
+    }
+
+    fn compile(dir: &Path, cache: &Cache) -> Compiled {
+        let mut sources = Sources::new();
+        let id = load(&mut sources, &dir.join("mini.cell")).unwrap();
+        let c = compile_with(&mut sources, id, cache);
+        assert!(
+            !crate::diagnostics::has_errors(&c.diagnostics),
+            "{:?}",
+            c.diagnostics
+        );
+        c
+    }
+
+    /// The outcome, after checking that the result is the one derived without a cache.
+    fn same_as_fresh(dir: &Path, cache: &Cache) -> Outcome {
+        let fresh = compile(dir, &Cache::off());
+        assert_eq!(fresh.timings.cache, Outcome::Unused);
+        let c = compile(dir, cache);
+        assert!(c.layout.is_some());
+        // The whole geometry output: every robot's locations, move times, tool paths,
+        // joint configurations, motions and samples, the conflict blocks and counts.
+        assert_eq!(c.layout, fresh.layout);
+        assert_eq!(c.diagnostics, fresh.diagnostics);
+        c.timings.cache
+    }
+
+    fn edit(path: &Path, from: &str, to: &str) {
+        let text = std::fs::read_to_string(path).unwrap();
+        assert!(text.contains(from), "{from} in {}", path.display());
+        std::fs::write(path, text.replacen(from, to, 1)).unwrap();
+    }
+
+    #[test]
+    fn cached_results_equal_fresh_ones_and_every_input_invalidates() {
+        let dir = scratch("inputs");
+        let cache = Cache::at(dir.join("cache"));
+        let first = compile(&dir, &cache);
+        assert_eq!(first.timings.cache, Outcome::Stored);
+        assert!(first.layout.as_ref().unwrap().stats.derived > 0);
+        assert_eq!(same_as_fresh(&dir, &cache), Outcome::Hit);
+        // Comments and layout are not inputs: still a hit.
+        edit(
+            &dir.join("mini.cell"),
+            "cell mini {",
+            "// a note\ncell mini  {",
+        );
+        assert_eq!(same_as_fresh(&dir, &cache), Outcome::Hit);
+        // A task moved: derived again, and the answer is the new cell's.
+        edit(&dir.join("mini.cell"), "(0.5, 0.3, 0.9)", "(0.6, 0.3, 0.9)");
+        assert_eq!(same_as_fresh(&dir, &cache), Outcome::Stored);
+        assert_eq!(same_as_fresh(&dir, &cache), Outcome::Hit);
+        // A joint's speed in the URDF: new move times, derived again.
+        let urdf = dir.join("robots/irb6640_185_280.urdf");
+        let before = compile(&dir, &cache).layout.unwrap();
+        edit(&urdf, r#"velocity="1.745""#, r#"velocity="0.9""#);
+        assert_eq!(same_as_fresh(&dir, &cache), Outcome::Stored);
+        assert_ne!(compile(&dir, &cache).layout.unwrap().robots, before.robots);
+        // The mesh's bytes alone (its name): the same geometry, but a new entry.
+        edit(
+            &dir.join("robots/spot_gun.stl"),
+            "solid spot_gun",
+            "solid gun",
+        );
+        assert_eq!(same_as_fresh(&dir, &cache), Outcome::Stored);
+        // The clearance.
+        edit(
+            &dir.join("mini.cell"),
+            "clearance = 50 mm",
+            "clearance = 80 mm",
+        );
+        assert_eq!(same_as_fresh(&dir, &cache), Outcome::Stored);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_damaged_entry_is_derived_again_and_an_unwritable_cache_is_no_error() {
+        let dir = scratch("damaged");
+        let cache = Cache::at(dir.join("cache"));
+        assert_eq!(compile(&dir, &cache).timings.cache, Outcome::Stored);
+        let entry = std::fs::read_dir(dir.join("cache"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.extension().is_some_and(|x| x == "geo"))
+            .expect("an entry");
+        let good = std::fs::read(&entry).unwrap();
+        let mut flipped = good.clone();
+        let mid = flipped.len() / 2;
+        flipped[mid] ^= 0x40;
+        let mut longer = good.clone();
+        longer.push(0);
+        let damaged: [&[u8]; 5] = [
+            &good[..good.len() / 3],
+            &flipped,
+            &longer,
+            b"",
+            b"not an entry at all",
+        ];
+        for bytes in damaged {
+            std::fs::write(&entry, bytes).unwrap();
+            assert_eq!(same_as_fresh(&dir, &cache), Outcome::Stored);
+            assert_eq!(std::fs::read(&entry).unwrap(), good, "rewritten whole");
+        }
+        // A payload that decodes but does not fit the cell is refused too.
+        let mut sources = Sources::new();
+        let id = load(&mut sources, &dir.join("mini.cell")).unwrap();
+        let cell = crate::check::check(&mut sources, id).cell.unwrap();
+        let k = key(&cell, &[None, None]);
+        assert!(entry.ends_with(format!("{}.geo", k.hex())));
+        let mut e = Entry::decode(unwrap(&good, &k).unwrap()).unwrap();
+        assert!(e.fits(&cell));
+        e.plans[0].as_mut().unwrap().configs[1].pop();
+        assert!(!e.fits(&cell));
+        // A cache "directory" that is a file: derived, nothing written, no error.
+        let file = dir.join("mini.cell");
+        assert_eq!(same_as_fresh(&dir, &Cache::at(&file)), Outcome::Unwritable);
+        // Off, and a capsule-only cell: not used, nothing written.
+        assert_eq!(same_as_fresh(&dir, &Cache::off()), Outcome::Unused);
+        let capsule = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/underbody.cell");
+        let mut sources = Sources::new();
+        let id = load(&mut sources, &capsule).unwrap();
+        let c = compile_with(&mut sources, id, &Cache::at(dir.join("capsule")));
+        assert!(c.layout.is_some());
+        assert_eq!(c.timings.cache, Outcome::Unused);
+        assert!(!dir.join("capsule").exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
