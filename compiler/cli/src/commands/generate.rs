@@ -21,6 +21,15 @@ pub struct Args {
     /// Interruption probability of every robot, in [0, 1]
     #[arg(long, default_value_t = 0.0)]
     pub interrupt: f64,
+    /// Real robot models: a line of ABB IRB 6640 spot welders from the URDF files
+    /// shipped in examples/robots, instead of capsule arms
+    #[arg(long)]
+    pub urdf: bool,
+    /// With --urdf: the folder of the shipped robot models (examples/robots) as the
+    /// generated file names it, relative to the folder the file is written to, or
+    /// absolute
+    #[arg(long, default_value = "robots", requires = "urdf")]
+    pub models: String,
 }
 
 pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32 {
@@ -31,7 +40,12 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         interrupt: a.interrupt,
     };
 
-    match generate::generate(&opts) {
+    let text = if a.urdf {
+        generate::generate_urdf(&opts, &a.models)
+    } else {
+        generate::generate(&opts)
+    };
+    match text {
         Ok(text) => {
             let _ = write!(stdout, "{text}");
             0
