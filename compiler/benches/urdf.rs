@@ -63,6 +63,7 @@ fn measure(name: &str, path: &Path, work: &Path) -> Row {
     let mut phases: [Vec<Duration>; 5] = Default::default();
     let mut queries = 0;
     let mut motion_pairs = 0;
+    let mut fresh = None;
     for run in 0..RUNS {
         let dir = work.join(format!("cold-{name}-{run}"));
         let (t, c) = check(path, &Cache::at(&dir));
@@ -81,12 +82,17 @@ fn measure(name: &str, path: &Path, work: &Path) -> Row {
         }
         queries = tm.distance_queries;
         motion_pairs = c.layout.as_ref().map_or(0, |l| l.stats.motion_pairs);
+        fresh = c.layout;
     }
     let warm = Cache::at(work.join(format!("cold-{name}-0")));
     let cached: Vec<Duration> = (0..RUNS)
         .map(|_| {
             let (t, c) = check(path, &warm);
             assert_eq!(c.timings.cache, Outcome::Hit, "{name}: a warm run reads");
+            assert!(
+                c.layout == fresh,
+                "{name}: the cached layout is the derived one"
+            );
             t
         })
         .collect();

@@ -23,6 +23,8 @@
 //! an entry; a directory that cannot be written is no error, the results are simply not
 //! kept. Cells without URDF robots are not cached: their geometry takes milliseconds.
 //!
+//! A folder keeps at most [`MAX_ENTRIES`] entries, the oldest removed first.
+//!
 //! Where: `CELLC_CACHE_DIR`, else `$XDG_CACHE_HOME/cellc`, else `~/.cache/cellc`.
 //! Off: `CELLC_NO_CACHE=1`, or [`disable`] (the command line's `--no-cache`).
 
@@ -408,7 +410,39 @@ pub fn store(cache: &Cache, key: &Key, entry: &Entry) -> bool {
     w.bytes(&key.0);
     w.bytes(&payload);
     w.bytes(&Sha256::digest(&payload));
-    write_atomic(&path, &w.bytes).is_ok()
+    let written = write_atomic(&path, &w.bytes).is_ok();
+    if written {
+        prune(path.parent().unwrap_or(Path::new(".")), &path);
+    }
+    written
+}
+
+/// The most entries a cache folder keeps: the language server stores one for every
+/// edit that moves a task, so the oldest go (by modification time) beyond this.
+pub const MAX_ENTRIES: usize = 256;
+
+/// Remove the oldest entries of `dir` beyond [`MAX_ENTRIES`], never `keep`; problems
+/// are ignored (another process may be pruning too).
+fn prune(dir: &Path, keep: &Path) {
+    let Ok(read) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut entries: Vec<(std::time::SystemTime, PathBuf)> = read
+        .filter_map(|e| {
+            let p = e.ok()?.path();
+            if p.extension()? != "geo" || p == keep {
+                return None;
+            }
+            Some((std::fs::metadata(&p).ok()?.modified().ok()?, p))
+        })
+        .collect();
+    if entries.len() < MAX_ENTRIES {
+        return;
+    }
+    entries.sort();
+    for (_, p) in &entries[..entries.len() + 1 - MAX_ENTRIES] {
+        let _ = std::fs::remove_file(p);
+    }
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -595,5 +629,39 @@ mod tests {
         assert_eq!(c.timings.cache, Outcome::Unused);
         assert!(!dir.join("capsule").exists());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_full_folder_loses_its_oldest_entries_but_never_the_new_one() {
+        let dir = std::env::temp_dir().join(format!("cellc-cache-prune-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let t0 = std::time::SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(1_000_000);
+        for i in 0..MAX_ENTRIES + 5 {
+            let p = dir.join(format!("{i}.geo"));
+            let f = std::fs::File::create(&p).unwrap();
+            f.set_modified(t0 + std::time::Duration::from_secs(i as u64))
+                .unwrap();
+        }
+        std::fs::write(dir.join("notes.txt"), "not an entry").unwrap();
+        prune(&dir, &dir.join("0.geo"));
+        assert_eq!(entries_in(&dir), MAX_ENTRIES);
+        assert!(dir.join("0.geo").exists() && dir.join("notes.txt").exists());
+        assert!((1..=5).all(|i| !dir.join(format!("{i}.geo")).exists()));
+        assert!(dir.join("6.geo").exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn entries_in(dir: &Path) -> usize {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .path()
+                    .extension()
+                    .is_some_and(|x| x == "geo")
+            })
+            .count()
     }
 }
