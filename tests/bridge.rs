@@ -215,6 +215,7 @@ fn run(name: &str, brk: Break) {
     let journal = dir.join("run.jsonl");
     let (mut serve, addr) = serve(&journal);
     let mut obs = Observer::connect(&addr);
+    let started = std::time::Instant::now();
     let mut bridge_p = bridge(&addr, &map);
     let cell = underbody();
     let url = broker.url();
@@ -340,6 +341,25 @@ fn run(name: &str, brk: Break) {
         .collect();
     assert!(refused.is_empty(), "{refused:?}");
     let blog = bridge_p.log().join("\n");
+    // The figures of the run (`cargo test --test bridge -- --nocapture` shows them).
+    eprintln!(
+        "restart run (MQTT, {name}): {} cycles, executor {}, violations {}, interruptions {}, \
+         rejected {} (journal {rejects}), duplicates {}, malformed {}, commands {}, events {}, \
+         twin reconnects {}, mean cycle {:.3} s (executor {:.3} s), wall {:.1} s",
+        s["cycles"],
+        obs.cycles(),
+        s["violations"],
+        s["interruptions"],
+        s["rejected"],
+        s["duplicates"],
+        s["malformed"],
+        s["commands"],
+        s["events"],
+        s["reconnects"],
+        s["mean_cycle_s"].as_f64().unwrap_or(0.0),
+        obs.mean_cycle_s(),
+        started.elapsed().as_secs_f64()
+    );
     match brk {
         Break::Broker => {
             for bad in [
@@ -589,5 +609,123 @@ fn a_wrong_map_is_refused_with_the_key() {
         );
         assert!(!err.contains("unreachable"), "{text}: {err}");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Commands the executor sends while the broker is down reach the controllers once it
+/// is back: the bridge keeps them and publishes them (retained, QoS 1) after its
+/// reconnection. The executor is paused before the broker stops and resumed while it
+/// is down, so the only way a command can reach the broker is by the bridge's
+/// publishing it again after the restart. A controller of our own (a plain MQTT
+/// client, not the twin) then checks that it got each of them, as sent.
+#[test]
+fn mqtt_commands_sent_while_the_broker_is_down_arrive_after_its_restart() {
+    let dir = scratch("reissue");
+    let mut broker = Mosquitto::start(&dir);
+    let prefix = "cell/reissue";
+    let map = dir.join("map.toml");
+    std::fs::write(
+        &map,
+        format!(
+            "broker = \"{}\"\nprefix = \"{prefix}\"\nclient_id = \"bridge-reissue\"\n",
+            broker.url()
+        ),
+    )
+    .unwrap();
+    let journal = dir.join("run.jsonl");
+    let (serve, addr) = serve(&journal);
+    let mut op = TcpStream::connect(&addr).unwrap();
+    op.write_all(
+        b"{\"type\":\"hello\",\"protocol\":1,\"role\":\"operator\"}\n{\"type\":\"pause\"}\n",
+    )
+    .unwrap();
+    let op_seen = common::gather(op.try_clone().unwrap());
+    wait_for("the pause's ack", 10, || {
+        op_seen
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("\"ack\"") && l.contains("pause"))
+    });
+    let obs = Observer::connect(&addr);
+    let bridge_p = bridge(&addr, &map);
+    let logs = || {
+        format!(
+            "bridge:\n{}\nserve:\n{}",
+            bridge_p.log().join("\n"),
+            serve.log().join("\n")
+        )
+    };
+    let said = |side: &str, state: &str| {
+        obs.messages("bridge")
+            .iter()
+            .any(|b| b["side"] == side && b["state"] == state)
+    };
+    wait_for("the bridge on the broker", 20, || {
+        said("controllers", "connected")
+    });
+    broker.stop();
+    wait_for("the bridge to find the broker gone", 20, || {
+        said("controllers", "unreachable")
+    });
+    op.write_all(b"{\"type\":\"resume\"}\n").unwrap();
+    // The executor sends its first commands now, to a bridge without a broker.
+    let sent = |j: &Path| -> Vec<Value> {
+        std::fs::read_to_string(j)
+            .unwrap_or_default()
+            .lines()
+            .skip(1)
+            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+            .filter(|v| v["dir"] == "out" && v["msg"]["type"] == "command")
+            .map(|v| v["msg"].clone())
+            .collect()
+    };
+    wait_for("the executor's first commands", 20, || {
+        !sent(&journal).is_empty()
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let commands = sent(&journal);
+    broker.restart();
+    wait_for("the bridge back on the broker", 30, || {
+        said("controllers", "reconnected")
+    });
+    // The controller: every retained command on the broker, by robot.
+    let port: u16 = broker.url().rsplit(':').next().unwrap().parse().unwrap();
+    let o = rumqttc::MqttOptions::new("reissue-controller", "127.0.0.1", port);
+    let (client, mut conn) = rumqttc::Client::new(o, 16);
+    client
+        .subscribe(format!("{prefix}/+/command"), rumqttc::QoS::AtLeastOnce)
+        .unwrap();
+    let mut got: BTreeMap<String, Value> = BTreeMap::new();
+    let until = std::time::Instant::now() + Duration::from_secs(20);
+    while got.len() < commands.len() {
+        assert!(
+            std::time::Instant::now() < until,
+            "got {got:?} of {commands:?}\n{}",
+            logs()
+        );
+        match conn.recv_timeout(Duration::from_millis(200)) {
+            Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::Publish(p)))) => {
+                let v: Value = serde_json::from_slice(&p.payload).unwrap();
+                got.insert(v["robot"].as_str().unwrap().to_string(), v);
+            }
+            Ok(Ok(_)) | Err(_) => {}
+            Ok(Err(e)) => panic!("the controller's connection: {e}"),
+        }
+    }
+    let _ = client.disconnect();
+    for c in &commands {
+        let g = &got[c["robot"].as_str().unwrap()];
+        assert_eq!(
+            (&g["id"], &g["to"], &g["type"]),
+            (&c["id"], &c["to"], &c["type"]),
+            "{got:?}"
+        );
+    }
+    eprintln!(
+        "re-issue run (MQTT): {} commands sent while the broker was down, all {} delivered after its restart",
+        commands.len(),
+        got.len()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

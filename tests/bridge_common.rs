@@ -192,6 +192,18 @@ impl Observer {
             .unwrap_or(0)
     }
 
+    /// The mean of the cycle times the executor told (`time_s` of its `cycle`
+    /// messages), each cycle once.
+    pub fn mean_cycle_s(&self) -> f64 {
+        let mut by_cycle = std::collections::BTreeMap::new();
+        for c in self.messages("cycle") {
+            if let (Some(n), Some(t)) = (c["cycle"].as_u64(), c["time_s"].as_f64()) {
+                by_cycle.insert(n, t);
+            }
+        }
+        by_cycle.values().sum::<f64>() / by_cycle.len().max(1) as f64
+    }
+
     /// The executor's `state` (asked now).
     pub fn state(&mut self) -> Value {
         let before = self.messages("state").len();

@@ -197,6 +197,7 @@ fn opcua_through_a_server_restart() {
     let journal_path = dir.join("run.jsonl");
     let (serve, addr) = serve(&journal_path);
     let mut obs = Observer::connect(&addr);
+    let started = Instant::now();
     let bridge_p = bridge(&addr, &map);
     let logs = |b: &Proc, s: &Proc| {
         format!(
@@ -283,6 +284,15 @@ fn opcua_through_a_server_restart() {
             .any(|b| b["state"] == "error" && b["detail"].as_str().unwrap().contains("Dancing")),
         "{:?}",
         obs.messages("bridge")
+    );
+    eprintln!(
+        "restart run (OPC UA, asyncua controllers): {cycles} cycles, tasks done {}..{} times, \
+         events {kinds:?}, server restarts 1, bridge restarts 1, mean cycle {:.3} s, \
+         wall {:.1} s",
+        done.values().min().unwrap(),
+        done.values().max().unwrap(),
+        obs.mean_cycle_s(),
+        started.elapsed().as_secs_f64()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -462,18 +472,24 @@ fn opcua_sign_and_encrypt_with_a_password() {
 }
 
 /// The whole chain on one machine: `cellc twin --opcua-server` plays the controllers
-/// (with noise, interruptions, refused commands and its own safety check), the bridge
-/// drives them for `cellc serve`.
+/// (with ±30 % durations, 4 % interruptions, refused commands and its own safety
+/// check), the bridge drives them for `cellc serve`. After 10 cycles the twin's server
+/// goes away for 2 s while the robots go on (`--outage 10:2`); after 17 the bridge is
+/// killed (SIGKILL) and started again.
 #[test]
-fn opcua_chain_through_the_twin() {
+fn opcua_through_the_twin_with_an_outage_and_a_killed_bridge() {
     let dir = scratch("opcua-twin");
     let cell = underbody();
+    let cycles = 25u64;
+    let n = cycles.to_string();
     let mut twin = Proc::spawn(
         &[
             "twin",
             cell.to_str().unwrap(),
             "--opcua-server",
             "127.0.0.1:0",
+            "--outage",
+            "10:2",
             "--speed",
             "25",
             "--noise",
@@ -485,7 +501,7 @@ fn opcua_chain_through_the_twin() {
             "--faults",
             "reject=0.02",
             "--cycles",
-            "10",
+            &n,
             "--timeout",
             "30",
             "--json",
@@ -511,11 +527,17 @@ fn opcua_chain_through_the_twin() {
     let journal_path = dir.join("run.jsonl");
     let (serve, addr) = serve(&journal_path);
     let mut obs = Observer::connect(&addr);
-    let b = bridge(&addr, &map_path);
+    let started = Instant::now();
+    let mut b = bridge(&addr, &map_path);
+    wait_for("cycle 17", 90, || obs.cycles() >= 17);
+    let first = b.log().join("\n");
+    b.kill9();
+    std::thread::sleep(Duration::from_millis(300));
+    b = bridge(&addr, &map_path);
     let (code, text) = twin.output();
     let logs = || {
         format!(
-            "twin:\n{}\nbridge:\n{}\nserve:\n{}",
+            "twin:\n{}\nbridge before its kill:\n{first}\nbridge after:\n{}\nserve:\n{}",
             twin.log().join("\n"),
             b.log().join("\n"),
             serve.log().join("\n")
@@ -526,15 +548,65 @@ fn opcua_chain_through_the_twin() {
     assert_eq!(s["violations"], 0, "{s}\n{}", logs());
     assert_eq!(
         (code, &s["cycles"]),
-        (Some(0), &Value::from(10)),
+        (Some(0), &Value::from(cycles)),
         "{s}\n{}",
         logs()
     );
-    wait_for("the executor's last cycle", 20, || obs.cycles() >= 10);
-    assert_eq!(obs.state()["cycle"], 10, "{}", logs());
+    assert_eq!(s["reconnects"], 1, "{s}");
+    wait_for("the executor's last cycle", 20, || obs.cycles() >= cycles);
+    assert_eq!(obs.state()["cycle"], cycles, "{}", logs());
     let (kinds, done) = journal(&journal_path);
     assert_eq!(done.len(), 12, "{done:?}");
-    assert!(done.values().all(|&n| n == 10), "{done:?}\n{}", logs());
-    assert!(kinds.contains_key("interrupted"), "{kinds:?}");
+    assert!(done.values().all(|&n| n == cycles), "{done:?}\n{}", logs());
+    for k in ["interrupted", "repaired", "reject"] {
+        assert!(kinds.get(k).is_some_and(|&n| n > 0), "no {k}: {kinds:?}");
+    }
+    let refused: Vec<_> = serve
+        .log()
+        .into_iter()
+        .filter(|l| l.contains("refused") && !l.contains("another cell"))
+        .collect();
+    assert!(refused.is_empty(), "{refused:?}");
+    assert!(
+        b.log()
+            .join("\n")
+            .contains("reconciled with the executor's state"),
+        "{}",
+        logs()
+    );
+    let states: Vec<(String, String)> = obs
+        .messages("bridge")
+        .iter()
+        .map(|b| {
+            (
+                b["side"].as_str().unwrap().into(),
+                b["state"].as_str().unwrap().into(),
+            )
+        })
+        .collect();
+    for st in ["connected", "unreachable", "reconnected"] {
+        assert!(
+            states.contains(&("controllers".into(), st.into())),
+            "{st}: {states:?}\n{}",
+            logs()
+        );
+    }
+    // The figures of the run (`cargo test --test opcua -- --nocapture` shows them).
+    eprintln!(
+        "restart run (OPC UA, twin): {} cycles, executor {}, violations {}, \
+         interruptions {}, rejected {}, commands {}, events {}, server outages {}, \
+         bridge restarts 1, mean cycle {:.3} s (executor {:.3} s), wall {:.1} s",
+        s["cycles"],
+        obs.cycles(),
+        s["violations"],
+        s["interruptions"],
+        s["rejected"],
+        s["commands"],
+        s["events"],
+        s["reconnects"],
+        s["mean_cycle_s"].as_f64().unwrap_or(0.0),
+        obs.mean_cycle_s(),
+        started.elapsed().as_secs_f64()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

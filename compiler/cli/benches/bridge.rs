@@ -157,7 +157,7 @@ fn opcua() {
     let (_serve, addr) = serve_only();
     let robots: Vec<String> = ["R00", "R01", "R02", "R03"].map(String::from).to_vec();
     let (tx, rx) = std::sync::mpsc::channel::<Call>();
-    let (served, listen, ns) = serve("127.0.0.1:0", &robots, tx).unwrap();
+    let (served, listen, ns) = serve("127.0.0.1:0", &robots, tx, None).unwrap();
     let mut map = format!("endpoint = \"opc.tcp://{listen}/\"\npublishing_interval_ms = 1\n");
     for r in &robots {
         map += &format!("[robots.{r}]\nobject = \"ns={ns};s=Cell/{r}\"\n");

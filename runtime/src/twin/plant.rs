@@ -127,6 +127,9 @@ pub struct Plant {
     rng: PathRng,
     faults: Injector,
     seen_cmds: HashSet<u64>,
+    /// The commands refused, with the reason (a repeat of one is answered the same way
+    /// by a controller whose calls are idempotent, as OPC UA's `Start`).
+    refused_cmds: HashMap<u64, String>,
     done_count: Vec<u32>,
     cycle_start: f64,
     cycle_times: Vec<f64>,
@@ -152,6 +155,7 @@ impl Plant {
             rng: seeded_rng(o.seed),
             faults: Injector::new(o.faults, o.seed),
             seen_cmds: HashSet::new(),
+            refused_cmds: HashMap::new(),
             done_count: vec![0; spec.tasks.len()],
             spec: spec.clone(),
             cycle_start: 0.0,
@@ -278,6 +282,12 @@ impl Plant {
         None
     }
 
+    /// Why command `id` was refused, if it was: a controller asked again for a command
+    /// it refused answers with the same refusal (the plant itself ignores a repeat).
+    pub fn refusal(&self, id: u64) -> Option<&str> {
+        self.refused_cmds.get(&id).map(String::as_str)
+    }
+
     /// Start command `id` at the plant's time (or reject it: the event returned).
     pub fn command(&mut self, id: u64, robot: &str, to: &str) -> Option<Event> {
         if !self.seen_cmds.insert(id) {
@@ -300,7 +310,9 @@ impl Plant {
         let time = Some(self.now);
         if self.faults.reject() {
             self.tally.rejected += 1;
-            return Some(Event::Reject { id, reason: "fault injected by the twin".into(), time });
+            let reason = "fault injected by the twin".to_string();
+            self.refused_cmds.insert(id, reason.clone());
+            return Some(Event::Reject { id, reason, time });
         }
         let arm = self.arms[r];
         let recover = match arm.body {
@@ -312,6 +324,7 @@ impl Plant {
                     self.now, arm.body
                 );
                 self.violation(msg);
+                self.refused_cmds.insert(id, "the robot is busy".into());
                 return Some(Event::Reject { id, reason: "the robot is busy".into(), time });
             }
         };

@@ -51,7 +51,7 @@ mod parse;
 mod player;
 mod summary;
 
-use parse::{parse_faults, parse_interrupt_change};
+use parse::{Outage, parse_faults, parse_interrupt_change, parse_outage};
 use player::TwinOptions;
 use player::{Stop, Twin};
 use summary::Summary;
@@ -70,6 +70,10 @@ pub struct Args {
     /// object with Start, Phase and At), for `cellc bridge opcua`
     #[arg(long, value_name = "HOST:PORT", conflicts_with = "mqtt")]
     pub opcua_server: Option<String>,
+    /// With --opcua-server: once CYCLES cycles are done, take the server away for
+    /// SECONDS of wall time (the robots go on) and start it again on the same address
+    #[arg(long, value_name = "CYCLES:SECONDS", value_parser = parse_outage, requires = "opcua_server")]
+    pub outage: Option<Outage>,
     /// Connect with TLS, trusting the system's root certificates (or --tls-ca)
     #[arg(long, requires = "connect")]
     pub tls: bool,
@@ -167,6 +171,7 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
                     user: mqtt_user,
                 }),
             opcua_server: a.opcua_server.clone(),
+            outage: a.outage,
             speed: a.speed,
             noise: a.noise,
             seed: a.seed,

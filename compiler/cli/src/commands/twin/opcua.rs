@@ -102,11 +102,14 @@ fn bind(listen: &str) -> Result<(tokio::net::TcpListener, std::net::SocketAddr),
 }
 
 /// Start the server on `listen` with every robot's object; calls of `Start` go to
-/// `tx`. Returns the server, the address it listens on and its namespace index.
+/// `tx`. Returns the server, the address it listens on and its namespace index. A
+/// server started again after an outage keeps the first one's `epoch`, so that
+/// source timestamps stay seconds of the one cell clock.
 pub fn serve(
     listen: &str,
     robots: &[String],
     tx: Sender<Call>,
+    epoch: Option<i64>,
 ) -> Result<(Served, String, u16), String> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -114,7 +117,18 @@ pub fn serve(
         .map_err(|e| format!("cannot start the OPC UA runtime: {e}"))?;
     // The server's parts start tasks of their own when they are built.
     let guard = rt.enter();
-    let (listener, addr) = bind(listen)?;
+    // After an outage the old server's socket may take a moment to close.
+    let mut tries = 0;
+    let (listener, addr) = loop {
+        match bind(listen) {
+            Ok(x) => break x,
+            Err(_) if tries < 50 => {
+                tries += 1;
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            Err(e) => return Err(e),
+        }
+    };
     let pki = std::env::temp_dir().join(format!("cellc-twin-pki-{}", std::process::id()));
     let mut builder = ServerBuilder::new_anonymous("cellc twin");
     // Changes as they come (a motion shorter than the defaults' 100 ms would be
@@ -229,11 +243,14 @@ pub fn serve(
         subs,
         nodes,
         handle,
-        epoch: ticks_now(),
+        epoch: epoch.unwrap_or_else(ticks_now),
     };
-    // Every robot idle at home, `At` and `Phase` with one timestamp.
-    for r in robots {
-        served.write(r, Some("home"), "Idle", 0.0);
+    // Every robot idle at home, `At` and `Phase` with one timestamp (after an
+    // outage, the plant writes what they are doing).
+    if epoch.is_none() {
+        for r in robots {
+            served.write(r, Some("home"), "Idle", 0.0);
+        }
     }
     Ok((served, addr.to_string(), ns))
 }
@@ -245,6 +262,19 @@ struct Shown {
     recover: bool,
     last_id: Option<u64>,
     phase: &'static str,
+    /// Where the robot is (`At`), and the cell time of its last change.
+    at: String,
+    since: f64,
+}
+
+/// Where the server is in an outage (`--outage`).
+enum Down {
+    /// Not yet.
+    Before,
+    /// Away until then.
+    Until(Instant),
+    /// Over.
+    Past,
 }
 
 impl Twin<'_> {
@@ -258,7 +288,8 @@ impl Twin<'_> {
             .map(|r| r.name.clone())
             .collect();
         let (tx, rx): (Sender<Call>, Receiver<Call>) = mpsc::channel();
-        let (served, addr, ns) = serve(listen, &robots, tx).map_err(Stop::Unreachable)?;
+        let (mut served, addr, ns) =
+            serve(listen, &robots, tx.clone(), None).map_err(Stop::Unreachable)?;
         let mut map = format!("endpoint = \"opc.tcp://{addr}/\"\n");
         for r in &robots {
             map += &format!("[robots.{r}]\nobject = \"ns={ns};s=Cell/{r}\"\n");
@@ -273,6 +304,7 @@ impl Twin<'_> {
                     r.clone(),
                     Shown {
                         phase: "Idle",
+                        at: "home".into(),
                         ..Default::default()
                     },
                 )
@@ -283,15 +315,41 @@ impl Twin<'_> {
         self.t0 = 0.0;
         self.wall0 = Instant::now();
         let mut last_progress: Option<Instant> = None;
+        let mut down = Down::Before;
         loop {
-            if self.plant.cycle_times().len() as u64 >= self.o.cycles {
+            let done = self.plant.cycle_times().len() as u64;
+            match (&down, self.o.outage) {
+                (Down::Before, Some(o)) if done >= o.after && done < self.o.cycles => {
+                    eprintln!(
+                        "twin: the OPC UA server goes away for {} s after cycle {done}",
+                        o.seconds
+                    );
+                    served.handle.cancel();
+                    down = Down::Until(Instant::now() + Duration::from_secs_f64(o.seconds));
+                }
+                (Down::Until(t), _) if Instant::now() >= *t => {
+                    let (again, _, _) = serve(&addr, &robots, tx.clone(), Some(served.epoch))
+                        .map_err(Stop::Unreachable)?;
+                    served = again;
+                    for (r, s) in &shown {
+                        served.write(r, Some(&s.at), s.phase, s.since);
+                    }
+                    self.reconnects += 1;
+                    eprintln!("twin: the OPC UA server is back at opc.tcp://{addr}/");
+                    down = Down::Past;
+                    // The bridge needs a moment to find it again.
+                    last_progress = Some(Instant::now());
+                }
+                _ => {}
+            }
+            if done >= self.o.cycles {
                 // Let the last notifications go out before the server stops.
                 std::thread::sleep(Duration::from_millis(500));
                 served.handle.cancel();
                 return Ok(());
             }
             let next = self.plant.next_end();
-            let deadline = if next.is_finite() {
+            let mut deadline = if next.is_finite() {
                 self.wall_at_cell(next)
             } else {
                 match last_progress {
@@ -300,12 +358,23 @@ impl Twin<'_> {
                     None => Instant::now() + Duration::from_secs(3600),
                 }
             };
+            let mut back_first = false;
+            if let Down::Until(t) = down {
+                back_first = t < deadline;
+                deadline = deadline.min(t);
+            }
             match rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
                 Ok(call) => {
                     last_progress = Some(Instant::now());
                     let s = shown.entry(call.robot.clone()).or_default();
                     if s.last_id == Some(call.id) {
                         let _ = call.reply.send(Ok(()));
+                        continue;
+                    }
+                    // A `Start` refused before and called again (its `Bad…` answer was
+                    // lost with a bridge or a connection): refused again.
+                    if let Some(why) = self.plant.refusal(call.id) {
+                        let _ = call.reply.send(Err(why.to_string()));
                         continue;
                     }
                     let t = self.cell_now().max(self.plant.now()).min(next);
@@ -324,6 +393,7 @@ impl Twin<'_> {
                             s.last_id = Some(call.id);
                             s.recover = s.phase == "Broken";
                             s.phase = "Moving";
+                            s.since = t;
                             served.write(&call.robot, None, "Moving", t);
                             let _ = call.reply.send(Ok(()));
                         }
@@ -332,6 +402,8 @@ impl Twin<'_> {
                 Err(RecvTimeoutError::Disconnected) => {
                     return Err(Stop::Stalled("the OPC UA server stopped".into()));
                 }
+                // The outage is over before anything else is due.
+                Err(RecvTimeoutError::Timeout) if back_first => {}
                 Err(RecvTimeoutError::Timeout) if next.is_finite() => {
                     for e in self.plant.advance_to(next) {
                         self.events += 1;
@@ -353,8 +425,13 @@ impl Twin<'_> {
                             }
                             Event::Reject { .. } => continue,
                         };
+                        let t = e.time().unwrap_or(next);
                         s.phase = phase;
-                        served.write(&robot, at, phase, e.time().unwrap_or(next));
+                        s.since = t;
+                        if let Some(at) = at {
+                            s.at = at.to_string();
+                        }
+                        served.write(&robot, at, phase, t);
                     }
                     last_progress = Some(Instant::now());
                 }

@@ -1,5 +1,5 @@
-//! The arguments of `cellc twin` that need parsing: `--faults` and
-//! `--interrupt-change`.
+//! The arguments of `cellc twin` that need parsing: `--faults`,
+//! `--interrupt-change` and `--outage`.
 
 use cell_runtime::twin::truth::{Faults, InterruptChange};
 
@@ -68,4 +68,51 @@ pub(crate) fn parse_interrupt_change(s: &str) -> Result<InterruptChange, String>
         _ => return Err(format!("`{p}` is not a probability in [0, 1)")),
     };
     Ok(InterruptChange { after, p, robot })
+}
+
+/// An outage of the twin's OPC UA server (`--outage CYCLES:SECONDS`): once the plant
+/// has completed `after` cycles, the server goes away for `seconds` of wall time while
+/// the robots go on, then comes back on the same address.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outage {
+    pub after: u64,
+    pub seconds: f64,
+}
+
+/// Parse `--outage CYCLES:SECONDS`.
+pub(crate) fn parse_outage(s: &str) -> Result<Outage, String> {
+    let Some((n, secs)) = s.split_once(':') else {
+        return Err(format!("`{s}` is not CYCLES:SECONDS"));
+    };
+    let after = n
+        .trim()
+        .parse::<u64>()
+        .map_err(|_| format!("`{n}` is not a whole number of cycles"))?;
+    let seconds = match secs.trim().parse::<f64>() {
+        Ok(x) if x > 0.0 && x <= 3600.0 => x,
+        _ => {
+            return Err(format!("`{secs}` is not a number of seconds in (0, 3600]"));
+        }
+    };
+    Ok(Outage { after, seconds })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn outages_parse_and_bad_ones_say_why() {
+        assert_eq!(
+            parse_outage("10:2").unwrap(),
+            Outage {
+                after: 10,
+                seconds: 2.0
+            }
+        );
+        assert!(parse_outage("10").unwrap_err().contains("CYCLES:SECONDS"));
+        assert!(parse_outage("x:2").unwrap_err().contains("whole number"));
+        assert!(parse_outage("3:0").unwrap_err().contains("seconds"));
+        assert!(parse_outage("3:-1").unwrap_err().contains("seconds"));
+    }
 }

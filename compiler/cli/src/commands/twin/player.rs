@@ -532,6 +532,8 @@ pub struct TwinOptions<'a> {
     /// Play the controllers as an OPC UA server on this address instead
     /// (`--opcua-server`).
     pub opcua_server: Option<String>,
+    /// An outage of that server (`--outage`).
+    pub outage: Option<super::parse::Outage>,
     pub speed: f64,
     pub noise: f64,
     pub seed: u64,
