@@ -366,38 +366,7 @@ impl Twin<'_> {
             match rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
                 Ok(call) => {
                     last_progress = Some(Instant::now());
-                    let s = shown.entry(call.robot.clone()).or_default();
-                    if s.last_id == Some(call.id) {
-                        let _ = call.reply.send(Ok(()));
-                        continue;
-                    }
-                    // A `Start` refused before and called again (its `Bad…` answer was
-                    // lost with a bridge or a connection): refused again.
-                    if let Some(why) = self.plant.refusal(call.id) {
-                        let _ = call.reply.send(Err(why.to_string()));
-                        continue;
-                    }
-                    let t = self.cell_now().max(self.plant.now()).min(next);
-                    self.plant.set_now(t);
-                    let cmd = Outgoing::Command {
-                        id: call.id,
-                        robot: call.robot.clone(),
-                        to: call.to.clone(),
-                    };
-                    match self.plant.message(&cmd) {
-                        Some(Event::Reject { reason, .. }) => {
-                            self.events += 1;
-                            let _ = call.reply.send(Err(reason));
-                        }
-                        _ => {
-                            s.last_id = Some(call.id);
-                            s.recover = s.phase == "Broken";
-                            s.phase = "Moving";
-                            s.since = t;
-                            served.write(&call.robot, None, "Moving", t);
-                            let _ = call.reply.send(Ok(()));
-                        }
-                    }
+                    self.start_call(call, next, &mut shown, &served);
                 }
                 Err(RecvTimeoutError::Disconnected) => {
                     return Err(Stop::Stalled("the OPC UA server stopped".into()));
@@ -405,34 +374,7 @@ impl Twin<'_> {
                 // The outage is over before anything else is due.
                 Err(RecvTimeoutError::Timeout) if back_first => {}
                 Err(RecvTimeoutError::Timeout) if next.is_finite() => {
-                    for e in self.plant.advance_to(next) {
-                        self.events += 1;
-                        let robot = e.robot().unwrap_or_default().to_string();
-                        let s = shown.entry(robot.clone()).or_default();
-                        let (at, phase) = match &e {
-                            Event::Arrived { at, .. } if s.recover => {
-                                (Some(at.as_str()), "Repairing")
-                            }
-                            Event::Arrived { at, .. } if at == "home" => {
-                                (Some(at.as_str()), "Idle")
-                            }
-                            Event::Arrived { at, .. } => (Some(at.as_str()), "Working"),
-                            Event::Interrupted { at, .. } => (Some(at.as_str()), "Broken"),
-                            Event::Done { .. } => (None, "Idle"),
-                            Event::Repaired { .. } => {
-                                s.recover = false;
-                                (None, "Idle")
-                            }
-                            Event::Reject { .. } => continue,
-                        };
-                        let t = e.time().unwrap_or(next);
-                        s.phase = phase;
-                        s.since = t;
-                        if let Some(at) = at {
-                            s.at = at.to_string();
-                        }
-                        served.write(&robot, at, phase, t);
-                    }
+                    self.advance_shown(next, &mut shown, &served);
                     last_progress = Some(Instant::now());
                 }
                 Err(RecvTimeoutError::Timeout) => {
@@ -445,6 +387,77 @@ impl Twin<'_> {
                     )));
                 }
             }
+        }
+    }
+
+    /// A call of `Start`: the plant starts the command (the robot shown `Moving`), or
+    /// refuses it. A repeat of the id last started is a no-op answering `Good`; a
+    /// repeat of a refused one (its `Bad…` answer lost with a bridge or a connection)
+    /// is refused again.
+    fn start_call(
+        &mut self,
+        call: Call,
+        next: f64,
+        shown: &mut HashMap<String, Shown>,
+        served: &Served,
+    ) {
+        let s = shown.entry(call.robot.clone()).or_default();
+        if s.last_id == Some(call.id) {
+            let _ = call.reply.send(Ok(()));
+            return;
+        }
+        if let Some(why) = self.plant.refusal(call.id) {
+            let _ = call.reply.send(Err(why.to_string()));
+            return;
+        }
+        let t = self.cell_now().max(self.plant.now()).min(next);
+        self.plant.set_now(t);
+        let cmd = Outgoing::Command {
+            id: call.id,
+            robot: call.robot.clone(),
+            to: call.to.clone(),
+        };
+        match self.plant.message(&cmd) {
+            Some(Event::Reject { reason, .. }) => {
+                self.events += 1;
+                let _ = call.reply.send(Err(reason));
+            }
+            _ => {
+                s.last_id = Some(call.id);
+                s.recover = s.phase == "Broken";
+                s.phase = "Moving";
+                s.since = t;
+                served.write(&call.robot, None, "Moving", t);
+                let _ = call.reply.send(Ok(()));
+            }
+        }
+    }
+
+    /// The plant's events due at `next`, shown as `Phase` and `At` changes.
+    fn advance_shown(&mut self, next: f64, shown: &mut HashMap<String, Shown>, served: &Served) {
+        for e in self.plant.advance_to(next) {
+            self.events += 1;
+            let robot = e.robot().unwrap_or_default().to_string();
+            let s = shown.entry(robot.clone()).or_default();
+            let (at, phase) = match &e {
+                Event::Arrived { at, .. } if s.recover => (Some(at.as_str()), "Repairing"),
+                Event::Arrived { at, .. } if at == "home" => (Some(at.as_str()), "Idle"),
+                Event::Arrived { at, .. } => (Some(at.as_str()), "Working"),
+                Event::Interrupted { at, .. } => (Some(at.as_str()), "Broken"),
+                Event::Done { .. } => (None, "Idle"),
+                Event::Repaired { .. } => {
+                    s.recover = false;
+                    (None, "Idle")
+                }
+                Event::Reject { .. } => continue,
+            };
+            let t = e.time().unwrap_or(next);
+            s.phase = phase;
+            s.since = t;
+            if let Some(at) = at {
+                s.at = at.to_string();
+            }
+            served.write(&robot, at, phase, t);
         }
     }
 
