@@ -258,7 +258,12 @@ fn storm_confirms_every_cell() {
         "Storm checked {} cells: {checked:?}; too large: {skipped:?}",
         checked.len()
     );
-    for must in ["small_glue", "fixture_station", "underbody_reduced"] {
+    for must in [
+        "small_glue",
+        "fixture_station",
+        "underbody_reduced",
+        "underbody_urdf_reduced",
+    ] {
         assert!(
             checked.iter().any(|c| c == must),
             "{must} must be checked by Storm"
