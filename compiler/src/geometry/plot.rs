@@ -110,9 +110,18 @@ impl View {
     }
 }
 
-/// Every point worth keeping in view.
-fn extent(cell: &Cell, view: View) -> ((f64, f64), (f64, f64)) {
+/// Every point worth keeping in view (a URDF robot's links in every configuration
+/// drawn, so that no link is cut at the edge).
+fn extent(cell: &Cell, layout: &Layout, view: View) -> ((f64, f64), (f64, f64)) {
     let mut pts: Vec<(f64, f64)> = Vec::new();
+    for (r, rl) in cell.robots.iter().zip(&layout.robots) {
+        let (Some(u), Some(plan)) = (&r.urdf, &rl.joints) else {
+            continue;
+        };
+        for q in &plan.configs {
+            pts.extend(link_outlines(&u.placed, q, view).into_iter().flatten());
+        }
+    }
     for r in &cell.robots {
         if let Some(b) = r.base {
             // Reach circles are left out: they are large and would shrink the cell.
@@ -187,7 +196,11 @@ fn draw<'a>(
     view: View,
 ) -> DrawResult<'a, Pixels> {
     let (w, h) = area.dim_in_pixel();
-    let (xs, ys) = equal_aspect(extent(cell, view), f64::from(w) - 90.0, f64::from(h) - 90.0);
+    let (xs, ys) = equal_aspect(
+        extent(cell, layout, view),
+        f64::from(w) - 90.0,
+        f64::from(h) - 90.0,
+    );
     let title = match view {
         View::Top => format!("cell {} seen from above (x, y in m)", cell.name),
         View::Side => "seen from the side (x, z in m; looking along +y)".to_string(),
@@ -210,10 +223,10 @@ fn draw<'a>(
     draw_paths(&mut chart, layout, view)?;
     draw_conflicts(&mut chart, cell, layout, view)?;
     draw_links(&mut chart, cell, layout, view)?;
-    draw_robots(&mut chart, cell, view, xs, w)?;
+    draw_robots(&mut chart, cell, layout, view, xs, w)?;
     draw_tasks(&mut chart, cell, view)?;
     if view == View::Top {
-        draw_legend(&mut chart, xs, ys)?;
+        draw_legend(&mut chart, cell, xs, ys)?;
     }
     let px = |p: Option<Vec3>| p.map(|p| chart.backend_coord(&view.project(p)));
     Ok(Pixels {
@@ -346,10 +359,14 @@ fn draw_conflicts<'a>(
 fn draw_robots<'a>(
     chart: &mut Chart<'a, '_>,
     cell: &Cell,
+    layout: &Layout,
     view: View,
     xs: (f64, f64),
     w: u32,
 ) -> DrawResult<'a> {
+    // Labels of robots whose bases project to the same spot (one behind the other in
+    // the side view) are stacked below each other rather than written over each other.
+    let mut labelled: Vec<(f64, f64)> = Vec::new();
     for (ri, r) in cell.robots.iter().enumerate() {
         let c = color(ri);
         let (Some(b), Some(s)) = (r.base, r.shoulder_point()) else {
@@ -388,9 +405,37 @@ fn draw_robots<'a>(
             [(bp.0 - 0.06, bp.1 - 0.06), (bp.0 + 0.06, bp.1 + 0.06)],
             c.filled(),
         )))?;
+        let below = labelled
+            .iter()
+            .filter(|l| (l.0 - bp.0).abs() < 0.3 && (l.1 - bp.1).abs() < 0.3)
+            .count();
+        labelled.push(bp);
+        // From above, a URDF robot's name goes beside its links at home, not under them.
+        let beside = match (view, &r.urdf, &layout.robots[ri].joints) {
+            (View::Top, Some(u), Some(plan)) => link_outlines(&u.placed, &plan.configs[0], view)
+                .iter()
+                .flatten()
+                .filter(|p| (p.1 - bp.1).abs() < 0.3)
+                .map(|p| p.0 - bp.0 + 0.03)
+                .fold(0.09, f64::max),
+            _ => 0.09,
+        };
+        let at = (bp.0 + beside, bp.1 - 0.13 * below as f64);
+        if r.urdf.is_some() {
+            // On a white ground: the links drawn at the tasks may pass under it.
+            let px_per_m = f64::from(w) / (xs.1 - xs.0);
+            let (tw, th) = (
+                (8.5 * r.name.len() as f64 + 4.0) / px_per_m,
+                17.0 / px_per_m,
+            );
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(at.0 - 0.02, at.1 + 0.02), (at.0 + tw, at.1 - th)],
+                WHITE.mix(0.85).filled(),
+            )))?;
+        }
         chart.draw_series(std::iter::once(Text::new(
             r.name.clone(),
-            (bp.0 + 0.09, bp.1),
+            at,
             ("sans-serif", 15).into_font().color(&c),
         )))?;
     }
@@ -416,17 +461,7 @@ fn draw_links<'a>(
                 color(ri).mix(0.08).filled()
             };
             let outline = color(ri).mix(if k == 0 { 0.9 } else { 0.25 });
-            for piece in super::links::link_pieces(&u.placed, q, 0.0) {
-                let bb = piece.shape.compute_local_aabb();
-                let corners: Vec<(f64, f64)> = bb
-                    .vertices()
-                    .iter()
-                    .map(|v| {
-                        let w = piece.pose * v;
-                        view.project([w.x.into(), w.y.into(), w.z.into()])
-                    })
-                    .collect();
-                let hull = hull_2d(corners);
+            for hull in link_outlines(&u.placed, q, view) {
                 chart.draw_series(std::iter::once(Polygon::new(hull.clone(), style)))?;
                 let mut ring = hull;
                 ring.push(ring[0]);
@@ -435,6 +470,26 @@ fn draw_links<'a>(
         }
     }
     Ok(())
+}
+
+/// The outline of each collision shape's box at `q`, projected: the hull of its corners.
+fn link_outlines(p: &crate::kinematics::Placed, q: &[f64], view: View) -> Vec<Vec<(f64, f64)>> {
+    super::links::link_pieces(p, q, 0.0)
+        .into_iter()
+        .map(|piece| {
+            let corners: Vec<(f64, f64)> = piece
+                .shape
+                .compute_local_aabb()
+                .vertices()
+                .iter()
+                .map(|v| {
+                    let w = piece.pose * v;
+                    view.project([w.x.into(), w.y.into(), w.z.into()])
+                })
+                .collect();
+            hull_2d(corners)
+        })
+        .collect()
 }
 
 /// The convex hull of points in the plane (monotone chain), counter-clockwise.
@@ -485,17 +540,33 @@ fn draw_tasks<'a>(chart: &mut Chart<'a, '_>, cell: &Cell, view: View) -> DrawRes
 }
 
 /// The legend (top view only).
-fn draw_legend<'a>(chart: &mut Chart<'a, '_>, xs: (f64, f64), ys: (f64, f64)) -> DrawResult<'a> {
-    let items: [(&str, RGBColor); 5] = [
-        ("tool paths (bold: detour around an obstacle)", PALETTE[0]),
-        ("arm at home (width = arm diameter)", PALETTE[1]),
+fn draw_legend<'a>(
+    chart: &mut Chart<'a, '_>,
+    cell: &Cell,
+    xs: (f64, f64),
+    ys: (f64, f64),
+) -> DrawResult<'a> {
+    let capsules = cell.robots.iter().any(|r| r.urdf.is_none());
+    let urdf = cell.robots.iter().any(|r| r.urdf.is_some());
+    let mut items: Vec<(&str, RGBColor)> =
+        vec![("tool paths (bold: detour around an obstacle)", PALETTE[0])];
+    if capsules {
+        items.push(("arm at home (width = arm diameter)", PALETTE[1]));
+    }
+    if urdf {
+        items.push((
+            "URDF robot: its links at home (solid) and at each task (faint)",
+            PALETTE[1],
+        ));
+    }
+    items.extend([
         (
             "obstacle; dashed: grown by arm_radius + clearance",
             RGBColor(120, 120, 120),
         ),
         ("arms standing too close: closest points joined", CONFLICT),
         ("declared conflict of standing arms", DECLARED),
-    ];
+    ]);
     let x = xs.0 + (xs.1 - xs.0) * 0.01;
     for (k, (label, c)) in items.iter().enumerate() {
         let y = ys.1 - (ys.1 - ys.0) * (0.03 + 0.035 * k as f64);
