@@ -301,6 +301,9 @@ fn urdf_conflicts_against_the_capsule_model_are_conservative() {
     let mut total = Counts::default();
     let mut differs: (Vec<Differs>, Vec<Differs>) = (Vec::new(), Vec::new());
     let mut witnessed = 0u64;
+    // Pairs only the links find whose sampled poses come within clearance itself (the
+    // others only within clearance + δ: the sampling's margin).
+    let mut only_urdf_within = 0u64;
     let mut near: Vec<(f32, usize, usize, usize, usize)> = Vec::new();
     for a in 0..robots.len() {
         for b in a + 1..robots.len() {
@@ -338,9 +341,13 @@ fn urdf_conflicts_against_the_capsule_model_are_conservative() {
                         ra.sparse[ma].as_ref().unwrap(),
                         rb.sparse[mb].as_ref().unwrap(),
                     );
+                    let mut links_m = f32::INFINITY;
                     if u {
-                        // Conflicting: two sampled poses closer than clearance + δ.
-                        let (d, _, _) = closest(sa, sb, witness, witness);
+                        // Conflicting: two sampled poses closer than clearance + δ
+                        // (where only the links conflict: closer than clearance?).
+                        let stop = if cp { witness } else { clearance };
+                        let (d, _, _) = closest(sa, sb, witness, stop);
+                        links_m = d;
                         assert!(
                             d < witness,
                             "{}: in conflict, closest approach {d} m",
@@ -374,6 +381,9 @@ fn urdf_conflicts_against_the_capsule_model_are_conservative() {
                         }
                         (false, true) => {
                             pair.only_urdf += weight;
+                            if links_m < clearance {
+                                only_urdf_within += weight;
+                            }
                             differs.1.push(d);
                         }
                         (false, false) => pair.neither += weight,
@@ -437,6 +447,11 @@ fn urdf_conflicts_against_the_capsule_model_are_conservative() {
         started.elapsed().as_secs_f64()
     );
     assert!(dense_checked >= DENSE.min(near.len()) && dense_checked > 0);
+    eprintln!(
+        "of the {} pairs only the links find, {only_urdf_within} come within clearance at sampled poses, {} only within clearance + δ",
+        total.only_urdf,
+        total.only_urdf - only_urdf_within
+    );
     // The counts add up to the compiler's own.
     assert_eq!(total.both + total.only_urdf, ulay.stats.derived);
     assert_eq!(total.both + total.only_capsule, clay.stats.derived);
@@ -460,10 +475,18 @@ fn urdf_conflicts_against_the_capsule_model_are_conservative() {
         let mut shown = std::collections::BTreeSet::new();
         for d in list.iter().filter(|d| shown.insert((d.a, d.b))) {
             let (ra, rb) = (&robots[d.a], &robots[d.b]);
+            // The sampled closest approach first: at ten times the samples, only poses
+            // within δ of it can come nearer, so the dense search is bounded there.
+            let (coarse, _, _) = closest(
+                ra.sparse[d.ma].as_ref().unwrap(),
+                rb.sparse[d.mb].as_ref().unwrap(),
+                within,
+                f32::NEG_INFINITY,
+            );
             let (dist, ka, kb) = closest(
                 ra.dense[d.ma].as_ref().unwrap(),
                 rb.dense[d.mb].as_ref().unwrap(),
-                within,
+                within.min(coarse + 0.005),
                 f32::NEG_INFINITY,
             );
             // The links' closest approach is reported: where they conflict, within
