@@ -10,12 +10,16 @@
 //! Printed: the counts (both, only capsule, only URDF) per robot pair and the examples
 //! that differ most, with the closest approach of the links and of the capsules.
 //! Asserted, for every motion pair of every robot pair:
-//! - the compiler's URDF conflicts are conservative: a pair it finds clear never brings
-//!   two links within `clearance` at ten times its sampling density; a pair it finds
-//!   in conflict has two sampled link poses closer than `clearance + δ` (δ the sampling
-//!   step), and that closest approach is reported;
+//! - the compiler's URDF conflicts are conservative: a pair it finds in conflict has two
+//!   sampled link poses closer than `clearance + δ` (δ the sampling step; that closest
+//!   approach is reported); a pair it finds clear has none, which keeps every pose in
+//!   between beyond `clearance` (no point of a link moves more than δ between two
+//!   samples), and the clear pairs that come nearest are checked again at ten times the
+//!   sampling density: no two links within `clearance`, and no nearer than δ below the
+//!   sampled closest approach;
 //! - the capsule conflicts are the capsules' distance below `clearance`;
-//! - the relation is the same for a motion and its reverse.
+//! - the relation is the same for a motion and its reverse, and the counts add up to
+//!   the compiler's.
 
 use std::sync::OnceLock;
 
@@ -271,6 +275,14 @@ fn urdf_conflicts_against_the_capsule_model_are_conservative() {
     // A conflict of the compiler: two sampled link poses within clearance + δ (each
     // sample grown by δ/2), plus the f32 margin.
     let witness = (ucell.clearance_m + SAMPLE_STEP_M + F32_MARGIN) as f32;
+    // The body mesh left out of the capsule copy changes none of the URDF motions.
+    for rl in &ulay.robots {
+        let plan = rl.joints.as_ref().expect("a URDF robot");
+        assert!(
+            plan.motions.iter().all(|m| !m.planned),
+            "a move around an obstacle"
+        );
+    }
     let robots: Vec<Robot> = (0..ucell.robots.len())
         .map(|r| robot(ucell, ulay, r))
         .collect();
