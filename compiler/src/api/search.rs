@@ -68,9 +68,10 @@ type Done = (CellSpec, SearchOptions, bool, SearchResult);
 /// The repeatable searches of this process, newest last.
 static DONE: Mutex<VecDeque<Done>> = Mutex::new(VecDeque::new());
 
-/// How many results are kept: a long-running process (the language server,
-/// `serve --reload`) searches cell after cell.
-const KEPT: usize = 4;
+/// How many results are kept: few, as each holds a copy of its spec (its conflict
+/// relation is megabytes on a large cell) and a long-running process (`serve
+/// --reload`) may search cell after cell.
+const KEPT: usize = 2;
 
 fn recall(spec: &CellSpec, opts: &SearchOptions, best_case: bool) -> Option<SearchResult> {
     let done = DONE.lock().ok()?;
