@@ -374,16 +374,7 @@ fn run(name: &str, brk: Break) {
                 );
             }
             assert!(s["reconnects"].as_u64().unwrap() >= 1, "{s}");
-            let states: Vec<(String, String)> = obs
-                .messages("bridge")
-                .iter()
-                .map(|b| {
-                    (
-                        b["side"].as_str().unwrap().into(),
-                        b["state"].as_str().unwrap().into(),
-                    )
-                })
-                .collect();
+            let states = obs.bridge_states();
             for st in ["unreachable", "reconnected"] {
                 assert!(
                     states.contains(&("controllers".into(), st.into())),

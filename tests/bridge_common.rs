@@ -204,6 +204,19 @@ impl Observer {
         by_cycle.values().sum::<f64>() / by_cycle.len().max(1) as f64
     }
 
+    /// The bridge's states told so far, as (side, state).
+    pub fn bridge_states(&self) -> Vec<(String, String)> {
+        self.messages("bridge")
+            .iter()
+            .map(|b| {
+                (
+                    b["side"].as_str().unwrap_or_default().into(),
+                    b["state"].as_str().unwrap_or_default().into(),
+                )
+            })
+            .collect()
+    }
+
     /// The executor's `state` (asked now).
     pub fn state(&mut self) -> Value {
         let before = self.messages("state").len();

@@ -261,16 +261,7 @@ fn opcua_through_a_server_restart() {
         "{blog}"
     );
     let blog = format!("{first}\n{blog}");
-    let states: Vec<(String, String)> = obs
-        .messages("bridge")
-        .iter()
-        .map(|b| {
-            (
-                b["side"].as_str().unwrap().into(),
-                b["state"].as_str().unwrap().into(),
-            )
-        })
-        .collect();
+    let states = obs.bridge_states();
     for st in ["connected", "unreachable", "reconnected", "error"] {
         assert!(
             states.contains(&("controllers".into(), st.into())),
@@ -574,16 +565,7 @@ fn opcua_through_the_twin_with_an_outage_and_a_killed_bridge() {
         "{}",
         logs()
     );
-    let states: Vec<(String, String)> = obs
-        .messages("bridge")
-        .iter()
-        .map(|b| {
-            (
-                b["side"].as_str().unwrap().into(),
-                b["state"].as_str().unwrap().into(),
-            )
-        })
-        .collect();
+    let states = obs.bridge_states();
     for st in ["connected", "unreachable", "reconnected"] {
         assert!(
             states.contains(&("controllers".into(), st.into())),

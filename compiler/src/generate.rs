@@ -207,17 +207,7 @@ pub fn generate_urdf(o: &GenOptions, models: &str) -> Result<String, String> {
     }
     let _ = writeln!(s);
     task_lines(&mut s, &mut rng, &pos, &after);
-    let _ = writeln!(s);
-    let _ = writeln!(
-        s,
-        "  obstacle positioner {{ center = ({}, 0, 0.3) m; size = ({}, 1.0, 0.6) m; }}\n",
-        f(length / 2.0),
-        f(length + 2.4)
-    );
-    let _ = writeln!(s, "  property completes = P >= 0.98 [ F cycle_completed ];");
-    let _ = writeln!(s, "  property safe = P >= 1 [ G !collision ];");
-    let _ = writeln!(s, "  property cycle = R =? [ F cycle_completed ];");
-    let _ = writeln!(s, "}}");
+    finish(&mut s, length / 2.0, length + 2.4, "1.0");
     Ok(s)
 }
 
@@ -290,18 +280,24 @@ pub fn generate(o: &GenOptions) -> Result<String, String> {
     }
     let _ = writeln!(s);
     task_lines(&mut s, &mut rng, &pos, &after);
+    finish(&mut s, length / 2.0, length + 2.0, "1.4");
+    Ok(s)
+}
+
+/// The end of a generated cell: the positioner under the line (centred at `x`, `long`
+/// metres long and `wide` wide, as written) and the three properties.
+fn finish(s: &mut String, x: f64, long: f64, wide: &str) {
     let _ = writeln!(s);
     let _ = writeln!(
         s,
-        "  obstacle positioner {{ center = ({}, 0, 0.3) m; size = ({}, 1.4, 0.6) m; }}\n",
-        f(length / 2.0),
-        f(length + 2.0)
+        "  obstacle positioner {{ center = ({}, 0, 0.3) m; size = ({}, {wide}, 0.6) m; }}\n",
+        f(x),
+        f(long)
     );
     let _ = writeln!(s, "  property completes = P >= 0.98 [ F cycle_completed ];");
     let _ = writeln!(s, "  property safe = P >= 1 [ G !collision ];");
     let _ = writeln!(s, "  property cycle = R =? [ F cycle_completed ];");
     let _ = writeln!(s, "}}");
-    Ok(s)
 }
 
 fn round2(x: f64) -> f64 {
