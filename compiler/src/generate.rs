@@ -130,6 +130,42 @@ pub const URDF_MODEL: &str = "abb_irb6640_185_280/irb6640_185_280.urdf";
 /// A welding line of URDF robots (see the module documentation). `models` is the
 /// folder of the shipped robot models as the generated file names it: relative to the
 /// folder the file is written to (`robots` for a file in `examples/`), or absolute.
+/// Robot bases in two rows along the line: robot `i` in column `i / 2`, `spacing`
+/// apart, on the side `-row_y` for even `i` and `+row_y` for odd.
+fn line_bases(n: usize, spacing: f64, row_y: f64) -> Vec<[f64; 3]> {
+    (0..n)
+        .map(|i| {
+            let side = if i % 2 == 0 { -1.0 } else { 1.0 };
+            [(i / 2) as f64 * spacing, side * row_y, 0.0]
+        })
+        .collect()
+}
+
+/// Reach sets: each task goes to its nearest robot by `distance`, and to the next two
+/// when within `radius` (ties by robot index).
+fn nearest_reach(
+    pos: &[[f64; 3]],
+    bases: &[[f64; 3]],
+    radius: f64,
+    distance: impl Fn([f64; 3], [f64; 3]) -> f64,
+) -> Vec<Vec<usize>> {
+    let mut reach: Vec<Vec<usize>> = vec![Vec::new(); bases.len()];
+    for (t, p) in pos.iter().enumerate() {
+        let mut by_dist: Vec<(f64, usize)> = bases
+            .iter()
+            .enumerate()
+            .map(|(r, b)| (distance(*p, *b), r))
+            .collect();
+        by_dist.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (k, (d, r)) in by_dist.iter().enumerate() {
+            if k == 0 || (k < 3 && *d <= radius) {
+                reach[*r].push(t);
+            }
+        }
+    }
+    reach
+}
+
 pub fn generate_urdf(o: &GenOptions, models: &str) -> Result<String, String> {
     validate(o)?;
     if models.contains('"') || models.contains('\\') || models.contains('\n') {
@@ -140,12 +176,7 @@ pub fn generate_urdf(o: &GenOptions, models: &str) -> Result<String, String> {
     let mut rng = Pcg64::seed_from_u64(o.seed);
     let cols = o.robots.div_ceil(2);
     let length = (cols - 1) as f64 * URDF_SPACING;
-    let bases: Vec<[f64; 3]> = (0..o.robots)
-        .map(|i| {
-            let side = if i % 2 == 0 { -1.0 } else { 1.0 };
-            [(i / 2) as f64 * URDF_SPACING, side * URDF_ROW_Y, 0.0]
-        })
-        .collect();
+    let bases = line_bases(o.robots, URDF_SPACING, URDF_ROW_Y);
     // The strip ends short of the line's ends, so that every point has a robot along.
     let pos = spread(
         &mut rng,
@@ -154,20 +185,7 @@ pub fn generate_urdf(o: &GenOptions, models: &str) -> Result<String, String> {
         (-0.45, 0.45),
         (0.9, 0.95),
     );
-    let mut reach: Vec<Vec<usize>> = vec![Vec::new(); o.robots];
-    for (t, p) in pos.iter().enumerate() {
-        let mut by_dist: Vec<(f64, usize)> = bases
-            .iter()
-            .enumerate()
-            .map(|(r, b)| ((p[0] - b[0]).abs(), r))
-            .collect();
-        by_dist.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        for (k, (d, r)) in by_dist.iter().enumerate() {
-            if k == 0 || (k < 3 && *d <= URDF_REACH_X) {
-                reach[*r].push(t);
-            }
-        }
-    }
+    let reach = nearest_reach(&pos, &bases, URDF_REACH_X, |p, b| (p[0] - b[0]).abs());
     let after = dependencies(&mut rng, &pos);
     let mut s = String::new();
     let _ = writeln!(
@@ -217,12 +235,7 @@ pub fn generate(o: &GenOptions) -> Result<String, String> {
     let cols = o.robots.div_ceil(2);
     let length = (cols - 1) as f64 * SPACING;
     // Bases: even robots on the near side (y < 0), odd ones on the far side.
-    let bases: Vec<[f64; 3]> = (0..o.robots)
-        .map(|i| {
-            let side = if i % 2 == 0 { -1.0 } else { 1.0 };
-            [(i / 2) as f64 * SPACING, side * ROW_Y, 0.0]
-        })
-        .collect();
+    let bases = line_bases(o.robots, SPACING, ROW_Y);
     let homes: Vec<[f64; 3]> = bases.iter().map(|b| [b[0], b[1] * 0.72, 1.4]).collect();
 
     // Tasks: on the workpiece's top, at least 0.3 m apart where possible.
@@ -235,20 +248,7 @@ pub fn generate(o: &GenOptions) -> Result<String, String> {
     );
 
     // Reach sets: the nearest three robots within the reach radius (at least one).
-    let mut reach: Vec<Vec<usize>> = vec![Vec::new(); o.robots];
-    for (t, p) in pos.iter().enumerate() {
-        let mut by_dist: Vec<(f64, usize)> = bases
-            .iter()
-            .enumerate()
-            .map(|(r, b)| (dist(*p, *b), r))
-            .collect();
-        by_dist.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        for (k, (d, r)) in by_dist.iter().enumerate() {
-            if k == 0 || (k < 3 && *d <= REACH) {
-                reach[*r].push(t);
-            }
-        }
-    }
+    let reach = nearest_reach(&pos, &bases, REACH, dist);
 
     let after = dependencies(&mut rng, &pos);
 
