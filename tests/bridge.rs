@@ -333,10 +333,8 @@ fn run(name: &str, brk: Break) {
     assert!(done.values().all(|&n| n == CYCLES), "{done:?}");
     assert!(rejects > 0, "no reject reached the journal");
     // No wrong event reached the executor; the bad ones were logged and counted.
-    let refused: Vec<_> = serve
-        .log()
+    let refused: Vec<_> = refusals(&serve)
         .into_iter()
-        .filter(|l| l.contains("refused") && !l.contains("another cell"))
         .filter(|l| !l.contains("the role `observer` may not report a bridge's state"))
         .collect();
     assert!(refused.is_empty(), "{refused:?}");

@@ -130,6 +130,16 @@ pub fn serve(journal: &Path) -> (Proc, String) {
     serve_with(journal, &[])
 }
 
+/// The events `serve` refused, from its log (a second cell's refused hello aside):
+/// none may reach it from a bridge.
+pub fn refusals(serve: &Proc) -> Vec<String> {
+    serve
+        .log()
+        .into_iter()
+        .filter(|l| l.contains("refused") && !l.contains("another cell"))
+        .collect()
+}
+
 /// `cellc serve` on a free port with `extra` options; its address.
 pub fn serve_with(journal: &Path, extra: &[&str]) -> (Proc, String) {
     serve_on(journal, "127.0.0.1:0", extra)

@@ -245,11 +245,7 @@ fn opcua_through_a_server_restart() {
     for k in ["interrupted", "repaired", "reject"] {
         assert!(kinds.get(k).is_some_and(|&n| n > 0), "no {k}: {kinds:?}");
     }
-    let refused: Vec<_> = serve
-        .log()
-        .into_iter()
-        .filter(|l| l.contains("refused") && !l.contains("another cell"))
-        .collect();
+    let refused = refusals(&serve);
     assert!(refused.is_empty(), "{refused:?}");
     let blog = bridge_p.log().join("\n");
     assert!(
@@ -552,11 +548,7 @@ fn opcua_through_the_twin_with_an_outage_and_a_killed_bridge() {
     for k in ["interrupted", "repaired", "reject"] {
         assert!(kinds.get(k).is_some_and(|&n| n > 0), "no {k}: {kinds:?}");
     }
-    let refused: Vec<_> = serve
-        .log()
-        .into_iter()
-        .filter(|l| l.contains("refused") && !l.contains("another cell"))
-        .collect();
+    let refused = refusals(&serve);
     assert!(refused.is_empty(), "{refused:?}");
     assert!(
         b.log()
