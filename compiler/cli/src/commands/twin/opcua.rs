@@ -78,8 +78,24 @@ impl Served {
 }
 
 /// The listening socket of `--opcua-server` (inside the server's runtime), and the
-/// address it got.
-fn bind(listen: &str) -> Result<(tokio::net::TcpListener, std::net::SocketAddr), String> {
+/// address it got; a bind that fails is tried again `retries` times, 100 ms apart.
+fn bind(
+    listen: &str,
+    retries: u32,
+) -> Result<(tokio::net::TcpListener, std::net::SocketAddr), String> {
+    let mut tries = 0;
+    loop {
+        match bind_once(listen) {
+            Err(_) if tries < retries => {
+                tries += 1;
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            r => return r,
+        }
+    }
+}
+
+fn bind_once(listen: &str) -> Result<(tokio::net::TcpListener, std::net::SocketAddr), String> {
     let bad = |e: std::io::Error| format!("--opcua-server {listen}: {e}");
     let want = std::net::ToSocketAddrs::to_socket_addrs(listen)
         .map_err(bad)?
@@ -117,18 +133,9 @@ pub fn serve(
         .map_err(|e| format!("cannot start the OPC UA runtime: {e}"))?;
     // The server's parts start tasks of their own when they are built.
     let guard = rt.enter();
-    // After an outage the old server's socket may take a moment to close.
-    let mut tries = 0;
-    let (listener, addr) = loop {
-        match bind(listen) {
-            Ok(x) => break x,
-            Err(_) if tries < 50 => {
-                tries += 1;
-                std::thread::sleep(Duration::from_millis(100));
-            }
-            Err(e) => return Err(e),
-        }
-    };
+    // After an outage the old server's socket may take a moment to close; a first
+    // start that cannot bind says so at once.
+    let (listener, addr) = bind(listen, if epoch.is_some() { 50 } else { 0 })?;
     let pki = std::env::temp_dir().join(format!("cellc-twin-pki-{}", std::process::id()));
     let mut builder = ServerBuilder::new_anonymous("cellc twin");
     // Changes as they come (a motion shorter than the defaults' 100 ms would be
