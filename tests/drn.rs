@@ -332,3 +332,57 @@ fn explore_lies_inside_verify_for_the_same_scheduler() {
         }
     }
 }
+
+/// `cellc explore` past `--max-states`: not an error but a proved interval on the
+/// optimum (JSON `optimal_cycle_interval`, and `partial` saying how), which holds the
+/// exact optimum a whole exploration finds; the text says it is an interval.
+#[test]
+fn explore_past_its_budget_bounds_the_optimum() {
+    let file = root().join("examples/small_glue.cell");
+    let file = file.to_str().unwrap();
+    let whole: Value = serde_json::from_slice(&cellc(&["explore", "-q", file, "--json"])).unwrap();
+    let v = whole["optimal_cycle_s"]
+        .as_f64()
+        .expect("the exact optimum");
+    let part: Value = serde_json::from_slice(&cellc(&[
+        "explore",
+        "-q",
+        file,
+        "--json",
+        "--max-states",
+        "3000",
+        "--bound-states",
+        "3000",
+    ]))
+    .unwrap();
+    let lo = part["optimal_cycle_interval"][0]
+        .as_f64()
+        .expect("a lower end");
+    let hi = part["optimal_cycle_interval"][1]
+        .as_f64()
+        .expect("an upper end");
+    assert!(lo <= v && v <= hi, "[{lo}, {hi}] holds the optimum {v}");
+    assert!(
+        part["optimal_cycle_s"].is_null(),
+        "no exact optimum claimed"
+    );
+    assert_eq!(part["partial"]["guide"], "greedy");
+    assert!(part["partial"]["frontier"].as_u64().unwrap() > 0);
+    assert!(
+        part["properties"][0]["error"]
+            .as_str()
+            .unwrap()
+            .contains("not computed")
+    );
+    let text = String::from_utf8(cellc(&[
+        "explore",
+        "-q",
+        file,
+        "--max-states",
+        "3000",
+        "--bound-states",
+        "3000",
+    ]))
+    .unwrap();
+    assert!(text.contains("optimal cycle time     in ["), "{text}");
+}

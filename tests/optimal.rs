@@ -450,3 +450,76 @@ proptest! {
         }
     }
 }
+
+/// `cellc explore` on a cell too large for its budget: the interval from the guided
+/// partial exploration (unexplored states valued by the admissible bound from below and
+/// by the fallback schedule's exact time from above) must contain the exact optimum at
+/// every budget, from a handful of states (where the fallback's value carries the upper
+/// end) to all of them (where the interval closes on the optimum, to 1e-6).
+#[test]
+fn the_partial_exploration_bounds_the_optimum_at_every_budget() {
+    for rel in [
+        "examples/small_glue.cell",
+        "examples/fixture_station.cell",
+        "tests/fixtures/storm/underbody_reduced.cell",
+    ] {
+        let spec = cellc::api::compile::compile_file(&root().join(rel), None)
+            .unwrap_or_else(|_| panic!("{rel} compiles"))
+            .spec;
+        let aut = std::sync::Arc::new(Automaton::new(&spec).expect("valid spec"));
+        let full = explore(
+            &aut,
+            &ExploreOptions {
+                max_states: 2_000_000,
+            },
+        )
+        .expect("explores");
+        let n = full.n_states();
+        let exact = full.min_expected_time();
+        assert!(exact.error() <= 1e-6, "{rel}: exact optimum to 1e-6");
+        let v = exact.initial_seconds();
+        let mut widths = Vec::new();
+        for budget in [20, n / 50, n / 10, n / 2, n * 9 / 10, n + 1] {
+            let r = cellc::api::partial::analyse_partial(
+                &aut,
+                budget.max(2),
+                "test",
+                None,
+                &cellc::api::progress::Silent,
+            )
+            .unwrap_or_else(|e| panic!("{rel} at {budget}: {e}"));
+            let [Some(lo), hi] = r.optimal_cycle_interval.expect("an interval") else {
+                panic!("{rel} at {budget}: no lower end");
+            };
+            let hi = hi.unwrap_or(f64::INFINITY);
+            assert!(
+                lo <= v * (1.0 + 1e-9),
+                "{rel} at {budget}: lower {lo} above the optimum {v}"
+            );
+            assert!(
+                hi >= v * (1.0 - 1e-9),
+                "{rel} at {budget}: upper {hi} below the optimum {v}"
+            );
+            let frontier = r.partial.as_ref().map_or(0, |p| p.frontier);
+            if budget > n {
+                assert_eq!(frontier, 0, "{rel}: the whole MDP fits, nothing unexplored");
+                assert!(
+                    (hi - lo) <= 1e-6 * v,
+                    "{rel}: closed on the optimum: [{lo}, {hi}] vs {v}"
+                );
+            } else {
+                assert!(
+                    frontier > 0,
+                    "{rel} at {budget}: some states left unexplored"
+                );
+            }
+            eprintln!("{rel}: {budget} of {n} states: [{lo:.6}, {hi:.6}] s, optimum {v:.6} s");
+            widths.push(hi - lo);
+        }
+        // The smallest budget leaves the fallback to carry the upper end: still finite.
+        assert!(
+            widths[0].is_finite(),
+            "{rel}: the fallback schedule bounds the optimum"
+        );
+    }
+}

@@ -132,9 +132,35 @@ pub struct ExploreJson {
     /// P(cycle ≤ x) at every cycle time x found: `[x seconds, probability]`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cycle_cdf: Option<Vec<[f64; 2]>>,
+    /// When the MDP is too large to explore whole: a proved interval `[lower, upper]`
+    /// (seconds) on the least expected cycle time over all schedulers (`upper` `null`
+    /// when none was proved); `optimal_cycle_s` is then `null`. See [`PartialJson`] and
+    /// [`super::partial`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub optimal_cycle_interval: Option<[Option<f64>; 2]>,
+    /// How that interval was found.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialJson>,
     /// Whether value iteration converged everywhere (not in the JSON).
     #[serde(skip)]
     pub converged: bool,
+}
+
+/// How `optimal_cycle_interval` was found.
+#[derive(Serialize, Clone, Debug, PartialEq)]
+pub struct PartialJson {
+    /// Why the MDP was not explored whole.
+    pub reason: String,
+    /// The scheduler whose most likely states were explored.
+    pub guide: String,
+    /// States of the explored part valued by bounds (not expanded).
+    pub frontier: u64,
+    /// Frontier states where the fallback schedule may get stuck (so valued infinite in
+    /// the upper bound).
+    pub fallback_stuck: u64,
+    /// What bounds each end of the interval.
+    pub lower_from: String,
+    pub upper_from: String,
 }
 
 /// Explore `aut` and solve it: the report of `cellc explore`, without properties.
@@ -352,6 +378,8 @@ fn report(
         scheduler_train_s: None,
         cycle_distribution: None,
         cycle_cdf: None,
+        optimal_cycle_interval: None,
+        partial: None,
     }
 }
 

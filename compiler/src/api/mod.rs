@@ -5,14 +5,16 @@
 //!
 //! `compile` (a file to a program the runtime runs) → `schedulers` (the registry) and
 //! `cycles` (cycles run under one) → `optimal`, `explore`, `verify` and `shard` (the
-//! analyses); `scale` and `search` are what they share; `cdf` draws a scheduler's
-//! cycle-time distribution.
+//! analyses, and `partial`, the bounds of `explore` on an MDP too large for it);
+//! `scale` and `search` are what they share; `cdf` draws a scheduler's cycle-time
+//! distribution.
 
 pub mod cdf;
 pub mod compile;
 pub mod cycles;
 pub mod explore;
 pub mod optimal;
+pub mod partial;
 pub mod progress;
 pub mod scale;
 pub mod schedulers;

@@ -97,6 +97,8 @@ pub struct ExploreStats {
     pub dtmc_transitions: u64,
     pub deadlocks: u64,
     pub collision_states: u64,
+    /// States left unexpanded by [`explore_within`] (0 for a whole exploration).
+    pub frontier: u64,
     /// Wall time of the exploration.
     pub seconds: f64,
     /// Bytes held by the model's arrays at the end of the exploration (the hash table
@@ -126,6 +128,8 @@ pub struct StateSpace {
     advance_dt: Vec<u32>,
     pub(super) goal: Vec<u64>,
     pub(super) collision: Vec<u64>,
+    /// States left unexpanded (no choices, not deadlocks) by [`explore_within`].
+    pub(super) frontier: Vec<u64>,
     deadlocks: Vec<u32>,
     pub(super) tick_s: f64,
     stats: ExploreStats,
@@ -217,7 +221,7 @@ pub fn explore(aut: &Automaton, opts: &ExploreOptions) -> Result<StateSpace, Exp
             tasks: f.tasks,
         });
     }
-    build(aut, opts, None)
+    build(aut, opts, None, None)
 }
 
 /// A memoryless deterministic scheduler: the index, in the allowed actions, of the one
@@ -234,13 +238,29 @@ pub fn explore_policy(
     opts: &ExploreOptions,
     policy: Policy,
 ) -> Result<StateSpace, ExploreError> {
-    build(aut, opts, Some(policy))
+    build(aut, opts, Some(policy), None)
 }
+
+/// The part of the MDP reachable from the initial state through the states `expand`
+/// accepts (given their packed key): those are expanded with all their choices, the
+/// others reached from them are kept without choices, as the *frontier*
+/// ([`StateSpace::is_frontier`]), to be valued by bounds ([`super::partial`]).
+pub fn explore_within(
+    aut: &Automaton,
+    opts: &ExploreOptions,
+    expand: &dyn Fn(&[u8]) -> bool,
+) -> Result<StateSpace, ExploreError> {
+    build(aut, opts, None, Some(expand))
+}
+
+/// Which states [`explore_within`] expands, by packed key.
+type Filter<'f> = &'f dyn Fn(&[u8]) -> bool;
 
 fn build(
     aut: &Automaton,
     opts: &ExploreOptions,
     mut policy: Option<Policy>,
+    expand: Option<Filter>,
 ) -> Result<StateSpace, ExploreError> {
     let start = Instant::now();
     let key_len = aut.key_len();
@@ -258,6 +278,7 @@ fn build(
         advance_dt: Vec::new(),
         goal: Vec::new(),
         collision: Vec::new(),
+        frontier: Vec::new(),
         deadlocks: Vec::new(),
         tick_s: aut.tick_s(),
         stats: ExploreStats::default(),
@@ -284,9 +305,17 @@ fn build(
         if sp.goal.len() * 64 <= i {
             sp.goal.push(0);
             sp.collision.push(0);
+            sp.frontier.push(0);
         }
         let mut dt = 0;
-        if aut.cycle_completed(&state) {
+        let completed = aut.cycle_completed(&state);
+        let key_i = &sp.keys[i * key_len..(i + 1) * key_len];
+        if !completed && expand.is_some_and(|e| !e(key_i)) {
+            set(&mut sp.frontier, i);
+            if aut.collision(&state) {
+                set(&mut sp.collision, i);
+            }
+        } else if completed {
             set(&mut sp.goal, i);
             extra_choices += 1;
             dtmc_transitions += 1;
@@ -351,6 +380,7 @@ fn build(
     let n = sp.n_states();
     sp.goal.resize(n.div_ceil(64), 0);
     sp.collision.resize(n.div_ceil(64), 0);
+    sp.frontier.resize(n.div_ceil(64), 0);
     for v in [&mut sp.choice_start, &mut sp.branch_start, &mut sp.target] {
         v.shrink_to_fit();
     }
@@ -365,6 +395,7 @@ fn build(
         dtmc_transitions,
         deadlocks: sp.deadlocks.len() as u64,
         collision_states: sp.collision.iter().map(|w| w.count_ones() as u64).sum(),
+        frontier: sp.frontier.iter().map(|w| w.count_ones() as u64).sum(),
         seconds: start.elapsed().as_secs_f64(),
         bytes: 0,
     };
@@ -441,7 +472,10 @@ impl StateSpace {
         self.keys.capacity()
             + 4 * v4
             + 2 * (self.prob_id.capacity() + self.choice_action.capacity())
-            + 8 * (self.probs.capacity() + self.goal.capacity() + self.collision.capacity())
+            + 8 * (self.probs.capacity()
+                + self.goal.capacity()
+                + self.collision.capacity()
+                + self.frontier.capacity())
             + self.table.get().map_or(0, |t| t.allocation_size())
             + 4 * self.sccs.get().map_or(0, |c| c.order.capacity())
             + 8 * self.sccs.get().map_or(0, |c| c.starts.capacity())
@@ -477,6 +511,11 @@ impl StateSpace {
 
     pub fn is_collision(&self, i: usize) -> bool {
         bit(&self.collision, i)
+    }
+
+    /// Whether state `i` was left unexpanded ([`explore_within`]).
+    pub fn is_frontier(&self, i: usize) -> bool {
+        bit(&self.frontier, i)
     }
 
     /// Seconds per tick of the cell explored.

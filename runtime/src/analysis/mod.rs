@@ -4,11 +4,15 @@
 //! computes every property's value over one cycle on it; [`interval`] gives both their
 //! iterations a proved upper bound, so that every value carries its error.
 //! [`distribution`] gives the cycle time's distribution on a chain, and [`drn`] writes
-//! a chain in Storm's explicit format.
+//! a chain in Storm's explicit format. [`partial`] bounds the optimum of a cell too
+//! large to explore whole, valuing the unexplored states from below by a lower bound and
+//! from above by the exactly computed [`fallback`] schedule.
 
 pub mod distribution;
 pub mod drn;
 pub mod exact;
 pub mod explore;
+pub mod fallback;
 pub mod interval;
+pub mod partial;
 pub mod values;

@@ -74,7 +74,7 @@ impl StateSpace {
     /// Each round computes that backward reachability component by component in reverse
     /// topological order (the successors outside a component are final), sweeping a
     /// cyclic component until nothing is added; this needs no predecessor lists.
-    fn prob1_exists(&self, sccs: &Sccs) -> Vec<u64> {
+    fn prob1_exists(&self, sccs: &Sccs, target: &[u64]) -> Vec<u64> {
         let n = self.n_states();
         let words = n.div_ceil(64);
         let mut u = vec![!0u64; words];
@@ -94,7 +94,7 @@ impl StateSpace {
                         }
                         // A choice counts if all its branches stay in `u` and one of
                         // them is already in `r`.
-                        let yes = bit(&self.goal, s)
+                        let yes = bit(target, s)
                             || bit(&u, s)
                                 && self.choices(s).any(|c| {
                                     let mut hit = false;
@@ -126,7 +126,7 @@ impl StateSpace {
     }
 
     #[allow(clippy::needless_range_loop)] // indices into several parallel arrays
-    fn solve(&self, kind: Kind) -> Solution {
+    fn solve(&self, kind: Kind, frontier: Option<&[f64]>) -> Solution {
         let n = self.n_states();
         let sccs = self.sccs.get_or_init(|| self.sccs());
         let mut v = vec![0.0; n];
@@ -134,14 +134,23 @@ impl StateSpace {
         let mut fixed = vec![0u64; n.div_ceil(64)];
         match kind {
             Kind::MinTime | Kind::RandomTime => {
+                // The target of the graph analysis: the goal, and the frontier states
+                // given a finite value (they are ends of the explored part).
+                let mut target = self.goal.clone();
                 for s in 0..n {
-                    if bit(&self.goal, s) {
+                    if let Some(x) = frontier.filter(|_| bit(&self.frontier, s)).map(|f| f[s]) {
+                        v[s] = x;
+                        if x.is_finite() {
+                            set(&mut target, s);
+                        }
+                    }
+                    if bit(&target, s) || bit(&self.frontier, s) && frontier.is_some() {
                         set(&mut fixed, s);
                     }
                 }
                 if sccs.cyclic {
                     let good = if kind == Kind::MinTime {
-                        self.prob1_exists(sccs)
+                        self.prob1_exists(sccs, &target)
                     } else {
                         self.prob1_uniform(sccs)
                     };
@@ -221,18 +230,27 @@ impl StateSpace {
     /// `Rmin=? [F cycle_completed]` with the time reward: the least expected cycle time
     /// over all schedulers, per state, in ticks.
     pub fn min_expected_time(&self) -> Solution {
-        self.solve(Kind::MinTime)
+        self.solve(Kind::MinTime, None)
+    }
+
+    /// The least expected time to `cycle_completed` (ticks) when every frontier state
+    /// `s` ([`StateSpace::is_frontier`]) is given the value `frontier[s]` (ticks; read
+    /// for frontier states only, infinite allowed): with values that bound the true ones
+    /// from below (above) at the frontier, a lower (upper) bound on the true least
+    /// expected time of every explored state, as the Bellman operator is monotone.
+    pub fn min_expected_time_with(&self, frontier: &[f64]) -> Solution {
+        self.solve(Kind::MinTime, Some(frontier))
     }
 
     /// The expected cycle time under the uniform random scheduler (the `dtmc`).
     pub fn random_expected_time(&self) -> Solution {
-        self.solve(Kind::RandomTime)
+        self.solve(Kind::RandomTime, None)
     }
 
     /// `Pmax=? [F "collision"]` within one cycle (`cycle_completed` absorbing, as in the
     /// PRISM model).
     pub fn max_collision_probability(&self) -> Solution {
-        self.solve(Kind::MaxCollision)
+        self.solve(Kind::MaxCollision, None)
     }
 
     /// For each state, the id of an action attaining `values` for `Rmin` (the best

@@ -11,6 +11,9 @@ use cellc::api::explore::{
 use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::common::{automaton_of, compile_spec};
+use cell_runtime::analysis::explore::ExploreError;
+use cellc::api::explore::ExploreJson;
+use cellc::api::partial::analyse_partial;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -21,6 +24,12 @@ pub struct Args {
     /// cost, which is printed when it exceeds 100 MB)
     #[arg(long, default_value_t = 20_000_000)]
     pub max_states: usize,
+    /// When the MDP has more than --max-states states: the states the partial
+    /// exploration that bounds the optimum may use (more gives a tighter upper end, in
+    /// proportion more time and memory: 2 M take about 20 s and 400 MB on the underbody
+    /// cell, 20 M five minutes and 2.7 GB)
+    #[arg(long, default_value_t = 2_000_000)]
+    pub bound_states: usize,
     /// Override every robot's interruption probability, in [0, 1]
     #[arg(long)]
     pub interrupt: Option<f64>,
@@ -75,8 +84,25 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         "exploring the state space (at most {max_states} states)"
     ));
     let analysed = match a.scheduler {
-        None => analyse_with_properties(&aut, max_states, Some((&cell, &spec)))
-            .map_err(|e| e.to_string()),
+        None => match analyse_with_properties(&aut, max_states, Some((&cell, &spec))) {
+            // Too large to explore whole: a proved interval on the optimum instead.
+            Err(
+                e @ (ExploreError::TooManyStates { .. } | ExploreError::ProvablyTooMany { .. }),
+            ) => {
+                drop(phase);
+                let _ = writeln!(
+                    stderr,
+                    "note: {e}: bounding the optimum from the part of the MDP the greedy scheduler makes most likely (at most {} states, --bound-states)",
+                    a.bound_states
+                );
+                let phase = Terminal.spinner("bounding the optimum over all schedulers");
+                let r =
+                    analyse_partial(&aut, a.bound_states, &e.to_string(), Some(&cell), &Terminal);
+                drop(phase);
+                return finish_partial(&spec.name, r, json, stdout, stderr);
+            }
+            r => r.map_err(|e| e.to_string()),
+        },
         Some(s) => {
             let choice = SchedulerChoice {
                 name: scheduler_name(s),
@@ -175,6 +201,68 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
         }
     }
     i32::from(out.deadlocks > 0)
+}
+
+/// The report of a cell too large to explore whole: the interval on the optimum.
+fn finish_partial(
+    name: &str,
+    r: Result<ExploreJson, String>,
+    json: bool,
+    stdout: &mut dyn Write,
+    stderr: &mut dyn WriteColor,
+) -> i32 {
+    let out = match r {
+        Ok(out) => out,
+        Err(e) => {
+            let _ = writeln!(stderr, "error: bounding the optimum stopped: {e}");
+            return 1;
+        }
+    };
+    if json {
+        let _ = serde_json::to_writer_pretty(&mut *stdout, &out);
+        let _ = writeln!(stdout);
+        return 0;
+    }
+    let (Some([lo, hi]), Some(p)) = (out.optimal_cycle_interval, &out.partial) else {
+        return 1;
+    };
+    let show = |x: Option<f64>| x.map_or("unbounded".to_string(), |v| format!("{v:.6} s"));
+    let _ = writeln!(
+        stdout,
+        "cell `{name}`: bounds on the optimum ({})",
+        p.reason
+    );
+    let _ = writeln!(
+        stdout,
+        "  optimal cycle time     in [{}, {}] (proved, best scheduler)",
+        show(lo),
+        show(hi)
+    );
+    let _ = writeln!(
+        stdout,
+        "  explored               {} states, {} of them unexpanded, the most likely under {} first",
+        out.states, p.frontier, p.guide
+    );
+    let _ = writeln!(stdout, "  lower end              {}", p.lower_from);
+    let _ = writeln!(stdout, "  upper end              {}", p.upper_from);
+    if p.fallback_stuck > 0 {
+        let _ = writeln!(
+            stdout,
+            "  fallback stuck         in {} unexpanded states (valued infinite there)",
+            p.fallback_stuck
+        );
+    }
+    let _ = writeln!(
+        stdout,
+        "  time                   {:.3} s; {:.1} MB of model",
+        out.explore_seconds,
+        out.model_bytes as f64 / 1e6
+    );
+    let _ = writeln!(
+        stdout,
+        "  properties             not computed: `cellc verify` samples them"
+    );
+    0
 }
 
 /// The properties as a table: min and max over schedulers, random, and the verdict.
