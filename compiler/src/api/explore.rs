@@ -33,6 +33,24 @@ pub struct PropertyJson {
     pub error: Option<String>,
 }
 
+impl PropertyJson {
+    /// Property `p` with no value yet.
+    pub fn of(p: &crate::model::Property) -> PropertyJson {
+        PropertyJson {
+            name: p.name.clone(),
+            query: p.text.split_whitespace().collect::<Vec<_>>().join(" "),
+            min: None,
+            max: None,
+            random: None,
+            min_error: None,
+            max_error: None,
+            random_error: None,
+            holds: None,
+            error: None,
+        }
+    }
+}
+
 /// Whether `P ⋈ p` holds for every scheduler, given the least and greatest value.
 fn holds_for_all(c: Cmp, p: f64, min: f64, max: f64) -> bool {
     match c {
@@ -52,18 +70,7 @@ pub fn exact_properties(
     cell.properties
         .iter()
         .map(|p| {
-            let mut out = PropertyJson {
-                name: p.name.clone(),
-                query: p.text.split_whitespace().collect::<Vec<_>>().join(" "),
-                min: None,
-                max: None,
-                random: None,
-                min_error: None,
-                max_error: None,
-                random_error: None,
-                holds: None,
-                error: None,
-            };
+            let mut out = PropertyJson::of(p);
             let values = match query(spec, &p.query) {
                 RtQuery::Bound(_, _, f) | RtQuery::Prob(f) => ex.probability_bounded(&f),
                 RtQuery::Reward(t) => Ok(ex.expected_time_bounded(&t)),
@@ -89,7 +96,7 @@ pub fn exact_properties(
 }
 
 /// The report of `cellc explore --json` (also the Python package's `Cell.explore()`).
-#[derive(Serialize)]
+#[derive(Serialize, Default)]
 pub struct ExploreJson {
     pub states: u64,
     pub transitions: u64,

@@ -63,40 +63,19 @@ pub fn analyse_partial(
         cell.properties
             .iter()
             .map(|p| super::explore::PropertyJson {
-                name: p.name.clone(),
-                query: p.text.split_whitespace().collect::<Vec<_>>().join(" "),
-                min: None,
-                max: None,
-                random: None,
-                min_error: None,
-                max_error: None,
-                random_error: None,
-                holds: None,
                 error: Some(format!("not computed: {reason}; `cellc verify` samples it")),
+                ..super::explore::PropertyJson::of(p)
             })
             .collect()
     });
     Ok(ExploreJson {
         states: iv.states,
         transitions: iv.transitions,
-        choices: 0,
-        deadlocks: 0,
-        optimal_cycle_s: None,
-        random_cycle_s: None,
-        max_collision_probability: 0.0,
-        optimal_cycle_error: None,
-        random_cycle_error: None,
-        max_collision_probability_error: None,
+        // Not computed (`null` in the JSON): the properties need the whole MDP.
+        max_collision_probability: f64::NAN,
         explore_seconds: iv.seconds,
-        solve_seconds: 0.0,
         model_bytes: iv.bytes,
         properties,
-        scheduler: None,
-        scheduler_cycle_s: None,
-        scheduler_cycle_error: None,
-        scheduler_train_s: None,
-        cycle_distribution: None,
-        cycle_cdf: None,
         optimal_cycle_interval: Some([lower.is_finite().then_some(lower), secs(iv.upper)]),
         partial: Some(PartialJson {
             reason: reason.to_string(),
@@ -107,5 +86,6 @@ pub fn analyse_partial(
             upper_from: "the fallback schedule (all robots home, then one trip at a time), exactly, at the unexplored states".to_string(),
         }),
         converged: true,
+        ..Default::default()
     })
 }
