@@ -368,12 +368,21 @@ fn explore_past_its_budget_bounds_the_optimum() {
     );
     assert_eq!(part["partial"]["guide"], "greedy");
     assert!(part["partial"]["frontier"].as_u64().unwrap() > 0);
-    assert!(
-        part["properties"][0]["error"]
-            .as_str()
-            .unwrap()
-            .contains("not computed")
-    );
+    // Every property has its intervals, holding the whole exploration's values.
+    let exact = whole["properties"].as_array().unwrap();
+    for (b, x) in part["properties"].as_array().unwrap().iter().zip(exact) {
+        for side in ["min", "max", "random"] {
+            let iv = &b[format!("{side}_interval")];
+            let lo = iv[0].as_f64().unwrap_or(0.0);
+            let hi = iv[1].as_f64().unwrap_or(f64::INFINITY);
+            let v = x[side].as_f64().unwrap_or(f64::INFINITY);
+            assert!(
+                lo <= v + 1e-9 && v <= hi + 1e-9,
+                "{} {side}: {v} in [{lo}, {hi}]",
+                x["name"]
+            );
+        }
+    }
     let text = String::from_utf8(cellc(&[
         "explore",
         "-q",
@@ -385,4 +394,8 @@ fn explore_past_its_budget_bounds_the_optimum() {
     ]))
     .unwrap();
     assert!(text.contains("optimal cycle time     in ["), "{text}");
+    assert!(
+        text.contains("cycle = R =? [ F cycle_completed ]: min in ["),
+        "{text}"
+    );
 }

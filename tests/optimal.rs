@@ -455,7 +455,8 @@ proptest! {
 /// partial exploration (unexplored states valued by the admissible bound from below and
 /// by the fallback schedule's exact time from above) must contain the exact optimum at
 /// every budget, from a handful of states (where the fallback's value carries the upper
-/// end) to all of them (where the interval closes on the optimum, to 1e-6).
+/// end) to all of them (where the interval closes on the optimum, to 1e-6); and every
+/// property's intervals (least, greatest, random) must hold its exact values.
 #[test]
 fn the_partial_exploration_bounds_the_optimum_at_every_budget() {
     for rel in [
@@ -463,10 +464,10 @@ fn the_partial_exploration_bounds_the_optimum_at_every_budget() {
         "examples/fixture_station.cell",
         "tests/fixtures/storm/underbody_reduced.cell",
     ] {
-        let spec = cellc::api::compile::compile_file(&root().join(rel), None)
-            .unwrap_or_else(|_| panic!("{rel} compiles"))
-            .spec;
-        let aut = std::sync::Arc::new(Automaton::new(&spec).expect("valid spec"));
+        let program = cellc::api::compile::compile_file(&root().join(rel), None)
+            .unwrap_or_else(|_| panic!("{rel} compiles"));
+        let (cell, spec) = (&program.cell, &program.spec);
+        let aut = std::sync::Arc::new(Automaton::new(spec).expect("valid spec"));
         let full = explore(
             &aut,
             &ExploreOptions {
@@ -478,13 +479,21 @@ fn the_partial_exploration_bounds_the_optimum_at_every_budget() {
         let exact = full.min_expected_time();
         assert!(exact.error() <= 1e-6, "{rel}: exact optimum to 1e-6");
         let v = exact.initial_seconds();
+        // The properties (the slow part: fixture_station's time-bounded ones take seconds
+        // in a test build) on the two other cells, at two budgets.
+        let with_props = !rel.contains("fixture_station");
+        let props = if with_props {
+            cellc::api::explore::exact_properties(&aut, &full, cell, spec)
+        } else {
+            Vec::new()
+        };
         let mut widths = Vec::new();
         for budget in [20, n / 50, n / 10, n / 2, n * 9 / 10, n + 1] {
             let r = cellc::api::partial::analyse_partial(
                 &aut,
                 budget.max(2),
                 "test",
-                None,
+                (with_props && [n / 10, n * 9 / 10].contains(&budget)).then_some(cell),
                 &cellc::api::progress::Silent,
             )
             .unwrap_or_else(|e| panic!("{rel} at {budget}: {e}"));
@@ -514,6 +523,32 @@ fn the_partial_exploration_bounds_the_optimum_at_every_budget() {
                 );
             }
             eprintln!("{rel}: {budget} of {n} states: [{lo:.6}, {hi:.6}] s, optimum {v:.6} s");
+            for (bounded, exact) in r.properties.iter().zip(&props) {
+                let sides = [
+                    ("min", exact.min, bounded.min_interval),
+                    ("max", exact.max, bounded.max_interval),
+                    ("random", exact.random, bounded.random_interval),
+                ];
+                for (side, x, iv) in sides {
+                    let [lo, hi] = iv.expect("an interval");
+                    let x = x.unwrap_or(f64::INFINITY);
+                    let (lo, hi) = (lo.unwrap_or(0.0), hi.unwrap_or(f64::INFINITY));
+                    let slack = 1e-9 * x.abs().max(1.0);
+                    assert!(
+                        lo <= x + slack && x <= hi + slack,
+                        "{rel} at {budget}: {} {side} {x} outside [{lo}, {hi}]",
+                        exact.name
+                    );
+                }
+                if let Some(h) = bounded.holds {
+                    assert_eq!(
+                        Some(h),
+                        exact.holds,
+                        "{rel} at {budget}: {} decided",
+                        exact.name
+                    );
+                }
+            }
             widths.push(hi - lo);
         }
         // The smallest budget leaves the fallback to carry the upper end: still finite.

@@ -31,6 +31,15 @@ pub struct PropertyJson {
     pub holds: Option<bool>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// On a cell too large to explore whole ([`super::partial`]): proved intervals
+    /// `[lower, upper]` on `min`, `max` and `random` (`upper` `null` when unbounded),
+    /// which are then `null`; `holds` is decided where the interval decides it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_interval: Option<[Option<f64>; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_interval: Option<[Option<f64>; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub random_interval: Option<[Option<f64>; 2]>,
 }
 
 impl PropertyJson {
@@ -47,12 +56,15 @@ impl PropertyJson {
             random_error: None,
             holds: None,
             error: None,
+            min_interval: None,
+            max_interval: None,
+            random_interval: None,
         }
     }
 }
 
 /// Whether `P ⋈ p` holds for every scheduler, given the least and greatest value.
-fn holds_for_all(c: Cmp, p: f64, min: f64, max: f64) -> bool {
+pub(super) fn holds_for_all(c: Cmp, p: f64, min: f64, max: f64) -> bool {
     match c {
         Cmp::Ge | Cmp::Gt => c.holds(min, p),
         Cmp::Le | Cmp::Lt => c.holds(max, p),

@@ -103,6 +103,9 @@ pub struct Exact<'a> {
     /// A fixed memoryless policy (an action id per state, `None`: every choice stays
     /// open), or `None` for the values over all schedulers.
     policy: Option<&'a [Option<u32>]>,
+    /// On a partial exploration: whether the frontier states count at their best for
+    /// the formula rather than at their worst ([`Exact::bounding`]).
+    high: bool,
 }
 
 type Bits = Vec<bool>;
@@ -121,7 +124,25 @@ fn bounded(v: [f64; 3], e: [f64; 3]) -> Bounded {
 
 impl<'a> Exact<'a> {
     pub fn new(aut: &'a Automaton, space: &'a StateSpace) -> Exact<'a> {
-        Exact { aut, space, policy: None }
+        Exact { aut, space, policy: None, high: false }
+    }
+
+    /// Evaluation on a partial exploration ([`super::partial`]), whose frontier states
+    /// have no choices and unknown values: with `high`, every frontier state counts as
+    /// reaching what the formula looks for (the probability 1 there, `G` violated there,
+    /// `G F` and `F G` fulfilled there; a time to the target infinite), else as a dead
+    /// end that reaches nothing (a probability 0, `G` kept, a time to the target 0).
+    /// Every true value lies between the values of the two readings (the least and
+    /// greatest of them, for each of min, max and random: which reading gives which end
+    /// depends on the formula), as the values are monotone in those of the frontier.
+    /// Without frontier states both readings are [`Exact::new`].
+    pub fn bounding(aut: &'a Automaton, space: &'a StateSpace, high: bool) -> Exact<'a> {
+        Exact { aut, space, policy: None, high }
+    }
+
+    /// The frontier states of a partial exploration (none of a whole one).
+    fn front(&self) -> Bits {
+        (0..self.n()).map(|s| self.space.is_frontier(s)).collect()
     }
 
     /// Evaluation under a fixed memoryless policy: in each state with `policy[s] =
@@ -133,7 +154,7 @@ impl<'a> Exact<'a> {
         space: &'a StateSpace,
         policy: &'a [Option<u32>],
     ) -> Exact<'a> {
-        Exact { aut, space, policy: Some(policy) }
+        Exact { aut, space, policy: Some(policy), high: false }
     }
 
     /// The choices of state `s` that are kept (a range of the state space's choices).
@@ -173,7 +194,10 @@ impl<'a> Exact<'a> {
         match f {
             PathFormula::Next(e) => Ok(exact(self.next(&self.sat(e)))),
             PathFormula::Until { left, right, bound } => {
-                let (l, r) = (self.sat(left), self.sat(right));
+                let (l, mut r) = (self.sat(left), self.sat(right));
+                if self.high {
+                    r.iter_mut().zip(self.front()).for_each(|(x, f)| *x |= f);
+                }
                 match bound {
                     None => Ok(self.until(&l, &r)),
                     Some(b) => self.bounded_until(&l, &r, *b).map(exact),
@@ -181,7 +205,10 @@ impl<'a> Exact<'a> {
             }
             PathFormula::Globally { expr, bound } => {
                 // G φ = ¬(true U ¬φ).
-                let not: Bits = self.sat(expr).iter().map(|&x| !x).collect();
+                let mut not: Bits = self.sat(expr).iter().map(|&x| !x).collect();
+                if self.high {
+                    not.iter_mut().zip(self.front()).for_each(|(x, f)| *x |= f);
+                }
                 let all = vec![true; self.n()];
                 let Bounded { values: v, error: e } = match bound {
                     None => self.until(&all, &not),
@@ -202,7 +229,10 @@ impl<'a> Exact<'a> {
                 // probability 1 under every scheduler (every cycle of the graph passes
                 // an arrival that may succeed instead); it then ends in a state with φ.
                 let sat = self.sat(e);
-                let target: Bits = self.ends().iter().zip(&sat).map(|(&a, &b)| a && b).collect();
+                let (front, ends) = (self.front(), self.ends());
+                let target: Bits = (0..self.n())
+                    .map(|s| if front[s] { self.high } else { ends[s] && sat[s] })
+                    .collect();
                 Ok(self.until(&vec![true; self.n()], &target))
             }
         }
@@ -216,7 +246,10 @@ impl<'a> Exact<'a> {
 
     /// [`Exact::expected_time`] with its (relative) errors.
     pub fn expected_time_bounded(&self, target: &StateExpr) -> Bounded {
-        let t = self.sat(target);
+        let mut t = self.sat(target);
+        if !self.high {
+            t.iter_mut().zip(self.front()).for_each(|(x, f)| *x |= f);
+        }
         let all = vec![true; self.n()];
         let tick = self.aut.tick_s();
         let (mut out, mut err) = ([0.0; 3], [0.0; 3]);

@@ -6,7 +6,7 @@
 //! greedy one, say) from the initial state, most probable states first, and expands each
 //! state it reaches with all its choices, until the states found (those expanded and
 //! their successors) reach the budget. A second pass builds that part as an ordinary
-//! `StateSpace` ([`super::explore::explore_within`]): the expanded states with all
+//! [`StateSpace`] ([`super::explore::explore_within`]): the expanded states with all
 //! their choices, and the states beyond them as the *frontier*, without choices.
 //!
 //! The frontier is then valued twice, and the explored part solved for the least
@@ -24,7 +24,7 @@
 //! guide's own expected time; the lower bound is as good as the lower-bound function
 //! wherever a different choice leaves the explored part.
 
-use super::explore::{ExploreError, ExploreOptions, bit, explore_within, set};
+use super::explore::{ExploreError, ExploreOptions, StateSpace, bit, explore_within, set};
 use super::fallback::Fallback;
 use crate::model::automaton::{Action, Automaton, Outcomes, State};
 use hashbrown::HashTable;
@@ -179,13 +179,14 @@ fn guided(
 /// The interval on the least expected cycle time of `aut` over all schedulers, from at
 /// most about `max_states` explored states (see the module documentation): `guide`
 /// chooses which states are explored, `lower_bound` must never exceed the least
-/// expected ticks from a state to `cycle_completed`.
+/// expected ticks from a state to `cycle_completed`. The explored part comes back beside
+/// it, for the properties' bounds ([`super::exact::Exact::bounding`]).
 pub fn optimal_interval(
     aut: &Automaton,
     max_states: usize,
     guide: &mut dyn FnMut(&State, &[Action]) -> usize,
     lower_bound: &(dyn Fn(&State) -> f64 + Sync),
-) -> Result<OptimalInterval, ExploreError> {
+) -> Result<(OptimalInterval, StateSpace), ExploreError> {
     let start = Instant::now();
     let (known, expand) = guided(aut, max_states, guide)?;
     let opts = ExploreOptions { max_states: known.n() + 1 };
@@ -221,7 +222,7 @@ pub fn optimal_interval(
     drop(low);
     let upper = space.min_expected_time_with(&high);
     let upper_ticks = upper.upper.first().copied().unwrap_or(f64::INFINITY);
-    Ok(OptimalInterval {
+    let iv = OptimalInterval {
         lower: lower.initial(),
         upper: if upper.converged { upper_ticks } else { f64::INFINITY },
         states: n as u64,
@@ -231,5 +232,6 @@ pub fn optimal_interval(
         seconds: start.elapsed().as_secs_f64(),
         bytes: space.bytes() as u64,
         tick_s: space.tick_s(),
-    })
+    };
+    Ok((iv, space))
 }

@@ -258,10 +258,39 @@ fn finish_partial(
         out.explore_seconds,
         out.model_bytes as f64 / 1e6
     );
-    let _ = writeln!(
-        stdout,
-        "  properties             not computed: `cellc verify` samples them"
-    );
+    let ends = |iv: Option<[Option<f64>; 2]>| match iv {
+        Some([lo, hi]) => format!(
+            "[{}, {}]",
+            lo.map_or("-".into(), |v| format!("{v:.6}")),
+            hi.map_or("unbounded".into(), |v| format!("{v:.6}"))
+        ),
+        None => "-".into(),
+    };
+    if !out.properties.is_empty() {
+        let _ = writeln!(
+            stdout,
+            "  properties (proved intervals over all schedulers; seconds for R)"
+        );
+    }
+    for p in &out.properties {
+        let verdict = match (p.holds, &p.error) {
+            (_, Some(e)) => format!("error: {e}"),
+            (Some(true), _) => "; holds for every scheduler".into(),
+            (Some(false), _) => "; fails for some scheduler".into(),
+            (None, _) if !p.query.starts_with("P =?") && p.query.starts_with('P') => {
+                "; undecided by these bounds".into()
+            }
+            (None, _) => "".into(),
+        };
+        let _ = writeln!(
+            stdout,
+            "    {} = {}: min in {}, max in {}{verdict}",
+            p.name,
+            p.query,
+            ends(p.min_interval),
+            ends(p.max_interval)
+        );
+    }
     0
 }
 
