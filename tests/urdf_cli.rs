@@ -173,10 +173,19 @@ fn prism_explore_and_optimal_run_on_the_urdf_cell() {
         4 + 12,
         "a module per robot and per task: {modules:?}"
     );
-    // Four robots at 100 ms ticks: beyond exact analysis, said so, exit 1.
-    let (code, _, err) = cellc(&["explore", cell, "-q", "--max-states", "200000"]);
-    assert_eq!(code, 1, "{err}");
+    // Four robots at 100 ms ticks: beyond exact analysis, said so, and bounded instead.
+    let (code, out, err) = cellc(&[
+        "explore",
+        cell,
+        "-q",
+        "--max-states",
+        "200000",
+        "--bound-states",
+        "20000",
+    ]);
+    assert_eq!(code, 0, "{err}");
     assert!(err.contains("200000"), "{err}");
+    assert!(out.contains("optimal cycle time     in ["), "{out}");
     // Without interruptions the search proves its schedule optimal.
     let optimal = |extra: &[&str]| {
         let mut args = vec!["optimal", cell, "-q", "--json", "--steps", "20000"];

@@ -360,19 +360,28 @@ fn show_keeps_columns_apart_and_offers_compact_json() {
 }
 
 /// `explore` on a cell whose state space provably exceeds `--max-states` says so at
-/// once, with the proof, instead of filling memory up to the limit first.
+/// once, with the proof, instead of filling memory up to the limit first, and bounds
+/// the optimum from a partial exploration instead.
 #[test]
-fn explore_refuses_a_provably_too_large_cell_before_exploring() {
+fn explore_bounds_a_provably_too_large_cell_without_exploring_it_whole() {
     let dir = scratch("floor");
     let (c, text, err) = run(&["gen", "--robots", "2", "--tasks", "20", "--seed", "1"]);
     assert_eq!(c, 0, "{err}");
     let p = dir.join("gen.cell");
     std::fs::write(&p, text).unwrap();
     let p = p.display().to_string();
-    let (code, _, err) = run(&["explore", &p, "--max-states", "1000"]);
-    assert_eq!(code, 1, "{err}");
+    let (code, out, err) = run(&[
+        "explore",
+        &p,
+        "--max-states",
+        "1000",
+        "--bound-states",
+        "1000",
+    ]);
+    assert_eq!(code, 0, "{err}");
     assert!(err.contains("known before exploring"), "{err}");
     assert!(err.contains("at least 2^"), "{err}");
+    assert!(out.contains("optimal cycle time     in ["), "{out}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

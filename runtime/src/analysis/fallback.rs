@@ -7,9 +7,10 @@
 //! the shield allows (zero-time actions first, in robot order), and lets time pass
 //! otherwise. Once all robots are home it does the open tasks one trip at a time: a robot
 //! goes to one task and back (if it is interrupted there, it is repaired and the trip is
-//! tried again), the others wait at home. Which trip comes next is chosen best over the
-//! sets of tasks done (a dynamic program over the states where all robots are home), so
-//! the fallback is a policy of the cell and its value is an upper bound on the optimum.
+//! tried again), the others wait at home. The next trip is the one of least expected
+//! time among those the shield allows (a choice made from the state alone, so the
+//! fallback is a policy of the cell and its value an upper bound on the optimum; a
+//! best order over the sets of tasks done would cost 2^tasks).
 //!
 //! Its value is exact: from a state, the paths until every robot is home are few (one
 //! branch per robot that may be interrupted on arriving), and they are enumerated; a
@@ -70,7 +71,8 @@ impl<'a> Fallback<'a> {
         s.robots().iter().all(|r| r.phase == Phase::Idle && r.loc == HOME)
     }
 
-    /// The value of a state where every robot is idle at home: the best next trip.
+    /// The value of a state where every robot is idle at home: the cheapest next trip,
+    /// then the value where it ends.
     fn at_home(&mut self, s: &State) -> f64 {
         if self.aut.cycle_completed(s) {
             return 0.0;
@@ -84,29 +86,39 @@ impl<'a> Fallback<'a> {
         self.home.insert(key.clone(), f64::INFINITY);
         let mut actions = Vec::new();
         self.aut.allowed(s, &mut actions);
-        let mut best = f64::INFINITY;
+        // The cheapest trip: its expected time (tried again until it is not
+        // interrupted) and where it ends, with the probabilities given that.
+        let mut best: Option<(f64, Vec<(f64, State)>)> = None;
         for a in actions.iter().filter(|a| matches!(a, Action::Assign { .. })) {
             let mut next = s.clone();
             self.aut.apply(&mut next, *a);
             let Some(paths) = self.settle(next) else { continue };
             // Paths back to `s` (the trip was interrupted) are tried again.
-            let (mut back, mut time, mut rest) = (0.0, 0.0, 0.0);
-            let mut stuck = false;
-            for (p, t, end) in &paths {
+            let (mut back, mut time, mut stuck) = (0.0, 0.0, false);
+            let mut ends = Vec::new();
+            for (p, t, end) in paths {
                 time += p * t;
                 match end {
                     None => stuck = true,
-                    Some(e) if self.aut.key(e) == key => back += p,
-                    Some(e) => rest += p * self.at_home(e),
+                    Some(e) if self.aut.key(&e) == key => back += p,
+                    Some(e) => ends.push((p, e)),
                 }
             }
             if stuck || back >= 1.0 {
                 continue;
             }
-            best = best.min((time + rest) / (1.0 - back));
+            let trip = time / (1.0 - back);
+            if best.as_ref().is_none_or(|(b, _)| trip < *b) {
+                ends.iter_mut().for_each(|(p, _)| *p /= 1.0 - back);
+                best = Some((trip, ends));
+            }
         }
-        self.home.insert(key, best);
-        best
+        let value = match best {
+            Some((trip, ends)) => trip + ends.iter().map(|(p, e)| p * self.at_home(e)).sum::<f64>(),
+            None => f64::INFINITY,
+        };
+        self.home.insert(key, value);
+        value
     }
 
     /// Every path from `s` until all robots are idle at home (or the cycle is
