@@ -77,6 +77,20 @@ fn bounded_properties(
             if matches!(q, RtQuery::Reward(StateExpr::CycleCompleted)) {
                 out.min_interval = Some(cycle);
             }
+            // The greatest value is at least the least one's lower end, and the least at
+            // most the greatest's upper end.
+            if let (Some([min_lo, min_hi]), Some([max_lo, max_hi])) =
+                (out.min_interval, out.max_interval)
+            {
+                let up = |a: Option<f64>, b: Option<f64>| match (a, b) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, None) | (None, a) => a,
+                };
+                // A lower end `None` is infinite.
+                let low = max_lo.zip(min_lo).map(|(a, b)| a.max(b));
+                out.max_interval = Some([low, max_hi]);
+                out.min_interval = Some([min_lo, up(min_hi, max_hi)]);
+            }
             if let (
                 Query::ProbBound(c, bound, _),
                 Some([Some(min_lo), Some(min_hi)]),

@@ -261,7 +261,7 @@ fn finish_partial(
     let ends = |iv: Option<[Option<f64>; 2]>| match iv {
         Some([lo, hi]) => format!(
             "[{}, {}]",
-            lo.map_or("-".into(), |v| format!("{v:.6}")),
+            lo.map_or("infinite".into(), |v| format!("{v:.6}")),
             hi.map_or("unbounded".into(), |v| format!("{v:.6}"))
         ),
         None => "-".into(),
