@@ -1,6 +1,9 @@
 //! The chain of one scheduler, exactly, two ways: `cellc explore --scheduler S` solves
 //! it in-house, and `cellc prism --format drn --scheduler S` writes it for Storm, which
-//! checks it without cellc's help. On small_glue, fixture_station and underbody_reduced,
+//! checks it without cellc's help. On small_glue, fixture_station, underbody_reduced
+//! and the underbody cell itself (its greedy chain explored up to the interruptions
+//! that matter, the rest bounded: Storm's numbers on that file are the upper ends,
+//! within the error explore proves),
 //! for greedy, ql and the uniform random scheduler, Storm on the DRN must give the
 //! expected cycle time, every property of the file and the cycle-time CDF at several
 //! points that explore gives, to 1e-6; and explore's distribution must agree with its
@@ -110,6 +113,9 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
             "tests/fixtures/storm/underbody_reduced.cell",
             &["greedy"][..],
         ),
+        // The seed's own cell: its greedy chain explored up to the interruptions that
+        // matter (far more than 100 M states whole), the rest bounded.
+        ("underbody", "examples/underbody.cell", &["greedy"][..]),
     ];
     let mut cases = Vec::new();
     for (cell, file, schedulers) in cells {
@@ -137,7 +143,20 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
                 .as_f64()
                 .expect("a finite cycle time");
             let d = &explore["cycle_distribution"];
-            assert!(d["left"].as_f64().unwrap() < 1e-9, "{name}: {d}");
+            let chain = &explore["chain"];
+            let beyond = chain["frontier_probability"].as_f64().unwrap_or(0.0);
+            let error = explore["scheduler_cycle_error"]
+                .as_f64()
+                .expect("an error bound");
+            assert!(error <= 1e-6, "{name}: error {error}");
+            if cell == "underbody" {
+                // Explored in part: the frontier is real, its weight tiny and bounded.
+                assert!(chain["frontier"].as_u64().unwrap() > 0, "{name}: {chain}");
+                assert!(chain["deadlock_free"] == true, "{name}: {chain}");
+                assert!(beyond > 0.0 && beyond < 1e-6, "{name}: {chain}");
+            }
+            let left = d["left"].as_f64().unwrap();
+            assert!(left <= beyond + 1e-9, "{name}: {d} vs {chain}");
             assert!(
                 close(d["mean"].as_f64().unwrap(), mean),
                 "{name}: {d} vs {mean}"
@@ -168,17 +187,29 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
                     .unwrap_or_else(|| panic!("{name}: {pname}"));
                 // One choice a state (or the uniform reading): the chain's value.
                 let verdict = ["P>", "P<"].iter().any(|b| formula.starts_with(b));
-                let want = if verdict {
-                    p["holds"].clone()
+                let (formula, want) = if verdict && cell == "underbody" {
+                    // Explored in part, a `P >= 1` may stay undecided: the probability
+                    // itself is compared (within explore's error, far below 1e-6).
+                    let body = &formula[formula.find('[').unwrap()..];
+                    (format!("P=? {body}"), p["random"].clone())
+                } else if verdict {
+                    (formula.clone(), p["holds"].clone())
                 } else {
-                    p["random"].clone()
+                    (formula.clone(), p["random"].clone())
                 };
-                checks.insert(pname.to_string(), (absent_false(formula, &labels), want));
+                checks.insert(pname.to_string(), (absent_false(&formula, &labels), want));
             }
             checks.insert(
                 "cycle_time".into(),
                 (r#"R{"time"}=? [ F "cycle_completed" ]"#.into(), json!(mean)),
             );
+            // The part left out: Storm's weight of it is within explore's bound.
+            if labels.contains("frontier") {
+                checks.insert(
+                    "reach_frontier".into(),
+                    (r#"P=? [ F "frontier" ]"#.into(), json!(beyond)),
+                );
+            }
             // The cell's own time bound, read off the CDF, is its property's value.
             if let Some(q) = explore["properties"]
                 .as_array()
@@ -201,6 +232,18 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
             // reward bounds (docs/SEMANTICS.md), so its CDF is checked in-house only.
             if s == "random" {
                 checks.retain(|_, (f, _)| !f.contains(r#"{"ticks"}"#));
+                cases.push(Case {
+                    name,
+                    drn,
+                    explore,
+                    checks,
+                });
+                continue;
+            }
+            // Storm's reward-bounded analysis runs out of memory on the underbody
+            // chain's 200 000 states (more than 24 GB): its CDF is checked on the three
+            // smaller cells, and in-house against its own mean above.
+            if cell == "underbody" {
                 cases.push(Case {
                     name,
                     drn,
@@ -232,14 +275,17 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
             });
         }
     }
-    assert_eq!(cases.len(), 7);
+    assert_eq!(cases.len(), 8);
     let Some(py) = python() else {
         let _ = std::fs::remove_dir_all(&dir);
         return;
     };
+    // The solver named (Storm's default picks one for expected rewards that runs out
+    // of memory on the underbody chain's 200 000 states).
     let job = json!({
         "models": cases.iter().map(|c| json!({
             "path": c.drn.display().to_string(),
+            "linear_solver": "topological",
             "properties": c.checks.iter().map(|(n, (f, _))| json!({"name": n, "formula": f})).collect::<Vec<_>>(),
         })).collect::<Vec<_>>()
     });
@@ -266,6 +312,10 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
         for (pname, (formula, want)) in &c.checks {
             let got = &m["results"][pname];
             let ok = match (want, got) {
+                (Value::Number(a), Value::Number(b)) if pname == "reach_frontier" => {
+                    let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+                    b > 0.0 && b <= a
+                }
                 (Value::Bool(a), Value::Bool(b)) => a == b,
                 (Value::Number(a), Value::Number(b)) => {
                     close(a.as_f64().unwrap(), b.as_f64().unwrap())

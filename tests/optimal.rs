@@ -558,3 +558,216 @@ fn the_partial_exploration_bounds_the_optimum_at_every_budget() {
         );
     }
 }
+
+/// The cells of the chain tests, with their interruptions.
+const CHAIN_CELLS: [&str; 3] = [
+    "examples/small_glue.cell",
+    "examples/fixture_station.cell",
+    "tests/fixtures/storm/underbody_reduced.cell",
+];
+
+/// `TailBound::ticks_left` bounds the expected time left from every state of the MDP
+/// under the optimum, the uniform random scheduler and greedy (it claims every
+/// scheduler); the cells are proved deadlock-free and have no deadlock; and the
+/// interruption tail equals an independent computation of the same law.
+#[test]
+fn the_tail_bound_holds_for_every_scheduler_in_every_state() {
+    use cell_runtime::analysis::tail::{DeadlockProof, TailBound, deadlock_free};
+    for rel in CHAIN_CELLS {
+        let program = cellc::api::compile::compile_file(&root().join(rel), None)
+            .unwrap_or_else(|_| panic!("{rel} compiles"));
+        let aut = std::sync::Arc::new(Automaton::new(&program.spec).unwrap());
+        assert_eq!(
+            deadlock_free(&aut, 1_000_000),
+            DeadlockProof::Proved,
+            "{rel}"
+        );
+        let space = explore(
+            &aut,
+            &ExploreOptions {
+                max_states: 2_000_000,
+            },
+        )
+        .unwrap();
+        assert_eq!(
+            space.stats().deadlocks,
+            0,
+            "{rel}: proved, so none reachable"
+        );
+        let tail = TailBound::new(&aut);
+        let (min, random) = (space.min_expected_time(), space.random_expected_time());
+        let ev = std::sync::Arc::new(cell_runtime::sched::Evaluator::new(&aut));
+        let mut greedy = cell_runtime::sched::greedy::Greedy::new(ev);
+        let mut rng = cell_runtime::sim::path_rng(0, 0);
+        let mut policy = |s: &cell_runtime::model::automaton::State, a: &[Action]| {
+            cell_runtime::sim::Scheduler::choose(&mut greedy, s, a, &mut rng)
+        };
+        let chain = cell_runtime::analysis::explore::explore_policy(
+            &aut,
+            &ExploreOptions {
+                max_states: 2_000_000,
+            },
+            &mut policy,
+        )
+        .unwrap();
+        let greedy_values = chain.min_expected_time();
+        let mut tightest = f64::INFINITY;
+        for i in 0..space.n_states() {
+            let s = space.state(&aut, i).unwrap();
+            let bound = tail.ticks_left(&s);
+            for (who, v) in [("optimum", min.upper[i]), ("random", random.upper[i])] {
+                assert!(v <= bound, "{rel}: state {i} {who} {v} above {bound}");
+            }
+            if random.values[i] > 0.0 {
+                tightest = tightest.min(bound / random.values[i]);
+            }
+        }
+        for i in 0..chain.n_states() {
+            let s = chain.state(&aut, i).unwrap();
+            let (v, bound) = (greedy_values.upper[i], tail.ticks_left(&s));
+            assert!(v <= bound, "{rel}: greedy state {i} {v} above {bound}");
+        }
+        eprintln!("{rel}: the bound is at least {tightest:.2} times random's time left");
+        // P(at least k failures before n successes), by the recurrence over (successes,
+        // failures) rather than the closed form.
+        let q = tail.q();
+        let n = aut.n_tasks();
+        for k in 0..8u32 {
+            let mut p = vec![vec![0.0f64; k as usize + 1]; n + 1];
+            p[0][0] = 1.0;
+            let mut hit = 0.0;
+            for succ in 0..n {
+                for fail in 0..k as usize {
+                    let m = p[succ][fail];
+                    p[succ + 1][fail] += m * (1.0 - q);
+                    if fail + 1 == k as usize {
+                        hit += m * q;
+                    } else {
+                        p[succ][fail + 1] += m * q;
+                    }
+                }
+            }
+            let want = if k == 0 { 1.0 } else { hit };
+            let got = tail.interruptions_at_least(n, k);
+            assert!(
+                got >= want * (1.0 - 1e-9) && got <= want * (1.0 + 1e-6) + 1e-300,
+                "{rel}: P(N >= {k}) {got} vs {want}"
+            );
+        }
+    }
+}
+
+/// A chain cut after 0, 1 or 2 interruptions brackets the whole chain's exact value,
+/// its frontier is reached no more often than the bound says, and explored by level
+/// without a cut it is the chain `explore_policy` builds.
+#[test]
+fn a_chain_cut_at_any_level_brackets_the_exact_value() {
+    use cell_runtime::analysis::distribution::{DistOptions, cycle_distribution};
+    use cell_runtime::analysis::levels::{expected_time_bounds, explore_levels};
+    for rel in CHAIN_CELLS {
+        let program = cellc::api::compile::compile_file(&root().join(rel), None)
+            .unwrap_or_else(|_| panic!("{rel} compiles"));
+        let aut = std::sync::Arc::new(Automaton::new(&program.spec).unwrap());
+        let ev = std::sync::Arc::new(cell_runtime::sched::Evaluator::new(&aut));
+        let opts = ExploreOptions {
+            max_states: 2_000_000,
+        };
+        let chain_at = |cut: Option<u32>| {
+            let mut greedy = cell_runtime::sched::greedy::Greedy::new(ev.clone());
+            let mut rng = cell_runtime::sim::path_rng(0, 0);
+            let mut policy = |s: &cell_runtime::model::automaton::State, a: &[Action]| {
+                cell_runtime::sim::Scheduler::choose(&mut greedy, s, a, &mut rng)
+            };
+            explore_levels(&aut, &opts, cut, 0, &mut policy).unwrap()
+        };
+        let (whole, lv) = chain_at(None);
+        assert_eq!(lv.frontier, 0, "{rel}");
+        let mut greedy = cell_runtime::sched::greedy::Greedy::new(ev.clone());
+        let mut rng = cell_runtime::sim::path_rng(0, 0);
+        let mut policy = |s: &cell_runtime::model::automaton::State, a: &[Action]| {
+            cell_runtime::sim::Scheduler::choose(&mut greedy, s, a, &mut rng)
+        };
+        let plain =
+            cell_runtime::analysis::explore::explore_policy(&aut, &opts, &mut policy).unwrap();
+        assert_eq!(whole.n_states(), plain.n_states(), "{rel}: the same chain");
+        let exact = whole.min_expected_time();
+        let v = exact.initial();
+        assert!(
+            (plain.min_expected_time().initial() - v).abs() <= 1e-9 * v,
+            "{rel}: the same value"
+        );
+        // Cuts that leave something out: below the chain's deepest level.
+        for k in (0..3u32).filter(|&k| (k as usize + 1) < lv.per_level.len()) {
+            let (cut, lv) = chain_at(Some(k));
+            assert!(
+                lv.frontier > 0,
+                "{rel}: cut after {k} leaves some states out"
+            );
+            assert!(cut.n_states() < whole.n_states(), "{rel}");
+            let (low, high) = expected_time_bounds(&aut, &cut, true);
+            let (lo, hi) = (low.values[0], high.upper[0]);
+            assert!(
+                lo <= v * (1.0 + 1e-9) && v * (1.0 - 1e-9) <= hi,
+                "{rel}: cut after {k}: [{lo}, {hi}] misses {v}"
+            );
+            let d = cycle_distribution(&cut, &DistOptions::default());
+            assert!(
+                d.left <= lv.frontier_probability + 1e-9 && d.left > 0.0,
+                "{rel}: cut after {k}: frontier weight {} vs bound {}",
+                d.left,
+                lv.frontier_probability
+            );
+            eprintln!(
+                "{rel}: cut after {k}: {} of {} states, [{lo:.4}, {hi:.4}] around {v:.4}, frontier {:.2e} <= {:.2e}",
+                cut.n_states(),
+                whole.n_states(),
+                d.left,
+                lv.frontier_probability
+            );
+        }
+    }
+}
+
+/// Two robots that each stand in the other's way home, and may both stand there: the
+/// proof finds the placement, and the MDP does reach a deadlock there.
+#[test]
+fn the_deadlock_proof_finds_a_real_deadlock() {
+    use cell_runtime::analysis::tail::{DeadlockProof, deadlock_free};
+    use cell_runtime::model::spec::HOME;
+    let robot = |name: &str, task: usize| RobotSpec {
+        name: name.into(),
+        reach: vec![task],
+        move_ticks: vec![0, 2, 2, 0],
+        work_ticks: vec![3],
+        interrupt: 0.1,
+        repair_ticks: 5,
+    };
+    let robots = vec![robot("A", 0), robot("B", 1)];
+    let mut conflicts = Conflicts::new();
+    // A's way home against B standing at its task, and B's against A standing at its.
+    let m = |robot, from, to| Motion { robot, from, to };
+    conflicts
+        .insert(&robots, m(0, 1, HOME), m(1, 1, 1))
+        .unwrap();
+    conflicts
+        .insert(&robots, m(1, 1, HOME), m(0, 1, 1))
+        .unwrap();
+    let task = |name: &str| TaskSpec {
+        name: name.into(),
+        after: vec![],
+    };
+    let spec = CellSpec {
+        name: "stuck".into(),
+        tick_s: 0.1,
+        robots,
+        tasks: vec![task("a"), task("b")],
+        conflicts,
+    };
+    let aut = Automaton::new(&spec).unwrap();
+    let DeadlockProof::Stuck(s) = deadlock_free(&aut, 1000) else {
+        panic!("a deadlock placement exists");
+    };
+    assert!(s.robots().iter().all(|r| r.loc != HOME), "{s:?}");
+    let space = explore(&aut, &ExploreOptions { max_states: 10_000 }).unwrap();
+    assert!(space.stats().deadlocks > 0, "and the MDP reaches one");
+}

@@ -3,6 +3,10 @@
 Usage: batch.py JOB.json
 
 JOB.json is {"models": [{"path": MODEL.prism, "properties": [{"name", "formula"}]}]}.
+A model may name its linear equation solver ("linear_solver": "topological", say, one
+of Storm's EquationSolverType names): set explicitly, Storm keeps to it, where the
+default lets it pick a solver of its own for expected rewards that runs out of memory
+on a chain of 200 000 states.
 A path ending in `.drn` is a model in Storm's explicit format (a chain cellc wrote
 with `prism --format drn`); its properties speak of its labels only.
 Each model is parsed and built once for all its properties, and every property is
@@ -36,9 +40,14 @@ def check_model(job):
         model = stormpy.build_model(program, properties)
     build_s = time.time() - start
     init = model.initial_states[0]
+    env = stormpy.Environment()
+    if "linear_solver" in job:
+        import stormpy.developer as developer
+        kind = getattr(developer.EquationSolverType, job["linear_solver"].upper())
+        env.solver().set_linear_equation_solver_type(kind)
     results = {}
     for name, prop in zip(names, properties):
-        result = stormpy.model_checking(model, prop, only_initial_states=True)
+        result = stormpy.model_checking(model, prop, only_initial_states=True, environment=env)
         if "Qualitative" in type(result).__name__:
             results[name] = bool(result.get_truth_values_vector()[init])
         else:

@@ -12,6 +12,13 @@
 //! (the bench checks it). Three runs each, medians; the ratio is measured side by side
 //! in one run.
 //!
+//! A second table gives the exact chain of each scheduler on the underbody cell
+//! (`cellc explore --scheduler S`, explored as deep in interruptions as its 1e-6 error
+//! needs): its expected cycle time with the proved error, p99, states, the wall time
+//! of the whole command (compile, training, exploration, solution and distribution)
+//! and its peak resident memory (GNU time's `%M`), against the targets of 10 s and
+//! 1 GB. Medians of three runs.
+//!
 //! Run with `cargo bench -p cellc-cli --bench exact`.
 
 use std::path::{Path, PathBuf};
@@ -187,4 +194,59 @@ fn main() {
         median(speed)
     );
     let _ = std::fs::remove_dir_all(&dir);
+    chains();
+}
+
+/// The underbody cell's chain under each scheduler, exactly (see the module
+/// documentation).
+fn chains() {
+    let cell = root().join("examples/underbody.cell");
+    let cell = cell.to_str().unwrap();
+    println!();
+    println!("## the underbody cell's chain of each scheduler, exactly (targets: < 10 s, < 1 GB)");
+    println!(
+        "| scheduler | states | interruptions explored | frontier weight | expected cycle (s) | error (rel.) | p99 (s) | wall s | peak MB |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for s in ["greedy", "ql", "ql-paper", "optimal", "mcts"] {
+        let (mut wall, mut peak) = (Vec::new(), Vec::new());
+        let mut out = Value::Null;
+        for _ in 0..RUNS {
+            let o = Command::new("/usr/bin/time")
+                .args(["-f", "%e %M", CELLC, "explore", cell, "--json", "-q"])
+                .args(["--scheduler", s])
+                .output()
+                .expect("run GNU time and cellc");
+            assert!(
+                o.status.success(),
+                "{s}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            out = serde_json::from_slice(&o.stdout).expect("explore's JSON");
+            let err = String::from_utf8_lossy(&o.stderr);
+            let last = err.lines().last().unwrap_or_default().to_string();
+            let mut it = last.split_whitespace();
+            wall.push(it.next().and_then(|x| x.parse().ok()).unwrap_or(f64::NAN));
+            peak.push(
+                it.next()
+                    .and_then(|x| x.parse::<f64>().ok())
+                    .unwrap_or(f64::NAN)
+                    / 1024.0,
+            );
+        }
+        let chain = &out["chain"];
+        println!(
+            "| {s} | {} | {} | {:.1e} | {:.6} | {:.1e} | {:.1} | {:.2} | {:.0} |",
+            out["states"],
+            chain["max_interruptions"],
+            chain["frontier_probability"].as_f64().unwrap_or(f64::NAN),
+            out["scheduler_cycle_s"].as_f64().unwrap_or(f64::NAN),
+            out["scheduler_cycle_error"].as_f64().unwrap_or(f64::NAN),
+            out["cycle_distribution"]["p99"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            median(wall),
+            median(peak)
+        );
+    }
 }

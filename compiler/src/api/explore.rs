@@ -31,7 +31,7 @@ pub struct PropertyJson {
     pub holds: Option<bool>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
-    /// On a cell too large to explore whole ([`super::partial`]): proved intervals
+    /// On a cell too large to explore whole (`api::partial`): proved intervals
     /// `[lower, upper]` on `min`, `max` and `random` (`upper` `null` when unbounded),
     /// which are then `null`; `holds` is decided where the interval decides it.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -154,15 +154,39 @@ pub struct ExploreJson {
     /// When the MDP is too large to explore whole: a proved interval `[lower, upper]`
     /// (seconds) on the least expected cycle time over all schedulers (`upper` `null`
     /// when none was proved); `optimal_cycle_s` is then `null`. See [`PartialJson`] and
-    /// [`super::partial`].
+    /// `api::partial`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub optimal_cycle_interval: Option<[Option<f64>; 2]>,
     /// How that interval was found.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub partial: Option<PartialJson>,
+    /// With `--scheduler`: how its chain was explored (how many interruptions deep,
+    /// and what bounds the rest; see `api::chain`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chain: Option<ChainJson>,
     /// Whether value iteration converged everywhere (not in the JSON).
     #[serde(skip)]
     pub converged: bool,
+}
+
+/// How a scheduler's chain was explored (`chain` in `cellc explore --json`).
+#[derive(Serialize, Clone, Debug, PartialEq)]
+pub struct ChainJson {
+    /// The chain holds every state reached with at most this many interruptions
+    /// (`null`: the whole chain).
+    pub max_interruptions: Option<u32>,
+    /// States first reached with 0, 1, 2, … interruptions.
+    pub states_per_level: Vec<u64>,
+    /// States reached with one interruption more, left unexplored and bounded.
+    pub frontier: u64,
+    /// A bound on the probability that a cycle reaches them (any scheduler).
+    pub frontier_probability: f64,
+    /// Whether no state of the cell can be a deadlock (proved on the whole state space;
+    /// without it the unexplored part has no upper bound on its time).
+    pub deadlock_free: bool,
+    /// Seconds: the scheduler's decisions (the first pass) and the chain's build.
+    pub decide_seconds: f64,
+    pub build_seconds: f64,
 }
 
 /// How `optimal_cycle_interval` was found.
@@ -254,114 +278,8 @@ impl DistributionJson {
     }
 }
 
-/// Which scheduler `cellc explore --scheduler` builds, as `cellc run` builds it.
-#[derive(Clone, Debug)]
-pub struct SchedulerChoice {
-    pub name: String,
-    /// Training episodes of ql and ql-paper (`None`: as `cellc run`).
-    pub episodes: Option<u64>,
-    pub seed: u64,
-}
-
-/// Explore the chain `aut` induces under one scheduler and solve it exactly: its
-/// expected cycle time, every property of `cell`, and the cycle time's distribution.
-///
-/// The scheduler is built (and trained) by [`super::schedulers::build`]; the chain is
-/// built on the fly from the initial state, asking the scheduler once in each state it
-/// reaches ([`cell_runtime::analysis::explore::explore_policy`]), so only what the
-/// scheduler reaches is stored. A scheduler whose choice in a state is a function of
-/// the state (greedy, ql's greedy policy, the exact optimal policy, the searched plan
-/// with its re-planning) gives exactly the chain it runs; mcts caches its first
-/// decision in each state, and that decision depends on the decisions made before it,
-/// here in breadth-first order, so the chain is that of an mcts whose cache was filled
-/// in this order. `random` is the uniform scheduler: its chain is the whole MDP read
-/// with every choice weighted alike (the PRISM dtmc).
-pub fn analyse_scheduler(
-    aut: &std::sync::Arc<cell_runtime::model::automaton::Automaton>,
-    max_states: usize,
-    choice: &SchedulerChoice,
-    cell: Option<(&crate::model::Cell, &cell_runtime::model::spec::CellSpec)>,
-    progress: &dyn super::progress::Progress,
-) -> Result<ExploreJson, String> {
-    use cell_runtime::analysis::distribution::DistOptions;
-    let (space, train_s) = scheduler_space(aut, max_states, choice, progress)?;
-    let mut out = report(aut, &space, cell);
-    out.scheduler = Some(choice.name.clone());
-    if choice.name == "random" {
-        out.scheduler_cycle_s = out.random_cycle_s;
-        out.scheduler_cycle_error = out.random_cycle_error;
-    } else {
-        // One choice a state: the least expected time is the scheduler's.
-        out.scheduler_cycle_s = out.optimal_cycle_s.take();
-        out.scheduler_cycle_error = out.optimal_cycle_error.take();
-        out.random_cycle_s = None;
-        out.random_cycle_error = None;
-    }
-    out.scheduler_train_s = Some(train_s);
-    with_distribution(&mut out, &space, &DistOptions::default());
-    Ok(out)
-}
-
-/// The chain of one scheduler (see [`analyse_scheduler`]) and the seconds spent
-/// building (training) the scheduler; for `random`, the whole MDP (its chain is the
-/// uniform reading of it).
-pub fn scheduler_space(
-    aut: &std::sync::Arc<cell_runtime::model::automaton::Automaton>,
-    max_states: usize,
-    choice: &SchedulerChoice,
-    progress: &dyn super::progress::Progress,
-) -> Result<(cell_runtime::analysis::explore::StateSpace, f64), String> {
-    if choice.name == "random" {
-        let space = cell_runtime::analysis::explore::explore(
-            aut,
-            &cell_runtime::analysis::explore::ExploreOptions { max_states },
-        );
-        return Ok((space.map_err(|e| e.to_string())?, 0.0));
-    }
-    let ev = std::sync::Arc::new(cell_runtime::sched::Evaluator::new(aut));
-    let built = super::schedulers::build(
-        &choice.name,
-        aut,
-        &ev,
-        choice.episodes,
-        choice.seed,
-        progress,
-    )?;
-    let mut sched = built.sched;
-    let phase = progress.begin(&format!("exploring the chain of {}", choice.name), None);
-    let space = chain_of(aut, &choice.name, &mut *sched, max_states, choice.seed);
-    drop(phase);
-    Ok((space.map_err(|e| e.to_string())?, built.train_s))
-}
-
-/// The chain `sched` (named `name`) induces on `aut`, explored up to `max_states`
-/// states: each state's choice asked once of `sched`, its random draws from `seed`'s
-/// first stream. For `random`, the whole MDP (its chain is the uniform reading of it).
-pub fn chain_of(
-    aut: &cell_runtime::model::automaton::Automaton,
-    name: &str,
-    sched: &mut dyn cell_runtime::sim::Scheduler,
-    max_states: usize,
-    seed: u64,
-) -> Result<
-    cell_runtime::analysis::explore::StateSpace,
-    cell_runtime::analysis::explore::ExploreError,
-> {
-    use cell_runtime::analysis::explore::{ExploreOptions, explore, explore_policy};
-    let opts = ExploreOptions { max_states };
-    if name == "random" {
-        return explore(aut, &opts);
-    }
-    let mut rng = cell_runtime::sim::path_rng(seed, 0);
-    let mut policy = |s: &cell_runtime::model::automaton::State,
-                      allowed: &[cell_runtime::model::automaton::Action]| {
-        sched.choose(s, allowed, &mut rng)
-    };
-    explore_policy(aut, &opts, &mut policy)
-}
-
 /// Today's report of `space` (its values and the properties of `cell`).
-fn report(
+pub(super) fn report(
     aut: &cell_runtime::model::automaton::Automaton,
     space: &cell_runtime::analysis::explore::StateSpace,
     cell: Option<(&crate::model::Cell, &cell_runtime::model::spec::CellSpec)>,
@@ -399,17 +317,6 @@ fn report(
         cycle_cdf: None,
         optimal_cycle_interval: None,
         partial: None,
+        chain: None,
     }
-}
-
-fn with_distribution(
-    out: &mut ExploreJson,
-    space: &cell_runtime::analysis::explore::StateSpace,
-    opts: &cell_runtime::analysis::distribution::DistOptions,
-) {
-    let t0 = std::time::Instant::now();
-    let d = cell_runtime::analysis::distribution::cycle_distribution(space, opts);
-    out.solve_seconds += t0.elapsed().as_secs_f64();
-    out.cycle_distribution = Some(DistributionJson::of(&d));
-    out.cycle_cdf = Some(d.cdf_points().into_iter().map(|(x, p)| [x, p]).collect());
 }

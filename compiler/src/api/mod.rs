@@ -6,10 +6,11 @@
 //! `compile` (a file to a program the runtime runs) → `schedulers` (the registry) and
 //! `cycles` (cycles run under one) → `optimal`, `explore`, `verify` and `shard` (the
 //! analyses, and `partial`, the bounds of `explore` on an MDP too large for it);
-//! `scale` and `search` are what they share; `cdf` draws a scheduler's cycle-time
+//! `chain` solves the chain of one scheduler; `scale` and `search` are what they share; `cdf` draws a scheduler's cycle-time
 //! distribution.
 
 pub mod cdf;
+pub mod chain;
 pub mod compile;
 pub mod cycles;
 pub mod explore;

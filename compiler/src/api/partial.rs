@@ -42,7 +42,7 @@ fn interval(a: f64, ea: f64, b: f64, eb: f64, time: bool) -> [Option<f64>; 2] {
 
 /// Every property of `cell` bounded on the partial exploration `space`; the expected
 /// cycle time's least value is `cycle` (seconds), the interval on the optimum.
-fn bounded_properties(
+pub(super) fn bounded_properties(
     aut: &Automaton,
     space: &StateSpace,
     cell: &crate::model::Cell,

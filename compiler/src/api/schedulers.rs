@@ -48,6 +48,10 @@ impl Scheduler for Deployed {
     fn choose(&mut self, s: &State, allowed: &[Action], rng: &mut PathRng) -> usize {
         self.0.choose(s, allowed, rng)
     }
+
+    fn asks_each_state_once(&mut self) {
+        self.0.asks_each_state_once()
+    }
 }
 
 /// A trained Q-table shared by every copy (the policy only reads it); in a state
@@ -62,6 +66,10 @@ impl Scheduler for SharedQl {
             Some(i) => i,
             None => self.1.choose(s, allowed, rng),
         }
+    }
+
+    fn asks_each_state_once(&mut self) {
+        self.1.asks_each_state_once()
     }
 }
 

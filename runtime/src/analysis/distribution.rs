@@ -15,7 +15,8 @@
 //! The cycle time is unbounded whenever a robot can be interrupted again after each
 //! repair, so the push stops once the mass still on its way is below
 //! [`DistOptions::tail`] (or the time or memory bound is hit): every CDF value is then
-//! exact up to that mass `left`, which is reported (a lower bound on each P(cycle ≤ x),
+//! exact up to that mass `left` (with the mass that enters the frontier of a chain
+//! explored in part, [`super::levels`]), which is reported (a lower bound on each P(cycle ≤ x),
 //! `left` above it the upper one). Sums are in `f64` and their rounding is not part of
 //! the bound.
 
@@ -65,7 +66,8 @@ pub struct CycleDistribution {
     /// The probability that the cycle never completes (a deadlock is reached).
     pub stuck: f64,
     /// The probability still unaccounted for when the push stopped: paths longer than
-    /// the last time of `points`.
+    /// the last time of `points`, and paths into the frontier of a chain explored only
+    /// in part ([`super::levels`]).
     pub left: f64,
     pub stop: Stop,
     /// Seconds per tick.
@@ -83,6 +85,7 @@ pub fn cycle_distribution(space: &StateSpace, opts: &DistOptions) -> CycleDistri
     let mut on_way = 1.0f64;
     let mut points = Vec::new();
     let mut stuck = 0.0;
+    let mut beyond = 0.0;
     let mut peak = 1usize;
     let mut stop = Stop::Done;
     let mut wave = Mass::default();
@@ -113,7 +116,13 @@ pub fn cycle_distribution(space: &StateSpace, opts: &DistOptions) -> CycleDistri
                 }
                 let cs = space.choices(s);
                 if cs.is_empty() {
-                    stuck += m;
+                    // A frontier state (left unexplored) is not stuck: its mass is
+                    // unaccounted for, like the mass still on its way at the end.
+                    if space.is_frontier(s) {
+                        beyond += m;
+                    } else {
+                        stuck += m;
+                    }
                     on_way -= m;
                     continue;
                 }
@@ -149,7 +158,7 @@ pub fn cycle_distribution(space: &StateSpace, opts: &DistOptions) -> CycleDistri
     }
     // What is still on its way, summed from the pairs (not the running difference,
     // which carries the rounding of every subtraction).
-    let left = pending.values().flat_map(|m| m.values()).sum::<f64>() + 0.0;
+    let left = pending.values().flat_map(|m| m.values()).sum::<f64>() + beyond;
     CycleDistribution { points, stuck, left, stop, tick_s: space.tick_s(), peak_pending: peak }
 }
 

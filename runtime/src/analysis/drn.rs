@@ -12,6 +12,13 @@
 //! holds in no state is absent from the file. A state
 //! where the path ends (`cycle_completed`, or stuck) gets the self-loop Storm gives it
 //! in the PRISM model, with no reward, so state counts are the same.
+//!
+//! A chain explored only up to some number of interruptions
+//! ([`super::levels`]) has unexplored *frontier* states: each gets the label `frontier`,
+//! the bound on the time left of [`super::tail::TailBound::ticks_left`] as its reward
+//! and one transition to a `cycle_completed` state. Storm's expected cycle time on such
+//! a file is then the upper end of cellc's bracket, `P=? [F "frontier"]` the weight of
+//! the part left out, and every probability within that weight of the chain's.
 
 use std::io::{self, Write};
 
@@ -41,6 +48,10 @@ pub fn write_drn(aut: &Automaton, space: &StateSpace, out: &mut dyn Write) -> io
     }
     let mut row: Vec<(usize, f64)> = Vec::new();
     let mut labels = String::new();
+    // Where a frontier state leads: the first `cycle_completed` state (see the module
+    // documentation), itself if there is none.
+    let end = (0..n).find(|&s| space.is_goal(s));
+    let tail = super::tail::TailBound::new(aut);
     for (s, &stuck) in stuck.iter().enumerate() {
         let st = space.state(aut, s).expect("an explored state");
         labels.clear();
@@ -83,7 +94,11 @@ pub fn write_drn(aut: &Automaton, space: &StateSpace, out: &mut dyn Write) -> io
         let cs = space.choices(s);
         row.clear();
         let mut ticks = 0.0;
-        if cs.is_empty() {
+        if space.is_frontier(s) {
+            labels.push_str(" frontier");
+            ticks = tail.ticks_left(&st);
+            row.push((end.unwrap_or(s), 1.0));
+        } else if cs.is_empty() {
             row.push((s, 1.0));
         } else {
             let k = cs.len() as f64;

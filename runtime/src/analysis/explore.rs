@@ -136,6 +136,87 @@ pub struct StateSpace {
     pub(super) sccs: std::sync::OnceLock<Sccs>,
 }
 
+/// A set of packed state keys in one byte arena, found again through a hash table of
+/// `u32` indices: how the exploration dedups its states while it builds them (the arena
+/// becomes the [`StateSpace`]'s keys, the table is dropped) and how the passes that
+/// choose which states to build ([`super::partial`], [`super::levels`]) remember theirs.
+pub(super) struct KeySet {
+    len: usize,
+    keys: Vec<u8>,
+    table: HashTable<u32>,
+    hasher: foldhash::fast::FixedState,
+}
+
+impl KeySet {
+    pub(super) fn new(len: usize) -> KeySet {
+        KeySet {
+            len,
+            keys: Vec::new(),
+            table: HashTable::new(),
+            hasher: foldhash::fast::FixedState::with_seed(KEY_SEED),
+        }
+    }
+
+    pub(super) fn get(&self, i: u32) -> &[u8] {
+        &self.keys[i as usize * self.len..(i as usize + 1) * self.len]
+    }
+
+    pub(super) fn find(&self, key: &[u8]) -> Option<u32> {
+        find_key(&self.table, &self.keys, self.len, self.hasher.hash_one(key), key)
+    }
+
+    /// The index of `key` and whether it is new.
+    pub(super) fn intern(&mut self, key: &[u8]) -> (u32, bool) {
+        let h = self.hasher.hash_one(key);
+        if let Some(i) = find_key(&self.table, &self.keys, self.len, h, key) {
+            return (i, false);
+        }
+        let n = self.n() as u32;
+        self.keys.extend_from_slice(key);
+        let (keys, len, hasher) = (&self.keys, self.len, &self.hasher);
+        self.table.insert_unique(h, n, |&i| {
+            hasher.hash_one(&keys[i as usize * len..(i as usize + 1) * len])
+        });
+        (n, true)
+    }
+
+    /// [`KeySet::intern`] refusing a new key once `max` keys are held.
+    pub(super) fn intern_within(&mut self, key: &[u8], max: usize) -> Result<u32, ExploreError> {
+        let h = self.hasher.hash_one(key);
+        if let Some(i) = find_key(&self.table, &self.keys, self.len, h, key) {
+            return Ok(i);
+        }
+        if self.n() >= max || self.n() >= u32::MAX as usize {
+            return Err(ExploreError::TooManyStates { limit: max });
+        }
+        Ok(self.intern(key).0)
+    }
+
+    pub(super) fn n(&self) -> usize {
+        self.keys.len() / self.len
+    }
+
+    pub(super) fn bytes(&self) -> usize {
+        self.keys.capacity() + self.table.allocation_size()
+    }
+}
+
+/// The seed of every key hash (fixed: runs repeat).
+const KEY_SEED: u64 = 0x243f_6a88_85a3_08d3;
+
+/// The index of `key` (hash `h`) in `table` over the arena `keys` of `len`-byte keys.
+#[inline]
+fn find_key(table: &HashTable<u32>, keys: &[u8], len: usize, h: u64, key: &[u8]) -> Option<u32> {
+    let at = |i: u32| &keys[i as usize * len..(i as usize + 1) * len];
+    if len <= 8 {
+        // Short keys (the common case) compare as one word, not through memcmp.
+        let k = word(key);
+        table.find(h, |&i| word(at(i)) == k).copied()
+    } else {
+        table.find(h, |&i| at(i) == key).copied()
+    }
+}
+
 /// A key of at most 8 bytes as a word.
 #[inline]
 fn word(key: &[u8]) -> u64 {
@@ -256,7 +337,7 @@ pub fn explore_within(
 /// Which states [`explore_within`] expands, by packed key.
 type Filter<'f> = &'f dyn Fn(&[u8]) -> bool;
 
-fn build(
+pub(super) fn build(
     aut: &Automaton,
     opts: &ExploreOptions,
     mut policy: Option<Policy>,
@@ -268,7 +349,7 @@ fn build(
         key_len,
         keys: Vec::new(),
         table: std::sync::OnceLock::new(),
-        hasher: foldhash::fast::FixedState::with_seed(0x243f_6a88_85a3_08d3),
+        hasher: foldhash::fast::FixedState::with_seed(KEY_SEED),
         choice_start: vec![0],
         choice_action: Vec::new(),
         branch_start: vec![0],
@@ -284,8 +365,8 @@ fn build(
         stats: ExploreStats::default(),
         sccs: std::sync::OnceLock::new(),
     };
-    // The dedup table of the build, dropped at its end.
-    let mut table = HashTable::new();
+    // The states of the build; its arena becomes the space's keys, its table is dropped.
+    let mut seen = KeySet::new(key_len);
     let mut prob_index: hashbrown::HashMap<u64, u16, foldhash::fast::FixedState> =
         hashbrown::HashMap::with_hasher(foldhash::fast::FixedState::with_seed(1));
     prob_index.insert(1f64.to_bits(), 0);
@@ -298,10 +379,10 @@ fn build(
     let mut extra_choices = 0u64;
     let mut dtmc_transitions = 0u64;
     aut.pack(&state, &mut key);
-    sp.intern(&mut table, &key, opts.max_states)?;
+    seen.intern_within(&key, opts.max_states)?;
     let mut i = 0usize;
-    while i < sp.n_states() {
-        aut.unpack(&sp.keys[i * key_len..(i + 1) * key_len], &mut state);
+    while i < seen.n() {
+        aut.unpack(seen.get(i as u32), &mut state);
         if sp.goal.len() * 64 <= i {
             sp.goal.push(0);
             sp.collision.push(0);
@@ -309,8 +390,7 @@ fn build(
         }
         let mut dt = 0;
         let completed = aut.cycle_completed(&state);
-        let key_i = &sp.keys[i * key_len..(i + 1) * key_len];
-        if !completed && expand.is_some_and(|e| !e(key_i)) {
+        if !completed && expand.is_some_and(|e| !e(seen.get(i as u32))) {
             set(&mut sp.frontier, i);
             if aut.collision(&state) {
                 set(&mut sp.collision, i);
@@ -344,7 +424,7 @@ fn build(
                         .map_err(|e| ExploreError::TooManyBranches { arriving: e.arriving })?;
                     for (s, p) in outcomes.iter() {
                         aut.pack(s, &mut key);
-                        let t = sp.intern(&mut table, &key, opts.max_states)?;
+                        let t = seen.intern_within(&key, opts.max_states)?;
                         let next =
                             u16::try_from(prob_index.len()).map_err(|_| ExploreError::TooLarge)?;
                         let pid = *prob_index.entry(p.to_bits()).or_insert(next);
@@ -359,7 +439,7 @@ fn build(
                     succ.clone_from(&state);
                     aut.apply(&mut succ, a);
                     aut.pack(&succ, &mut key);
-                    let t = sp.intern(&mut table, &key, opts.max_states)?;
+                    let t = seen.intern_within(&key, opts.max_states)?;
                     sp.target.push(t);
                     sp.prob_id.push(0);
                     succ_ids.push(t);
@@ -376,7 +456,8 @@ fn build(
         sp.choice_start.push(c);
         i += 1;
     }
-    drop(table);
+    sp.keys = std::mem::take(&mut seen.keys);
+    drop(seen);
     let n = sp.n_states();
     sp.goal.resize(n.div_ceil(64), 0);
     sp.collision.resize(n.div_ceil(64), 0);
@@ -406,38 +487,6 @@ fn build(
 impl StateSpace {
     fn hash(&self, key: &[u8]) -> u64 {
         self.hasher.hash_one(key)
-    }
-
-    /// The index of `key`, added as a new state if `table` does not hold it yet.
-    fn intern(
-        &mut self,
-        table: &mut HashTable<u32>,
-        key: &[u8],
-        max_states: usize,
-    ) -> Result<u32, ExploreError> {
-        let len = self.key_len;
-        let h = self.hash(key);
-        let keys = &self.keys;
-        let found = if len <= 8 {
-            // Short keys (the common case) compare as one word, not through memcmp.
-            let k = word(key);
-            table.find(h, |&i| word(&keys[i as usize * len..(i as usize + 1) * len]) == k)
-        } else {
-            table.find(h, |&i| &keys[i as usize * len..(i as usize + 1) * len] == key)
-        };
-        if let Some(&i) = found {
-            return Ok(i);
-        }
-        let n = self.n_states();
-        if n >= max_states || n >= u32::MAX as usize {
-            return Err(ExploreError::TooManyStates { limit: max_states });
-        }
-        self.keys.extend_from_slice(key);
-        let (keys, hasher) = (&self.keys, &self.hasher);
-        table.insert_unique(h, n as u32, |&i| {
-            hasher.hash_one(&keys[i as usize * len..(i as usize + 1) * len])
-        });
-        Ok(n as u32)
     }
 
     /// The table from keys to indices, built on the first call.

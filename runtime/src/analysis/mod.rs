@@ -6,7 +6,9 @@
 //! [`distribution`] gives the cycle time's distribution on a chain, and [`drn`] writes
 //! a chain in Storm's explicit format. [`partial`] bounds the optimum of a cell too
 //! large to explore whole, valuing the unexplored states from below by a lower bound and
-//! from above by the exactly computed [`fallback`] schedule.
+//! from above by the exactly computed [`fallback`] schedule. [`levels`] explores the
+//! chain of one scheduler up to a number of interruptions, and [`tail`] bounds what lies
+//! beyond for every scheduler.
 
 pub mod distribution;
 pub mod drn;
@@ -14,5 +16,7 @@ pub mod exact;
 pub mod explore;
 pub mod fallback;
 pub mod interval;
+pub mod levels;
 pub mod partial;
+pub mod tail;
 pub mod values;

@@ -24,12 +24,10 @@
 //! guide's own expected time; the lower bound is as good as the lower-bound function
 //! wherever a different choice leaves the explored part.
 
-use super::explore::{ExploreError, ExploreOptions, StateSpace, bit, explore_within, set};
+use super::explore::{ExploreError, ExploreOptions, KeySet, StateSpace, bit, explore_within, set};
 use super::fallback::Fallback;
 use crate::model::automaton::{Action, Automaton, Outcomes, State};
-use hashbrown::HashTable;
 use rayon::prelude::*;
-use std::hash::BuildHasher;
 use std::time::Instant;
 
 /// The interval on the optimum and what it took.
@@ -55,47 +53,6 @@ pub struct OptimalInterval {
     pub tick_s: f64,
 }
 
-/// A set of packed keys in one arena, as `StateSpace` keeps its states.
-struct Keys {
-    len: usize,
-    keys: Vec<u8>,
-    table: HashTable<u32>,
-    hasher: foldhash::fast::FixedState,
-}
-
-impl Keys {
-    fn hash(&self, key: &[u8]) -> u64 {
-        self.hasher.hash_one(key)
-    }
-
-    fn get(&self, i: u32) -> &[u8] {
-        &self.keys[i as usize * self.len..(i as usize + 1) * self.len]
-    }
-
-    fn find(&self, key: &[u8]) -> Option<u32> {
-        self.table.find(self.hash(key), |&i| self.get(i) == key).copied()
-    }
-
-    /// The index of `key` and whether it is new.
-    fn intern(&mut self, key: &[u8]) -> (u32, bool) {
-        if let Some(i) = self.find(key) {
-            return (i, false);
-        }
-        let n = (self.keys.len() / self.len) as u32;
-        self.keys.extend_from_slice(key);
-        let h = self.hash(key);
-        let (keys, len, hasher) = (&self.keys, self.len, &self.hasher);
-        self.table.insert_unique(h, n, |&i| {
-            hasher.hash_one(&keys[i as usize * len..(i as usize + 1) * len])
-        });
-        (n, true)
-    }
-
-    fn n(&self) -> usize {
-        self.keys.len() / self.len
-    }
-}
-
 /// How much less likely than the guide's choice another choice is taken to be, when
 /// ordering the states to expand: the guide's states come first, then the other
 /// choices near the most likely ones (which is what raises the lower bound).
@@ -112,14 +69,9 @@ fn guided(
     aut: &Automaton,
     max_states: usize,
     guide: &mut dyn FnMut(&State, &[Action]) -> usize,
-) -> Result<(Keys, Vec<u64>), ExploreError> {
+) -> Result<(KeySet, Vec<u64>), ExploreError> {
     let len = aut.key_len();
-    let mut known = Keys {
-        len,
-        keys: Vec::new(),
-        table: HashTable::new(),
-        hasher: foldhash::fast::FixedState::with_seed(0x1319_8a2e_0370_7344),
-    };
+    let mut known = KeySet::new(len);
     let mut expand: Vec<u64> = Vec::new();
     let mut key = vec![0u8; len];
     let mut state = aut.initial();

@@ -18,25 +18,35 @@ pub struct Greedy {
     ev: Arc<Evaluator>,
     memo: DecisionCache,
     rollouts: RolloutMemo,
+    /// Whether decisions are cached (off when each state is asked once).
+    cache: bool,
 }
 
 impl Greedy {
     pub fn new(ev: Arc<Evaluator>) -> Greedy {
-        Greedy { ev, memo: DecisionCache::new(), rollouts: RolloutMemo::default() }
+        Greedy { ev, memo: DecisionCache::new(), rollouts: RolloutMemo::default(), cache: true }
     }
 }
 
 impl Scheduler for Greedy {
     fn choose(&mut self, state: &State, allowed: &[Action], _: &mut PathRng) -> usize {
         let aut = self.ev.automaton();
+        let budget = self.ev.scaled(DECISION_STEPS);
+        if !self.cache {
+            return self.ev.best_budget(state, allowed, &mut self.rollouts, budget);
+        }
         match self.memo.lookup(aut, state, allowed) {
             Ok(i) => i,
             Err(key) => {
-                let budget = self.ev.scaled(DECISION_STEPS);
                 let i = self.ev.best_budget(state, allowed, &mut self.rollouts, budget);
                 self.memo.remember(aut, key, allowed[i]);
                 i
             }
         }
+    }
+
+    fn asks_each_state_once(&mut self) {
+        self.cache = false;
+        self.memo = DecisionCache::new();
     }
 }

@@ -47,6 +47,12 @@ pub fn seeded_rng(seed: u64) -> PathRng {
 pub trait Scheduler {
     /// Index into `allowed` (never empty) of the action to take in `state`.
     fn choose(&mut self, state: &State, allowed: &[Action], rng: &mut PathRng) -> usize;
+
+    /// Told by an exploration that asks about each state once (the chain of the
+    /// scheduler): a scheduler that caches its decisions per state only to repeat them
+    /// may stop caching, since the cache would hold the whole chain for nothing. It
+    /// must not change any decision.
+    fn asks_each_state_once(&mut self) {}
 }
 
 /// Uniform over the allowed actions: the random policy, which is the PRISM `dtmc`.
@@ -63,6 +69,10 @@ impl Scheduler for Random {
 impl<S: Scheduler + ?Sized> Scheduler for &mut S {
     fn choose(&mut self, state: &State, allowed: &[Action], rng: &mut PathRng) -> usize {
         (**self).choose(state, allowed, rng)
+    }
+
+    fn asks_each_state_once(&mut self) {
+        (**self).asks_each_state_once()
     }
 }
 

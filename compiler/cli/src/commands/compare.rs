@@ -110,19 +110,14 @@ fn exact_cycle(
     max_states: usize,
     seed: u64,
 ) -> Exact {
-    let space = cellc::api::explore::chain_of(aut, name, sched, max_states, seed);
-    match space {
-        Ok(space) => {
-            let v = if name == "random" {
-                space.random_expected_time()
-            } else {
-                space.min_expected_time()
-            };
-            let x = v.initial_seconds();
+    match cellc::api::chain::chain_of(aut, name, sched, max_states, seed) {
+        Ok(chain) => {
+            let cycle = chain.cycle_interval(aut, name == "random");
+            let (seconds, error) = cycle.seconds_and_error(aut.tick_s());
             Exact {
-                seconds: x.is_finite().then_some(x),
-                error: v.error().is_finite().then(|| v.error()),
-                states: Some(space.stats().states),
+                seconds,
+                error,
+                states: Some(chain.space.stats().states),
                 note: None,
             }
         }

@@ -5,13 +5,12 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use crate::progress::Terminal;
-use cellc::api::explore::{
-    PropertyJson, SchedulerChoice, analyse_scheduler, analyse_with_properties,
-};
+use cellc::api::explore::{PropertyJson, analyse_with_properties};
 use codespan_reporting::term::termcolor::WriteColor;
 
 use crate::common::{automaton_of, compile_spec};
 use cell_runtime::analysis::explore::ExploreError;
+use cellc::api::chain::{SchedulerChoice, analyse_scheduler};
 use cellc::api::explore::ExploreJson;
 use cellc::api::partial::analyse_partial;
 
@@ -157,6 +156,9 @@ pub fn run(a: &Args, stdout: &mut dyn Write, stderr: &mut dyn WriteColor) -> i32
                 " ".repeat(11usize.saturating_sub(name.len())),
                 show(out.scheduler_cycle_s, out.scheduler_cycle_error)
             );
+            if let Some(c) = out.chain.as_ref().filter(|c| c.frontier > 0) {
+                print_chain(c, stdout);
+            }
             if let Some(d) = &out.cycle_distribution {
                 print_distribution(d, stdout);
             }
@@ -374,6 +376,22 @@ fn print_properties(props: &[PropertyJson], chain: Option<&str>, out: &mut dyn W
 }
 
 /// The cycle time's distribution, one line of quantiles and one of its bounds.
+/// How deep a chain explored in part goes, and what bounds the rest.
+fn print_chain(c: &cellc::api::explore::ChainJson, stdout: &mut dyn Write) {
+    let _ = writeln!(
+        stdout,
+        "  explored               every state reached with at most {} interruptions; {} states beyond (probability <= {:.1e}) bounded for every scheduler{}",
+        c.max_interruptions.unwrap_or(0),
+        c.frontier,
+        c.frontier_probability,
+        if c.deadlock_free {
+            " (no state deadlocks: proved)"
+        } else {
+            ""
+        }
+    );
+}
+
 fn print_distribution(d: &cellc::api::explore::DistributionJson, out: &mut dyn Write) {
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     let _ = writeln!(

@@ -189,17 +189,13 @@ fn drn_text(
         || "random".to_string(),
         crate::commands::explore::scheduler_name,
     );
-    let choice = cellc::api::explore::SchedulerChoice {
+    let choice = cellc::api::chain::SchedulerChoice {
         name,
         episodes: a.episodes,
         seed: a.seed,
     };
-    let space = cellc::api::explore::scheduler_space(
-        &aut,
-        a.max_states,
-        &choice,
-        &crate::progress::Terminal,
-    );
+    let space =
+        cellc::api::chain::scheduler_space(&aut, a.max_states, &choice, &crate::progress::Terminal);
     let (space, _) = space.map_err(|e| {
         let _ = writeln!(
             stderr,
@@ -209,7 +205,7 @@ fn drn_text(
         1
     })?;
     let mut text = Vec::new();
-    cell_runtime::analysis::drn::write_drn(&aut, &space, &mut text).map_err(|e| {
+    cell_runtime::analysis::drn::write_drn(&aut, &space.space, &mut text).map_err(|e| {
         let _ = writeln!(stderr, "error: {e}");
         1
     })?;
