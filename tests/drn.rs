@@ -241,7 +241,7 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
                 continue;
             }
             // Storm's reward-bounded analysis runs out of memory on the underbody
-            // chain's 200 000 states (more than 24 GB): its CDF is checked on the three
+            // chain (more than 24 GB on a 200 000-state one): its CDF is checked on the three
             // smaller cells, and in-house against its own mean above.
             if cell == "underbody" {
                 cases.push(Case {
@@ -281,7 +281,7 @@ fn storm_agrees_with_explore_on_each_schedulers_chain() {
         return;
     };
     // The solver named (Storm's default picks one for expected rewards that runs out
-    // of memory on the underbody chain's 200 000 states).
+    // of memory on the underbody chain).
     let job = json!({
         "models": cases.iter().map(|c| json!({
             "path": c.drn.display().to_string(),

@@ -628,6 +628,34 @@ fn the_tail_bound_holds_for_every_scheduler_in_every_state() {
             assert!(v <= bound, "{rel}: greedy state {i} {v} above {bound}");
         }
         eprintln!("{rel}: the bound is at least {tightest:.2} times random's time left");
+        // The facts proved for the whole cell agree with its exact values.
+        let facts = cell_runtime::analysis::tail::Facts::of(&aut, 1_000_000);
+        assert!(facts.completes, "{rel}");
+        if facts.collision_free {
+            assert_eq!(space.stats().collision_states, 0, "{rel}");
+        }
+        let exact =
+            cellc::api::explore::exact_properties(&aut, &space, &program.cell, &program.spec);
+        let mut decided = 0;
+        for (p, x) in program.cell.properties.iter().zip(&exact) {
+            let f = match cellc::lower::props::query(&program.spec, &p.query) {
+                cellc::lower::props::RtQuery::Bound(_, _, f)
+                | cellc::lower::props::RtQuery::Prob(f) => f,
+                cellc::lower::props::RtQuery::Reward(_) => continue,
+            };
+            if let Some(v) = facts.decide(&f) {
+                decided += 1;
+                for got in [x.min, x.max, x.random] {
+                    let got = got.expect("a value");
+                    assert!(
+                        (got - v).abs() <= 1e-9,
+                        "{rel}: {} is {got}, decided {v}",
+                        x.name
+                    );
+                }
+            }
+        }
+        eprintln!("{rel}: {decided} properties decided by the facts {facts:?}");
         // P(at least k failures before n successes), by the recurrence over (successes,
         // failures) rather than the closed form.
         let q = tail.q();

@@ -6,7 +6,7 @@ JOB.json is {"models": [{"path": MODEL.prism, "properties": [{"name", "formula"}
 A model may name its linear equation solver ("linear_solver": "topological", say, one
 of Storm's EquationSolverType names): set explicitly, Storm keeps to it, where the
 default lets it pick a solver of its own for expected rewards that runs out of memory
-on a chain of 200 000 states.
+on the underbody cell's chain of 200 000 states.
 A path ending in `.drn` is a model in Storm's explicit format (a chain cellc wrote
 with `prism --format drn`); its properties speak of its labels only.
 Each model is parsed and built once for all its properties, and every property is

@@ -25,7 +25,7 @@ pub const CHAIN_ERROR: f64 = 1e-6;
 pub const CHAIN_WHOLE: usize = 200_000;
 
 /// Placements of the robots [`deadlock_free`] may check (a few seconds at most).
-const DEADLOCK_CONFIGS: u64 = 20_000_000;
+pub(super) const DEADLOCK_CONFIGS: u64 = 20_000_000;
 
 /// Which scheduler `cellc explore --scheduler` builds, as `cellc run` builds it.
 #[derive(Clone, Debug)]
@@ -149,6 +149,7 @@ fn report_partial(
         .levels
         .as_ref()
         .map_or(1.0, |l| l.frontier_probability);
+    let facts = cell_runtime::analysis::tail::Facts::of(aut, DEADLOCK_CONFIGS);
     let cycle = chain.cycle_interval(aut, false);
     let tick = space.tick_s();
     let (value, error) = bracket(cycle.lower, cycle.upper, true);
@@ -158,21 +159,27 @@ fn report_partial(
         cycle.upper.is_finite().then_some(cycle.upper * tick),
     ];
     let properties = cell.map_or_else(Vec::new, |cell| {
-        let mut ps = super::partial::bounded_properties(aut, space, cell, cycle);
+        let mut ps = super::explore::bounded_properties(aut, space, cell, cycle, &facts);
         for (p, q) in ps.iter_mut().zip(&cell.properties) {
             one_value(p, matches!(q.query, crate::model::Query::Reward(_)));
         }
         ps
     });
     let collision = space.max_collision_probability();
+    let (collision, collision_error) = if facts.collision_free {
+        (0.0, Some(0.0))
+    } else {
+        let e = collision.error() + beyond;
+        (collision.initial(), e.is_finite().then_some(e))
+    };
     let st = *space.stats();
     ExploreJson {
         states: st.states,
         transitions: st.transitions,
         choices: st.choices,
         deadlocks: st.deadlocks,
-        max_collision_probability: collision.initial(),
-        max_collision_probability_error: Some(collision.error() + beyond).filter(|e| e.is_finite()),
+        max_collision_probability: collision,
+        max_collision_probability_error: collision_error,
         explore_seconds: st.seconds,
         solve_seconds: t0.elapsed().as_secs_f64(),
         model_bytes: st.bytes,

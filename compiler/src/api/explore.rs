@@ -107,6 +107,113 @@ pub fn exact_properties(
         .collect()
 }
 
+/// The interval two readings give one value: their least and greatest, each widened by
+/// its proved error (absolute for a probability, relative for a time; `None` above:
+/// unbounded).
+fn interval(a: f64, ea: f64, b: f64, eb: f64, time: bool) -> [Option<f64>; 2] {
+    let (lo, hi) = (a.min(b), a.max(b));
+    let e = if ea.is_finite() && eb.is_finite() {
+        ea.max(eb)
+    } else {
+        f64::INFINITY
+    };
+    if time {
+        let hi = hi * (1.0 + e);
+        [lo.is_finite().then_some(lo), hi.is_finite().then_some(hi)]
+    } else {
+        let hi = (hi + e).min(1.0);
+        [Some((lo - e.min(1.0)).max(0.0)), Some(hi)]
+    }
+}
+
+/// Every property of `cell` bounded on the partial exploration `space`; the expected
+/// cycle time's least value is `cycle` (seconds), the interval on the optimum. A
+/// probability that `facts` (proved for the whole cell) decide is that value exactly.
+pub(super) fn bounded_properties(
+    aut: &cell_runtime::model::automaton::Automaton,
+    space: &cell_runtime::analysis::explore::StateSpace,
+    cell: &crate::model::Cell,
+    cycle: [Option<f64>; 2],
+    facts: &cell_runtime::analysis::tail::Facts,
+) -> Vec<PropertyJson> {
+    let spec = aut.spec();
+    let (low, high) = (
+        cell_runtime::analysis::exact::Exact::bounding(aut, space, false),
+        cell_runtime::analysis::exact::Exact::bounding(aut, space, true),
+    );
+    cell.properties
+        .iter()
+        .map(|p| {
+            let mut out = PropertyJson::of(p);
+            let q = query(spec, &p.query);
+            let decided = match &q {
+                RtQuery::Bound(_, _, f) | RtQuery::Prob(f) => facts.decide(f),
+                RtQuery::Reward(_) => None,
+            };
+            if let Some(v) = decided {
+                let iv = Some([Some(v), Some(v)]);
+                (out.min_interval, out.max_interval, out.random_interval) = (iv, iv, iv);
+                if let Query::ProbBound(c, bound, _) = &p.query {
+                    out.holds = Some(holds_for_all(*c, *bound, v, v));
+                }
+                return out;
+            }
+            let eval = |ex: &cell_runtime::analysis::exact::Exact| match &q {
+                RtQuery::Bound(_, _, f) | RtQuery::Prob(f) => ex.probability_bounded(f),
+                RtQuery::Reward(t) => Ok(ex.expected_time_bounded(t)),
+            };
+            let (a, b): (
+                cell_runtime::analysis::exact::Bounded,
+                cell_runtime::analysis::exact::Bounded,
+            ) = match (eval(&low), eval(&high)) {
+                (Ok(a), Ok(b)) => (a, b),
+                (Err(e), _) | (_, Err(e)) => {
+                    out.error = Some(e.to_string());
+                    return out;
+                }
+            };
+            let time = matches!(q, RtQuery::Reward(_));
+            let (v, w, e, f) = (a.values, b.values, a.error, b.error);
+            out.min_interval = Some(interval(v.min, e.min, w.min, f.min, time));
+            out.max_interval = Some(interval(v.max, e.max, w.max, f.max, time));
+            out.random_interval = Some(interval(v.random, e.random, w.random, f.random, time));
+            if matches!(
+                q,
+                RtQuery::Reward(cell_runtime::sim::props::StateExpr::CycleCompleted)
+            ) {
+                out.min_interval = Some(cycle);
+            }
+            // The greatest value is at least the least one's lower end, and the least at
+            // most the greatest's upper end.
+            if let (Some([min_lo, min_hi]), Some([max_lo, max_hi])) =
+                (out.min_interval, out.max_interval)
+            {
+                let up = |a: Option<f64>, b: Option<f64>| match (a, b) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, None) | (None, a) => a,
+                };
+                // A lower end `None` is infinite.
+                let low = max_lo.zip(min_lo).map(|(a, b)| a.max(b));
+                out.max_interval = Some([low, max_hi]);
+                out.min_interval = Some([min_lo, up(min_hi, max_hi)]);
+            }
+            if let (
+                Query::ProbBound(c, bound, _),
+                Some([Some(min_lo), Some(min_hi)]),
+                Some([Some(max_lo), Some(max_hi)]),
+            ) = (&p.query, out.min_interval, out.max_interval)
+            {
+                if holds_for_all(*c, *bound, min_lo, max_hi) {
+                    out.holds = Some(true);
+                } else if !holds_for_all(*c, *bound, min_hi, max_lo) {
+                    out.holds = Some(false);
+                }
+            }
+            out
+        })
+        .collect()
+}
+
 /// The report of `cellc explore --json` (also the Python package's `Cell.explore()`).
 #[derive(Serialize, Default)]
 pub struct ExploreJson {

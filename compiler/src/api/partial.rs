@@ -5,7 +5,9 @@
 //! above by the fallback schedule's exact expected time. The lower end is the better of
 //! that and the best-case search's bound on every policy's mean (what `cellc optimal`
 //! reports as its lower bound): the least cycle time of any run, raised by the
-//! interruptions that must occur.
+//! interruptions that must occur. The upper end is the least of the fallback's bound
+//! and the proved upper ends of the exact chains of greedy and of the re-planning
+//! optimal (any scheduler's expected cycle time is at least the optimum).
 //!
 //! Every property gets an interval too, from the two readings of the frontier
 //! ([`cell_runtime::analysis::exact::Exact::bounding`]): at its worst and at its best
@@ -13,99 +15,26 @@
 
 use std::sync::Arc;
 
-use super::explore::{ExploreJson, PartialJson, PropertyJson, holds_for_all};
-use crate::lower::props::{RtQuery, query};
-use crate::model::Query;
-use cell_runtime::analysis::exact::{Bounded, Exact};
-use cell_runtime::analysis::explore::StateSpace;
+use super::explore::{ExploreJson, PartialJson, bounded_properties};
 use cell_runtime::model::automaton::Automaton;
-use cell_runtime::sim::props::StateExpr;
 
-/// The interval two readings give one value: their least and greatest, each widened by
-/// its proved error (absolute for a probability, relative for a time; `None` above:
-/// unbounded).
-fn interval(a: f64, ea: f64, b: f64, eb: f64, time: bool) -> [Option<f64>; 2] {
-    let (lo, hi) = (a.min(b), a.max(b));
-    let e = if ea.is_finite() && eb.is_finite() {
-        ea.max(eb)
-    } else {
-        f64::INFINITY
-    };
-    if time {
-        let hi = hi * (1.0 + e);
-        [lo.is_finite().then_some(lo), hi.is_finite().then_some(hi)]
-    } else {
-        let hi = (hi + e).min(1.0);
-        [Some((lo - e.min(1.0)).max(0.0)), Some(hi)]
-    }
-}
+/// What bounds the upper end when the fallback schedule does.
+const UPPER_FALLBACK: &str = "the fallback schedule (all robots home, then one trip at a time), exactly, at the unexplored states";
 
-/// Every property of `cell` bounded on the partial exploration `space`; the expected
-/// cycle time's least value is `cycle` (seconds), the interval on the optimum.
-pub(super) fn bounded_properties(
-    aut: &Automaton,
-    space: &StateSpace,
-    cell: &crate::model::Cell,
-    cycle: [Option<f64>; 2],
-) -> Vec<PropertyJson> {
-    let spec = aut.spec();
-    let (low, high) = (
-        Exact::bounding(aut, space, false),
-        Exact::bounding(aut, space, true),
-    );
-    cell.properties
-        .iter()
-        .map(|p| {
-            let mut out = PropertyJson::of(p);
-            let q = query(spec, &p.query);
-            let eval = |ex: &Exact| match &q {
-                RtQuery::Bound(_, _, f) | RtQuery::Prob(f) => ex.probability_bounded(f),
-                RtQuery::Reward(t) => Ok(ex.expected_time_bounded(t)),
-            };
-            let (a, b): (Bounded, Bounded) = match (eval(&low), eval(&high)) {
-                (Ok(a), Ok(b)) => (a, b),
-                (Err(e), _) | (_, Err(e)) => {
-                    out.error = Some(e.to_string());
-                    return out;
-                }
-            };
-            let time = matches!(q, RtQuery::Reward(_));
-            let (v, w, e, f) = (a.values, b.values, a.error, b.error);
-            out.min_interval = Some(interval(v.min, e.min, w.min, f.min, time));
-            out.max_interval = Some(interval(v.max, e.max, w.max, f.max, time));
-            out.random_interval = Some(interval(v.random, e.random, w.random, f.random, time));
-            if matches!(q, RtQuery::Reward(StateExpr::CycleCompleted)) {
-                out.min_interval = Some(cycle);
-            }
-            // The greatest value is at least the least one's lower end, and the least at
-            // most the greatest's upper end.
-            if let (Some([min_lo, min_hi]), Some([max_lo, max_hi])) =
-                (out.min_interval, out.max_interval)
-            {
-                let up = |a: Option<f64>, b: Option<f64>| match (a, b) {
-                    (Some(a), Some(b)) => Some(a.min(b)),
-                    (a, None) | (None, a) => a,
-                };
-                // A lower end `None` is infinite.
-                let low = max_lo.zip(min_lo).map(|(a, b)| a.max(b));
-                out.max_interval = Some([low, max_hi]);
-                out.min_interval = Some([min_lo, up(min_hi, max_hi)]);
-            }
-            if let (
-                Query::ProbBound(c, bound, _),
-                Some([Some(min_lo), Some(min_hi)]),
-                Some([Some(max_lo), Some(max_hi)]),
-            ) = (&p.query, out.min_interval, out.max_interval)
-            {
-                if holds_for_all(*c, *bound, min_lo, max_hi) {
-                    out.holds = Some(true);
-                } else if !holds_for_all(*c, *bound, min_hi, max_lo) {
-                    out.holds = Some(false);
-                }
-            }
-            out
-        })
-        .collect()
+/// The proved upper end (seconds) of the expected cycle time of scheduler `name`'s
+/// chain, `None` when it cannot be built or has no upper bound.
+fn chain_upper(
+    aut: &Arc<Automaton>,
+    ev: &Arc<cell_runtime::sched::Evaluator>,
+    name: &str,
+    max_states: usize,
+    progress: &dyn super::progress::Progress,
+) -> Option<f64> {
+    let built = super::schedulers::build(name, aut, ev, None, 0, progress).ok()?;
+    let mut sched = built.sched;
+    let chain = super::chain::chain_of(aut, name, &mut *sched, max_states, 0).ok()?;
+    let u = chain.cycle_interval(aut, false).upper * aut.tick_s();
+    u.is_finite().then_some(u)
 }
 
 /// The interval on the optimum of `aut` from at most about `max_states` explored
@@ -156,17 +85,41 @@ pub fn analyse_partial(
                 .to_string(),
         )
     };
-    let cycle = [lower.is_finite().then_some(lower), secs(iv.upper)];
+    // Every scheduler's exact expected cycle time is at least the optimum: the chains
+    // of greedy and of the re-planning optimal, each explored as deep in interruptions
+    // as its error needs, may close the interval further than the fallback does.
+    let mut upper = (
+        secs(iv.upper).unwrap_or(f64::INFINITY),
+        UPPER_FALLBACK.to_string(),
+    );
+    for name in ["greedy", "optimal"] {
+        if let Some(u) = chain_upper(aut, &ev, name, max_states, progress).filter(|&u| u < upper.0)
+        {
+            upper = (
+                u,
+                format!(
+                    "the exact expected cycle time of {name}'s chain (its upper end), below the fallback schedule's bound"
+                ),
+            );
+        }
+    }
+    let cycle = [
+        lower.is_finite().then_some(lower),
+        upper.0.is_finite().then_some(upper.0),
+    ];
     let t0 = std::time::Instant::now();
+    let facts = cell_runtime::analysis::tail::Facts::of(aut, super::chain::DEADLOCK_CONFIGS);
     let properties = cell.map_or_else(Vec::new, |cell| {
-        bounded_properties(aut, &space, cell, cycle)
+        bounded_properties(aut, &space, cell, cycle, &facts)
     });
     let solve_seconds = t0.elapsed().as_secs_f64();
     Ok(ExploreJson {
         states: iv.states,
         transitions: iv.transitions,
-        // Not computed (`null` in the JSON): the `safe`-style properties bound it.
-        max_collision_probability: f64::NAN,
+        // Proved 0 for the whole cell, or not computed (`null` in the JSON: the
+        // `safe`-style properties bound it).
+        max_collision_probability: if facts.collision_free { 0.0 } else { f64::NAN },
+        max_collision_probability_error: facts.collision_free.then_some(0.0),
         solve_seconds,
         explore_seconds: iv.seconds,
         model_bytes: iv.bytes,
@@ -178,7 +131,7 @@ pub fn analyse_partial(
             frontier: iv.frontier,
             fallback_stuck: iv.fallback_stuck,
             lower_from,
-            upper_from: "the fallback schedule (all robots home, then one trip at a time), exactly, at the unexplored states".to_string(),
+            upper_from: upper.1,
         }),
         converged: true,
         ..Default::default()

@@ -86,9 +86,9 @@ pub fn choose_level(aut: &Automaton, tail: &TailBound, lower_ticks: f64, rel_err
 }
 
 /// Explore the chain `policy` induces on `aut`: every level up to `max_level` (`None`:
-/// every level, the whole chain), then deeper levels while fewer than `more` states
-/// are known (so that a small chain is explored whole, and exactly), at most
-/// `opts.max_states` states in all.
+/// every level, the whole chain), then deeper levels while they look like fitting in
+/// `more` states (the growth of the last level taken for the next's; so that a small
+/// chain is explored whole, and exactly), at most `opts.max_states` states in all.
 pub fn explore_levels(
     aut: &Automaton,
     opts: &ExploreOptions,
@@ -171,7 +171,17 @@ fn decide(
     // One queue per level: the current one grows with the steps that cost nothing.
     let mut queues: Vec<VecDeque<u32>> = vec![VecDeque::from([0u32])];
     let mut l = 0usize;
+    // States known at the end of each level, to guess the next level's growth.
+    let mut ends: Vec<usize> = Vec::new();
     'levels: while l < queues.len() && l <= 250 {
+        // Past the levels asked for, a level is begun only if it looks like fitting.
+        if l as u32 > cap && l >= 1 {
+            let last = ends[l - 1] as f64;
+            let growth = if l >= 2 { last / ends[l - 2].max(1) as f64 } else { 2.0 };
+            if last * growth.max(1.0) > more as f64 {
+                break 'levels;
+            }
+        }
         while let Some(i) = queues[l].pop_front() {
             let iu = i as usize;
             if expanded.len() * 64 <= iu {
@@ -233,6 +243,7 @@ fn decide(
                 }
             }
         }
+        ends.push(known.n());
         l += 1;
     }
     expanded.resize(known.n().div_ceil(64), 0);

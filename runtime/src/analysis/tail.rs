@@ -251,3 +251,84 @@ pub fn deadlock_free(aut: &Automaton, max_configs: u64) -> DeadlockProof {
         }
     }
 }
+
+/// Whether no state of `aut` reachable under any scheduler has a collision (two
+/// current motions that conflict). The shield refuses every new motion that conflicts
+/// with another's current one, so a collision could only arise when a motion ends: a
+/// robot arriving at `l` (or reaching home) then stands at `l`. It is enough that the
+/// robots start apart (all standing at home) and that the conflicts are closed under
+/// that change: whenever standing at `l` conflicts with a motion of another robot, so
+/// does every motion of the robot that ends at `l` (as swept volumes and the declared
+/// conflicts, which take every motion ending at a task, are). Then, by induction over
+/// the steps, no two current motions ever conflict.
+pub fn collision_free(aut: &Automaton) -> bool {
+    let spec = aut.spec();
+    let n = spec.robots.len();
+    let standing = |robot: usize, l: LocalLoc| Motion { robot, from: l, to: l };
+    let apart = (0..n).all(|r| {
+        (r + 1..n).all(|o| !spec.conflicts.contains(standing(r, HOME), standing(o, HOME)))
+    });
+    let locs = |r: usize| (0..=spec.robots[r].reach.len()).map(|l| l as LocalLoc);
+    let closed = spec.conflicts.pairs().all(|(a, b)| {
+        let ends = |m: Motion, other: Motion| {
+            m.from != m.to
+                || locs(m.robot).all(|x| {
+                    spec.conflicts.contains(Motion { robot: m.robot, from: x, to: m.to }, other)
+                })
+        };
+        ends(a, b) && ends(b, a)
+    });
+    apart && closed
+}
+
+/// What holds in every reachable state under every scheduler, proved for the whole
+/// cell: the values of the properties these decide do not depend on any exploration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Facts {
+    /// No state deadlocks ([`deadlock_free`]).
+    pub deadlock_free: bool,
+    /// The cycle completes with probability 1 under every scheduler: no deadlock, and
+    /// no robot interrupted on every arrival (a path that never completes needs
+    /// infinitely many interruptions, see the module documentation).
+    pub completes: bool,
+    /// No reachable state has a collision ([`collision_free`]).
+    pub collision_free: bool,
+}
+
+impl Facts {
+    /// The facts of `aut`, checking at most `max_configs` placements for deadlocks.
+    pub fn of(aut: &Automaton, max_configs: u64) -> Facts {
+        let deadlock_free = deadlock_free(aut, max_configs) == DeadlockProof::Proved;
+        Facts {
+            deadlock_free,
+            completes: deadlock_free && TailBound::new(aut).q() < 1.0,
+            collision_free: collision_free(aut),
+        }
+    }
+
+    /// The probability of `f` from any reachable state under any scheduler, where these
+    /// facts decide it: `F cycle_completed`, `G F` and `F G cycle_completed` (1 when the
+    /// cycle surely completes), `G !collision` and `G !deadlock` (1), and reaching a
+    /// collision or a deadlock (0).
+    pub fn decide(&self, f: &crate::sim::props::PathFormula) -> Option<f64> {
+        use crate::sim::props::{PathFormula as P, StateExpr as S};
+        let never = |e: &S| match e {
+            S::Collision => self.collision_free,
+            S::Deadlock => self.deadlock_free,
+            S::False => true,
+            _ => false,
+        };
+        match f {
+            P::Until { left: S::True, right: S::CycleCompleted, bound: None }
+            | P::GloballyEventually(S::CycleCompleted)
+            | P::EventuallyGlobally(S::CycleCompleted)
+                if self.completes =>
+            {
+                Some(1.0)
+            }
+            P::Until { right, .. } if never(right) => Some(0.0),
+            P::Globally { expr: S::Not(e), .. } if never(e) => Some(1.0),
+            _ => None,
+        }
+    }
+}

@@ -377,11 +377,33 @@ fn print_table(name: &str, cycles: u64, out: &CompareJson, stdout: &mut dyn Writ
             "optimum {x:.3} s (exact), the best bound on every scheduler's mean"
         );
     } else {
-        let _ = writeln!(
-            stdout,
-            "optimum unknown; best lower bound known {:.3} s",
-            out.lower_bound_s
-        );
+        // Every scheduler's exact expected cycle time (its proved upper end) is at
+        // least the optimum: the best of them bounds it from above.
+        let best = out
+            .rows
+            .iter()
+            .filter(|r| r.scheduler != "random")
+            .filter_map(|r| {
+                let (x, e) = (r.exact_s.flatten()?, r.exact_error.flatten()?);
+                Some((x * (1.0 + e), r.scheduler.as_str()))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        match best {
+            Some((u, name)) => {
+                let _ = writeln!(
+                    stdout,
+                    "optimum in [{:.3}, {u:.6}] s: the best lower bound known, and {name}'s exact expected cycle time (a scheduler's, so at least the optimum)",
+                    out.lower_bound_s
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    stdout,
+                    "optimum unknown; best lower bound known {:.3} s",
+                    out.lower_bound_s
+                );
+            }
+        }
     }
     let _ = writeln!(
         stdout,
