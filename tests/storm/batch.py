@@ -40,14 +40,18 @@ def check_model(job):
         model = stormpy.build_model(program, properties)
     build_s = time.time() - start
     init = model.initial_states[0]
-    env = stormpy.Environment()
+    # Storm's own default environment unless a solver is named: with an environment
+    # passed in, the MDP checks of tests/props.rs wrote more than JSON on stdout.
+    options = {}
     if "linear_solver" in job:
         import stormpy.developer as developer
+        env = stormpy.Environment()
         kind = getattr(developer.EquationSolverType, job["linear_solver"].upper())
         env.solver().set_linear_equation_solver_type(kind)
+        options["environment"] = env
     results = {}
     for name, prop in zip(names, properties):
-        result = stormpy.model_checking(model, prop, only_initial_states=True, environment=env)
+        result = stormpy.model_checking(model, prop, only_initial_states=True, **options)
         if "Qualitative" in type(result).__name__:
             results[name] = bool(result.get_truth_values_vector()[init])
         else:
