@@ -13,7 +13,7 @@
 use super::explore::{ChainJson, ExploreJson, report};
 use cell_runtime::analysis::explore::{ExploreError, ExploreOptions, StateSpace};
 use cell_runtime::analysis::levels::{self, Levelled};
-use cell_runtime::analysis::tail::{DeadlockProof, deadlock_free};
+use cell_runtime::analysis::tail::Facts;
 use cell_runtime::model::automaton::{Action, Automaton, State};
 
 /// The relative error the level of a chain is chosen for (the proved error is
@@ -40,6 +40,8 @@ pub struct SchedulerChoice {
 pub struct Chain {
     pub space: StateSpace,
     pub levels: Option<ChainJson>,
+    /// What is proved for the whole cell (default, nothing, for `random`'s whole MDP).
+    pub facts: Facts,
 }
 
 /// The expected cycle time of a scheduler's chain, proved to lie in `[lower, upper]`
@@ -149,7 +151,7 @@ fn report_partial(
         .levels
         .as_ref()
         .map_or(1.0, |l| l.frontier_probability);
-    let facts = cell_runtime::analysis::tail::Facts::of(aut, DEADLOCK_CONFIGS);
+    let facts = chain.facts;
     let cycle = chain.cycle_interval(aut, false);
     let tick = space.tick_s();
     let (value, error) = bracket(cycle.lower, cycle.upper, true);
@@ -237,6 +239,7 @@ pub fn scheduler_space(
             Chain {
                 space,
                 levels: None,
+                facts: Facts::default(),
             },
             0.0,
         ));
@@ -274,13 +277,15 @@ pub fn chain_of(
         return Ok(Chain {
             space,
             levels: None,
+            facts: Facts::default(),
         });
     }
     sched.asks_each_state_once();
     let mut rng = cell_runtime::sim::path_rng(seed, 0);
     let mut policy = |s: &State, allowed: &[Action]| sched.choose(s, allowed, &mut rng);
     let tail = cell_runtime::analysis::tail::TailBound::new(aut);
-    let free = deadlock_free(aut, DEADLOCK_CONFIGS) == DeadlockProof::Proved;
+    let facts = Facts::of(aut, DEADLOCK_CONFIGS);
+    let free = facts.deadlock_free;
     // Without a proof that nothing deadlocks, only the whole chain has a finite upper
     // bound; a chain interrupted on every arrival never thins out.
     let level = (free && tail.q() < 1.0)
@@ -296,7 +301,11 @@ pub fn chain_of(
         decide_seconds: lv.decide_seconds,
         build_seconds: lv.build_seconds,
     });
-    Ok(Chain { space, levels })
+    Ok(Chain {
+        space,
+        levels,
+        facts,
+    })
 }
 
 fn with_distribution(

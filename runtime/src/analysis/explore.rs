@@ -165,39 +165,32 @@ impl KeySet {
         find_key(&self.table, &self.keys, self.len, self.hasher.hash_one(key), key)
     }
 
-    /// The index of `key` and whether it is new.
-    pub(super) fn intern(&mut self, key: &[u8]) -> (u32, bool) {
+    /// The index of `key` and whether it is new, refusing a new key once `max` keys (or
+    /// 2^32) are held: one hash and one probe of the table per key (this is the
+    /// exploration's hot path).
+    pub(super) fn intern_within(
+        &mut self,
+        key: &[u8],
+        max: usize,
+    ) -> Result<(u32, bool), ExploreError> {
         let h = self.hasher.hash_one(key);
         if let Some(i) = find_key(&self.table, &self.keys, self.len, h, key) {
-            return (i, false);
+            return Ok((i, false));
         }
-        let n = self.n() as u32;
-        self.keys.extend_from_slice(key);
-        let (keys, len, hasher) = (&self.keys, self.len, &self.hasher);
-        self.table.insert_unique(h, n, |&i| {
-            hasher.hash_one(&keys[i as usize * len..(i as usize + 1) * len])
-        });
-        (n, true)
-    }
-
-    /// [`KeySet::intern`] refusing a new key once `max` keys are held.
-    pub(super) fn intern_within(&mut self, key: &[u8], max: usize) -> Result<u32, ExploreError> {
-        let h = self.hasher.hash_one(key);
-        if let Some(i) = find_key(&self.table, &self.keys, self.len, h, key) {
-            return Ok(i);
-        }
-        if self.n() >= max || self.n() >= u32::MAX as usize {
+        let n = self.n();
+        if n >= max || n >= u32::MAX as usize {
             return Err(ExploreError::TooManyStates { limit: max });
         }
-        Ok(self.intern(key).0)
+        self.keys.extend_from_slice(key);
+        let (keys, len, hasher) = (&self.keys, self.len, &self.hasher);
+        self.table.insert_unique(h, n as u32, |&i| {
+            hasher.hash_one(&keys[i as usize * len..(i as usize + 1) * len])
+        });
+        Ok((n as u32, true))
     }
 
     pub(super) fn n(&self) -> usize {
         self.keys.len() / self.len
-    }
-
-    pub(super) fn bytes(&self) -> usize {
-        self.keys.capacity() + self.table.allocation_size()
     }
 }
 
@@ -424,7 +417,7 @@ pub(super) fn build(
                         .map_err(|e| ExploreError::TooManyBranches { arriving: e.arriving })?;
                     for (s, p) in outcomes.iter() {
                         aut.pack(s, &mut key);
-                        let t = seen.intern_within(&key, opts.max_states)?;
+                        let t = seen.intern_within(&key, opts.max_states)?.0;
                         let next =
                             u16::try_from(prob_index.len()).map_err(|_| ExploreError::TooLarge)?;
                         let pid = *prob_index.entry(p.to_bits()).or_insert(next);
@@ -439,7 +432,7 @@ pub(super) fn build(
                     succ.clone_from(&state);
                     aut.apply(&mut succ, a);
                     aut.pack(&succ, &mut key);
-                    let t = seen.intern_within(&key, opts.max_states)?;
+                    let t = seen.intern_within(&key, opts.max_states)?.0;
                     sp.target.push(t);
                     sp.prob_id.push(0);
                     succ_ids.push(t);

@@ -7,10 +7,12 @@
 //! them lie behind several interruptions, each of probability 1.25 %. So the chain is
 //! explored level by level (a 0-1 breadth-first search: an interruption costs one, every
 //! other step nothing), each state at the least level it can be reached with, and the
-//! states first reached at level `K + 1` are kept unexpanded, as the *frontier*.
+//! deeper levels are explored only while they look like fitting in a small budget; the
+//! states found but not expanded are the *frontier*.
 //!
-//! Every path into the frontier has more than `K` interruptions, so the frontier is
-//! reached with probability at most [`TailBound::interruptions_at_least`]`(tasks, K + 1)`
+//! Every path into the frontier has at least as many interruptions as the least level of
+//! a frontier state (more than `K`), so the frontier is reached with probability at most
+//! [`TailBound::interruptions_at_least`]`(tasks, that level)`
 //! under any scheduler. Valuing each frontier state at 0 and at [`TailBound::ticks_left`]
 //! (an upper bound for every scheduler, given [`super::tail::deadlock_free`]) and solving
 //! the chain twice brackets the scheduler's expected cycle time; [`choose_level`] picks
@@ -18,9 +20,9 @@
 //! state past some level is explored whole, and then its values are exact.
 //!
 //! The first pass asks the scheduler once per state and keeps its choice (a `u16` per
-//! state) beside the level; the second builds the [`StateSpace`] through
-//! [`super::explore::explore_within`]-style filtering with those choices, so the
-//! scheduler, the costly part, is asked once.
+//! state) beside the level; the second builds the [`StateSpace`] with the exploration's
+//! own builder, expanding the states the first expanded and taking their recorded
+//! choices, so the scheduler, the costly part, is asked once.
 
 use super::explore::{ExploreError, ExploreOptions, KeySet, Policy, StateSpace, build};
 use super::tail::TailBound;
@@ -43,8 +45,6 @@ pub struct Levelled {
     /// Seconds of the first pass (the scheduler's decisions) and of the build.
     pub decide_seconds: f64,
     pub build_seconds: f64,
-    /// Peak bytes of the first pass (its key set, levels and choices).
-    pub pass_bytes: u64,
 }
 
 /// Interruptions on the step from `s` to `t`: the robots broken in `t` that were not.
@@ -100,12 +100,8 @@ pub fn explore_levels(
     let cap = max_level.unwrap_or(u32::MAX);
     let first = decide(aut, opts.max_states, cap, more, policy)?;
     let decide_seconds = t0.elapsed().as_secs_f64();
-    let pass_bytes = (first.known.bytes()
-        + first.level.capacity()
-        + 2 * first.choice.capacity()
-        + 8 * first.expanded.capacity()) as u64;
     let t1 = Instant::now();
-    let Decided { known, choice, per_level, expanded, frontier_level, .. } = first;
+    let Decided { known, choice, per_level, expanded, frontier_level } = first;
     let mut key = vec![0u8; aut.key_len()];
     let mut recorded = |s: &State, _: &[Action]| {
         aut.pack(s, &mut key);
@@ -131,7 +127,6 @@ pub fn explore_levels(
             frontier_probability,
             decide_seconds,
             build_seconds: t1.elapsed().as_secs_f64(),
-            pass_bytes,
         },
     ))
 }
@@ -140,7 +135,6 @@ pub fn explore_levels(
 /// expanded, and the scheduler's choice in each expanded one.
 struct Decided {
     known: KeySet,
-    level: Vec<u8>,
     choice: Vec<u16>,
     expanded: Vec<u64>,
     /// States found at each level.
@@ -210,10 +204,7 @@ fn decide(
             let mut reach = |s: &State, cost: u32, key: &mut Vec<u8>| -> Result<(), ExploreError> {
                 aut.pack(s, key);
                 let at = (l as u32 + cost).min(255) as u8;
-                let (j, new) = match known.find(key) {
-                    Some(j) => (j, false),
-                    None => (known.intern_within(key, max_states)?, true),
-                };
+                let (j, new) = known.intern_within(key, max_states)?;
                 if new {
                     level.push(at);
                     choice.push(0);
@@ -258,7 +249,7 @@ fn decide(
             frontier_level = Some(frontier_level.map_or(v as u32, |f| f.min(v as u32)));
         }
     }
-    Ok(Decided { known, level, choice, expanded, per_level, frontier_level })
+    Ok(Decided { known, choice, expanded, per_level, frontier_level })
 }
 
 /// The expected cycle time of the level-bounded chain `space` brackets, in ticks: `[lower, upper]`, each

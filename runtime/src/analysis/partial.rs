@@ -76,7 +76,7 @@ fn guided(
     let mut key = vec![0u8; len];
     let mut state = aut.initial();
     aut.pack(&state, &mut key);
-    known.intern(&key);
+    known.intern_within(&key, usize::MAX)?;
     // Probabilities are non-negative, so their bits order as the numbers do.
     let mut heap = std::collections::BinaryHeap::new();
     heap.push((1f64.to_bits(), 0u32));
@@ -108,7 +108,7 @@ fn guided(
                     .map_err(|e| ExploreError::TooManyBranches { arriving: e.arriving })?;
                 for (s, q) in outcomes.iter() {
                     aut.pack(s, &mut key);
-                    let (j, new) = known.intern(&key);
+                    let (j, new) = known.intern_within(&key, usize::MAX)?;
                     if k == chosen || new {
                         heap.push(((p * q * weight(k == chosen)).to_bits(), j));
                     }
@@ -117,7 +117,7 @@ fn guided(
                 succ.clone_from(&state);
                 aut.apply(&mut succ, a);
                 aut.pack(&succ, &mut key);
-                let (j, new) = known.intern(&key);
+                let (j, new) = known.intern_within(&key, usize::MAX)?;
                 if k == chosen || new {
                     heap.push(((p * weight(k == chosen)).to_bits(), j));
                 }
