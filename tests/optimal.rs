@@ -424,6 +424,10 @@ proptest! {
                 }
                 let p = nb.parts(&naut, &s, &mut buf, &mut sc);
                 prop_assert!(p.max() as f64 <= nv.values[i] + 1e-9, "noisy state {i}: {p:?} > {}", nv.values[i]);
+                // The bound on every policy's mean, interruptions priced in, holds for
+                // the optimal policy from this state.
+                let te = nb.tour_expected(&naut, &s, &mut sc);
+                prop_assert!(te <= nv.values[i] + 1e-9, "noisy state {i}: expected tour bound {te} > {}", nv.values[i]);
             }
             // The best case of any run bounds the optimal policy's expected time.
             let bc = best_case(&naut, &SearchOptions { time_limit: None, ..Default::default() });

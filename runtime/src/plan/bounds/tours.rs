@@ -63,6 +63,10 @@ pub struct TourBound {
     zones: Vec<Zone>,
     /// Per robot, per local location: the zones holding that pair.
     zone_of: Vec<Vec<Vec<u32>>>,
+    /// Per robot, per local location: the expected cost of its failed arrivals there
+    /// per successful one (see [`TourBound::eval_expected`]; 0 at home and for robots
+    /// that are never interrupted).
+    fail: Vec<Vec<f64>>,
 }
 
 /// Pairs (robot, task) any two of which, of different robots and tasks, conflict
@@ -106,6 +110,8 @@ pub struct TourScratch {
     zone_k: Vec<f64>,
     /// Per zone: the work of the chosen pairs in it, plus its constant.
     zload: Vec<f64>,
+    /// Whether the failed arrivals' costs are counted ([`TourBound::eval_expected`]).
+    expected: bool,
 }
 
 /// Iterations for a one-off evaluation (the start state).
@@ -127,7 +133,9 @@ impl TourBound {
             }
         }
         let (zones, zone_of) = find_zones(aut, &robots, &capable);
-        TourBound { robots, tables, capable, zones, zone_of }
+        let fail =
+            spec.robots.iter().zip(&robots).map(|(r, tb)| failure_costs(r.interrupt, tb)).collect();
+        TourBound { robots, tables, capable, zones, zone_of, fail }
     }
 
     /// Whether the relaxation holds conflict zones.
@@ -143,10 +151,64 @@ impl TourBound {
     /// The bound in ticks from `s` after `iters` steps of the optimiser (`u64::MAX`
     /// when a remaining task is reached by no robot).
     pub fn eval(&self, aut: &Automaton, s: &State, sc: &mut TourScratch, iters: usize) -> u64 {
+        sc.expected = false;
+        match self.solve(aut, s, sc, iters) {
+            None => u64::MAX,
+            Some((lo, best)) if best.is_finite() => {
+                let b = best - 1e-6 * (1.0 + best.abs());
+                lo.max(if b <= 0.0 { 0 } else { b.ceil() as u64 })
+            }
+            Some((lo, _)) => lo,
+        }
+    }
+
+    /// A lower bound in ticks on the expected remaining time from `s` of every policy,
+    /// interruptions counted (`inf` when a remaining task is reached by no robot).
+    ///
+    /// Every arrival of robot `r` at task `t` is interrupted with probability `p_r`,
+    /// whatever came before, and arrivals at `t` stop once it is done; so the expected
+    /// number of `r`'s interrupted arrivals at `t` is `p_r / (1 - p_r)` times the
+    /// probability that `r` is the one that does `t` (Wald's identity). Each costs `r`
+    /// at least its repair `w_r` (see `failure_costs`). In expectation robot `r` is busy
+    /// at least `a_r + tour_r(T_r)` plus `Σ_{t ∈ T_r} π_rt`,
+    /// `π_rt = p_r / (1 - p_r) · w_r`, over the random set `T_r`
+    /// of tasks it does; the expected cycle time is at least every `λ`-mean of the
+    /// robots' expected times, and the relaxation of [`TourBound::eval`] with each
+    /// task's cost raised by `π_rt` bounds that from below for every `λ`, `μ`. Not
+    /// rounded up to a tick: it bounds a mean.
+    pub fn eval_expected(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        sc: &mut TourScratch,
+        iters: usize,
+    ) -> f64 {
+        sc.expected = true;
+        let r = self.solve(aut, s, sc, iters);
+        sc.expected = false;
+        match r {
+            None => f64::INFINITY,
+            Some((lo, best)) if best.is_finite() => {
+                (lo as f64).max(best - 1e-6 * (1.0 + best.abs()))
+            }
+            Some((lo, _)) => lo as f64,
+        }
+    }
+
+    /// The relaxation at `s`: the least cycle time the robots' current jobs imply, and
+    /// the best `L` found (`-inf` if none was finite); `None` when a remaining task is
+    /// reached by no robot.
+    fn solve(
+        &self,
+        aut: &Automaton,
+        s: &State,
+        sc: &mut TourScratch,
+        iters: usize,
+    ) -> Option<(u64, f64)> {
         let nr = self.robots.len();
         let n = self.capable.len();
         if nr == 0 {
-            return 0;
+            return Some((0, f64::NEG_INFINITY));
         }
         let lo = release_all(aut, s, &self.robots, &mut sc.avail, &mut sc.end, &mut sc.committed);
         sc.rem.resize_with(nr, Vec::new);
@@ -159,7 +221,7 @@ impl TourBound {
                 continue;
             }
             if self.capable[t].is_empty() {
-                return u64::MAX;
+                return None;
             }
             for &(r, l) in &self.capable[t] {
                 sc.rem[r].push((l, slots));
@@ -169,15 +231,10 @@ impl TourBound {
         }
         let m = slots as usize;
         if m == 0 {
-            return lo;
+            return Some((lo, f64::NEG_INFINITY));
         }
         self.start(aut, sc, m);
-        let best = self.optimise(sc, m, iters);
-        if !best.is_finite() {
-            return lo;
-        }
-        let b = best - 1e-6 * (1.0 + best.abs());
-        lo.max(if b <= 0.0 { 0 } else { b.ceil() as u64 })
+        Some((lo, self.optimise(sc, m, iters)))
     }
 
     /// The optimiser's start for the `m` remaining tasks of the scratch: per robot its
@@ -336,8 +393,11 @@ impl TourBound {
             // A task's price for this robot, less its zones' charge for the work.
             let tb = &self.robots[r];
             let zo = &self.zone_of[r];
+            let fail = &self.fail[r];
+            let extra = sc.expected;
             let price = |lt: usize, mu: f64| {
                 let w = tb.work[lt] as f64;
+                let mu = if extra { mu - lam * fail[lt] } else { mu };
                 zo[lt].iter().fold(mu, |p, &z| p - norm(sc.lambda[nr + z as usize]) * w)
             };
             match &self.tables[r] {
@@ -371,7 +431,15 @@ impl TourBound {
                         t = (t.wrapping_sub(um)) & um;
                     }
                     val += bv;
-                    sc.load.push(a + tt.tour[base | bt] as f64);
+                    let mut load = a + tt.tour[base | bt] as f64;
+                    if extra {
+                        load += sc.rem[r]
+                            .iter()
+                            .filter(|&&(lt, _)| bt >> (lt - 1) & 1 == 1)
+                            .map(|&(lt, _)| fail[lt])
+                            .sum::<f64>();
+                    }
+                    sc.load.push(load);
                     for &(lt, j) in &sc.rem[r] {
                         if bt >> (lt - 1) & 1 == 1 {
                             sc.cover[j as usize] += 1;
@@ -390,7 +458,7 @@ impl TourBound {
                         let v = lam * c - price(lt, sc.mu[j as usize]);
                         if v < 0.0 {
                             bv += v;
-                            load += c;
+                            load += c + if extra { fail[lt] } else { 0.0 };
                             sc.cover[j as usize] += 1;
                             for &z in &zo[lt] {
                                 sc.zload[z as usize] += tb.work[lt] as f64;
@@ -484,6 +552,22 @@ fn find_zones(
         }
     }
     (zones, zone_of)
+}
+
+/// Per local location of a robot interrupted with probability `p` (figures `tb`): the
+/// expected cost of its interrupted arrivals there per successful arrival,
+/// `p / (1 - p) · repair` (0 at home, and everywhere when `p` is 0 or 1).
+///
+/// An interrupted arrival at `t` costs the robot its repair beyond the tour through the
+/// tasks it does. Its way home and on is left out: after the robot's last success it
+/// may be no detour at all (`t` on its way home), and moves are shortest moves, so the
+/// tour through the successes alone is never longer than the way it took.
+fn failure_costs(p: f64, tb: &RobotTab) -> Vec<f64> {
+    if !(p > 0.0 && p < 1.0) {
+        return vec![0.0; tb.l];
+    }
+    let cost = p / (1.0 - p) * tb.repair as f64;
+    (0..tb.l).map(|t| if t == 0 { 0.0 } else { cost }).collect()
 }
 
 /// Euclidean projection onto the probability simplex.

@@ -169,6 +169,12 @@ impl Bound {
         self.tours.eval(aut, s, &mut sc.tours, crate::plan::bounds::tours::ROOT_ITERATIONS)
     }
 
+    /// The tour relaxation's bound on every policy's expected remaining time at `s`,
+    /// interruptions priced in ([`TourBound::eval_expected`]), with its one-off effort.
+    pub fn tour_expected(&self, aut: &Automaton, s: &State, sc: &mut RouteScratch) -> f64 {
+        self.tours.eval_expected(aut, s, &mut sc.tours, crate::plan::bounds::tours::ROOT_ITERATIONS)
+    }
+
     /// The strongest bound, for one-off evaluations such as the start state of a
     /// search: every part with its one-off budget.
     pub fn eval_root(
@@ -357,13 +363,24 @@ pub fn lower_bound(aut: &Automaton, s: &State) -> u64 {
 /// way from home to `t`, back, and its repair: at least `L1`, the least of these over
 /// robots that can be interrupted. Every run takes at least `best_ticks`. So
 /// `E[cycle] >= best + q · max(0, L1 - best)`.
+///
+/// Also at least [`TourBound::eval_expected`] at the start: the tour relaxation with
+/// every task's expected interrupted arrivals (their repairs) priced in.
 pub fn expected_lower_bound(aut: &Automaton, best_ticks: u64) -> f64 {
     // And the partition bound's, where its work allows: each robot's first
     // interrupted arrival costs it a repair if it comes before its last task
     // ([`PartitionBound::expected`]).
     let part = PartitionBound::new(aut)
         .and_then(|p| p.expected(aut, best_ticks, crate::plan::bounds::partition::ROOT_WORK));
-    first_interruption_bound(aut, best_ticks).max(part.unwrap_or(0.0))
+    // And the tour relaxation with each task's expected interrupted arrivals priced in
+    // ([`TourBound::eval_expected`]).
+    let tours = TourBound::new(aut).eval_expected(
+        aut,
+        &aut.initial(),
+        &mut Default::default(),
+        crate::plan::bounds::tours::ROOT_ITERATIONS,
+    );
+    first_interruption_bound(aut, best_ticks).max(part.unwrap_or(0.0)).max(tours)
 }
 
 /// The first part of [`expected_lower_bound`] (see there).
