@@ -17,7 +17,7 @@
 //! an optimistic value is wanted (the Q-table's initial values, UCT's first visits).
 //! Neither searches: both stay cheap.
 
-use super::cache::{Map, new_map};
+use super::memo::HashTable;
 use crate::model::automaton::{Action, Automaton, Phase, State};
 use crate::model::spec::HOME;
 
@@ -71,6 +71,9 @@ pub struct Evaluator {
     /// Per robot and local location (row-major): move ticks from every location to it
     /// plus its work, for the base rule's key (`base_job[r][from * L + to]`).
     base_job: Vec<Vec<u64>>,
+    /// Per robot, its reach as a mask of tasks, on a cell of at most 64 tasks (empty
+    /// otherwise), for [`Evaluator::has_work`].
+    reach_mask: Vec<u64>,
     mode: EvalMode,
 }
 
@@ -126,6 +129,11 @@ impl Evaluator {
             reach: spec.robots.iter().map(|r| r.reach.clone()).collect(),
             local,
             base_job,
+            reach_mask: if n <= 64 {
+                spec.robots.iter().map(|r| r.reach.iter().fold(0, |m, &t| m | 1 << t)).collect()
+            } else {
+                Vec::new()
+            },
             mode: EvalMode::Rollout,
         }
     }
@@ -339,13 +347,17 @@ impl Evaluator {
                 break;
             }
             let h = state_hash(st);
+            // The memo's slots are far from the caches: ask for them, and choose the
+            // step's action while they come (wasted only on a hit, once a rollout).
+            memo.prefetch(h);
+            let a = self.base_action(st);
             if let Some(left) = memo.get(h) {
                 memo.hits += 1;
                 end = Some((left != u64::MAX).then_some(ticks + left));
                 break;
             }
             memo.trail.push((h, ticks));
-            let Some(a) = self.base_action(st) else {
+            let Some(a) = a else {
                 end = Some(None);
                 break;
             };
@@ -357,7 +369,11 @@ impl Evaluator {
         // might complete.
         let end = end?;
         let trail = std::mem::take(&mut memo.trail);
-        for &(h, t) in &trail {
+        for (i, &(h, t)) in trail.iter().enumerate() {
+            // A few inserts ahead, the slot of a later one is asked for.
+            if let Some(&(ahead, _)) = trail.get(i + 4) {
+                memo.new.prefetch(ahead);
+            }
             memo.insert(h, end.map_or(u64::MAX, |total| total - t));
         }
         memo.trail = trail;
@@ -562,7 +578,23 @@ impl Evaluator {
     /// Counted rather than searched: the undone tasks in `r`'s reach, less those another
     /// robot moves to or works on (the shield lets at most one robot target a task, and
     /// a targeted task is not done), so one pass over the reach and one over the robots.
+    /// On a cell of at most 64 tasks the same test in words: the reach's undone tasks
+    /// less those others target (the counting below relies on the same invariant).
     pub(crate) fn has_work(&self, s: &State, r: usize) -> bool {
+        if let Some(&reach) = self.reach_mask.get(r) {
+            let mut open = reach & !s.done_words().first().copied().unwrap_or(0);
+            for (o, os) in s.robots().iter().enumerate() {
+                if open == 0 {
+                    return false;
+                }
+                if o != r && matches!(os.phase, Phase::Moving | Phase::Working) {
+                    if let Some(t) = self.aut.target_task(s, o) {
+                        open &= !(1 << t);
+                    }
+                }
+            }
+            return open != 0;
+        }
         let undone = self.reach[r].iter().filter(|&&t| !s.is_done(t)).count();
         if undone == 0 {
             return false;
@@ -612,8 +644,8 @@ pub fn base_rule(ev: &Evaluator, s: &State, allowed: &[Action]) -> usize {
 /// recent rollouts (the ones learning and search come back to) stay.
 #[derive(Clone)]
 pub struct RolloutMemo {
-    new: Map<u64, u64>,
-    old: Map<u64, u64>,
+    new: HashTable,
+    old: HashTable,
     trail: Vec<(u64, u64)>,
     order: Vec<(u64, u64, usize)>,
     values: Vec<(usize, u64, Option<u64>)>,
@@ -632,8 +664,8 @@ pub const MEMO_CAP: usize = 1 << 22;
 impl RolloutMemo {
     pub fn new(cap: usize) -> RolloutMemo {
         RolloutMemo {
-            new: new_map(),
-            old: new_map(),
+            new: HashTable::new(),
+            old: HashTable::new(),
             trail: Vec::new(),
             order: Vec::new(),
             values: Vec::new(),
@@ -646,13 +678,20 @@ impl RolloutMemo {
     }
 
     fn get(&self, h: u64) -> Option<u64> {
-        self.new.get(&h).or_else(|| self.old.get(&h)).copied()
+        self.new.get(h).or_else(|| self.old.get(h))
+    }
+
+    /// Ask for the slots [`RolloutMemo::get`] of `h` will read (both generations').
+    #[inline]
+    fn prefetch(&self, h: u64) {
+        self.new.prefetch(h);
+        self.old.prefetch(h);
     }
 
     fn insert(&mut self, h: u64, v: u64) {
         if self.new.len() >= self.cap / 2 {
             self.full = true;
-            self.old = std::mem::replace(&mut self.new, new_map());
+            self.old = std::mem::replace(&mut self.new, HashTable::new());
         }
         self.new.insert(h, v);
     }

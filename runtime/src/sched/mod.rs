@@ -10,6 +10,7 @@ mod cache;
 pub mod eval;
 pub mod greedy;
 pub mod mcts;
+mod memo;
 pub mod ql;
 
 pub use crate::sim::Random;
