@@ -386,8 +386,9 @@ impl Evaluator {
     fn base_action(&self, s: &State) -> Option<Action> {
         let n = self.aut.n_tasks();
         let mut best: Option<(u8, u64, Action)> = None;
+        let mut targets = None;
         self.det.for_each_allowed(s, |a| {
-            let key = self.base_key(s, a, n);
+            let key = self.base_key(s, a, n, &mut targets);
             if best.is_none_or(|b| (key.0, key.1) < (b.0, b.1)) {
                 best = Some((key.0, key.1, a));
             }
@@ -398,10 +399,11 @@ impl Evaluator {
 
     /// The base rule's rank of action `a` in `s` (smaller first); see [`base_rule`].
     #[inline]
-    fn base_key(&self, s: &State, a: Action, n: usize) -> (u8, u64) {
+    /// `targets` holds [`Evaluator::targets`] once a robot's work is asked about.
+    fn base_key(&self, s: &State, a: Action, n: usize, targets: &mut Option<u64>) -> (u8, u64) {
         match a {
             Action::Recover { .. } => (0, 0),
-            Action::Home { robot } if !self.has_work(s, robot as usize) => (1, 0),
+            Action::Home { robot } if !self.has_work(s, robot as usize, targets) => (1, 0),
             Action::Assign { robot, task } => {
                 let r = robot as usize;
                 let l = self.local.get(r * n + task as usize).copied().unwrap_or(HOME) as usize;
@@ -579,21 +581,14 @@ impl Evaluator {
     /// robot moves to or works on (the shield lets at most one robot target a task, and
     /// a targeted task is not done), so one pass over the reach and one over the robots.
     /// On a cell of at most 64 tasks the same test in words: the reach's undone tasks
-    /// less those others target (the counting below relies on the same invariant).
-    pub(crate) fn has_work(&self, s: &State, r: usize) -> bool {
+    /// less those others target (the counting below relies on the same invariant),
+    /// with `targets` the state's [`Evaluator::targets`], found at the first call and
+    /// kept for the other robots of the same state.
+    pub(crate) fn has_work(&self, s: &State, r: usize, targets: &mut Option<u64>) -> bool {
         if let Some(&reach) = self.reach_mask.get(r) {
-            let mut open = reach & !s.done_words().first().copied().unwrap_or(0);
-            for (o, os) in s.robots().iter().enumerate() {
-                if open == 0 {
-                    return false;
-                }
-                if o != r && matches!(os.phase, Phase::Moving | Phase::Working) {
-                    if let Some(t) = self.aut.target_task(s, o) {
-                        open &= !(1 << t);
-                    }
-                }
-            }
-            return open != 0;
+            let all = *targets.get_or_insert_with(|| self.targets(s));
+            let own = self.target_bit(s, r);
+            return reach & !s.done_words().first().copied().unwrap_or(0) & !(all & !own) != 0;
         }
         let undone = self.reach[r].iter().filter(|&&t| !s.is_done(t)).count();
         if undone == 0 {
@@ -615,14 +610,31 @@ impl Evaluator {
     }
 }
 
+impl Evaluator {
+    /// On a cell of at most 64 tasks: the tasks robots move to or work on, as a mask.
+    fn targets(&self, s: &State) -> u64 {
+        (0..s.robots().len()).fold(0, |m, o| m | self.target_bit(s, o))
+    }
+
+    /// The task robot `o` moves to or works on, as a bit of a mask (0 if none).
+    #[inline]
+    fn target_bit(&self, s: &State, o: usize) -> u64 {
+        match s.robots()[o].phase {
+            Phase::Moving | Phase::Working => self.aut.target_task(s, o).map_or(0, |t| 1 << t),
+            _ => 0,
+        }
+    }
+}
+
 /// The fixed greedy rule of the rollouts: recover a broken robot; send a robot with
 /// nothing left to do home; otherwise assign the job that ends soonest (move + work);
 /// otherwise let time pass; otherwise send someone home to clear the way.
 pub fn base_rule(ev: &Evaluator, s: &State, allowed: &[Action]) -> usize {
     let n = ev.aut.n_tasks();
     let mut best = (u8::MAX, u64::MAX, 0usize);
+    let mut targets = None;
     for (i, &a) in allowed.iter().enumerate() {
-        let key = ev.base_key(s, a, n);
+        let key = ev.base_key(s, a, n, &mut targets);
         if (key.0, key.1) < (best.0, best.1) {
             best = (key.0, key.1, i);
             if key.0 == 0 {
@@ -691,7 +703,10 @@ impl RolloutMemo {
     fn insert(&mut self, h: u64, v: u64) {
         if self.new.len() >= self.cap / 2 {
             self.full = true;
-            self.old = std::mem::replace(&mut self.new, HashTable::new());
+            // The older generation's table becomes the newer, emptied: it held as
+            // many entries, so it needs no growing and its pages are in place.
+            std::mem::swap(&mut self.new, &mut self.old);
+            self.new.clear_for(self.cap / 2);
         }
         self.new.insert(h, v);
     }

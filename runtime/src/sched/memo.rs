@@ -31,6 +31,21 @@ impl HashTable {
         self.len + usize::from(self.zero.is_some())
     }
 
+    /// Empty the table, keeping room for `entries` without growing: its memory is
+    /// reused when it is that size already (zeroed in place, no fresh pages to fault
+    /// in), else allocated at once.
+    pub(crate) fn clear_for(&mut self, entries: usize) {
+        let n = (2 * entries).next_power_of_two().max(MIN_SLOTS);
+        if self.slots.len() == n {
+            self.slots.fill((0, 0));
+        } else {
+            self.slots = vec![(0, 0); n];
+            huge_pages(&mut self.slots);
+        }
+        self.len = 0;
+        self.zero = None;
+    }
+
     #[inline]
     fn home(&self, key: u64) -> usize {
         // The high bits: the low ones of a multiplicative hash mix less.
@@ -172,6 +187,15 @@ mod tests {
         assert_eq!(t.len(), m.len());
         for (&k, &v) in &m {
             assert_eq!(t.get(k), Some(v));
+        }
+        // Emptied for as many again, its memory reused: nothing is left.
+        for entries in [m.len(), 10] {
+            t.clear_for(entries);
+            assert_eq!(t.len(), 0);
+            assert!(m.keys().all(|&k| t.get(k).is_none()));
+            t.insert(0, 1);
+            t.insert(5, 2);
+            assert_eq!((t.get(0), t.get(5), t.len()), (Some(1), Some(2), 2));
         }
     }
 }
