@@ -6,15 +6,22 @@
 //! asks the memo once per step, almost always about a state it has not stored, and the
 //! memo is far larger than the caches, so each question waited for main memory (about
 //! a quarter of ql's training at 10 robots × 40 tasks). Now a rollout prefetches the
-//! slot, computes the step's action meanwhile, and then asks. The keys are already
-//! hashes (well mixed), so they index the table directly.
+//! slot, computes the step's action meanwhile, and then asks; a filter of a few bits
+//! per slot, small enough for the caches, answers most questions about absent keys
+//! without reading the slots at all. The keys are already hashes (well mixed), so
+//! they index the table directly.
 
 /// An open-addressing table (linear probing, at most half full) from `u64` keys to
-/// `u64` values. The key 0 marks an empty slot; a key of 0 itself is kept aside.
+/// `u64` values, with its filter. The key 0 marks an empty slot; a key of 0 itself is
+/// kept aside.
 #[derive(Clone, Default)]
 pub(crate) struct HashTable {
     /// Key and value side by side, so a probe reads one cache line.
     slots: Vec<(u64, u64)>,
+    /// Four bits per slot, one set per key stored (by its low bits): a clear bit
+    /// answers most questions about absent keys from a table small enough for the
+    /// caches (an eighth of the slots' bytes), without reading the slots.
+    bits: Vec<u64>,
     len: usize,
     zero: Option<u64>,
 }
@@ -38,9 +45,11 @@ impl HashTable {
         let n = (2 * entries).next_power_of_two().max(MIN_SLOTS);
         if self.slots.len() == n {
             self.slots.fill((0, 0));
+            self.bits.fill(0);
         } else {
             self.slots = vec![(0, 0); n];
             huge_pages(&mut self.slots);
+            self.bits = vec![0; n / 16];
         }
         self.len = 0;
         self.zero = None;
@@ -58,15 +67,15 @@ impl HashTable {
         if self.slots.is_empty() {
             return;
         }
-        let p = &self.slots[self.home(key)] as *const (u64, u64);
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: a prefetch is a hint; it reads nothing and `p` points into `slots`.
-        unsafe {
-            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-            _mm_prefetch::<_MM_HINT_T0>(p.cast());
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = p;
+        prefetch_line((&self.bits[self.bit(key).0] as *const u64).cast());
+        prefetch_line((&self.slots[self.home(key)] as *const (u64, u64)).cast());
+    }
+
+    /// `key`'s filter bit: its word and mask.
+    #[inline]
+    fn bit(&self, key: u64) -> (usize, u64) {
+        let i = key as usize & (self.bits.len() * 64 - 1);
+        (i >> 6, 1 << (i & 63))
     }
 
     #[inline]
@@ -75,6 +84,10 @@ impl HashTable {
             return self.zero;
         }
         if self.slots.is_empty() {
+            return None;
+        }
+        let (w, b) = self.bit(key);
+        if self.bits[w] & b == 0 {
             return None;
         }
         let mask = self.slots.len() - 1;
@@ -100,6 +113,8 @@ impl HashTable {
         if 2 * (self.len + 1) > self.slots.len() {
             self.grow();
         }
+        let (w, b) = self.bit(key);
+        self.bits[w] |= b;
         let mask = self.slots.len() - 1;
         let mut i = self.home(key);
         loop {
@@ -121,6 +136,7 @@ impl HashTable {
         let n = (2 * self.slots.len()).max(MIN_SLOTS);
         let old = std::mem::replace(&mut self.slots, vec![(0, 0); n]);
         huge_pages(&mut self.slots);
+        self.bits = vec![0; n / 16];
         self.len = 0;
         for (k, v) in old {
             if k != 0 {
@@ -128,6 +144,20 @@ impl HashTable {
             }
         }
     }
+}
+
+/// Ask the memory system for the cache line at `p`: a hint, which reads nothing.
+#[inline]
+fn prefetch_line(p: *const u8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and changes no memory, whatever `p` is; here it
+    // points into a table this module owns.
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T0>(p.cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// Ask the kernel to back a large table with huge pages: its probes land anywhere in
