@@ -398,8 +398,8 @@ impl Evaluator {
     }
 
     /// The base rule's rank of action `a` in `s` (smaller first); see [`base_rule`].
-    #[inline]
     /// `targets` holds [`Evaluator::targets`] once a robot's work is asked about.
+    #[inline]
     fn base_key(&self, s: &State, a: Action, n: usize, targets: &mut Option<u64>) -> (u8, u64) {
         match a {
             Action::Recover { .. } => (0, 0),
@@ -595,34 +595,33 @@ impl Evaluator {
             return false;
         }
         let n = self.aut.n_tasks();
-        let mut taken = 0usize;
-        for (o, os) in s.robots().iter().enumerate() {
-            if o == r || !matches!(os.phase, Phase::Moving | Phase::Working) {
-                continue;
-            }
-            if let Some(t) = self.aut.target_task(s, o) {
-                if self.local[r * n + t] != HOME && !s.is_done(t) {
-                    taken += 1;
-                }
-            }
-        }
+        let taken = (0..s.robots().len())
+            .filter(|&o| o != r)
+            .filter_map(|o| self.target(s, o))
+            .filter(|&t| self.local[r * n + t] != HOME && !s.is_done(t))
+            .count();
         undone > taken
     }
-}
 
-impl Evaluator {
+    /// The task robot `o` moves to or works on.
+    #[inline]
+    fn target(&self, s: &State, o: usize) -> Option<usize> {
+        match s.robots()[o].phase {
+            Phase::Moving | Phase::Working => self.aut.target_task(s, o),
+            _ => None,
+        }
+    }
+
+    /// [`Evaluator::target`] as a bit of a mask (0 if none), on a cell of at most 64
+    /// tasks.
+    #[inline]
+    fn target_bit(&self, s: &State, o: usize) -> u64 {
+        self.target(s, o).map_or(0, |t| 1 << t)
+    }
+
     /// On a cell of at most 64 tasks: the tasks robots move to or work on, as a mask.
     fn targets(&self, s: &State) -> u64 {
         (0..s.robots().len()).fold(0, |m, o| m | self.target_bit(s, o))
-    }
-
-    /// The task robot `o` moves to or works on, as a bit of a mask (0 if none).
-    #[inline]
-    fn target_bit(&self, s: &State, o: usize) -> u64 {
-        match s.robots()[o].phase {
-            Phase::Moving | Phase::Working => self.aut.target_task(s, o).map_or(0, |t| 1 << t),
-            _ => 0,
-        }
     }
 }
 

@@ -63,10 +63,9 @@ pub struct TourBound {
     zones: Vec<Zone>,
     /// Per robot, per local location: the zones holding that pair.
     zone_of: Vec<Vec<Vec<u32>>>,
-    /// Per robot, per local location: the expected cost of its failed arrivals there
-    /// per successful one (see [`TourBound::eval_expected`]; 0 at home and for robots
-    /// that are never interrupted).
-    fail: Vec<Vec<f64>>,
+    /// Per robot: the expected cost of its failed arrivals at a task per successful
+    /// one (see [`TourBound::eval_expected`]; 0 for robots that are never interrupted).
+    fail: Vec<f64>,
 }
 
 /// Pairs (robot, task) any two of which, of different robots and tasks, conflict
@@ -134,7 +133,7 @@ impl TourBound {
         }
         let (zones, zone_of) = find_zones(aut, &robots, &capable);
         let fail =
-            spec.robots.iter().zip(&robots).map(|(r, tb)| failure_costs(r.interrupt, tb)).collect();
+            spec.robots.iter().zip(&robots).map(|(r, tb)| failure_cost(r.interrupt, tb)).collect();
         TourBound { robots, tables, capable, zones, zone_of, fail }
     }
 
@@ -169,7 +168,7 @@ impl TourBound {
     /// whatever came before, and arrivals at `t` stop once it is done; so the expected
     /// number of `r`'s interrupted arrivals at `t` is `p_r / (1 - p_r)` times the
     /// probability that `r` is the one that does `t` (Wald's identity). Each costs `r`
-    /// at least its repair `w_r` (see `failure_costs`). In expectation robot `r` is busy
+    /// at least its repair `w_r` (see `failure_cost`). In expectation robot `r` is busy
     /// at least `a_r + tour_r(T_r)` plus `Σ_{t ∈ T_r} π_rt`,
     /// `π_rt = p_r / (1 - p_r) · w_r`, over the random set `T_r`
     /// of tasks it does; the expected cycle time is at least every `λ`-mean of the
@@ -393,11 +392,11 @@ impl TourBound {
             // A task's price for this robot, less its zones' charge for the work.
             let tb = &self.robots[r];
             let zo = &self.zone_of[r];
-            let fail = &self.fail[r];
-            let extra = sc.expected;
+            // What each task done costs the robot in failed arrivals, when counted.
+            let fail = if sc.expected { self.fail[r] } else { 0.0 };
             let price = |lt: usize, mu: f64| {
                 let w = tb.work[lt] as f64;
-                let mu = if extra { mu - lam * fail[lt] } else { mu };
+                let mu = mu - lam * fail;
                 zo[lt].iter().fold(mu, |p, &z| p - norm(sc.lambda[nr + z as usize]) * w)
             };
             match &self.tables[r] {
@@ -431,15 +430,7 @@ impl TourBound {
                         t = (t.wrapping_sub(um)) & um;
                     }
                     val += bv;
-                    let mut load = a + tt.tour[base | bt] as f64;
-                    if extra {
-                        load += sc.rem[r]
-                            .iter()
-                            .filter(|&&(lt, _)| bt >> (lt - 1) & 1 == 1)
-                            .map(|&(lt, _)| fail[lt])
-                            .sum::<f64>();
-                    }
-                    sc.load.push(load);
+                    sc.load.push(a + tt.tour[base | bt] as f64 + fail * bt.count_ones() as f64);
                     for &(lt, j) in &sc.rem[r] {
                         if bt >> (lt - 1) & 1 == 1 {
                             sc.cover[j as usize] += 1;
@@ -458,7 +449,7 @@ impl TourBound {
                         let v = lam * c - price(lt, sc.mu[j as usize]);
                         if v < 0.0 {
                             bv += v;
-                            load += c + if extra { fail[lt] } else { 0.0 };
+                            load += c + fail;
                             sc.cover[j as usize] += 1;
                             for &z in &zo[lt] {
                                 sc.zload[z as usize] += tb.work[lt] as f64;
@@ -554,20 +545,16 @@ fn find_zones(
     (zones, zone_of)
 }
 
-/// Per local location of a robot interrupted with probability `p` (figures `tb`): the
-/// expected cost of its interrupted arrivals there per successful arrival,
-/// `p / (1 - p) · repair` (0 at home, and everywhere when `p` is 0 or 1).
+/// For a robot interrupted with probability `p` (figures `tb`): the expected cost of
+/// its interrupted arrivals at a task per successful arrival, `p / (1 - p) · repair`
+/// (0 when `p` is 0 or 1).
 ///
 /// An interrupted arrival at `t` costs the robot its repair beyond the tour through the
 /// tasks it does. Its way home and on is left out: after the robot's last success it
 /// may be no detour at all (`t` on its way home), and moves are shortest moves, so the
 /// tour through the successes alone is never longer than the way it took.
-fn failure_costs(p: f64, tb: &RobotTab) -> Vec<f64> {
-    if !(p > 0.0 && p < 1.0) {
-        return vec![0.0; tb.l];
-    }
-    let cost = p / (1.0 - p) * tb.repair as f64;
-    (0..tb.l).map(|t| if t == 0 { 0.0 } else { cost }).collect()
+fn failure_cost(p: f64, tb: &RobotTab) -> f64 {
+    if p > 0.0 && p < 1.0 { p / (1.0 - p) * tb.repair as f64 } else { 0.0 }
 }
 
 /// Euclidean projection onto the probability simplex.

@@ -370,11 +370,13 @@ pub fn expected_lower_bound(aut: &Automaton, best_ticks: u64) -> f64 {
     // And the partition bound's, where its work allows: each robot's first
     // interrupted arrival costs it a repair if it comes before its last task
     // ([`PartitionBound::expected`]).
-    let part = PartitionBound::new(aut)
+    // Both over one set of Held–Karp tables.
+    let tables = tour_tables(aut);
+    let part = PartitionBound::with_tables(aut, tables.clone())
         .and_then(|p| p.expected(aut, best_ticks, crate::plan::bounds::partition::ROOT_WORK));
     // And the tour relaxation with each task's expected interrupted arrivals priced in
     // ([`TourBound::eval_expected`]).
-    let tours = TourBound::new(aut).eval_expected(
+    let tours = TourBound::with_tables(aut, tables).eval_expected(
         aut,
         &aut.initial(),
         &mut Default::default(),
